@@ -104,3 +104,32 @@ def test_input_errors():
         hinf_synthesis(G, backoff=-1.0)
     with pytest.raises(GroupError):
         hinf_synthesis(G, u="nope")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 5])
+def test_explicit_reconstruction_matches_the_sdp_one(seed):
+    """At the same X_cl the closed-form controller (projection lemma, central solution) reaches
+    the least level of the two reconstruction SDPs, and its closed loop is certified there."""
+    from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
+    from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
+                                                  controller_from_lyapunov)
+
+    G, _ = regular_plant(seed)
+    Gb = balanced(G, balance_states([(G.A, G.B, G.C)]))
+    p = plant_parts(Gb)
+    R, S, gopt, _ = solve_xy([p])
+    R, S, _, _ = solve_xy([p], gamma_fixed=gopt * 1.01, scale=10 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1))
+    Xc = closed_loop_lyapunov(R, S)
+    levels = {}
+    for method in ("explicit", "sdp"):
+        Ak, Bk, Ck, Dk, level, res = controller_from_lyapunov(p, Xc, method=method)
+        assert (res is None) == (method == "explicit")
+        K = StateSpace(Ak, Bk, Ck, Dk, inputs={"y": 1}, outputs={"u": 1})
+        cl = Gb.lft_lower(K, inputs="u", outputs="y")
+        cert, refreshed = certify_closed_loop(cl, Xc, level, fallback=False)
+        assert cert is not None and not refreshed and cert.verify()
+        assert hinf_norm(cl) <= cert.gamma * (1 + 1e-9)
+        levels[method] = level
+    assert levels["explicit"] == pytest.approx(levels["sdp"], rel=1e-5)
+    with pytest.raises(ValueError):
+        controller_from_lyapunov(p, Xc, method="riccati")

@@ -22,6 +22,8 @@ certified):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg as sla
 
@@ -30,7 +32,8 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, hinf_bound, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
 
-__all__ = ["balance_states", "balanced", "normalizing_root", "controller_from_lyapunov", "certify_closed_loop"]
+__all__ = ["balance_states", "balanced", "normalizing_root", "controller_explicit", "controller_from_lyapunov",
+           "certify_closed_loop"]
 
 
 def balance_states(systems, iterations: int = 30) -> np.ndarray:
@@ -80,12 +83,12 @@ def normalizing_root(X: np.ndarray):
     return (V * np.sqrt(w)) @ V.T, (V / np.sqrt(w)) @ V.T
 
 
-def _controller_lmi(p, Xc: np.ndarray, level=None):
+def _normalized_data(p, Xc: np.ndarray):
+    """The bounded-real matrix at fixed ``X_cl`` in normalized coordinates, affine in Omega:
+    ``F(Omega, g) = Theta0 - g E + U Omega V + (U Omega V)'`` (module docstring)."""
     n, nw, nu, nz, ny = p.sizes
     nk = Xc.shape[0] - n
     Xh, Xih = normalizing_root(Xc)
-    prob = LmiProblem("hinf controller (normalized)")
-    Om = prob.full(nk + nu, nk + ny, "Omega")
     A0 = sla.block_diag(p.A, np.zeros((nk, nk)))
     B0 = np.block([[np.zeros((n, nk)), p.B2], [np.eye(nk), np.zeros((nk, nu))]])
     C0 = np.block([[np.zeros((nk, n)), np.eye(nk)], [p.C2, np.zeros((ny, nk))]])
@@ -94,6 +97,14 @@ def _controller_lmi(p, Xc: np.ndarray, level=None):
     C1 = np.hstack([p.C1, np.zeros((nz, nk))])
     D12 = np.hstack([np.zeros((nz, nk)), p.D12])
     XB0, C0i = Xh @ B0, C0 @ Xih
+    return nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i
+
+
+def _controller_lmi(p, Xc: np.ndarray, level=None):
+    n, nw, nu, nz, ny = p.sizes
+    nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
+    prob = LmiProblem("hinf controller (normalized)")
+    Om = prob.full(nk + nu, nk + ny, "Omega")
     At = Xh @ A0 @ Xih + XB0 @ Om @ C0i
     Bt = Xh @ B1 + XB0 @ Om @ D21
     Ct = C1 @ Xih + D12 @ Om @ C0i
@@ -113,13 +124,118 @@ def _controller_lmi(p, Xc: np.ndarray, level=None):
     return prob, nk
 
 
-def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = None, backoff: float = 1e-3):
+def _orth_range(M, rtol=1e-10):
+    """``(Q, s, W)``: thin SVD of M restricted to its numerical rank (``M = Q diag(s) W'``)."""
+    Q, s, Wt = np.linalg.svd(M, full_matrices=False)
+    r = int(np.sum(s > rtol * max(s[0], 1e-300))) if s.size else 0
+    return Q[:, :r], s[:r], Wt[:r].T
+
+
+def _level_threshold(T0, E, lo=0.0, hi=None, rel_tol=1e-10):
+    """Least ``g >= lo`` with ``T0 - g E < 0`` (E >= 0; bisection on the largest eigenvalue)."""
+    if T0.size == 0:
+        return lo
+    neg = lambda g: np.linalg.eigvalsh(T0 - g * E)[-1] < 0  # noqa: E731
+    hi = max(1.0, lo) if hi is None else hi
+    for _ in range(200):
+        if neg(hi):
+            break
+        hi *= 2.0
+    else:
+        return math.inf
+    lo_ = lo
+    while hi - lo_ > rel_tol * hi:
+        mid = 0.5 * (lo_ + hi)
+        lo_, hi = (lo_, mid) if neg(mid) else (mid, hi)
+    return hi
+
+
+def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3):
+    """Controller matrices at fixed ``X_cl`` in closed form (no SDP).
+
+    With X_cl fixed the bounded-real matrix in normalized coordinates is
+    ``F = Theta(g) + U Omega V + (U Omega V)'``. It has a solution Omega iff the two projections
+    ``U_perp' Theta(g) U_perp < 0`` and ``V_perp' Theta(g) V_perp < 0`` hold (projection lemma);
+    both are monotone in g, so the least level ``gamma_K`` is found by bisection on eigenvalues.
+    At ``gamma_K (1 + backoff)``, with ``Gamma``, ``Lambda`` orthonormal bases of U's range and
+    V's row space (``U Omega V = Gamma O Lambda``; rank-deficient U / V give the minimum-norm
+    Omega), rows in the basis ``[Gamma, U_perp]`` turn ``F < 0`` by a Schur complement on the
+    ``U_perp`` block into the quadratic inequality ``O W O' + he(O b) + c < 0``; its central
+    solution ``O = -b' W^-1`` is the smallest left-hand side in the matrix order, hence feasible
+    whenever any O is. (Skelton, Iwasaki & Grigoriadis's parametrization with ``R = I / tau``
+    tends to it as ``tau -> inf`` but loses all precision there: the admissible tau was 1e12 on
+    the F-16 plant.)
+
+    Returns ``(Ak, Bk, Ck, Dk, level, max_eig)`` or None when no admissible Omega is found
+    (the caller then solves the SDPs of :func:`controller_from_lyapunov`).
+    """
+    n, nw, nu, nz, ny = p.sizes
+    nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
+    nx = n + nk
+    At0, Bt0, Ct0 = Xh @ A0 @ Xih, Xh @ B1, C1 @ Xih
+    T0 = np.block([[At0 + At0.T, Bt0, Ct0.T],
+                   [Bt0.T, np.zeros((nw, nw)), p.D11.T],
+                   [Ct0, p.D11, np.zeros((nz, nz))]])
+    E = sla.block_diag(np.zeros((nx, nx)), np.eye(nw + nz))
+    U = np.vstack([XB0, np.zeros((nw, nk + nu)), D12])
+    V = np.hstack([C0i, D21, np.zeros((nk + ny, nz))])
+    Gam, su, Wu = _orth_range(U)
+    LamT, sv, Wv = _orth_range(V.T)
+    if Gam.shape[1] == 0 or LamT.shape[1] == 0:
+        return None
+    Nu = sla.null_space(Gam.T) if Gam.shape[1] < U.shape[0] else np.zeros((U.shape[0], 0))
+    Nv = sla.null_space(LamT.T) if LamT.shape[1] < V.shape[1] else np.zeros((V.shape[1], 0))
+    g_min = max(_level_threshold(Nu.T @ T0 @ Nu, Nu.T @ E @ Nu), _level_threshold(Nv.T @ T0 @ Nv, Nv.T @ E @ Nv))
+    if not math.isfinite(g_min):
+        return None
+    level = max(g_min, 1e-12) * (1 + backoff)
+    Th = T0 - level * E
+    if Nu.shape[1] == 0:
+        return None
+    # rows in the basis [Gam, Nu]: F = [[T11 + he(O L1), T12 + O L2], [., T22]] with O = Omega~,
+    # L1 = Lam Gam, L2 = Lam Nu; T22 < 0 (first projection). Its Schur complement is
+    # O W O' + he(O b) + c with W = L2 N L2', N = -T22^-1, b = L1 + L2 N T21, c = T11 + T12 N T21:
+    # smallest (matrix sense) at the central solution O = -b' W^-1, feasible iff any O is.
+    Lam = LamT.T
+    T11, T12, T22 = Gam.T @ Th @ Gam, Gam.T @ Th @ Nu, Nu.T @ Th @ Nu
+    try:
+        c22 = np.linalg.cholesky(-T22)
+    except np.linalg.LinAlgError:
+        return None
+    L1, L2 = Lam @ Gam, Lam @ Nu
+    Y2 = sla.solve_triangular(c22, L2.T, lower=True)          # N = c22^-T c22^-1
+    Y1 = sla.solve_triangular(c22, T12.T, lower=True)
+    W = Y2.T @ Y2
+    bm = L1 + Y2.T @ Y1
+    Ot = -np.linalg.lstsq(W, bm, rcond=1e-13)[0].T
+    Om = (Wu / su) @ Ot @ (Wv / sv).T
+    X = U @ Om @ V
+    scale = max(np.abs(Th).max(), 1e-300)
+    ev = np.linalg.eigvalsh(Th + X + X.T)[-1] / scale
+    if not (np.isfinite(ev) and ev < 0):
+        return None
+    best = (ev, Om)
+    Om = best[1]
+    return Om[:nk, :nk], Om[:nk, nk:], Om[nk:, :nk], Om[nk:, nk:], level, best[0]
+
+
+def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = None, backoff: float = 1e-3,
+                             method: str = "explicit"):
     """Controller matrices at fixed ``X_cl`` (plant ``p`` with D22 = 0).
 
-    Two small SDPs in normalized coordinates (module docstring): the least level gamma_K, then
-    at ``gamma_K (1 + backoff)`` the most strictly feasible ``Omega``. Returns
-    ``(Ak, Bk, Ck, Dk, level, LmiResult)``.
+    ``method="explicit"`` (default): the closed-form solution of :func:`controller_explicit`
+    (eigenvalue computations only); if it finds no admissible Omega, or ``method="sdp"``: two
+    small SDPs in normalized coordinates (module docstring), the least level gamma_K, then at
+    ``gamma_K (1 + backoff)`` the most strictly feasible ``Omega``. Either way the caller
+    certifies the closed loop (:func:`certify_closed_loop`). Returns
+    ``(Ak, Bk, Ck, Dk, level, LmiResult or None)``.
     """
+    if method not in ("explicit", "sdp"):
+        raise ValueError(f"controller_from_lyapunov: method must be 'explicit' or 'sdp', got {method!r}")
+    if method == "explicit":
+        out = controller_explicit(p, Xc, backoff)
+        if out is not None:
+            return (*out[:5], None)
     prob, nk = _controller_lmi(p, Xc)
     gk = float(prob.solve(options).values["gamma"])
     level = max(gk, 1e-12) * (1 + backoff)
