@@ -184,3 +184,19 @@ def test_slower_rate_bound_never_gives_a_larger_gamma():
     assert all(b <= a * (1 + 1e-6) for a, b in zip(gammas, gammas[1:]))
     assert gammas[0] <= alone * (1 + 1e-6)
     assert gammas[-1] < 0.7 * alone   # slow variation is worth a lot here (measured 1.02 -> 0.59)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_scaled_secant_search_matches_bisection_with_fewer_sdps(seed):
+    """The two searches of the scaled-set level (fixed-scale optimizations vs feasibility
+    bisection) certify the same gamma; the secant one with fewer SDPs."""
+    M = plant(seed, small=0.6)
+    unc = Uncertainty(("d", "v"), [NormBound(), Sector(0.0, 1.0)])
+    sec = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="secant")
+    bis = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="bisection")
+    assert sec.certificate.verify() and bis.certificate.verify()
+    assert sec.certificate.gamma == sec.gamma
+    assert sec.gamma == pytest.approx(bis.gamma, rel=3e-4)
+    assert len(sec.history) < len(bis.history)
+    with pytest.raises(DimensionError):
+        robust_performance(M, unc, ("w", "z"), scaled=True, search="golden")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from drake_coop.errors import InfeasibleError, StabilityError
+from drake_coop.errors import DimensionError, InfeasibleError, StabilityError
 from drake_coop.linear import StateSpace, hinf_norm
 from drake_coop.lmi import (LmiProblem, SolveOptions, SolveStatus, available_backends, bisect, bmat, he,
                             hinf_bound, sym_bmat)
@@ -205,3 +205,33 @@ def test_clarabel_numerical_error_is_retried_without_dynamic_regularization(monk
         with pytest.raises(InfeasibleError):
             prob.solve(opts)
         assert seen == [True]
+
+
+@pytest.mark.parametrize("a, b, start", [(1.0, 2.0, 0.5), (3.0, 0.1, 50.0), (0.2, 5.0, 3.0)])
+def test_secant_level_search_finds_the_fixed_point(a, b, start):
+    """g(s) = a + b / s is nonincreasing; the least certified level solves g(s) = s. The search
+    brackets it, certifies only levels with g(s) < s and needs far fewer probes than bisection."""
+    from drake_coop.lmi import secant_level_search
+
+    root = 0.5 * (a + math.sqrt(a * a + 4 * b))
+    calls = []
+
+    def probe(s):
+        calls.append(s)
+        g = a + b / s
+        return g, ("certificate", s) if g < s else None
+
+    out = secant_level_search(probe, 0.0, start, rel_tol=1e-6)
+    assert out.witness == ("certificate", out.upper)
+    assert out.upper >= root and out.lower <= root
+    assert out.upper == pytest.approx(root, rel=1e-6)
+    assert len(calls) <= 12
+
+
+def test_secant_level_search_raises_when_nothing_is_certified():
+    from drake_coop.lmi import secant_level_search
+
+    with pytest.raises(InfeasibleError):
+        secant_level_search(lambda s: (math.inf, None), 0.0, 1.0, expand=5)
+    with pytest.raises(DimensionError):
+        secant_level_search(lambda s: (1.0, None), 0.0, 0.0)

@@ -34,7 +34,7 @@ import numpy as np
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, StabilityError
 from drake_coop.iqc.uncertainty import Atom, Uncertainty
 from drake_coop.linear.statespace import StateSpace
-from drake_coop.lmi import LmiProblem, SolveOptions, bisect, he, sym_bmat
+from drake_coop.lmi import LmiProblem, SolveOptions, bisect, he, secant_level_search, sym_bmat
 
 __all__ = ["robust_performance", "RobustPerformance", "RobustCertificate", "extended_system",
            "ExtendedSystem"]
@@ -196,8 +196,12 @@ class RobustPerformance:
                 "certificate_max_eig": self.certificate.max_eig(), "solves": len(self.history) or 1}
 
 
-def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False):
-    """The LMI problem; gamma2=None makes gamma^2 a decision variable (minimized)."""
+def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False, unit_rows: int = 0):
+    """The LMI problem; gamma2=None makes gamma^2 a decision variable (minimized).
+
+    ``unit_rows``: the last ``unit_rows`` performance outputs are at level one beside the inputs
+    (a mixed supply ``|z_a|^2 - gamma^2 (|w|^2 - |z_b|^2)`` after multiplying through by
+    gamma^2): with gamma2 a variable their quadratic form is scaled by it with the inputs'."""
     n, m = ext.A.shape[0], ext.B.shape[1]
     prob = LmiProblem("iqc robust performance")
     X = prob.symmetric(n, "X")
@@ -207,6 +211,8 @@ def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False):
     C, D = ext.C, ext.D
     nz = ext.n_z
     CDz = np.hstack([C[-nz:], D[-nz:]]) if nz else np.zeros((0, n + m))
+    if unit_rows and gamma2 is None:
+        CDu, CDz = CDz[nz - unit_rows:], CDz[:nz - unit_rows]
     const = CDz.T @ CDz
     F = sym_bmat([[he(X @ ext.A), X @ ext.B], [None, np.zeros((m, m))]]) + const
     for lam, sl, at in zip(lams, ext.rows, ext.atoms):
@@ -215,6 +221,8 @@ def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False):
         prob.add_linear(lam, ">=", LAMBDA_MIN if at.requires_positive else 0.0, name=f"{at.name} weight")
     Ew = np.zeros((n + m, n + m))
     Ew[n + ext.n_d:, n + ext.n_d:] = np.eye(ext.n_w)
+    if unit_rows and gamma2 is None:
+        Ew = Ew - CDu.T @ CDu
     g = None
     if gamma2 is None:
         g = prob.scalar("gamma2")
@@ -246,7 +254,8 @@ def _storage_psd(system, uncertainty) -> bool:
 
 def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance=("w", "z"), *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
-                       backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6) -> RobustPerformance:
+                       backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
+                       search: str = "secant", start: float | None = None) -> RobustPerformance:
     """Certified robust performance gamma of F_u(system, Delta) from ``performance[0]`` to
     ``performance[1]`` over the uncertainties described by ``uncertainty``.
 
@@ -261,6 +270,12 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         bisection on gamma (``rel_tol``).
     margin : float
         Strictness margin of the LMI, relative to its constant term.
+    search : {"secant", "bisection"}
+        Scaled set: how the least level is searched (:func:`scaled_level_search`, a few
+        optimizations at fixed scales, or bisection on feasibility LMIs). Both return a level
+        certified by a re-verified LMI, equal to within ``rel_tol``.
+    start : float, optional
+        Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
     """
     if not isinstance(system, StateSpace) and hasattr(system, "lumped"):
         system = system.lumped()  # a CooperativeSystem: analyse its lumped model F_L(S, A kron I)
@@ -284,37 +299,119 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
             backoff *= 10
         raise CertificateError(f"robust_performance: the solution does not certify gamma = {g_c:.6g} "
                                f"(max eig {cert.max_eig():.3e}); try a larger margin")
-    # scaled set: bisection on gamma, each level a feasibility LMI in (X, lambda)
+    # scaled set: each level a feasibility LMI in (X, lambda) (bisection), or (default) the
+    # secant search on the best performance level at a fixed uncertainty scale (one SDP, linear
+    # in gamma^2): 3-5 SDPs instead of 10-15 (:func:`drake_coop.lmi.secant_level_search`)
     stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
+    if search == "secant":
+        out = scaled_level_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
+                                  margin=margin, x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats,
+                                  history=history)
+    elif search == "bisection":
+        def feasible(gamma):
+            return scaled_feasible(system, uncertainty, performance, gamma, options=options, margin=margin,
+                                   x_psd=x_psd, stats=stats, history=history)
 
-    def feasible(gamma):
-        tb = time.perf_counter()
-        ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
-        # (2.26) divided through: performance weight 1/gamma^2 on z, I on w; equivalently scale z
-        ext_s = ExtendedSystem(ext.A, ext.B, np.vstack([ext.C[:-ext.n_z], ext.C[-ext.n_z:] / gamma]) if ext.n_z else ext.C,
-                               np.vstack([ext.D[:-ext.n_z], ext.D[-ext.n_z:] / gamma]) if ext.n_z else ext.D,
-                               ext.n_d, ext.n_w, ext.n_z, ext.rows, ext.atoms)
-        prob = _build(ext_s, 1.0, margin, x_psd)
-        stats["build"] += time.perf_counter() - tb
-        try:
-            res = prob.solve(options)
-        except InfeasibleError:
-            history.append({"gamma": gamma, "feasible": False})
-            return None
-        stats["solve"] += res.solve_s
-        stats["backend"], stats["iters"] = res.backend, stats["iters"] + res.iterations
-        lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
-        cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
-        ok = cert.verify()
-        history.append({"gamma": gamma, "feasible": ok, "lambdas": lam.tolist()})
-        return (cert, lam, ext_s) if ok else None
-
-    lo = 0.0
-    hi = 1.0
-    out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
+        out = bisect(feasible, 0.0, start or 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
+    else:
+        raise DimensionError(f"robust_performance: search must be 'secant' or 'bisection', got {search!r}")
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],
                              stats["backend"], stats["iters"], history)
+
+
+def _level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
+    """(2.26) divided through: the performance outputs (but the last ``unit_rows``) over gamma."""
+    if not ext.n_z:
+        return ext
+    sc = np.ones(ext.C.shape[0])
+    sc[ext.C.shape[0] - ext.n_z:ext.C.shape[0] - unit_rows] = 1.0 / gamma
+    return ExtendedSystem(ext.A, ext.B, ext.C * sc[:, None], ext.D * sc[:, None], ext.n_d, ext.n_w, ext.n_z,
+                          ext.rows, ext.atoms)
+
+
+def _tally(stats, res):
+    if stats is not None:
+        stats["solve"] += res.solve_s
+        stats["backend"], stats["iters"] = res.backend, stats["iters"] + res.iterations
+
+
+def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=None, margin: float = 1e-7,
+                    x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
+    """Is the scaled-set level ``gamma`` certified? ``(certificate, lambdas, extended system)`` or
+    None (a feasibility LMI in (X, lambda) on the system with ``v / gamma`` and ``z / gamma``)."""
+    tb = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
+    ext_s = _level_scaled(ext, gamma, unit_rows)
+    prob = _build(ext_s, 1.0, margin, x_psd)
+    if stats is not None:
+        stats["build"] += time.perf_counter() - tb
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        if history is not None:
+            history.append({"gamma": gamma, "feasible": False})
+        return None
+    _tally(stats, res)
+    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
+    cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
+    ok = cert.verify()
+    if history is not None:
+        history.append({"gamma": gamma, "feasible": ok, "lambdas": lam.tolist()})
+    return (cert, lam, ext_s) if ok else None
+
+
+def scaled_probe(system, uncertainty, performance, scale: float, *, options=None, margin: float = 1e-7,
+                 x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
+    """The best performance level ``g`` at the fixed uncertainty scale ``scale`` (filters read
+    ``v / scale``): one SDP, minimizing ``t = g^2`` in the LMI multiplied through by ``g^2``
+    (``X~ = t X``, ``lambda~ = t lambda``). Returns ``(g, witness)``; the witness
+    ``(certificate, lambdas, extended system)`` certifies the scaled-set level ``scale`` when
+    ``g < scale``: ``X = X~ / t``, ``lambda = lambda~ / t`` satisfy the level-``scale`` LMI
+    because ``|z|^2 / t >= |z|^2 / scale^2`` (re-verified numerically, as always)."""
+    tb = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / scale)
+    prob = _build(ext, None, margin, x_psd, unit_rows)
+    if stats is not None:
+        stats["build"] += time.perf_counter() - tb
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        if history is not None:
+            history.append({"gamma": scale, "feasible": False, "level": math.inf})
+        return math.inf, None
+    _tally(stats, res)
+    t = float(res.values["gamma2"])
+    g = math.sqrt(max(t, 0.0))
+    if not g < scale:
+        if history is not None:
+            history.append({"gamma": scale, "feasible": False, "level": g})
+        return g, None
+    if t <= 1e-12 * scale**2:  # (almost) no performance output: certify the level directly
+        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
+                            unit_rows=unit_rows, stats=stats, history=history)
+        return g, w
+    ext_s = _level_scaled(ext, scale, unit_rows)
+    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] / t for k in range(len(ext.atoms))])
+    X = res.values["X"] / t
+    cert = RobustCertificate(ext_s, 0.5 * (X + X.T), lam, scale, lmi_level=1.0, x_psd=x_psd)
+    ok = cert.verify()
+    if history is not None:
+        history.append({"gamma": scale, "feasible": ok, "level": g, "lambdas": lam.tolist()})
+    return g, ((cert, lam, ext_s) if ok else None)
+
+
+def scaled_level_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
+                        margin: float = 1e-7, x_psd: bool = False, unit_rows: int = 0, rel_tol: float = 1e-4,
+                        gamma_max: float = 1e6, stats=None, history=None):
+    """The least certified scaled-set level by :func:`drake_coop.lmi.secant_level_search` over
+    :func:`scaled_probe` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
+    def probe(s):
+        return scaled_probe(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
+                            unit_rows=unit_rows, stats=stats, history=history)
+
+    return secant_level_search(probe, lo, start, rel_tol=rel_tol,
+                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
 
 
 def _clip_lambdas(ext: ExtendedSystem, lam) -> np.ndarray:

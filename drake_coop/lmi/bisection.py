@@ -7,7 +7,7 @@ from typing import Callable
 
 from drake_coop.errors import DimensionError, InfeasibleError
 
-__all__ = ["bisect", "BisectionResult"]
+__all__ = ["bisect", "secant_level_search", "BisectionResult"]
 
 
 @dataclass
@@ -60,3 +60,89 @@ def bisect(feasible: Callable[[float], object], lo: float, hi: float, rel_tol: f
         else:
             lo = mid
     return BisectionResult(hi, lo, w, history)
+
+
+def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float, rel_tol: float = 1e-4,
+                        max_iter: int = 60, expand: int = 20) -> BisectionResult:
+    """The least level ``gamma*`` with ``g(gamma*) <= gamma*`` for a nonincreasing ``g``, found with
+    a few evaluations of ``g`` instead of bisection steps.
+
+    ``probe(s)`` returns ``(g, witness)``: ``g = g(s)`` the best performance level at the
+    uncertainty scale ``s`` (``inf`` when there is none) and ``witness`` a verified certificate of
+    the level ``s`` (not None iff ``g(s) < s`` was certified). Robust performance over the scaled
+    set (level ``gamma`` on the performance and the uncertainty scaled by ``1/gamma``) is such a
+    problem: at a fixed scale the best performance level is one SDP (linear in ``gamma^2``), and
+    a larger scale (smaller set) can only lower it.
+
+    Every probe brackets ``gamma*``: if ``s`` is certified, ``g(s) <= gamma* <= s`` (a level
+    ``s' < g(s)`` has ``g(s') >= g(s) > s'``); if not, ``s <= gamma* <= g(s)``. Probes are placed
+    by the secant of ``f(s) = g(s) - s`` on the last two finite evaluations (a fixed-point step
+    after the first), a hair (``rel_tol / 4``) across the estimate from the last probe -- below
+    it after a certified probe, above after an uncertified one -- so that the next probe closes
+    the bracket; a geometric bisection step whenever the bracket stalls. Stops when the
+    certified upper level and the lower bound meet within ``rel_tol``; ``upper`` is always the
+    least certified level (``witness``), ``lower`` is only the solver's (uncertified) bound.
+    Raises InfeasibleError if no level is certified after ``expand`` doublings.
+    """
+    import math
+
+    if not (start > 0 and math.isfinite(start)):
+        raise DimensionError(f"secant_level_search: need a finite start > 0, got {start}")
+    lo = max(float(lo), 0.0)
+    hi, w_hi = math.inf, None
+    ub = math.inf  # gamma* <= g(s) of an uncertified probe (not strict: only places probes)
+    pts, sides, widths, history = [], [], [], []
+    s, doublings = float(start), 0
+    for _ in range(max_iter):
+        g, w = probe(s)
+        g = float(g)
+        ok = w is not None
+        history.append((s, ok))
+        if ok:
+            if s < hi:
+                hi, w_hi = s, w
+            if math.isfinite(g):
+                lo = max(lo, min(g, s))
+        else:
+            lo = max(lo, s)
+            if not g >= s:  # the solver's level below s yet no certificate: do not trust it
+                g = math.inf
+            ub = min(ub, g)
+        sides.append(ok)
+        if math.isfinite(g):
+            pts.append((s, g))
+        if hi < math.inf and hi - lo <= rel_tol * hi:
+            break
+        cand = None
+        if len(pts) >= 2:
+            (s1, g1), (s2, g2) = pts[-2], pts[-1]
+            f1, f2 = g1 - s1, g2 - s2
+            if f1 != f2 and s1 != s2:
+                cand = s2 - f2 * (s2 - s1) / (f2 - f1)
+        elif pts:  # one evaluation: a fixed-point step; from above, g(s) is only a lower bound and
+            # the root is usually close to it (slope of g small), so aim a little above it
+            s1, g1 = pts[-1]
+            cand = g1 if g1 >= s1 else g1 + 0.05 * (s1 - g1)
+        top = min(hi, ub * (1 + rel_tol)) if ub < math.inf else hi
+        if top == math.inf:  # nothing certified yet: fixed-point step, else double
+            if cand is not None and math.isfinite(cand) and cand > lo:
+                s = max(cand, lo) * (1 + 0.5 * rel_tol)
+            else:
+                doublings += 1
+                if doublings > expand:
+                    raise InfeasibleError(f"secant_level_search: no certified level up to {s}")
+                s = 2.0 * max(s, lo)
+            continue
+        widths.append(top - lo)
+        stalled = len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]
+        mid = math.sqrt(lo * top) if lo > 0 else 0.5 * (lo + top)
+        if cand is None or not math.isfinite(cand) or not (lo < cand < top) or (stalled and len(widths) % 2):
+            cand = mid
+        # just across the estimate from the last probe, so that the next one closes the bracket
+        step = 0.25 * rel_tol * cand
+        s = cand - step if sides[-1] else cand + step
+        if not (lo < s < top):
+            s = mid
+    if w_hi is None:
+        raise InfeasibleError("secant_level_search: no certified level")
+    return BisectionResult(hi, lo, w_hi, history)

@@ -316,19 +316,29 @@ FAST = SolveOptions(backend="clarabel", fallback=False)
 
 
 def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None = None, rel_tol: float = 1e-3,
-                             gamma_max: float = 1e3) -> RobustPerformance:
-    """Per-agent certificate of Table 2.2 step 18: the smallest gamma (bisection) with
+                             gamma_max: float = 1e3, start: float | None = None,
+                             search: str = "secant") -> RobustPerformance:
+    """Per-agent certificate of Table 2.2 step 18: the smallest gamma with
     ``V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0`` for the closed
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
-    level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``)."""
+    level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
+
+    ``search="secant"`` (default): :func:`drake_coop.iqc.analysis.scaled_level_search`, the best
+    z1 level at fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in
+    it, the spatial row staying at level one); ``"bisection"``: feasibility LMIs. ``start``: the
+    first level probed (e.g. the previous iterate's gamma)."""
+    from drake_coop.iqc.analysis import scaled_level_search
+
     x_psd = _storage_psd(H, unc)
     options = FAST if options is None else options
-    stats = {"build": 0.0, "solve": 0.0}
+    stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
+    history = []
 
     def feasible(g):
         cert, b, s = _mixed_feasible(H, unc, g, x_psd, options)
         stats["build"] += b
         stats["solve"] += s
+        history.append({"gamma": g, "feasible": cert is not None})
         return cert
 
     # bracket: with d = 0 and w = 0 the supply gives gamma >= ||H_{z1 w1}|| (nominal, Hamiltonian)
@@ -340,23 +350,32 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                                                                 H.input_index("p"))],
                                                                    outputs={"q": nq - 1})))
     lo = 0.999 * lo
+    first = max(1.25 * lo, 1e-6) if start is None or not (math.isfinite(start) and start > lo) else float(start)
     try:
-        out = bisect(feasible, lo, max(1.25 * lo, 1e-6), rel_tol=rel_tol,
-                     expand=max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1))
+        if search == "secant":
+            out = scaled_level_search(H, unc, ("p", "q"), lo=lo, start=first, options=options, margin=1e-7,
+                                      x_psd=x_psd, unit_rows=1, rel_tol=rel_tol, gamma_max=gamma_max,
+                                      stats=stats, history=history)
+            cert = out.witness[0]
+        elif search == "bisection":
+            out = bisect(feasible, lo, first, rel_tol=rel_tol,
+                         expand=max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1))
+            cert = out.witness
+        else:
+            raise DimensionError(f"mixed_robust_performance: search must be 'secant' or 'bisection', got {search!r}")
     except InfeasibleError:
-        return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0)
-    cert = out.witness
+        return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0, history)
     return RobustPerformance(out.upper, _named(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],
-                             "", len(out.history), out.history)
+                             "", len(history), history)
 
 
-def _mixed_analyze(plant, K, unc, options, rel_tol):
+def _mixed_analyze(plant, K, unc, options, rel_tol, start=None):
     cls = [G.lft_lower(Kp, inputs="u", outputs="y") for G, Kp in zip(_points(plant), _points(K))]
     cls = [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in cls]
     res = []
     for H in cls:
         try:
-            res.append(mixed_robust_performance(H, unc, options=options, rel_tol=rel_tol))
+            res.append(mixed_robust_performance(H, unc, options=options, rel_tol=rel_tol, start=start))
         except DrakeCoopError:  # an unstable closed loop: no certificate
             res.append(RobustPerformance(math.inf, {}, None, True, 0.0, 0.0, "", 0))
     worst = max(res, key=lambda r: r.gamma)
@@ -368,8 +387,13 @@ def _agent_job(job: dict) -> dict:
     t0 = time.perf_counter()
     plant, unc, design, options = job["plant"], job["uncertainty"], job["design"], job["options"]
 
+    last = {"gamma": None}  # the previous analysis' gamma: the first level the next one probes
+
     def ana(p, K):
-        return _mixed_analyze(p, K, unc, options, design.analysis_tol)
+        out = _mixed_analyze(p, K, unc, options, design.analysis_tol, start=last["gamma"])
+        if math.isfinite(out[0]):
+            last["gamma"] = out[0]
+        return out
 
     kn = nominal_synthesis(plant, unc, u="u", y="y", backoff=design.backoff, options=options)
     g_nom, _, res_nom = ana(plant, kn.controller)

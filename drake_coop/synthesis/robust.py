@@ -103,9 +103,10 @@ def _closed_loops(plant, syn, u, y):
 
 
 def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
-            options: SolveOptions | None = None, rel_tol: float = 1e-4):
+            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | None = None):
     """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
-    worst frozen point. Returns ``(gamma, lambdas, [RobustPerformance per point])``."""
+    worst frozen point. ``start``: the first level probed (a guess such as the previous
+    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``."""
     if isinstance(plant, GridLPV):
         cls = [plant.grid_system(*pt).lft_lower(controller.grid_system(*pt), inputs=u, outputs=y)
                for pt in plant.points]
@@ -114,7 +115,9 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
     # a state similarity leaves the IQC analysis unchanged and conditions its LMI (clarabel then
     # solves levels it failed on in raw coordinates: 1.582 instead of 1.717, in 0.5 s, not 30 s)
     cls = [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in cls]
-    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol) for H in cls]
+    start = start if start is not None and math.isfinite(start) and start > 0 else None
+    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=start)
+           for H in cls]
     worst = max(res, key=lambda r: r.gamma)
     return worst.gamma, worst.lambdas, res
 
@@ -202,7 +205,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         syn = _synthesize(scl, u, y, backoff, options, name)
         K = syn.controller
         if analysis is None:
-            g_k, lam_named, res = analyze(plant, K, unc, performance, u, y, options, analysis_tol)
+            g_k, lam_named, res = analyze(plant, K, unc, performance, u, y, options, analysis_tol,
+                                          start=history[-1]["gamma_k"] if history else None)
         else:
             g_k, lam_named, res = analysis(plant, K)
         entry = {"iteration": j, "gamma_k": g_k, "gamma_synthesis": syn.gamma, "gamma_scale": gamma_scale,
