@@ -121,3 +121,85 @@ def test_default_osqp_settings_solve_the_qp_like_an_interior_point_method(state)
     assert out["osqp"].success and out["clarabel"].success
     assert np.abs(out["clarabel"].u - u_c).max() > 0.1           # the step is not trivial
     np.testing.assert_allclose(out["osqp"].u, out["clarabel"].u, atol=1e-3)
+
+
+def _reference_qp(mpc, x, u_c, ref, dock):
+    """The scaled QP of one step built the direct way: stacked H from ``prediction_matrices``,
+    dense block-diagonal weights, every soft-constraint row (none dropped)."""
+    import scipy.linalg
+
+    M, n, m, o = mpc.M, 12, 4, mpc.options
+    lin, pred = mpc.linearize(x, u_c)
+    H, Gd = pred.all_H * mpc._D[None, :], pred.all_G @ lin.d
+    W = scipy.linalg.block_diag(np.zeros((n, n)), *([mpc.task_cost.W] * (M - 1)), mpc.P_M)
+    Qw = scipy.linalg.block_diag(np.zeros((n, n)), *([o.q * np.eye(n)] * (M - 1)), np.zeros((n, n)))
+    r = ref.ravel() - np.tile(x, M + 1) - Gd
+    hess = 2.0 * (H.T @ (W + Qw) @ H + o.r * np.diag(mpc._D ** 2)) / mpc._scale
+    grad = -2.0 * H.T @ (W @ r - Qw @ Gd) / mpc._scale
+    Hs, X0 = H.reshape(M + 1, n, M * m)[1:], (np.tile(x, M + 1) + Gd).reshape(M + 1, n)[1:]
+    rows, rhs = [], []
+    for k in range(M):
+        d = dock[k + 1]
+        for c, b, j in zip(mpc._C_all, mpc._c_all, range(15)):
+            extra = mpc._K_app[j - 10] @ d if j >= 10 else 0.0
+            rows.append(np.concatenate([c @ Hs[k], [-1.0, 0.0] if j < 10 else [0.0, -1.0]]))
+            rhs.append(b + extra - c @ X0[k])
+    return hess, grad, np.array(rows), np.array(rhs)
+
+
+@pytest.mark.parametrize("state", range(len(_DOCKING_STATES)))
+def test_per_step_update_equals_the_directly_built_qp(state):
+    """The per-step recursion, structural sparsity pattern and dropped constant rows give the QP
+    of the direct construction: same Hessian, gradient, rows and (as slack bounds) the rows
+    without a decision-variable entry; the lazily computed X is (5.11)-(5.12)."""
+    x, rover = (np.array(v, float) for v in _DOCKING_STATES[state])
+    mpc = LinearMpc(P, LmpcOptions())
+    ref = target_horizon(rover, -0.2, mpc.options.dt, mpc.M)
+    dock = target_horizon(rover, -0.23, mpc.options.dt, mpc.M)[:, :3]
+    u_c = P.hover_input() + np.array([0.4, 0.01, -0.02, 0.003])
+    sol = mpc.solve(x, u_c, ref, dock=dock)
+    hess, grad, rows, rhs = _reference_qp(mpc, x, u_c, ref, dock)
+    Mm = mpc.M * 4
+    Q, b = mpc._cost.evaluator().Q(), mpc._cost.evaluator().b()
+    np.testing.assert_allclose(Q[:Mm, :Mm], hess, rtol=0, atol=1e-12 * np.abs(hess).max())
+    np.testing.assert_allclose(b[:Mm], grad, rtol=0, atol=1e-12 * np.abs(grad).max())
+    lin = mpc._lin.evaluator()
+    keep = mpc._keep
+    np.testing.assert_allclose(lin.GetDenseA(), rows[keep], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lin.upper_bound(), rhs[keep], rtol=0, atol=1e-12)
+    dropped = np.setdiff1d(np.arange(rows.shape[0]), keep)
+    assert dropped.size and not rows[dropped, :Mm].any()          # no z entry: slack bounds
+    lb = mpc._box.evaluator().lower_bound()[Mm:]
+    for j in range(2):
+        mine = dropped[rows[dropped, Mm + j] != 0]
+        assert lb[j] == pytest.approx(max(0.0, -rhs[mine].min()), abs=1e-12)
+    # the constraint pattern holds every nonzero (explicit zeros allowed)
+    assert not np.abs(rows[keep][~mpc._A_pattern[keep]]).any()
+    lin_, pred = mpc.linearize(x, u_c)
+    np.testing.assert_allclose(sol.X, x + pred.states(np.zeros(12), sol.U - u_c, lin_.d), atol=1e-10)
+
+
+def test_structural_pattern_covers_random_states():
+    """Far from hover (large angles and rates) no constraint entry falls outside the pattern."""
+    rng = np.random.default_rng(3)
+    mpc = LinearMpc(P, LmpcOptions(horizon=6))
+    for _ in range(5):
+        x = rng.standard_normal(12) * np.r_[np.ones(6), 0.5, 0.5, 3.0, 2.0 * np.ones(3)]
+        u_c = P.hover_input() + rng.standard_normal(4) * 0.5
+        ref = target_horizon(np.zeros(5), -0.23, mpc.options.dt, mpc.M)
+        mpc.solve(x, u_c, ref, dock=ref[:, :3], warm_start=False)
+        assert not np.abs(mpc._Abuf.reshape(-1, mpc.M * 4 + 2)[~mpc._A_pattern]).any()
+
+
+def test_prediction_pattern_covers_the_prediction_matrices():
+    from drake_coop.mpc.condensed import prediction_pattern
+
+    rng = np.random.default_rng(8)
+    pa = rng.random((5, 5)) < 0.3
+    pb = rng.random((5, 2)) < 0.4
+    A = np.where(pa | np.eye(5, dtype=bool), rng.standard_normal((5, 5)), 0.0)
+    B = np.where(pb, rng.standard_normal((5, 2)), 0.0)
+    H = prediction_matrices(A, B, 6).all_H.reshape(7, 5, 12)
+    pat = prediction_pattern(pa | np.eye(5, dtype=bool), pb, 6)
+    assert not H[~pat].any()
+    assert (H[pat] != 0).mean() > 0.9                    # and it is not much larger than needed

@@ -153,3 +153,19 @@ def test_closed_form_jacobians_equal_drake_autodiff(seed):
     Ac, Bc = quadrotor_jacobians_closed_form(x, u, P)
     np.testing.assert_allclose(Ac, A, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Bc, B, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_closed_form_linearization_equals_dynamics_and_autodiff(seed):
+    """``quadrotor_linearization`` (f and both Jacobians from one set of trigonometric values)
+    against ``quadrotor_dynamics`` and Drake AutoDiff."""
+    from drake_coop.plants.quadrotor import quadrotor_linearization
+
+    rng = np.random.default_rng(200 + seed)
+    x = rng.standard_normal(12) * np.r_[np.ones(6), 0.6, 0.6, 3.0, 2.0 * np.ones(3)]
+    u = P.hover_input() + rng.standard_normal(4)
+    f, Ac, Bc = quadrotor_linearization(x, u, P)
+    A, B = quadrotor_jacobians(x, u, P)
+    np.testing.assert_allclose(f, quadrotor_dynamics(x, u, P), rtol=1e-14, atol=1e-13)
+    np.testing.assert_allclose(Ac, A, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Bc, B, rtol=0, atol=1e-12)

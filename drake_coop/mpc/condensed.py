@@ -29,7 +29,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 
-__all__ = ["Prediction", "prediction_matrices"]
+__all__ = ["Prediction", "prediction_matrices", "prediction_pattern"]
 
 
 @dataclass(frozen=True)
@@ -98,3 +98,25 @@ def prediction_matrices(A, B, M: int) -> Prediction:
     Gfull = np.concatenate([np.zeros((1, n, n)), S]).reshape((M + 1) * n, n)
     F = np.vstack(powers[:M])
     return Prediction(F, Hfull[:M * n], Gfull[:M * n], powers[M], Hfull[M * n:], Gfull[M * n:], M)
+
+
+def prediction_pattern(A_pattern, B_pattern, M: int) -> np.ndarray:
+    """Structural sparsity of the stacked ``H`` (all M + 1 block rows, as (M + 1, n, M m) booleans).
+
+    Block ``(r, l)`` is the boolean product pattern of ``A^(r-l-1) B``: every entry that can be
+    nonzero for some ``A, B`` with the given patterns (``A_pattern`` should include the diagonal of
+    an Euler model ``I + dt A_c``). A product of matrices with zeros outside these patterns is
+    exactly zero outside the result, so a sparse matrix on it loses nothing.
+    """
+    pa, pb = np.asarray(A_pattern, bool), np.asarray(B_pattern, bool)
+    n, m = pb.shape
+    if pa.shape != (n, n):
+        raise DimensionError(f"prediction_pattern: A pattern must be ({n}, {n}) for B of shape {pb.shape}, got {pa.shape}")
+    M = int(M)
+    Zp = np.zeros((M + 1, n, m), bool)                     # Zp[t]: pattern of A^(t-1) B (t >= 1)
+    Zp[1] = pb
+    for t in range(2, M + 1):
+        Zp[t] = (pa.astype(int) @ Zp[t - 1].astype(int)) > 0
+    lag = np.arange(M + 1)[:, None] - np.arange(M)[None, :]          # block (r, l): Zp[r - l]
+    Hp = Zp[np.clip(lag, 0, M)] & (lag >= 1)[:, :, None, None]       # (M + 1, M, n, m)
+    return Hp.transpose(0, 2, 1, 3).reshape(M + 1, n, M * m)

@@ -22,9 +22,23 @@ above the touchdown height) and a descent-rate limit ``v_down <= v_td + h / tau`
 can only come down over the deck and touches it at no more than ``v_td``.
 
 The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at
-hover; exact). The MathematicalProgram is built in ``__init__``; :meth:`LinearMpc.solve` only calls
-``UpdateCoefficients`` / ``set_bounds`` and re-solves with the shifted previous solution as
-OSQP's (primal) warm start.
+hover; exact). The MathematicalProgram is built in ``__init__``, with one quadratic cost, one
+bounding box and one linear constraint, each over ``[z; s]`` (Drake converts every Binding again
+on each Solve); :meth:`LinearMpc.solve` only calls ``UpdateCoefficients`` / ``set_bounds`` and
+re-solves with the shifted previous solution as OSQP's (primal) warm start.
+
+Per step (all exact, tested against the direct construction from :meth:`LinearMpc.linearize` and
+:func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form
+call; ``A^t [B D, d]`` by the recursion, the block-Toeplitz ``H`` as a strided view of it; the
+Hessian as sums of per-step products (in chunks small enough for single-threaded BLAS) with the
+objective scale folded into the weights; the constraint matrix passed as a CSC matrix on its
+structural sparsity pattern (boolean products of the Jacobians' patterns), its values gathered
+from a preallocated buffer; the eight rows of step 1 without any ``z`` entry (tilt and position
+do not depend on ``Delta u_0`` after one Euler step) are bounds on their slack instead of rows;
+``X`` of the solution is computed when read. Measured on the recorded proximity-docking states
+(same process, interleaved, machine loaded by two other jobs): step median 2.0 ms against 2.6 ms
+before (Python outside the solver 0.31 against 0.72 ms; Drake + OSQP ~1.6 ms, of which OSQP's
+setup, redone by Drake on every Solve, 0.44 ms).
 """
 
 from __future__ import annotations
@@ -35,11 +49,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_coop.errors import DimensionError, SolverUnavailableError
-from drake_coop.mpc.condensed import prediction_matrices
+from drake_coop.mpc.condensed import prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY, state_subset_tasks
 from drake_coop.plants.quadrotor import (N_U, N_X, QuadrotorParams, quadrotor_dynamics, quadrotor_jacobians,
-                                         quadrotor_jacobians_closed_form)
+                                         quadrotor_jacobians_closed_form, quadrotor_linearization)
 
 __all__ = ["LmpcOptions", "LmpcSolution", "LinearMpc", "hover_dare", "make_qp_solver"]
 
@@ -90,17 +104,29 @@ class LmpcOptions:
 
 @dataclass(frozen=True)
 class LmpcSolution:
-    """One LMPC step: the input to apply, the plan and solver statistics."""
+    """One LMPC step: the input to apply, the plan and solver statistics.
+
+    ``X`` (M + 1, 12), the states predicted by (5.11)-(5.12) under the plan ``U``, is computed
+    when first read (the controller does not need it)."""
 
     u: np.ndarray
     U: np.ndarray
-    X: np.ndarray
     success: bool
     slack: np.ndarray
     solve_ms: float
     step_ms: float
     iterations: int
     cost: float
+    _prediction: tuple = field(default=(), repr=False, compare=False)
+
+    @property
+    def X(self) -> np.ndarray:
+        X = self.__dict__.get("_X")
+        if X is None:
+            x0, Hs, dz = self._prediction                 # X = x + Gd + H z (x0 = x + Gd)
+            X = x0 + Hs @ dz
+            object.__setattr__(self, "_X", X)
+        return X
 
 
 def make_qp_solver(name: str, eps: float = 1e-3):
@@ -109,7 +135,14 @@ def make_qp_solver(name: str, eps: float = 1e-3):
     OSQP: tolerance ``eps`` (absolute and relative), rho adapted every 25 iterations (measured:
     half the iterations of OSQP's time-based default on the condensed docking QP), polishing on
     (on recorded docking QPs it brings the applied input to within 1e-3 of Clarabel's
-    interior-point solution for +0.15 ms; without it the worst first-input error was 0.18).
+    interior-point solution for +0.15 ms; without it the worst first-input error was 0.18), no
+    iterative refinement of the polished solution (its regularization is 1e-6; the applied inputs
+    were unchanged, 0.03 ms less) and 3 Ruiz scaling passes instead of 10 (the variables are
+    already rescaled; on 450 perturbed docking QPs, two seeds: run time median 1.47 / 1.90 ms
+    against 1.64 / 2.12 ms, iterations p90 100 / 90 against 150 / 145, setup 0.44 against 0.53
+    ms, and as close to Clarabel). OSQP's iteration counts are very sensitive to these options
+    (5 or 6 passes, rho 0.15 or alpha 1.8 took 3-7 times the iterations): re-measure before
+    changing them.
     """
     from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
@@ -117,7 +150,7 @@ def make_qp_solver(name: str, eps: float = 1e-3):
     if name == "osqp":
         solver = OsqpSolver()
         for k, v in (("eps_abs", eps), ("eps_rel", eps), ("max_iter", 10000), ("adaptive_rho_interval", 25),
-                     ("check_termination", 5), ("polishing", 1)):
+                     ("check_termination", 5), ("polishing", 1), ("polish_refine_iter", 0), ("scaling", 3)):
             opts.SetOption(OsqpSolver.id(), k, v)
     elif name == "clarabel":
         solver = ClarabelSolver()
@@ -178,23 +211,27 @@ class LinearMpc:
         self._Qbig = scipy.linalg.block_diag(np.zeros((n, n)), *([Qx] * (M - 1)), np.zeros((n, n)))
         self._WQ = self._Wbig + self._Qbig
         self._Rbig = np.kron(np.eye(M), Ru)
-        blocks = lambda big: np.array([big[k * n:(k + 1) * n, k * n:(k + 1) * n] for k in range(M + 1)])  # noqa: E731
-        self._Ws, self._Qs, self._WQs = blocks(self._Wbig), blocks(self._Qbig), blocks(self._WQ)
-        # soft state-bound rows per step: [C; -C] x <= [ub; -lb]
+        # soft constraint rows of every step 1..M on the predicted state x: [C; -C] x - s_0 <= [ub; -lb]
+        # (tilt, horizontal and vertical speed) and the approach rows C_app x - s_1 <= c_app + K d
+        # (d: touchdown point of that step); stored per step as 15 rows C_all x - s <= c + K d
         tilt = np.deg2rad(o.tilt_max_deg)
         idx = [6, 7, 3, 4, 5]
         lim = np.array([tilt, tilt, o.speed_xy_max, o.speed_xy_max, o.speed_z_max])
         C = np.eye(n)[idx]
         self._C_box, self._b_box = np.vstack([C, -C]), np.concatenate([lim, lim])
         k, tau = o.cone_slope, o.descent_tau
-        Ca = np.zeros((5, n))
+        Ca, Ka = np.zeros((5, n)), np.zeros((5, 3))
         for r, (j, sgn) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
             Ca[r, j], Ca[r, 2] = sgn * k, 1.0           # +-k (p_j - d_j) - (d_z - p_z) <= h0
+            Ka[r, j], Ka[r, 2] = sgn * k, 1.0
         Ca[4, 5], Ca[4, 2] = 1.0, 1.0 / tau             # v_z - (d_z - p_z)/tau <= v_td
+        Ka[4, 2] = 1.0 / tau
         self._C_app = Ca
         n_box, n_app = self._C_box.shape[0], Ca.shape[0]
-        self._rows = M * (n_box + n_app)
         self._n_box, self._n_app = n_box, n_app
+        self._C_all = np.vstack([self._C_box, Ca])
+        self._c_all = np.concatenate([self._b_box, np.full(4, o.cone_margin), [o.touchdown_speed]])
+        self._K_app = Ka
 
         # Two exact rescalings of the QP, both from the hover Hessian (computed once):
         # * the objective is divided by its largest diagonal entry, so that OSQP's absolute
@@ -208,22 +245,98 @@ class LinearMpc:
         hess0 = np.diag(2.0 * (H0.T @ self._WQ @ H0 + self._Rbig))
         self._scale = float(np.max(hess0))
         per_input = np.sqrt(hess0 / self._scale).reshape(M, m).mean(axis=0)
-        self._D = np.tile(1.0 / per_input, M)                # Delta U = D z
+        self._dm = 1.0 / per_input                           # Delta u_k = dm * z_k (every step)
+        self._D = np.tile(self._dm, M)                       # Delta U = D z
+        self._setup_step_data(W, Qx)
+
+        # One cost, one bounding box, one linear constraint, each over [z; s] (Drake converts
+        # every Binding again on each Solve): cost 0.5 [z; s]^T Q [z; s] + b^T [z; s], whose slack
+        # parts (2 rho I and rho 1) are constant
         prog = MathematicalProgram()
         self._dU = prog.NewContinuousVariables(M * m, "z")
         self._s = prog.NewContinuousVariables(2, "s")
-        self._cost = prog.AddQuadraticCost(np.eye(M * m), np.zeros(M * m), self._dU, is_convex=True)
+        self._vars = np.concatenate([self._dU, self._s])
+        nz = M * m + 2
         rho = o.slack_weight / self._scale
-        prog.AddQuadraticCost(2 * rho * np.eye(2), rho * np.ones(2), self._s, is_convex=True)
-        self._box = prog.AddBoundingBoxConstraint(np.zeros(M * m), np.zeros(M * m), self._dU)
-        prog.AddBoundingBoxConstraint(0.0, np.inf, self._s)
-        self._lin = prog.AddLinearConstraint(np.zeros((self._rows, M * m + 2)), np.full(self._rows, -np.inf),
-                                             np.zeros(self._rows), np.concatenate([self._dU, self._s]))
+        self._Qc = np.eye(nz)
+        self._Qc[M * m:, M * m:] *= 2 * rho
+        self._bc = np.zeros(nz)
+        self._bc[M * m:] = rho
+        self._cost = prog.AddQuadraticCost(self._Qc, self._bc, self._vars, is_convex=True)
+        self._lb = np.zeros(nz)
+        self._ub = np.concatenate([np.zeros(M * m), np.full(2, np.inf)])
+        self._box = prog.AddBoundingBoxConstraint(self._lb, self._ub, self._vars)
+        self._lin_lb = np.full(self._keep.size, -np.inf)
+        self._lin = prog.AddLinearConstraint(self._A_csc, self._lin_lb, np.zeros(self._keep.size), self._vars)
         self.prog = prog
         self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
         self._u_min, self._u_max = self.params.input_bounds()
+        self._zmin, self._zmax = self._u_min / self._dm, self._u_max / self._dm
         self._U_prev = None
         self.n_builds = 1
+
+    def _setup_step_data(self, W, Qx):
+        """What the per-step update needs and does not depend on the state: the weights folded
+        with the objective scale, buffers, and the sparsity pattern of the constraint matrix."""
+        import scipy.sparse
+
+        M, n, m, o = self.M, N_X, N_U, self.options
+        Mm, c = M * m, 1.0 / self._scale
+        # scaled objective: Hessian c (2 sum_r H_r^T (W_r + Q_r) H_r + 2 D R D), gradient
+        # -2 c sum_r H_r^T (W_r e0_r - Q_r Gd_r) (H in z, e0 = x_ref - x - Gd)
+        self._S_c = (W + Qx) * c                              # stage weights of steps 1..M-1
+        self._PM_c = self.P_M * c
+        self._W_g, self._Q_g, self._PM_g = -2.0 * c * W, 2.0 * c * Qx, -2.0 * c * self.P_M
+        self._RD_c = 2.0 * o.r * self._D ** 2 * c
+        self._diag = slice(0, Mm * (Mm + 3), Mm + 3)           # diagonal of the z block in Q (flat)
+        # Z[t] = A^t [B dm, d] (t = 0..M-1); Zr (n, 2M, m) holds the B part in reversed time,
+        # Zr[:, j] = A^(M-1-j) B dm, followed by M zero blocks, so that the block Toeplitz H
+        # (block (r, l) = A^(r-1-l) B dm, zero for l >= r) is a strided view of it whose rows are
+        # contiguous: H[r, i, (l, k)] = Zr[i, M - r + l, k]
+        self._Zc = np.zeros((M, n, m + 1))
+        self._Zr = np.zeros((n, 2 * M, m))
+        s0, s1, s2 = self._Zr.strides
+        self._H_view = np.lib.stride_tricks.as_strided(self._Zr[:, M:, :], shape=(M + 1, n, Mm),
+                                                       strides=(-s1, s0, s2), writeable=False)
+        self._Gd = np.zeros((M + 1, n))
+        # Hessian products in chunks of steps, each small enough for single-threaded BLAS
+        per = max(1, int(2e5 // (Mm ** 2 * n)))
+        self._chunks = [slice(a * n, min(a + per, M) * n) for a in range(0, M, per)]
+        # constraint rows (M, 15): [C_all H_r z, -1 in the slack column of the row's group];
+        # a dense buffer with the slack columns fixed, and a CSC matrix on the structural pattern
+        # (the entries of A^t B that can be nonzero: boolean products of the patterns of the
+        # Jacobians of (5.1)) whose data is gathered from the buffer every step
+        nb, na = self._n_box, self._n_app
+        self._Abuf = np.zeros((M, nb + na, Mm + 2))
+        self._Abuf[:, :nb, Mm] = -1.0
+        self._Abuf[:, nb:, Mm + 1] = -1.0
+        self._Az = self._Abuf[:, :, :Mm]
+        pat_a, pat_b = np.eye(n, dtype=bool), np.zeros((n, m), bool)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            x = rng.uniform(-0.5, 0.5, n)
+            u = self.params.hover_input() + rng.uniform(-0.5, 0.5, m)
+            _, Ac, Bc = quadrotor_linearization(x, u, self.params)
+            pat_a |= Ac != 0
+            pat_b |= Bc != 0
+        Hp = prediction_pattern(pat_a, pat_b, M)[1:].astype(int)
+        pat = np.zeros(self._Abuf.shape, bool)
+        pat[:, :, :Mm] = (np.abs(self._C_all) @ Hp) > 0
+        pat[:, :, Mm:] = self._Abuf[:, :, Mm:] != 0
+        pat = pat.reshape(-1, Mm + 2)
+        self._A_pattern = pat
+        # rows without any z entry (step 1's tilt and position rows: B does not reach them) only
+        # bound their slack, s_j >= -b_i: they become bounds of the bounding box (exact)
+        const = ~pat[:, :Mm].any(axis=1)
+        self._keep = np.nonzero(~const)[0]
+        self._const_rows = [np.nonzero(const & pat[:, Mm + j])[0] for j in range(2)]
+        A_csc = scipy.sparse.csc_matrix(pat[self._keep].astype(float))
+        A_csc.sort_indices()
+        rows, cols = A_csc.indices, np.repeat(np.arange(Mm + 2), np.diff(A_csc.indptr))
+        self._A_take = self._keep[rows] * (Mm + 2) + cols      # flat (row-major) index into the buffer
+        A_csc.data[:] = self._Abuf.ravel()[self._A_take]
+        self._A_csc = A_csc
+        self._b_nodock = np.concatenate([self._b_box, np.full(na, np.inf)])
 
     # ------------------------------------------------------------------ per step
     def linearize(self, x, u_c):
@@ -255,64 +368,81 @@ class LinearMpc:
         """
         t0 = time.perf_counter()
         M, n, m, o = self.M, N_X, N_U, self.options
+        Mm = M * m
         x, u_c = np.asarray(x, float), np.asarray(u_c, float)
         x_ref = np.asarray(x_ref, float)
         if x.shape != (n,) or u_c.shape != (m,) or x_ref.shape != (M + 1, n):
             raise DimensionError(f"LMPC.solve: expected x ({n},), u_c ({m},), x_ref ({M + 1}, {n}); "
                                  f"got {x.shape}, {u_c.shape}, {x_ref.shape}")
-        lin, pred = self.linearize(x, u_c)
-        H, Gd = pred.all_H, pred.all_G @ lin.d             # Delta X_all = H dU + Gd
-        r = x_ref.ravel() - np.tile(x, M + 1) - Gd         # e = r - H dU
-        # block-diagonal weights: sums of small per-step products (no large BLAS calls, whose
-        # threading costs 100x on a busy 2-core machine)
-        Hs = H.reshape(M + 1, n, M * m)
-        HtW = np.matmul(Hs.transpose(0, 2, 1), self._WQs)  # (M + 1, Mm, n)
-        Hess = 2.0 * (np.matmul(HtW, Hs).sum(axis=0) + self._Rbig)
-        wr = np.einsum("kij,kj->ki", self._Ws, r.reshape(M + 1, n)) \
-            - np.einsum("kij,kj->ki", self._Qs, Gd.reshape(M + 1, n))
-        grad = -2.0 * np.einsum("kni,kn->i", Hs, wr)
-        D = self._D
-        self._cost.evaluator().UpdateCoefficients((0.5 / self._scale) * D[:, None] * (Hess + Hess.T) * D[None, :],
-                                                  D * grad / self._scale)
-        self._box.evaluator().set_bounds(np.tile(self._u_min - u_c, M) / D, np.tile(self._u_max - u_c, M) / D)
+        # (5.5) at (x, u_c) and the prediction (5.11)-(5.12) in the scaled input z: the same
+        # matrices as ``linearize`` (tested), by the recursion Z[t] = A Z[t-1]
+        f, Ac, Bc = quadrotor_linearization(x, u_c, self.params)
+        dt, Z = o.dt, self._Zc
+        A = dt * Ac
+        A.flat[::n + 1] += 1.0
+        Z[0, :, :m] = Bc * (dt * self._dm)
+        Z[0, :, m] = dt * f
+        for t in range(1, M):
+            np.matmul(A, Z[t - 1], out=Z[t])
+        self._Zr[:, :M] = Z[::-1, :, :m].transpose(1, 0, 2)
+        Gd = self._Gd                                       # drift part Gd[r] = sum_{t<r} A^t d
+        np.cumsum(Z[:, :, m], axis=0, out=Gd[1:])
+        Hs = self._H_view.copy()                            # Delta x_r = Hs[r] z + Gd[r]
+        Hs1 = Hs[1:]
+        # cost (5.9), scaled
+        WQ = np.matmul(self._S_c, Hs1)
+        WQ[M - 1] = self._PM_c @ Hs1[M - 1]
+        Hf, WQf = Hs1.reshape(M * n, Mm), WQ.reshape(M * n, Mm)
+        Hess = Hf[self._chunks[0]].T @ WQf[self._chunks[0]]
+        for c in self._chunks[1:]:
+            Hess += Hf[c].T @ WQf[c]
+        Qc = self._Qc
+        np.add(Hess, Hess.T, out=Qc[:Mm, :Mm])
+        Qc.flat[self._diag] += self._RD_c
+        e0 = x_ref[1:] - x - Gd[1:]
+        wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
+        wr[M - 1] = self._PM_g @ e0[M - 1]
+        np.matmul(wr.ravel(), Hf, out=self._bc[:Mm])
+        self._cost.evaluator().UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
-        Hs, X0 = Hs[1:], (np.tile(x, M + 1) + Gd)[n:].reshape(M, n)
-        A_box = np.einsum("rn,knj->krj", self._C_box, Hs).reshape(-1, M * m)
-        b_box = (self._b_box[None, :] - X0 @ self._C_box.T).ravel()
+        X0 = x + Gd[1:]
         if dock is not None:
-            d = np.asarray(dock, float)[1:]
-            A_app = np.einsum("rn,knj->krj", self._C_app, Hs).reshape(-1, M * m)
-            k = o.cone_slope
-            rhs = np.column_stack([o.cone_margin + k * d[:, 0] + d[:, 2], o.cone_margin - k * d[:, 0] + d[:, 2],
-                                   o.cone_margin + k * d[:, 1] + d[:, 2], o.cone_margin - k * d[:, 1] + d[:, 2],
-                                   o.touchdown_speed + d[:, 2] / o.descent_tau])
-            b_app = (rhs - X0 @ self._C_app.T).ravel()
+            np.matmul(self._C_all, Hs1, out=self._Az)
+            b = (self._c_all - X0 @ self._C_all.T)
+            b[:, self._n_box:] += np.asarray(dock, float)[1:] @ self._K_app.T
         else:
-            A_app = np.zeros((M * self._n_app, M * m))
-            b_app = np.full(M * self._n_app, np.inf)
-        A = np.zeros((self._rows, M * m + 2))
-        nb = A_box.shape[0]
-        A[:nb, :M * m], A[:nb, M * m] = A_box * D[None, :], -1.0
-        A[nb:, :M * m], A[nb:, M * m + 1] = A_app * D[None, :], -1.0
-        self._lin.evaluator().UpdateCoefficients(A, np.full(self._rows, -np.inf), np.concatenate([b_box, b_app]))
+            np.matmul(self._C_box, Hs1, out=self._Az[:, :self._n_box])
+            self._Az[:, self._n_box:] = 0.0
+            b = self._b_nodock - X0 @ self._C_all.T
+        b = b.ravel()
+        np.take(self._Abuf.ravel(), self._A_take, out=self._A_csc.data)
+        self._lin.evaluator().UpdateCoefficients(self._A_csc, self._lin_lb, b[self._keep])
+        lb, ub, uz = self._lb, self._ub, u_c / self._dm
+        lb[:Mm].reshape(M, m)[:] = self._zmin - uz
+        ub[:Mm].reshape(M, m)[:] = self._zmax - uz
+        for j, rows in enumerate(self._const_rows):
+            lb[Mm + j] = max(0.0, -float(b[rows].min())) if rows.size else 0.0
+        self._box.evaluator().set_bounds(lb, ub)
         guess = None
         if warm_start and self._U_prev is not None:
-            Ug = np.vstack([self._U_prev[1:], self._U_prev[-1:]]) - u_c
-            guess = np.concatenate([Ug.ravel() / D, np.zeros(2)])
+            guess = np.zeros(Mm + 2)
+            g = guess[:Mm].reshape(M, m)
+            g[:M - 1] = self._U_prev[1:] / self._dm - uz
+            g[M - 1] = g[M - 2]
         t1 = time.perf_counter()
         result = self._solver.Solve(self.prog, guess, self._solver_options)
         solve_ms = 1e3 * (time.perf_counter() - t1)
         ok = bool(result.is_success())
         if ok:
-            dU = (D * result.GetSolution(self._dU)).reshape(M, m)
-            s = result.GetSolution(self._s)
-            U = np.clip(u_c + dU, self._u_min, self._u_max)
+            sol = result.GetSolution()
+            dU = (self._D * sol[:Mm]).reshape(M, m)
+            s = sol[Mm:]
+            U = np.minimum(np.maximum(u_c + dU, self._u_min), self._u_max)
         else:                                               # keep the previous plan, shifted
             U = (np.vstack([self._U_prev[1:], self._U_prev[-1:]]) if self._U_prev is not None
                  else np.tile(u_c, (M, 1)))
             s = np.full(2, np.nan)
         self._U_prev = U
-        X = np.tile(x, (M + 1, 1)) + (H @ (U - u_c).ravel() + Gd).reshape(M + 1, n)
         iters = 0
         if o.solver == "osqp":
             try:
@@ -320,7 +450,8 @@ class LinearMpc:
             except (RuntimeError, AttributeError):
                 iters = 0
         cost = float(result.get_optimal_cost()) * self._scale if ok else float("nan")
-        return LmpcSolution(U[0].copy(), U, X, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost)
+        prediction = (x + Gd, Hs, ((U - u_c) / self._dm).ravel())
+        return LmpcSolution(U[0].copy(), U, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost, prediction)
 
     def reset(self) -> None:
         """Forget the warm start."""

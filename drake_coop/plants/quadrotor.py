@@ -38,7 +38,8 @@ import numpy as np
 from drake_coop.errors import DimensionError
 
 __all__ = [
-    "QuadrotorParams", "quadrotor_dynamics", "quadrotor_jacobians", "quadrotor_jacobians_closed_form", "rotation_zyx",
+    "QuadrotorParams", "quadrotor_dynamics", "quadrotor_jacobians", "quadrotor_jacobians_closed_form",
+    "quadrotor_linearization", "rotation_zyx",
     "euler_rate_matrix", "euler_from_rotation", "quadrotor_state_from_plant", "plant_pose_from_state",
     "rotor_mixer", "R_NED_FROM_WORLD", "N_X", "N_U",
 ]
@@ -179,30 +180,44 @@ def quadrotor_jacobians_closed_form(x, u, params: QuadrotorParams | None = None)
     The same derivatives as :func:`quadrotor_jacobians` (Drake AutoDiff, the reference it is
     tested against to 1e-12), at a fraction of the cost: no AutoDiffXd object arrays.
     """
+    _, A, B = quadrotor_linearization(x, u, params)
+    return A, B
+
+
+def quadrotor_linearization(x, u, params: QuadrotorParams | None = None):
+    """``(f, df/dx, df/du)`` of (5.1) at ``(x, u)`` in closed form (floats only), sharing one set
+    of trigonometric values: the right-hand side of :func:`quadrotor_dynamics` and the Jacobians of
+    :func:`quadrotor_jacobians` (both tested against those references)."""
     p = QuadrotorParams() if params is None else params
     x, u = np.asarray(x, float), np.asarray(u, float)
     _check(x, u)
-    phi, th, psi = x[6:9]
-    w = x[9:12]
+    _, _, _, v0, v1, v2, phi, th, psi, w0, w1, w2 = x.tolist()
+    f0 = float(u[0])
     cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
-    tt = st / ct
+    tt, ict = st / ct, 1.0 / ct
+    mass = p.mass
+    J0, J1, J2 = (float(j) for j in p.inertia)          # w_dot_k = (tau_k - (w x J w)_k) / J_k
+    c2 = (cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf)     # third column of C(eta)
+    k = -f0 / mass                                       # acc = k C[:, 2] + g e3
+    f = np.array([v0, v1, v2, k * c2[0], k * c2[1], k * c2[2] + p.gravity,
+                  w0 + (sf * w1 + cf * w2) * tt, cf * w1 - sf * w2, (sf * w1 + cf * w2) * ict,
+                  (float(u[1]) - (J2 - J1) * w1 * w2) / J0, (float(u[2]) - (J0 - J2) * w2 * w0) / J1,
+                  (float(u[3]) - (J1 - J0) * w0 * w1) / J2])
     A = np.zeros((N_X, N_X))
     B = np.zeros((N_X, N_U))
-    A[0:3, 3:6] = np.eye(3)
-    k = -u[0] / p.mass                                   # acc = k C[:, 2] + g e3
-    A[3:6, 6] = k * np.array([-cp * st * sf + sp * cf, -sp * st * sf - cp * cf, -ct * sf])
-    A[3:6, 7] = k * np.array([cp * ct * cf, sp * ct * cf, -st * cf])
-    A[3:6, 8] = k * np.array([-sp * st * cf + cp * sf, cp * st * cf + sp * sf, 0.0])
-    B[3:6, 0] = -np.array([cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf]) / p.mass
-    A[6:9, 9:12] = [[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]]
-    A[6:9, 6] = np.array([[0.0, cf * tt, -sf * tt], [0.0, -sf, -cf], [0.0, cf / ct, -sf / ct]]) @ w
-    A[6:9, 7] = np.array([[0.0, sf, cf], [0.0, 0.0, 0.0], [0.0, sf * st, cf * st]]) @ w / ct**2
-    J0, J1, J2 = (float(j) for j in p.inertia)          # w_dot_k = (tau_k - (w x J w)_k) / J_k
-    A[9, 10], A[9, 11] = -(J2 - J1) * w[2] / J0, -(J2 - J1) * w[1] / J0
-    A[10, 9], A[10, 11] = -(J0 - J2) * w[2] / J1, -(J0 - J2) * w[0] / J1
-    A[11, 9], A[11, 10] = -(J1 - J0) * w[1] / J2, -(J1 - J0) * w[0] / J2
+    A[0, 3] = A[1, 4] = A[2, 5] = 1.0
+    A[3:6, 6] = (k * (-cp * st * sf + sp * cf), k * (-sp * st * sf - cp * cf), k * (-ct * sf))
+    A[3:6, 7] = (k * cp * ct * cf, k * sp * ct * cf, k * (-st * cf))
+    A[3:6, 8] = (k * (-sp * st * cf + cp * sf), k * (cp * st * cf + sp * sf), 0.0)
+    B[3:6, 0] = (-c2[0] / mass, -c2[1] / mass, -c2[2] / mass)
+    A[6:9, 9:12] = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf * ict, cf * ict))
+    A[6:9, 6] = ((cf * w1 - sf * w2) * tt, -sf * w1 - cf * w2, (cf * w1 - sf * w2) * ict)
+    A[6:9, 7] = ((sf * w1 + cf * w2) * ict * ict, 0.0, (sf * w1 + cf * w2) * st * ict * ict)
+    A[9, 10], A[9, 11] = -(J2 - J1) * w2 / J0, -(J2 - J1) * w1 / J0
+    A[10, 9], A[10, 11] = -(J0 - J2) * w2 / J1, -(J0 - J2) * w0 / J1
+    A[11, 9], A[11, 10] = -(J1 - J0) * w1 / J2, -(J1 - J0) * w0 / J2
     B[9, 1], B[10, 2], B[11, 3] = 1.0 / J0, 1.0 / J1, 1.0 / J2
-    return A, B
+    return f, A, B
 
 
 def euler_from_rotation(R) -> np.ndarray:
