@@ -111,7 +111,8 @@ def prediction_pattern(A_pattern, B_pattern, M: int) -> np.ndarray:
     pa, pb = np.asarray(A_pattern, bool), np.asarray(B_pattern, bool)
     n, m = pb.shape
     if pa.shape != (n, n):
-        raise DimensionError(f"prediction_pattern: A pattern must be ({n}, {n}) for B of shape {pb.shape}, got {pa.shape}")
+        raise DimensionError(f"prediction_pattern: A pattern must be ({n}, {n}) for B of shape {pb.shape}, "
+                             f"got {pa.shape}")
     M = int(M)
     Zp = np.zeros((M + 1, n, m), bool)                     # Zp[t]: pattern of A^(t-1) B (t >= 1)
     Zp[1] = pb
