@@ -255,7 +255,7 @@ def _storage_psd(system, uncertainty) -> bool:
 def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance=("w", "z"), *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
                        backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
-                       search: str = "secant", start: float | None = None) -> RobustPerformance:
+                       search: str = "auto", start: float | None = None) -> RobustPerformance:
     """Certified robust performance gamma of F_u(system, Delta) from ``performance[0]`` to
     ``performance[1]`` over the uncertainties described by ``uncertainty``.
 
@@ -270,10 +270,11 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         bisection on gamma (``rel_tol``).
     margin : float
         Strictness margin of the LMI, relative to its constant term.
-    search : {"secant", "bisection"}
+    search : {"auto", "secant", "bisection"}
         Scaled set: how the least level is searched (:func:`scaled_level_search`, a few
         optimizations at fixed scales, or bisection on feasibility LMIs). Both return a level
-        certified by a re-verified LMI, equal to within ``rel_tol``.
+        certified by a re-verified LMI, equal to within ``rel_tol``. ``"auto"``:
+        :func:`auto_search`.
     start : float, optional
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
     """
@@ -303,6 +304,8 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
     # secant search on the best performance level at a fixed uncertainty scale (one SDP, linear
     # in gamma^2): 3-5 SDPs instead of 10-15 (:func:`drake_coop.lmi.secant_level_search`)
     stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
+    if search == "auto":
+        search = auto_search(extended_system(system, uncertainty, performance).A.shape[0])
     if search == "secant":
         out = scaled_level_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
                                   margin=margin, x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats,
@@ -314,10 +317,22 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
 
         out = bisect(feasible, 0.0, start or 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
     else:
-        raise DimensionError(f"robust_performance: search must be 'secant' or 'bisection', got {search!r}")
+        raise DimensionError(f"robust_performance: search must be 'auto', 'secant' or 'bisection', got {search!r}")
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],
                              stats["backend"], stats["iters"], history)
+
+
+#: extended systems up to this many states use the secant search by default (measured here: a
+#: 30-state per-agent analysis 3 SDPs / 1.1 s instead of 9 / 2.6 s; a 60-state lumped one needs
+#: 15-37 s per fixed-scale optimization, which clarabel ends "AlmostSolved" on the LMI's boundary,
+#: against 3-10 s per feasibility probe: bisection 81 s, secant 156 s)
+SECANT_MAX_STATES = 40
+
+
+def auto_search(n_states: int) -> str:
+    """The scaled-set search for an extended system of ``n_states`` states (see SECANT_MAX_STATES)."""
+    return "secant" if n_states <= SECANT_MAX_STATES else "bisection"
 
 
 def _level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
@@ -398,7 +413,13 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
     ok = cert.verify()
     if history is not None:
         history.append({"gamma": scale, "feasible": ok, "level": g, "lambdas": lam.tolist()})
-    return g, ((cert, lam, ext_s) if ok else None)
+    if not ok:
+        # the optimum sits on the LMI's boundary and the solver's tolerance can break it there
+        # (large lumped LMIs): the feasibility LMI at this level finds an interior point instead
+        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
+                            unit_rows=unit_rows, stats=stats, history=history)
+        return g, w
+    return g, (cert, lam, ext_s)
 
 
 def scaled_level_search(system, uncertainty, performance, *, lo: float, start: float, options=None,

@@ -317,17 +317,21 @@ FAST = SolveOptions(backend="clarabel", fallback=False)
 
 def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None = None, rel_tol: float = 1e-3,
                              gamma_max: float = 1e3, start: float | None = None,
-                             search: str = "secant") -> RobustPerformance:
+                             search: str = "auto") -> RobustPerformance:
     """Per-agent certificate of Table 2.2 step 18: the smallest gamma with
     ``V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0`` for the closed
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
     level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
 
-    ``search="secant"`` (default): :func:`drake_coop.iqc.analysis.scaled_level_search`, the best
-    z1 level at fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in
-    it, the spatial row staying at level one); ``"bisection"``: feasibility LMIs. ``start``: the
+    ``search="secant"``: :func:`drake_coop.iqc.analysis.scaled_level_search`, the best z1 level
+    at fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
+    spatial row staying at level one); ``"bisection"``: feasibility LMIs; ``"auto"`` (default):
+    by the extended system's size (:func:`drake_coop.iqc.analysis.auto_search`). ``start``: the
     first level probed (e.g. the previous iterate's gamma)."""
-    from drake_coop.iqc.analysis import scaled_level_search
+    from drake_coop.iqc.analysis import auto_search, scaled_level_search
+
+    if search == "auto":
+        search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0])
 
     x_psd = _storage_psd(H, unc)
     options = FAST if options is None else options
@@ -524,8 +528,9 @@ def implied_bound(result: dict, A, *, which: str = "K_rob", options: SolveOption
         pt["stable"] = bool(HL.is_stable())
         if lumped_check:
             lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
+            # first probe at the distributed bound (the lumped level is below it when it verifies)
             pt["lumped_gamma"] = robust_performance(HL, lunc, ("w1", "z1"), scaled=True, options=options or FAST,
-                                                    rel_tol=1e-3).gamma
+                                                    rel_tol=1e-3, start=gamma * (1 + 1e-3)).gamma
             pt["nominal_hinf"] = hinf_norm(HL.subsystem(outputs="z1", inputs="w1"))
         ok = ok and pt["verified"]
         out["points"].append(pt)
