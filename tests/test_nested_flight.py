@@ -140,6 +140,23 @@ def test_mach_schedule_moves_the_plant(case):
     assert np.all(np.isfinite(moving.alpha))
 
 
+def test_dead_zone_in_the_loop(case):
+    A, Ks, K = case["A"], case["Ks"], case["K"]
+    kw = dict(method="distributed", h_ft=H_FT, mach_trajectory=MACH, delays=nf.paper_delays(3), t_final=3.0,
+              samples=301, accuracy=1e-9)
+    # a small step never reaches the dead zone: the run is the linear one
+    small = nf.simulate_nested_flight(A, Ks, K, r0=1e-3, dead_zone=0.01, **kw)
+    linear = nf.simulate_nested_flight(A, Ks, K, r0=1e-3, **kw)
+    assert np.abs(small.elevator).max() < 0.01
+    assert np.abs(small.alpha - linear.alpha).max() <= 1e-9 * np.abs(linear.alpha).max()
+    # the unit step saturates the elevator at the dead zone's width; the unstable inner controller
+    # (a pole at +9.7 rad/s here) winds up and the run is stopped as diverging
+    big = nf.simulate_nested_flight(A, Ks, K, r0=1.0, dead_zone=0.01, **{**kw, "accuracy": 1e-6})
+    assert np.abs(big.elevator).max() <= 0.01 + 1e-9
+    assert big.info["diverged_at_s"] is not None and big.t[-1] < kw["t_final"]
+    assert linear.info["diverged_at_s"] is None and linear.t[-1] == pytest.approx(kw["t_final"])
+
+
 def test_step_metrics():
     t = np.linspace(0, 10, 1001)
     y = 1 - np.exp(-t) * np.cos(3 * t)

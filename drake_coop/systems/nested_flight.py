@@ -239,7 +239,8 @@ def MakeNestedFlightDiagram(adjacency, inner, cooperative, *, method="distribute
     (Diagram, dict)
         The Diagram and its log sinks: ``alpha``, ``elevator`` (command into the actuator, after the
         dead zone), ``reference`` (W_ref r0), ``target`` (t_i), ``received`` (w_i after its delay),
-        ``u_coop`` (u_i), ``mach`` (M(t)); plus ``info`` (delays, steps, schedule).
+        ``u_coop`` (u_i), ``mach`` (M(t)); plus ``info`` (delays, steps, schedule) and
+        ``alpha_port`` (the multiplexer of all alpha and its output port).
     """
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer, DiscreteTimeDelay, Gain,
@@ -301,6 +302,7 @@ def MakeNestedFlightDiagram(adjacency, inner, cooperative, *, method="distribute
             elevator = ks_out
         else:
             dz = b.AddSystem(MakeDeadZone(float(dead_zone)))
+            dz.set_name("dead_zone" + tag)
             neg = b.AddSystem(Gain(-1.0, 1))
             add = b.AddSystem(Adder(2, 1))
             b.Connect(ks_out, dz.GetInputPort("v"))
@@ -366,11 +368,12 @@ def MakeNestedFlightDiagram(adjacency, inner, cooperative, *, method="distribute
     logs.update({k: LogVectorOutput(m.get_output_port(), b, log_period) for k, m in muxes.items()})
     diagram = b.Build()
     diagram.set_name(name)
+
     info = {"method": method, "n_agents": N, "adjacency": A.tolist(), "delays_s": (steps * float(period)).tolist(),
             "delay_steps": steps.tolist(), "period_s": float(period), "h_ft": float(h_ft),
             "mach_trajectory": np.column_stack([times, machs]).tolist(), "dead_zone": dead_zone, "r0": float(r0),
             "leader_weights": lw.tolist()}
-    return diagram, {"logs": logs, "info": info}
+    return diagram, {"logs": logs, "info": info, "alpha_port": (alpha_mux, alpha_mux.get_output_port())}
 
 
 @dataclass
@@ -394,26 +397,47 @@ class NestedFlightRun:
         return float(self.t[-1] / self.wall_s) if self.wall_s > 0 else math.inf
 
 
-def simulate_nested_flight(adjacency, inner, cooperative, *, t_final=20.0, samples=2001, accuracy=1e-8,
-                           **kwargs) -> NestedFlightRun:
+def simulate_nested_flight(adjacency, inner, cooperative, *, t_final=20.0, samples=2001, accuracy=1e-6,
+                           divergence_limit=100.0, **kwargs) -> NestedFlightRun:
     """Build (:func:`MakeNestedFlightDiagram`, same keywords) and simulate from rest to ``t_final``.
 
     ``samples`` logged samples (publish period ``t_final / (samples - 1)``); the integrator is
-    Drake's default (RK3, error controlled) at ``accuracy``.
+    Drake's default (RK3, error controlled) at ``accuracy``. The run stops early when some
+    ``|alpha_i|`` exceeds ``L = divergence_limit * max(|r0|, 1)`` or some state exceeds ``1e4 L``
+    (a diverging loop, e.g. an unstable controller winding up behind a saturated elevator, which
+    also makes the error-controlled steps collapse); ``info["diverged_at_s"]`` says when (None if not).
     """
     from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
 
     t_final = float(t_final)
     if not (math.isfinite(t_final) and t_final > 0) or int(samples) < 2:
         raise DimensionError(f"nested flight: need t_final > 0 and samples >= 2, got {t_final}, {samples}")
     diagram, out = MakeNestedFlightDiagram(adjacency, inner, cooperative, log_period=t_final / (int(samples) - 1),
                                            **kwargs)
+    mux, port = out["alpha_port"]
+    limit = float(divergence_limit) * max(abs(float(kwargs.get("r0", 1.0))), 1.0)
+    diverged = []
+
+    state_limit = 1e4 * limit
+
+    def monitor(context):
+        a = port.Eval(mux.GetMyContextFromRoot(context))
+        x = context.get_continuous_state_vector().CopyToVector()
+        if not (np.all(np.abs(a) <= limit) and np.all(np.abs(x) <= state_limit)):
+            diverged.append(float(context.get_time()))
+            return EventStatus.ReachedTermination(diagram, f"|alpha| > {limit:g} or a state beyond "
+                                                           f"{state_limit:g}: the loop diverges")
+        return EventStatus.Succeeded()
+
     sim = Simulator(diagram)
     sim.get_mutable_integrator().set_target_accuracy(float(accuracy))
+    sim.set_monitor(monitor)
     t0 = time.perf_counter()
     sim.AdvanceTo(t_final)
     wall = time.perf_counter() - t0
     ctx = sim.get_context()
+    out["info"]["diverged_at_s"] = diverged[0] if diverged else None
     data = {k: lg.FindLog(ctx).data() for k, lg in out["logs"].items()}
     return NestedFlightRun(t=out["logs"]["alpha"].FindLog(ctx).sample_times().copy(), alpha=data["alpha"],
                            elevator=data["elevator"], reference=data["reference"][0], target=data["target"],
