@@ -18,3 +18,11 @@ workers: 1                     # distributed agents on process:<workers>
 dedupe: true                   # identical agent problems solved once
 lumped_max_agents: 3           # lumped only where the dissertation has it (rows 1, 4)
 resume: true                   # per-row checkpoints in the results folder
+# Drake simulation of K_nom and K_rob after the syntheses (Figs. 2.10-2.13); these fields do not
+# enter the checkpoint key, so changing them reuses the computed controllers.
+simulate_rows: [2, 4, 6]       # row 4: Figs. 2.10 (lumped) / 2.11 (distributed); row 2: Fig. 2.12; row 6: Fig. 2.13
+t_final: 20.0                  # simulated seconds; leader G_0: unit step at t = 0 to every agent
+samples: 2001                  # logged samples per run
+mach_trajectory: [[0.0, 0.6], [10.0, 0.7], [20.0, 0.6]]   # (time s, Mach) breakpoints, linear between, in [0.4, 0.8]
+dead_zone: null                # actuator dead zone half width in the simulation (0.01 of 2.4); null: linear loop
+delay_period: 0.01             # sample period of the edge delay lines (delays (2.56): 0.25, 0.5, 0.75 s)

@@ -147,3 +147,60 @@ def test_table24_study_one_row(tmp_path, monkeypatch):
     # resume: the checkpointed row is reused, not recomputed
     monkeypatch.setattr(table24, "run_row", lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed")))
     table24.run_table24(sc, tmp_path)
+
+
+def test_table24_study_simulates_row(tmp_path, monkeypatch):
+    """Row 2 (DP, N = 3, distributed) with the stand-in agents for the synthesis and a real inner
+    K_nom of the F-16: controllers stored in the checkpoint, Drake runs of K_nom and K_rob (the
+    cooperative controllers of the stand-in, closed around the F-16 loops), metrics, figure,
+    resume with changed simulation settings (no new synthesis), a requested row not computed."""
+    import json
+
+    from drake_coop.plants.f16_weights import f16_weighted_plant
+    from drake_coop.scenario import default_scenario, override_scenario
+    from drake_coop.synthesis import table24
+    from drake_coop.synthesis.robust import nominal_synthesis
+    from drake_coop.synthesis.study import single_agent_uncertainty
+
+    def single(sc):
+        K = nominal_synthesis(f16_weighted_plant(sc.h_ft, sc.mach[0]), single_agent_uncertainty(), backoff=1e-2)
+        return [K.controller], {"controller": "K_nom", "gamma_single": math.nan, "time_s": 0.0}
+
+    monkeypatch.setattr(table24, "single_agent_controller", single)
+    implied = co.implied_bound      # the lumped IQC cross-check of N = 3 (~30 s each) is not this test's subject
+    monkeypatch.setattr(co, "implied_bound", lambda res, A, **kw: implied(res, A, **{**kw, "lumped_check": False}))
+    monkeypatch.setattr(table24, "build_agents", lambda sc, Ks, A: [[co.cooperative_agent(
+        _inner(), float(A[i].sum()), table24._design(sc)) for i in range(A.shape[0])]])
+    sc = override_scenario(default_scenario("nested-table24"),
+                           {"rows": "2", "simulate_rows": "2,6", "lumped_max_agents": "0", "max_iter": "1",
+                            "patience": "1", "t_final": "4.0", "samples": "401",
+                            "mach_trajectory": [[0.0, 0.6], [2.0, 0.7]]})
+    table24.run_table24(sc, tmp_path)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    ck = json.loads((tmp_path / "checkpoint.json").read_text())
+    stored = ck["controllers"]["2/distributed"]
+    assert len(stored["K_nom"]) == len(stored["K_rob"]) == 3
+    assert "controllers" not in doc["rows"][0] and "K_nom" not in doc["rows"][0]
+    (sim,) = doc["simulations"]
+    assert (sim["row"], sim["method"], sim["figure"]) == (2, "distributed", "Fig. 2.12")
+    assert sim["delays_used_s"] == [0.25, 0.5, 0.75] and sim["mach_trajectory"] == [[0.0, 0.6], [2.0, 0.7]]
+    for lab in ("K_nom", "K_rob"):
+        m = sim[lab]
+        assert math.isfinite(m["max_abs_elevator_rad"]) and m["max_abs_elevator_rad"] > 0
+        for i, v in enumerate(m["vehicles"]):
+            assert math.isfinite(v["overshoot"]) and math.isfinite(v["steady_state_error"])
+            assert v["settling_time_s"] is not None                      # a number or "inf", never NaN
+            if i == 0:
+                assert not v["receives"] and v["first_received_s"] is None
+            else:                                                         # no neighbour signal before Delta_i
+                assert v["first_received_s"] >= v["delay_s"] == [0.25, 0.5, 0.75][i]
+    assert (tmp_path / "sim_row2_distributed.png").is_file()
+    assert any("row 6" in n and "skipped" in n for n in doc["notes"])
+    # resume with other simulation settings: syntheses reused, simulation redone
+    monkeypatch.setattr(table24, "run_row", lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed")))
+    sc2 = override_scenario(sc, {"t_final": "2.0", "samples": "201", "dead_zone": "0.01"})
+    table24.run_table24(sc2, tmp_path)
+    doc2 = json.loads((tmp_path / "results.json").read_text())
+    (sim2,) = doc2["simulations"]
+    assert sim2["t_final"] == 2.0 and sim2["K_rob"]["max_abs_elevator_rad"] <= 0.01 + 1e-9
+    assert "diverged_at_s" in sim2["K_rob"]      # the unit step behind the dead zone may diverge: reported

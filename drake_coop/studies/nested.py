@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 from drake_coop.scenario import _require, register_study
 
@@ -114,7 +114,8 @@ TABLE_2_4 = (
 @register_study("nested-table24", runner="drake_coop.synthesis.table24:run_table24",
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
-                command=("nested", "table-2.4"), options=("rows", "workers", "resume", "lumped_max_agents"))
+                command=("nested", "table-2.4"),
+                options=("rows", "workers", "resume", "lumped_max_agents", "simulate_rows", "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
     """Table 2.4: the cooperative level of the nested synthesis on DP / DG / DC graphs.
@@ -144,6 +145,27 @@ class NestedTable24Scenario:
         Lumped syntheses only for rows the dissertation has and N up to this.
     resume : bool
         Reuse per-row checkpoints in the results folder (``checkpoint.json``).
+    simulate_rows : list of int
+        Rows whose K_nom and K_rob are simulated in Drake after the syntheses
+        (:mod:`drake_coop.systems.nested_flight`): the leader's unit step, delays (2.56) on the
+        edges, the plant following ``mach_trajectory``. Default: the dissertation's figures, row 4
+        (lumped Fig. 2.10, distributed Fig. 2.11), row 2 (Fig. 2.12), row 6 (Fig. 2.13). A row not
+        in ``rows`` (or not yet computed) is skipped with a note; ``[]`` simulates nothing.
+    t_final : float
+        Simulated time [s].
+    samples : int
+        Logged samples per run.
+    mach_trajectory : list of [time, Mach]
+        Breakpoints of the piecewise linear Mach schedule of every plant (held after the last),
+        inside the F-16 envelope [0.4, 0.8] and, with a Mach grid ``mach``, inside the grid
+        (the controllers are scheduled on it); with one design Mach the controllers stay LTI.
+    dead_zone : float or None
+        Half width of the actuator dead zone in the simulation (the elevator gets
+        ``u - dz(u)``, as in ``drake-coop nested single``); None: linear loop.
+    delay_period : float
+        Sample period [s] of the delay lines; must divide the delays 0.25, 0.5, 0.75 s.
+
+    The simulation fields do not enter the checkpoint key: changing them reuses the syntheses.
     """
 
     study: str = "nested-table24"
@@ -168,6 +190,12 @@ class NestedTable24Scenario:
     dedupe: bool = True
     lumped_max_agents: int = 3
     resume: bool = True
+    simulate_rows: List[int] = field(default_factory=lambda: [2, 4, 6])
+    t_final: float = 20.0
+    samples: int = 2001
+    mach_trajectory: List[List[float]] = field(default_factory=lambda: [[0.0, 0.6], [10.0, 0.7], [20.0, 0.6]])
+    dead_zone: Optional[float] = None
+    delay_period: float = 0.01
 
     def __post_init__(self):
         known = {r[0] for r in TABLE_2_4}
@@ -186,3 +214,26 @@ class NestedTable24Scenario:
         _require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
         _require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
         _require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
+        bad = [r for r in self.simulate_rows if r not in known]
+        _require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
+        _require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",
+                 f"a row is given twice: {self.simulate_rows}")
+        _require(math.isfinite(self.t_final) and self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
+        _require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        _require(self.dead_zone is None or (math.isfinite(self.dead_zone) and self.dead_zone >= 0), "dead_zone",
+                 f"must be null (linear) or a half width >= 0, got {self.dead_zone}")
+        steps = 0.25 / self.delay_period if self.delay_period > 0 else math.nan
+        _require(math.isfinite(steps) and abs(steps - round(steps)) < 1e-9, "delay_period",
+                 f"must be > 0 and divide 0.25 s (the delays of (2.56)), got {self.delay_period}")
+        tr = self.mach_trajectory
+        _require(len(tr) >= 1 and all(len(p) == 2 for p in tr), "mach_trajectory",
+                 f"need [[time, Mach], ...] pairs, got {tr}")
+        times = [p[0] for p in tr]
+        _require(times[0] >= 0 and all(b > a for a, b in zip(times, times[1:])), "mach_trajectory",
+                 f"times must be >= 0 and strictly increasing, got {times}")
+        from drake_coop.plants.f16 import F16_ENVELOPE
+
+        lo, hi = F16_ENVELOPE["M"] if len(self.mach) == 1 else (min(self.mach), max(self.mach))
+        where = "the F-16 envelope (2.52)" if len(self.mach) == 1 else "the Mach grid of the scheduled controllers"
+        out = [p for p in tr if not lo <= p[1] <= hi]
+        _require(not out, "mach_trajectory", f"Mach must stay in [{lo:g}, {hi:g}] ({where}); {out} is outside")

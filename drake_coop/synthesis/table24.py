@@ -4,7 +4,10 @@ Per row: the graph, N robustly closed F-16 agents (:mod:`drake_coop.synthesis.co
 distributed synthesis (Table 2.2) and, where the dissertation has it, the lumped one (Table 2.1
 steps 10-12); K_nom and K_rob of each, all gammas from the same IQC analysis. Every (row, method)
 entry is checkpointed atomically to ``checkpoint.json`` in the results folder, and a rerun with
-``resume`` skips the entries already there (same scenario settings only).
+``resume`` skips the entries already there (same scenario settings only). The entry's K_nom and
+K_rob are stored beside it (``controllers`` of the checkpoint, not in ``results.json``); after the
+rows, the ``simulate_rows`` are simulated in Drake (:mod:`drake_coop.studies.nested_flight`,
+Figs. 2.10-2.13). Simulation-only settings do not enter the checkpoint key.
 """
 
 from __future__ import annotations
@@ -55,6 +58,31 @@ def _ss_from_json(d):
 
     return StateSpace(np.array(d["A"], dtype=float), np.array(d["B"], dtype=float), np.array(d["C"], dtype=float),
                       np.array(d["D"], dtype=float), inputs=[tuple(g) for g in d["inputs"]], outputs=[tuple(g) for g in d["outputs"]])
+
+
+def _ctrl_to_json(K):
+    """A controller for the checkpoint: a StateSpace, or a GridLPV as its grid and per-point systems."""
+    from drake_coop.linear.lpv import GridLPV
+
+    if isinstance(K, GridLPV):
+        return {"grid": [[p.name, list(p.values)] for p in K.parameters],
+                "points": [[list(pt), _ss_to_json(K.grid_system(*pt))] for pt in K.points]}
+    return _ss_to_json(K)
+
+
+def _ctrl_from_json(d):
+    from drake_coop.linear.lpv import GridLPV, Parameter
+
+    if isinstance(d, dict) and "grid" in d:
+        return GridLPV([Parameter(n, tuple(float(v) for v in vals)) for n, vals in d["grid"]],
+                       {tuple(float(x) for x in pt): _ss_from_json(ss) for pt, ss in d["points"]})
+    return _ss_from_json(d)
+
+
+def _controllers_json(res) -> dict:
+    """K_nom and K_rob of a row, always as lists (one per agent, or the single lumped K)."""
+    return {k: [_ctrl_to_json(K) for K in (res[k] if isinstance(res[k], list) else [res[k]])]
+            for k in ("K_nom", "K_rob")}
 
 
 def single_agent_controller(scenario) -> tuple[list, dict]:
@@ -149,7 +177,9 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
 
 def _scenario_key(scenario) -> str:
     d = scenario_to_dict(scenario)
-    for k in ("rows", "resume", "workers", "name", "description"):
+    # run-only and simulation-only fields: changing them reuses the syntheses
+    for k in ("rows", "resume", "workers", "name", "description", "simulate_rows", "t_final", "samples",
+              "mach_trajectory", "dead_zone", "delay_period"):
         d.pop(k, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -188,6 +218,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     ck = _load_checkpoint(ck_path, key) if scenario.resume else {}
     ck.setdefault("key", key)
     ck.setdefault("entries", {})
+    ck.setdefault("controllers", {})
     if "single" in ck:
         Ks = [_ss_from_json(k) for k in ck["single"]["controllers"]]
         single = ck["single"]["info"]
@@ -206,14 +237,19 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                 entry, raw = run_row(scenario, row, method, Ks, executor)
                 raws[tag] = raw
                 ck["entries"][tag] = entry
+                ck["controllers"][tag] = _controllers_json(raw)
                 _save_checkpoint(ck_path, ck)
     finally:
         if owned:
             executor.close()
     rows = [ck["entries"][f"{r}/{m}"] for r in scenario.rows for m in _methods(scenario, r)]
     figures = _figures(rows, new_figure)
+    from drake_coop.studies.nested_flight import simulate_table_rows, summary_line
+
+    sims, sim_figures, sim_notes = simulate_table_rows(scenario, ck["entries"], ck["controllers"], Ks, new_figure)
+    figures.update(sim_figures)
     results = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
-               "single_agent": single, "rows": rows,
+               "single_agent": single, "rows": rows, "simulations": sims,
                "notes": ["every gamma: robust performance level w1 -> z1 of the interconnected closed loop over the "
                          "scaled edge-uncertainty set (the nested-single notion); the paper's numbers are of its own, "
                          "unstated weights and graphs, so compare trends, not values",
@@ -222,8 +258,13 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                          "for N <= 3 the lumped IQC number of the same closed loop (<= the distributed bound)",
                          "edge weights 0.25 with the leader taking the rest of each row (unit weights give kappa "
                          "||H_zw|| >= 1: no decentralized certificate exists)",
-                         "time_s: wall time of the row on this machine (shared, 2 cores), build_s its model building"]}
-    summary = {"inner controller": f"{single['controller']} (single-agent gamma {single['gamma_single']:.4g})"}
+                         "time_s: wall time of the row on this machine (shared, 2 cores), build_s its model building",
+                         "simulations: Drake runs (drake_coop.systems.nested_flight) of K_nom and K_rob with the "
+                         "delays (2.56) on the edges, the plants following mach_trajectory, the leader's unit step "
+                         "to every agent; step metrics against r0 = 1 (2 % band)"] + sim_notes}
+    g1 = single["gamma_single"]   # a checkpoint stores inf as "inf" and NaN as null
+    g1 = f"{g1:.4g}" if isinstance(g1, (int, float)) else str(g1)
+    summary = {"inner controller": f"{single['controller']} (single-agent gamma {g1})"}
     for e in rows:
         p = e["paper"]
         ptxt = (f"paper {p['gamma_nom']:.3g} / {p['gamma_rob']:.3g}, {p['time_s']:.0f} s, X {p['x_size']}"
@@ -234,6 +275,8 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         summary[f"row {e['row']} {e['graph']} N={e['n_agents']} {e['method']}"] = (
             f"gamma_nom {e['gamma_nom']:.4g} / gamma_rob {e['gamma_rob']:.4g}, {e['time_s']:.1f} s, X {e['x_size']}"
             f"{extra} | {ptxt}")
+    for sim in sims:
+        summary[f"simulation row {sim['row']} {sim['method']} ({sim['figure'] or '-'})"] = summary_line(sim)
     return write_results(out, results, figures, summary, title=f"nested table-2.4: {scenario.name}",
                          description=scenario.description)
 
