@@ -108,8 +108,9 @@ def test_input_errors():
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 5])
 def test_explicit_reconstruction_matches_the_sdp_one(seed):
-    """At the same X_cl the closed-form controller (projection lemma, central solution) reaches
-    the least level of the two reconstruction SDPs, and its closed loop is certified there."""
+    """At the same X_cl the projection lemma's eigenvalue conditions give the least level of the
+    reconstruction SDP, and the closed-form controller (central solution) reaches it: every
+    variant's closed loop is certified there."""
     from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
     from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
                                                   controller_from_lyapunov)
@@ -121,7 +122,7 @@ def test_explicit_reconstruction_matches_the_sdp_one(seed):
     R, S, _, _ = solve_xy([p], gamma_fixed=gopt * 1.01, scale=10 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1))
     Xc = closed_loop_lyapunov(R, S)
     levels = {}
-    for method in ("explicit", "sdp"):
+    for method in ("explicit", "projection", "sdp"):
         Ak, Bk, Ck, Dk, level, res = controller_from_lyapunov(p, Xc, method=method)
         assert (res is None) == (method == "explicit")
         K = StateSpace(Ak, Bk, Ck, Dk, inputs={"y": 1}, outputs={"u": 1})
@@ -131,5 +132,6 @@ def test_explicit_reconstruction_matches_the_sdp_one(seed):
         assert hinf_norm(cl) <= cert.gamma * (1 + 1e-9)
         levels[method] = level
     assert levels["explicit"] == pytest.approx(levels["sdp"], rel=1e-5)
+    assert levels["projection"] == pytest.approx(levels["sdp"], rel=1e-5)
     with pytest.raises(ValueError):
         controller_from_lyapunov(p, Xc, method="riccati")

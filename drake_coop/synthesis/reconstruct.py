@@ -150,7 +150,7 @@ def _level_threshold(T0, E, lo=0.0, hi=None, rel_tol=1e-10):
     return hi
 
 
-def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3):
+def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bool = False):
     """Controller matrices at fixed ``X_cl`` in closed form (no SDP).
 
     With X_cl fixed the bounded-real matrix in normalized coordinates is
@@ -167,7 +167,13 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3):
     the F-16 plant.)
 
     Returns ``(Ak, Bk, Ck, Dk, level, max_eig)`` or None when no admissible Omega is found
-    (the caller then solves the SDPs of :func:`controller_from_lyapunov`).
+    (the caller then solves the SDPs of :func:`controller_from_lyapunov`); with ``level_only``
+    just ``gamma_K`` (inf if none).
+
+    Measured: the central solution reaches the level but is a high-gain controller (largest
+    |A_K| entry 1.5e6 against 4e3-1e4 for the most strictly feasible SDP solution at the same
+    level, on the cooperative F-16 agents), and such a K_nom was not robust at all under the IQC
+    analysis (gamma inf / 169 against 7.79 / 8.54): it is not the default.
     """
     n, nw, nu, nz, ny = p.sizes
     nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
@@ -186,6 +192,8 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3):
     Nu = sla.null_space(Gam.T) if Gam.shape[1] < U.shape[0] else np.zeros((U.shape[0], 0))
     Nv = sla.null_space(LamT.T) if LamT.shape[1] < V.shape[1] else np.zeros((V.shape[1], 0))
     g_min = max(_level_threshold(Nu.T @ T0 @ Nu, Nu.T @ E @ Nu), _level_threshold(Nv.T @ T0 @ Nv, Nv.T @ E @ Nv))
+    if level_only:
+        return g_min
     if not math.isfinite(g_min):
         return None
     level = max(g_min, 1e-12) * (1 + backoff)
@@ -220,24 +228,31 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3):
 
 
 def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = None, backoff: float = 1e-3,
-                             method: str = "explicit"):
+                             method: str = "projection"):
     """Controller matrices at fixed ``X_cl`` (plant ``p`` with D22 = 0).
 
-    ``method="explicit"`` (default): the closed-form solution of :func:`controller_explicit`
-    (eigenvalue computations only); if it finds no admissible Omega, or ``method="sdp"``: two
-    small SDPs in normalized coordinates (module docstring), the least level gamma_K, then at
-    ``gamma_K (1 + backoff)`` the most strictly feasible ``Omega``. Either way the caller
-    certifies the closed loop (:func:`certify_closed_loop`). Returns
+    The least level gamma_K, then at ``gamma_K (1 + backoff)`` the most strictly feasible
+    ``Omega`` of the bounded-real LMI in normalized coordinates (module docstring; an SDP).
+    ``method`` says how gamma_K is found: ``"projection"`` (default) from the projection lemma's
+    two eigenvalue conditions (:func:`controller_explicit` with ``level_only``; exact, no SDP),
+    ``"sdp"`` by minimizing it in a first SDP. ``"explicit"``: also Omega in closed form (the
+    central solution; fast but high-gain, see :func:`controller_explicit`), the SDPs if it
+    fails. The caller certifies the closed loop (:func:`certify_closed_loop`). Returns
     ``(Ak, Bk, Ck, Dk, level, LmiResult or None)``.
     """
-    if method not in ("explicit", "sdp"):
-        raise ValueError(f"controller_from_lyapunov: method must be 'explicit' or 'sdp', got {method!r}")
+    if method not in ("projection", "explicit", "sdp"):
+        raise ValueError(f"controller_from_lyapunov: method must be 'projection', 'explicit' or 'sdp', got {method!r}")
+    gk = None
     if method == "explicit":
         out = controller_explicit(p, Xc, backoff)
         if out is not None:
             return (*out[:5], None)
-    prob, nk = _controller_lmi(p, Xc)
-    gk = float(prob.solve(options).values["gamma"])
+    elif method == "projection":
+        g = controller_explicit(p, Xc, backoff, level_only=True)
+        gk = float(g) if g is not None and math.isfinite(g) else None
+    if gk is None:
+        prob, nk = _controller_lmi(p, Xc)
+        gk = float(prob.solve(options).values["gamma"])
     level = max(gk, 1e-12) * (1 + backoff)
     prob, nk = _controller_lmi(p, Xc, level)
     res = prob.solve(options)

@@ -157,6 +157,8 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
                      time_robust_s=res["time_robust_s"], iterations=[{"gamma": e["gamma"], "gamma_k": e["gamma_k"],
                                                                        "time_s": e["time_s"]} for e in res["history"]],
                      meaning="robust performance level w1 -> z1 of the lumped closed loop over the scaled edge set")
+        entry["n_iterations"] = len(res["history"]) + 1
+        entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     else:
         res = distributed_synthesis(agents, A, scenario.mach, design, executor=executor, dedupe=scenario.dedupe)
         t_check = time.perf_counter()
@@ -168,10 +170,13 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
                      solved_agents=res["solved_agents"], dedupe=res["dedupe"], executor=res["executor"],
                      per_agent=[{"gamma_nom": _finite(a["gamma_nom"]), "gamma_rob": _finite(a["gamma_rob"]),
                                  "gamma_rob_loop": _finite(a["gamma_rob_loop"]), "k_rob_source": a["k_rob_source"],
-                                 "wall_s": a["wall_s"]} for a in res["agents"]],
+                                 "wall_s": a["wall_s"], "n_iterations": len(a["history"]) + 1}
+                                for a in res["agents"]],
                      certificate_check=checks, check_s=time.perf_counter() - t_check,
                      meaning="max_i of the per-agent mixed-level certificates; their assembly certifies the same "
                              "level for w1 -> z1 of the interconnected closed loop (certificate_check.verified)")
+        entry["n_iterations"] = max(a["n_iterations"] for a in entry["per_agent"])
+        entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     return entry, res
 
 
@@ -258,7 +263,10 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                          "for N <= 3 the lumped IQC number of the same closed loop (<= the distributed bound)",
                          "edge weights 0.25 with the leader taking the rest of each row (unit weights give kappa "
                          "||H_zw|| >= 1: no decentralized certificate exists)",
-                         "time_s: wall time of the row on this machine (shared, 2 cores), build_s its model building",
+                         "time_s: wall time of the row's synthesis on this machine (2 cores), build_s its model "
+                         "building; time_per_iteration_s = time_s / n_iterations (the nominal synthesis counted as "
+                         "one; distributed: the agent loop with most iterations) is the dissertation's own measure, "
+                         "'the average of elapsed CPU times for each iteration of the algorithm' (2.4)",
                          "simulations: Drake runs (drake_coop.systems.nested_flight) of K_nom and K_rob with the "
                          "delays (2.56) on the edges, the plants following mach_trajectory, the leader's unit step "
                          "to every agent; step metrics against r0 = 1 (2 % band)"] + sim_notes}
@@ -273,7 +281,8 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         extra = f", kappa {e['kappa']:.3g}, certificate {'verified' if chk.get('verified') else 'NOT verified'}" \
             if e["method"] == "distributed" else ""
         summary[f"row {e['row']} {e['graph']} N={e['n_agents']} {e['method']}"] = (
-            f"gamma_nom {e['gamma_nom']:.4g} / gamma_rob {e['gamma_rob']:.4g}, {e['time_s']:.1f} s, X {e['x_size']}"
+            f"gamma_nom {e['gamma_nom']:.4g} / gamma_rob {e['gamma_rob']:.4g}, {e['time_s']:.1f} s "
+            f"({e.get('time_per_iteration_s', float('nan')):.1f} s per iteration), X {e['x_size']}"
             f"{extra} | {ptxt}")
     for sim in sims:
         summary[f"simulation row {sim['row']} {sim['method']} ({sim['figure'] or '-'})"] = summary_line(sim)
