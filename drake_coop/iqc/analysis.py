@@ -431,8 +431,20 @@ def scaled_level_search(system, uncertainty, performance, *, lo: float, start: f
         return scaled_probe(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
                             unit_rows=unit_rows, stats=stats, history=history)
 
-    return secant_level_search(probe, lo, start, rel_tol=rel_tol,
-                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    out = secant_level_search(probe, lo, start, rel_tol=rel_tol,
+                              expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    # The optimizations' multipliers sit on the boundary of their set (a weight at its bound):
+    # a robust synthesis loop built on them went astray (F-16 grid: 2.80 -> 4.41 instead of
+    # 2.80 -> 2.38 with bisection's). One feasibility LMI at the certified level gives an interior
+    # solution there, like the one bisection returns
+    # (at the level itself, else a relative rel_tol above it, still within the search's tolerance)
+    for level in (out.upper, out.upper * (1 + rel_tol)):
+        w = scaled_feasible(system, uncertainty, performance, level, options=options, margin=margin, x_psd=x_psd,
+                            unit_rows=unit_rows, stats=stats, history=history)
+        if w is not None:
+            out.upper, out.witness = level, w
+            break
+    return out
 
 
 def _clip_lambdas(ext: ExtendedSystem, lam) -> np.ndarray:

@@ -196,7 +196,7 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
 
 
 def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,
-                   name: str = "K", balance: bool = True) -> HinfSynthesis:
+                   name: str = "K", balance: bool = True, reconstruction: str = "projection") -> HinfSynthesis:
     """Full-order H-inf output-feedback controller by elimination and reconstruction.
 
     Parameters
@@ -211,6 +211,9 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     balance : bool
         Work in balanced state coordinates (:func:`balance_states`; the controller does not
         depend on them). False reproduces the raw-coordinate computation.
+    reconstruction : {"projection", "sdp", "explicit"}
+        How the controller level is found at fixed X_cl (:func:`controller_from_lyapunov`):
+        "projection" saves one SDP per synthesis and gives the same level to 1e-6.
 
     Returns
     -------
@@ -247,7 +250,7 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
             if bo > 0:
                 R, S, _, _ = solve_xy([p], options, gamma_fixed=gb, scale=scale)
             Xc = closed_loop_lyapunov(R, S)
-            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(p, Xc, options)
+            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(p, Xc, options, method=reconstruction)
         except (CertificateError, InfeasibleError) as exc:
             last = exc
             continue

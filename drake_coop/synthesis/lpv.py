@@ -62,7 +62,7 @@ class LpvSynthesis:
 
 
 def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,
-                  basis=None, name: str = "K") -> LpvSynthesis:
+                  basis=None, name: str = "K", reconstruction: str = "sdp") -> LpvSynthesis:
     """Grid LPV output-feedback synthesis with common (R, S) over the grid.
 
     Parameters
@@ -74,6 +74,12 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
     basis : None
         Parameter-dependent storage basis; only None (constant storage) is implemented, and
         then the GridLPV's rate bounds are not needed (see the module docstring).
+    reconstruction : {"sdp", "projection", "explicit"}
+        As in :func:`hinf_synthesis`. Default "sdp" here: the two give the same levels (1e-6),
+        but the most strictly feasible Omega is not unique (its margin t reaches its cap 1) and
+        the robust loop of ``drake-coop nested single`` on the F-16 grid is sensitive to which
+        one the solver returns: 2.80 -> 2.36 with "sdp", 2.80 -> 3.51 with "projection" at the
+        second iteration (measured); "sdp" reproduces the validated runs.
 
     Examples
     --------
@@ -115,7 +121,7 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
             continue
         out, ok = {}, True
         for pt, p, Gb in zip(pts, parts, systems):
-            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(p, Xc, options)
+            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(p, Xc, options, method=reconstruction)
             Ak, Bk, Ck, Dk = _restore_d22(Ak, Bk, Ck, Dk, p.D22)
             K = StateSpace(Ak, Bk, Ck, Dk, inputs=[(g, ref.outputs[g]) for g in y_names],
                            outputs=[(g, ref.inputs[g]) for g in u_names], name=name)
