@@ -17,6 +17,7 @@ backoff: 1.0e-2
 workers: 1                     # distributed agents on process:<workers>
 dedupe: true                   # identical agent problems solved once
 lumped_max_agents: 3           # lumped only where the dissertation has it (rows 1, 4)
+lumped_check_max_agents: 2     # lumped IQC cross-check of distributed rows up to this N (slow beyond)
 resume: true                   # per-row checkpoints in the results folder
 # Drake simulation of K_nom and K_rob after the syntheses (Figs. 2.10-2.13); these fields do not
 # enter the checkpoint key, so changing them reuses the computed controllers.

@@ -115,7 +115,8 @@ TABLE_2_4 = (
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
-                options=("rows", "workers", "resume", "lumped_max_agents", "simulate_rows", "t_final"))
+                options=("rows", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents", "simulate_rows",
+                         "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
     """Table 2.4: the cooperative level of the nested synthesis on DP / DG / DC graphs.
@@ -143,6 +144,11 @@ class NestedTable24Scenario:
         Solve identical agent problems once (agents with equal in-degree are identical here).
     lumped_max_agents : int
         Lumped syntheses only for rows the dissertation has and N up to this.
+    lumped_check_max_agents : int
+        Distributed rows with N up to this also get the lumped IQC analysis of the assembled
+        closed loop (an independent number below the distributed bound; its LMI has N times the
+        agent's states: ~80 s per controller at N = 2, over 10 min at N = 3 on this machine).
+        The assembled certificate is verified for every N regardless.
     resume : bool
         Reuse per-row checkpoints in the results folder (``checkpoint.json``).
     simulate_rows : list of int
@@ -189,6 +195,7 @@ class NestedTable24Scenario:
     workers: int = 1
     dedupe: bool = True
     lumped_max_agents: int = 3
+    lumped_check_max_agents: int = 2
     resume: bool = True
     simulate_rows: List[int] = field(default_factory=lambda: [2, 4, 6])
     t_final: float = 20.0
@@ -214,6 +221,7 @@ class NestedTable24Scenario:
         _require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
         _require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
         _require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
+        _require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
         bad = [r for r in self.simulate_rows if r not in known]
         _require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
         _require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",

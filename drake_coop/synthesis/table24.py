@@ -162,7 +162,7 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     else:
         res = distributed_synthesis(agents, A, scenario.mach, design, executor=executor, dedupe=scenario.dedupe)
         t_check = time.perf_counter()
-        small = N <= 3
+        small = N <= scenario.lumped_check_max_agents
         checks = {k: implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
         entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(res["gamma_nom"]),
                      gamma_rob=_finite(res["gamma_rob"]), x_size=res["x_size"], kappa=res["kappa"],
