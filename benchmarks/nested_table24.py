@@ -46,7 +46,8 @@ def main(argv=None):
     Ks, single = table24.single_agent_controller(sc0)
     doc["single_agent"] = single
     for row in rows:
-        sc = override_scenario(sc0, {"rows": str(row), "dedupe": "false"})
+        # timing only: no lumped IQC cross-check of the distributed rows (the assembled certificate is still verified)
+        sc = override_scenario(sc0, {"rows": str(row), "dedupe": "false", "lumped_check_max_agents": "0"})
         methods = [m for m in table24._methods(sc, row) if not (args.no_lumped and m == "lumped")]
         for method in methods:
             for w in (workers if method == "distributed" else [1]):
@@ -63,9 +64,13 @@ def main(argv=None):
                             "workers": w, "dedupe": dedupe, "wall_s": wall, "time_s": entry["time_s"],
                             "build_s": entry["build_s"], "gamma_nom": entry["gamma_nom"],
                             "gamma_rob": entry["gamma_rob"], "x_size": entry["x_size"],
+                            "n_iterations": entry.get("n_iterations"),
+                            "time_per_iteration_s": entry.get("time_per_iteration_s"),
                             "paper_s": PAPER.get(row, {}).get(method)}
                     if case["paper_s"]:
                         case["speedup_vs_paper"] = case["paper_s"] / wall
+                        if case["time_per_iteration_s"]:  # the paper's time is an average per iteration (2.4)
+                            case["speedup_vs_paper_per_iteration"] = case["paper_s"] / case["time_per_iteration_s"]
                     doc["cases"].append(case)
                     doc["total_s"] = time.perf_counter() - t0
                     atomic_write_text(out, dumps(doc))
