@@ -94,6 +94,11 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
     else:
         cands.append(float(np.min(np.abs(poles))))
     cands += list(np.abs(poles[poles.imag > 0]))[:50]
+    # and a coarse log grid over the poles' range: a start at ||D|| (peak at infinity so far) puts
+    # the Hamiltonian test at gamma ~ sigma_max(D), where R = gamma^2 I - D'D is nearly singular
+    # and its imaginary-axis eigenvalues are lost (a 4-state case returned 1.0896 for 1.1498)
+    mags = np.abs(poles)
+    cands += list(np.logspace(np.log10(mags.min()) - 2, np.log10(mags.max()) + 2, 60))
     vals = [_sv(sys, w) for w in cands]
     k = int(np.argmax(vals))
     lb, w_peak = vals[k], cands[k]
@@ -108,11 +113,9 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
         if ws.size == 0:
             ub = gamma
             break
-        if ws.size == 1:
-            mids = ws
-        else:
-            mids = 0.5 * (ws[:-1] + ws[1:])
-            mids = np.concatenate([mids, ws])  # crossings themselves are cheap extra candidates
+        # sigma > gamma between consecutive crossings, and on [0, first crossing] when the peak is
+        # at or near DC (then the crossings are odd in number: a single one is common)
+        mids = np.concatenate([[0.0, 0.5 * ws[0]], 0.5 * (ws[:-1] + ws[1:]), ws])
         vals = np.array([_sv(sys, w) for w in mids])
         j = int(np.argmax(vals))
         if vals[j] <= lb * (1 + 1e-15):
