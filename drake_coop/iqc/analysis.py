@@ -335,7 +335,7 @@ def auto_search(n_states: int) -> str:
     return "secant" if n_states <= SECANT_MAX_STATES else "bisection"
 
 
-def _level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
+def level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
     """(2.26) divided through: the performance outputs (but the last ``unit_rows``) over gamma."""
     if not ext.n_z:
         return ext
@@ -357,7 +357,7 @@ def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=N
     None (a feasibility LMI in (X, lambda) on the system with ``v / gamma`` and ``z / gamma``)."""
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
-    ext_s = _level_scaled(ext, gamma, unit_rows)
+    ext_s = level_scaled(ext, gamma, unit_rows)
     prob = _build(ext_s, 1.0, margin, x_psd)
     if stats is not None:
         stats["build"] += time.perf_counter() - tb
@@ -406,7 +406,7 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
         w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
                             unit_rows=unit_rows, stats=stats, history=history)
         return g, w
-    ext_s = _level_scaled(ext, scale, unit_rows)
+    ext_s = level_scaled(ext, scale, unit_rows)
     lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] / t for k in range(len(ext.atoms))])
     X = res.values["X"] / t
     cert = RobustCertificate(ext_s, 0.5 * (X + X.T), lam, scale, lmi_level=1.0, x_psd=x_psd)

@@ -71,8 +71,8 @@ import numpy as np
 from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError
 from drake_coop.graphs.graph import as_adjacency
 from drake_coop.iqc import ConstantDelay, NormBound, SlowlyVarying, Uncertainty
-from drake_coop.iqc.analysis import (ExtendedSystem, RobustCertificate, RobustPerformance, _build, _clip_lambdas,
-                                     _named, _storage_psd, extended_system)
+from drake_coop.iqc.analysis import (RobustCertificate, RobustPerformance, _named, _storage_psd, extended_system,
+                                     level_scaled, scaled_feasible)
 from drake_coop.iqc.distributed import StackedUncertainty, kappa as kappa_of
 from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
@@ -284,30 +284,13 @@ def _at_level(G: StateSpace, gamma_scale: float) -> StateSpace:
     return G.scale_outputs(g)
 
 
-def _mixed_ext(H: StateSpace, unc, gamma: float, n_spatial: int = 1) -> ExtendedSystem:
-    ext = extended_system(H, unc, ("p", "q"), v_scale=1.0 / gamma)
-    nz = ext.n_z
-    sc = np.ones(nz)
-    sc[:nz - n_spatial] = 1.0 / gamma
-    C, D = ext.C.copy(), ext.D.copy()
-    C[-nz:] *= sc[:, None]
-    D[-nz:] *= sc[:, None]
-    return ExtendedSystem(ext.A, ext.B, C, D, ext.n_d, ext.n_w, ext.n_z, ext.rows, ext.atoms)
-
-
-def _mixed_feasible(H, unc, gamma, x_psd, options, margin=1e-7):
-    ext = _mixed_ext(H, unc, gamma)
-    tb = time.perf_counter()
-    prob = _build(ext, 1.0, margin, x_psd)
-    build = time.perf_counter() - tb
-    ts = time.perf_counter()
-    try:
-        res = prob.solve(options)
-    except InfeasibleError:
-        return None, build, time.perf_counter() - ts
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
-    cert = RobustCertificate(ext, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
-    return (cert if cert.verify() else None), build + res.build_s, res.solve_s
+def _mixed_feasible(H, unc, gamma, x_psd, options, stats=None, history=None):
+    """The mixed-level supply's feasibility LMI at ``gamma`` (z1 at level gamma, the spatial row
+    at level one): :func:`drake_coop.iqc.analysis.scaled_feasible` with one unit row; the
+    certificate or None."""
+    w = scaled_feasible(H, unc, ("p", "q"), gamma, options=options, margin=1e-7, x_psd=x_psd, unit_rows=1,
+                        stats=stats, history=history)
+    return w[0] if w is not None else None
 
 
 #: bisection steps: clarabel without the fallback chain (an infeasible level is refused in ~0.8 s instead of
@@ -339,11 +322,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     history = []
 
     def feasible(g):
-        cert, b, s = _mixed_feasible(H, unc, g, x_psd, options)
-        stats["build"] += b
-        stats["solve"] += s
-        history.append({"gamma": g, "feasible": cert is not None})
-        return cert
+        return _mixed_feasible(H, unc, g, x_psd, options, stats, history)
 
     # bracket: with d = 0 and w = 0 the supply gives gamma >= ||H_{z1 w1}|| (nominal, Hamiltonian)
     from drake_coop.linear import hinf_norm
@@ -478,17 +457,14 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     """
     certs = []
     for H in closed_loops:
-        c, _, _ = _mixed_feasible(H, unc, gamma, _storage_psd(H, unc), options)
+        c = _mixed_feasible(H, unc, gamma, _storage_psd(H, unc), options)
         if c is None:
             return None, certs
         certs.append(c)
     N = len(closed_loops)
     HL = assembled_closed_loop(closed_loops, A, kap)
     lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
-    ext = extended_system(HL, lunc, ("w1", "z1"), v_scale=1.0 / gamma)
-    ext = ExtendedSystem(ext.A, ext.B, np.vstack([ext.C[:-ext.n_z], ext.C[-ext.n_z:] / gamma]),
-                         np.vstack([ext.D[:-ext.n_z], ext.D[-ext.n_z:] / gamma]), ext.n_d, ext.n_w, ext.n_z,
-                         ext.rows, ext.atoms)
+    ext = level_scaled(extended_system(HL, lunc, ("w1", "z1"), v_scale=1.0 / gamma), gamma)
     n_pl = [H.n_states for H in closed_loops]
     n_ps = [c.ext.n_states - n for c, n in zip(certs, n_pl)]
     idx, off_x, off_p = [], 0, sum(n_pl)
