@@ -34,7 +34,7 @@ import numpy as np
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, StabilityError
 from drake_coop.iqc.uncertainty import Atom, Uncertainty
 from drake_coop.linear.statespace import StateSpace
-from drake_coop.lmi import LmiProblem, SolveOptions, bisect, he, secant_level_search, sym_bmat
+from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect, he, secant_level_search, sym_bmat
 
 __all__ = ["robust_performance", "RobustPerformance", "RobustCertificate", "extended_system",
            "ExtendedSystem"]
@@ -391,10 +391,17 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
         stats["build"] += time.perf_counter() - tb
     try:
         res = prob.solve(options)
-    except InfeasibleError:
-        if history is not None:
-            history.append({"gamma": scale, "feasible": False, "level": math.inf})
-        return math.inf, None
+    except InfeasibleError as exc:
+        if exc.status is SolveStatus.INFEASIBLE:  # the solver's infeasibility certificate: no level at this scale
+            if history is not None:
+                history.append({"gamma": scale, "feasible": False, "level": math.inf})
+            return math.inf, None
+        # a numerical failure (e.g. clarabel "InsufficientProgress") says nothing about the level: taking it
+        # for infeasibility raised the search's lower bound past feasible levels (a directed-path agent:
+        # 1.28 returned where 0.97 is certified). The feasibility LMI at this scale decides instead.
+        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
+                            unit_rows=unit_rows, stats=stats, history=history)
+        return (math.nan, w) if w is not None else (math.inf, None)
     _tally(stats, res)
     t = float(res.values["gamma2"])
     g = math.sqrt(max(t, 0.0))
