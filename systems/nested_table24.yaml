@@ -10,6 +10,7 @@ edge_weight: 0.25              # a_ij on every edge; the leader gets 1 - row sum
 max_delay: 1.0                 # delay IQC for theta in [0, 1] s (2.4); simulated delays (2.56)
 topology_variation: 0.1        # relative slowly varying edge-weight perturbation
 rate_bound: 1.0                # |delta'| <= 1 (phi = 1 of Table 2.3 valid up to 1.255)
+tracking: target               # W_ref follows each agent's target t (leader: W_ref r0 only; does not track)
 max_iter: 6
 patience: 2
 rel_tol: 1.0e-3

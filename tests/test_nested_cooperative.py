@@ -91,6 +91,40 @@ def test_distributed_certificates_imply_cooperative_bound(path2, distributed):
         assert pt["lumped_gamma"] <= chk["gamma"] * (1 + 2e-3)
 
 
+def _leader_dc(agents, A, controllers):
+    """Steady state of every alpha for a unit leader step: the agents interconnected by A and
+    closed by their controllers (alpha taken from the spatial output z before it is consumed)."""
+    tagged = []
+    for G in agents:
+        iz = G.output_index("z")
+        tagged.append(StateSpace(G.A, G.B, np.vstack([G.C, G.C[iz]]), np.vstack([G.D, G.D[iz]]),
+                                 inputs=dict(G.inputs), outputs={**dict(G.outputs), "alpha": 1}))
+    L = co._coop(tagged, A).lumped()
+    for i, K in enumerate(controllers):
+        L = L.lft_lower(K, inputs=f"u[{i + 1}]", outputs=f"y[{i + 1}]")
+    N = len(agents)
+    S = L.subsystem(outputs=[f"alpha[{i + 1}]" for i in range(N)], inputs=[f"w1[{i + 1}]" for i in range(N)])
+    return S.dcgain()[:, ::2].sum(axis=1)           # r0 is the first entry of every w1
+
+
+def test_distributed_controllers_track_the_leader(path2, distributed):
+    """Every vehicle settles on the leader's unit step (the failure of tracking="leader", where the
+    per-agent optimum halves the target of a vehicle without neighbours, is the contrast)."""
+    A, agents = path2
+    for which in ("K_nom", "K_rob"):
+        assert np.allclose(_leader_dc(agents, A, distributed[which]), 1.0, atol=0.02), which
+    # W_ref follows the target: with u = 0 a unit-DC inner loop has no steady tracking error from r0 or w
+    G = co.cooperative_agent(_inner(), 0.25, DESIGN)
+    assert np.allclose(G.subsystem(outputs="z1", inputs=["w", "w1"]).dcgain()[0], 0.0, atol=1e-12)
+    lead = co.CooperativeDesign(max_iter=1, patience=1, analysis_tol=2e-3, tracking="leader")
+    ag = [co.cooperative_agent(_inner(), A[i].sum(), lead) for i in range(2)]
+    res = co.distributed_synthesis([ag], A, [0.6], lead)
+    dc = _leader_dc(ag, A, res["K_nom"])
+    assert dc[0] < 0.6                                # the vehicle without neighbours: g = 1/2 at the optimum
+    with pytest.raises(DimensionError):
+        co.CooperativeDesign(tracking="neighbours")
+
+
 def test_assembled_certificate_fails_below_the_bound(path2, distributed):
     A, _ = path2
     cls = [co.agent_closed_loop(p, K) for p, K in zip(distributed["plants"], distributed["K_rob"])]

@@ -137,6 +137,11 @@ class NestedTable24Scenario:
     inner : ``K_rob`` or ``K_nom``: the single-agent controller inside each agent (Fig. 2.6).
     edge_weight, max_delay, topology_variation, rate_bound : the cooperative design
         (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`).
+    tracking : ``target`` (default) or ``leader``: what each agent's performance output compares
+        alpha with through W_ref: its own target ``t = (1 - s_i) r0 + received`` (the agents keep
+        the single agent's performance output) or the leader command alone. ``leader`` does not
+        track: in the per-agent plant w is a disturbance to be rejected while the controller sees
+        only t, and the H-inf optimum splits the difference (alpha ~ 0.5 in steady state).
     max_iter, patience, rel_tol, backoff : robust loop settings.
     workers : int
         Distributed syntheses run on ``process:<workers>`` (1: in-process).
@@ -188,6 +193,7 @@ class NestedTable24Scenario:
     max_delay: float = 1.0
     topology_variation: float = 0.1
     rate_bound: float = 1.0
+    tracking: str = "target"
     max_iter: int = 6
     patience: int = 2
     rel_tol: float = 1e-3
@@ -216,6 +222,7 @@ class NestedTable24Scenario:
                  f"{self.edge_weight}")
         _require(self.max_delay > 0 and self.topology_variation >= 0 and self.rate_bound >= 0, "max_delay",
                  "need max_delay > 0, topology_variation >= 0, rate_bound >= 0")
+        _require(self.tracking in ("target", "leader"), "tracking", f"must be target or leader, got {self.tracking!r}")
         _require(self.rate_bound <= 1.2550, "rate_bound", "phi = 1 with H = 1/(s+1) holds for rate <= 1.255")
         _require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
         _require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")

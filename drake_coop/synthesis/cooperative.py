@@ -22,7 +22,9 @@ the per-agent block of G_cons, Fig. 2.8, in the form (2.14)):
   NormBound(2) + ConstantDelay (Pi_1 scaled to the gain 2 of ``exp(-s tau) - 1``, Pi_3) on the second;
 * cooperative control ``u``: a correction added to the inner reference, ``ref = t + u``
   (nested: u = 0 is the single-agent loop alone); measurement ``y = [t; alpha + W_n n]``;
-* performance ``w1 = [r0; n] -> z1 = [W_p (W_ref r0 - alpha); W_u u]`` with the weights (2.53).
+* performance ``w1 = [r0; n] -> z1 = [W_p (W_ref t - alpha); W_u u]`` with the weights (2.53): every agent
+  follows its own target through the model W_ref, as the single agent follows its reference (the robustly
+  closed agents of Fig. 2.7 keep their performance outputs; ``tracking="target"``, below).
 
 G_group (Fig. 2.7) is the stack of the agents (:meth:`CooperativeSystem.stacked`); G-hat (Fig. 2.9)
 closes ``w = (A kron I) z`` and leaves ``d -> v`` (uncertainty), ``w1 -> z1`` (performance) and
@@ -58,6 +60,14 @@ Where the dissertation is ambiguous or wrong (choices made here)
   Pi_2 with ``phi = 1`` and ``H = 1/(s+1)`` needs ``rate <= 1.255`` (NOTES.md); rate 1 is used.
   The relative size of the topology variation (``eps``) is not given: 0.1.
 * The dissertation's Psi_0 delay cover is replaced by our verified cover (:class:`ConstantDelay`).
+* What alpha is compared with is not stated for the cooperative level. ``tracking="target"``
+  (default): W_ref follows the agent's own target ``t``, the performance output the robustly
+  closed single agent already has (Fig. 2.7 groups those agents). ``tracking="leader"``: W_ref
+  follows r0 alone. That design does not track: in the per-agent plant G-bar^i the spatial input
+  w is an independent disturbance, the controller sees only ``t = (1 - s_i) r0 + w`` and the H-inf
+  optimum of ``|W_p (1 - g (1 - s_i))|^2 + |W_p g|^2`` at DC is ``g = (1 - s_i) / ((1 - s_i)^2 + 1)``
+  (0.5 for a vehicle without neighbours; measured 0.50 / 0.42 / 0.41 on a directed path, every gamma
+  ~8.5 whatever the inner loop). With "target" the same path tracks (DC 1.000-1.008), gamma 1.6-1.7.
 """
 
 from __future__ import annotations
@@ -104,8 +114,11 @@ class CooperativeDesign:
     rel_tol: float = 1e-3
     backoff: float = 1e-2
     analysis_tol: float = 1e-3
+    tracking: str = "target"
 
     def __post_init__(self):
+        if self.tracking not in ("target", "leader"):
+            raise DimensionError(f"CooperativeDesign: tracking must be 'target' or 'leader', got {self.tracking!r}")
         if not (self.edge_weight > 0 and self.max_delay > 0 and self.topology_variation >= 0):
             raise DimensionError(f"CooperativeDesign: need edge_weight > 0, max_delay > 0, topology_variation >= 0; "
                                  f"got {self.edge_weight}, {self.max_delay}, {self.topology_variation}")
@@ -129,7 +142,7 @@ def inner_loop(P: StateSpace, K: StateSpace) -> StateSpace:
 def cooperative_agent(T: StateSpace, row_sum: float, design: CooperativeDesign = CooperativeDesign(),
                       name: str = "") -> StateSpace:
     """G-hat^i in the form (2.14): inputs ``d (2), w (1), w1 = [r0, n], u``; outputs ``v (2),
-    z = alpha, z1 = [W_p (W_ref r0 - alpha), W_u u], y = [t, alpha + W_n n]`` (module docstring).
+    z = alpha, z1 = [W_p (W_ref t - alpha), W_u u], y = [t, alpha + W_n n]`` (module docstring).
 
     Examples
     --------
@@ -162,13 +175,15 @@ def cooperative_agent(T: StateSpace, row_sum: float, design: CooperativeDesign =
     B = np.zeros((n, 6))
     B[:nT] = BTr @ ref
     B[:nT, 4:5] += BTn
-    B[nT:nT + 2, 3:4] = Br
+    # the model W_ref follows the agent's target t (its own reference, as the single agent's z does) or, with
+    # tracking="leader", the leader command alone (module docstring: that design does not track)
+    B[nT:nT + 2] = Br @ (ref - np.eye(6)[[5]]) if design.tracking == "target" else Br @ np.eye(6)[[3]]
     C = np.zeros((7, n))
     D = np.zeros((7, 6))
     D[0, 2] = eps                               # v_s = eps w
     D[1, [0, 2]] = 1.0                          # v_tau = w + d_s
     C[2, :nT] = CT[0]                           # z = alpha
-    C[3, :nT], C[3, nT:nT + 2], C[3, nT + 2] = -Dw * CT[0], Dw * Cr[0], Cw   # W_p (W_ref r0 - alpha)
+    C[3, :nT], C[3, nT:nT + 2], C[3, nT + 2] = -Dw * CT[0], Dw * Cr[0], Cw   # W_p (W_ref t - alpha)
     D[4, 5] = Wu                                # W_u u
     D[5] = ref[0] - np.eye(6)[5]                # t
     C[6, :nT], D[6, 4] = CT[0], Wn              # alpha + W_n n

@@ -125,8 +125,8 @@ def _design(scenario):
 
     return CooperativeDesign(edge_weight=scenario.edge_weight, max_delay=scenario.max_delay,
                              topology_variation=scenario.topology_variation, rate_bound=scenario.rate_bound,
-                             max_iter=scenario.max_iter, patience=scenario.patience, rel_tol=scenario.rel_tol,
-                             backoff=scenario.backoff)
+                             tracking=scenario.tracking, max_iter=scenario.max_iter, patience=scenario.patience,
+                             rel_tol=scenario.rel_tol, backoff=scenario.backoff)
 
 
 def _finite(x):
