@@ -203,3 +203,32 @@ def test_prediction_pattern_covers_the_prediction_matrices():
     pat = prediction_pattern(pa | np.eye(5, dtype=bool), pb, 6)
     assert not H[~pat].any()
     assert (H[pat] != 0).mean() > 0.9                    # and it is not much larger than needed
+
+
+def test_without_dock_the_approach_rows_carry_no_stored_entries():
+    """Without a docking point (NMPC tracking) the constraint matrix passed to OSQP holds only the
+    slack entries of the approach rows (their z part is zero and they are bounded by +inf), and
+    every other row is the one of the direct construction; the solution is the one obtained with
+    the full structural pattern (explicit zeros) passed instead."""
+    x, rover = (np.array(v, float) for v in _DOCKING_STATES[0])
+    mpc = LinearMpc(P, LmpcOptions())
+    ref = target_horizon(rover, -0.2, mpc.options.dt, mpc.M)
+    u_c = P.hover_input() + np.array([0.4, 0.01, -0.02, 0.003])
+    sol = mpc.solve(x, u_c, ref, warm_start=False)
+    Mm = mpc.M * 4
+    lin = mpc._lin.evaluator()
+    A = lin.get_sparse_A().tocsr()
+    approach = (mpc._keep % 15) >= 10
+    assert A[approach][:, :Mm].nnz == 0 and A[approach][:, Mm + 1].nnz == approach.sum()
+    hess, grad, rows, rhs = _reference_qp(mpc, x, u_c, ref, ref[:, :3])
+    keep = mpc._keep
+    np.testing.assert_allclose(lin.GetDenseA()[~approach], rows[keep][~approach], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lin.upper_bound()[~approach], rhs[keep][~approach], rtol=0, atol=1e-12)
+    assert np.all(np.isinf(lin.upper_bound()[approach]))
+    # the same QP with the full pattern (the approach rows' z entries stored as zeros)
+    full = mpc._A_csc.copy()
+    full.data[:] = mpc._Abuf.ravel()[mpc._A_take]
+    lin.UpdateCoefficients(full, lin.lower_bound(), lin.upper_bound())
+    assert lin.get_sparse_A().nnz > A.nnz
+    result = mpc._solver.Solve(mpc.prog, None, mpc._solver_options)
+    np.testing.assert_allclose(result.GetSolution()[:Mm] * mpc._D, (sol.U - u_c).ravel(), atol=1e-7)

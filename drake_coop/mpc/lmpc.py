@@ -33,7 +33,9 @@ call; ``A^t [B D, d]`` by the recursion, the block-Toeplitz ``H`` as a strided v
 Hessian as sums of per-step products (in chunks small enough for single-threaded BLAS) with the
 objective scale folded into the weights; the constraint matrix passed as a CSC matrix on its
 structural sparsity pattern (boolean products of the Jacobians' patterns), its values gathered
-from a preallocated buffer; the eight rows of step 1 without any ``z`` entry (tilt and position
+from a preallocated buffer, and without the approach rows' entries when no docking point is given
+(the NMPC-tracking steps of the long-range case: those rows are zero then, and their stored
+zeros were a third of what OSQP factorizes and multiplies); the eight rows of step 1 without any ``z`` entry (tilt and position
 do not depend on ``Delta u_0`` after one Euler step) are bounds on their slack instead of rows;
 ``X`` of the solution is computed when read. Measured on the recorded proximity-docking states
 (same process, interleaved, machine loaded by two other jobs): step median 2.0 ms against 2.6 ms
@@ -330,13 +332,27 @@ class LinearMpc:
         const = ~pat[:, :Mm].any(axis=1)
         self._keep = np.nonzero(~const)[0]
         self._const_rows = [np.nonzero(const & pat[:, Mm + j])[0] for j in range(2)]
-        A_csc = scipy.sparse.csc_matrix(pat[self._keep].astype(float))
-        A_csc.sort_indices()
-        rows, cols = A_csc.indices, np.repeat(np.arange(Mm + 2), np.diff(A_csc.indptr))
-        self._A_take = self._keep[rows] * (Mm + 2) + cols      # flat (row-major) index into the buffer
-        A_csc.data[:] = self._Abuf.ravel()[self._A_take]
-        self._A_csc = A_csc
+        # two CSC matrices: with the approach rows' z entries (dock given) and without them (no
+        # dock: those rows are zero in z and bounded by +inf; Drake passes stored zeros on to
+        # OSQP, which would carry them, 1495 of the 4797 entries at M = 14, through its
+        # factorizations and every iteration)
+        nodock = pat.copy()
+        nodock.reshape(M, nb + na, Mm + 2)[:, nb:, :Mm] = False
+        self._A_csc, self._A_take = self._csc_on_pattern(pat[self._keep])
+        self._A_csc_nodock, self._A_take_nodock = self._csc_on_pattern(nodock[self._keep])
         self._b_nodock = np.concatenate([self._b_box, np.full(na, np.inf)])
+
+    def _csc_on_pattern(self, pat):
+        """A CSC matrix on the boolean pattern ``pat`` of the kept rows and the flat (row-major)
+        index of each of its entries into the constraint buffer ``_Abuf``."""
+        import scipy.sparse
+
+        A_csc = scipy.sparse.csc_matrix(pat.astype(float))
+        A_csc.sort_indices()
+        rows, cols = A_csc.indices, np.repeat(np.arange(pat.shape[1]), np.diff(A_csc.indptr))
+        take = self._keep[rows] * pat.shape[1] + cols
+        A_csc.data[:] = self._Abuf.ravel()[take]
+        return A_csc, take
 
     # ------------------------------------------------------------------ per step
     def linearize(self, x, u_c):
@@ -410,13 +426,15 @@ class LinearMpc:
             np.matmul(self._C_all, Hs1, out=self._Az)
             b = (self._c_all - X0 @ self._C_all.T)
             b[:, self._n_box:] += np.asarray(dock, float)[1:] @ self._K_app.T
-        else:
+            A_csc, take = self._A_csc, self._A_take
+        else:                                               # approach rows: -s_1 <= inf
             np.matmul(self._C_box, Hs1, out=self._Az[:, :self._n_box])
             self._Az[:, self._n_box:] = 0.0
             b = self._b_nodock - X0 @ self._C_all.T
+            A_csc, take = self._A_csc_nodock, self._A_take_nodock
         b = b.ravel()
-        np.take(self._Abuf.ravel(), self._A_take, out=self._A_csc.data)
-        self._lin.evaluator().UpdateCoefficients(self._A_csc, self._lin_lb, b[self._keep])
+        np.take(self._Abuf.ravel(), take, out=A_csc.data)
+        self._lin.evaluator().UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
         lb, ub, uz = self._lb, self._ub, u_c / self._dm
         lb[:Mm].reshape(M, m)[:] = self._zmin - uz
         ub[:Mm].reshape(M, m)[:] = self._zmax - uz
