@@ -142,9 +142,14 @@ def make_qp_solver(name: str, eps: float = 1e-3):
     were unchanged, 0.03 ms less) and 3 Ruiz scaling passes instead of 10 (the variables are
     already rescaled; on 450 perturbed docking QPs, two seeds: run time median 1.47 / 1.90 ms
     against 1.64 / 2.12 ms, iterations p90 100 / 90 against 150 / 145, setup 0.44 against 0.53
-    ms, and as close to Clarabel). OSQP's iteration counts are very sensitive to these options
-    (5 or 6 passes, rho 0.15 or alpha 1.8 took 3-7 times the iterations): re-measure before
-    changing them.
+    ms, and as close to Clarabel). The termination test is evaluated every 15 iterations instead
+    of every 5: each test (residuals, i.e. products with ``P``, ``A`` and ``A^T``) costs about one
+    iteration, and these QPs stop at 75 or 90 iterations either way (the same iterates and
+    tolerance, so the returned point meets the same criterion; on the 343 recorded LMPC calls of
+    both docking runs the applied inputs moved by at most 9e-5, the solver time fell 0.09-0.15 ms;
+    on three sets of perturbed states as close to Clarabel as before; every 10 or 20 took 20-60 %
+    more iterations). OSQP's iteration counts are very sensitive to these options (5 or 6 passes,
+    rho 0.15 or alpha 1.8 took 3-7 times the iterations): re-measure before changing them.
     """
     from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
 
@@ -152,7 +157,7 @@ def make_qp_solver(name: str, eps: float = 1e-3):
     if name == "osqp":
         solver = OsqpSolver()
         for k, v in (("eps_abs", eps), ("eps_rel", eps), ("max_iter", 10000), ("adaptive_rho_interval", 25),
-                     ("check_termination", 5), ("polishing", 1), ("polish_refine_iter", 0), ("scaling", 3)):
+                     ("check_termination", 15), ("polishing", 1), ("polish_refine_iter", 0), ("scaling", 3)):
             opts.SetOption(OsqpSolver.id(), k, v)
     elif name == "clarabel":
         solver = ClarabelSolver()
