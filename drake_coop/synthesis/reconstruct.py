@@ -113,6 +113,15 @@ def _controller_lmi(p, Xc: np.ndarray, level=None):
     F = sym_bmat([[he(At), Bt, Ct.T],
                   [None, -(g * np.eye(nw)), Dt.T],
                   [None, None, -(g * np.eye(nz))]])
+    # An ill-conditioned X_cl leaves the normalized state block orders of magnitude above the level
+    # (|Xh A0 Xih| 1.3e5 against 0.39 for a cooperative F-16 agent): clarabel then stops with a
+    # NumericalError at its first iteration and the fallback chain spends 1.5 s per solve in CSDP.
+    # A diagonal congruence D F D (same feasible Omega) brings the blocks to unit size: 0.37 s, solved.
+    a = np.linalg.norm(Xh @ A0 @ Xih, 2) + np.linalg.norm(XB0, 2) * np.linalg.norm(C0i, 2)
+    ref = 1.0 if level is None else max(level, 1e-12)
+    if a > 1e3 * ref:
+        dd = np.r_[np.full(At.shape[0], 1.0 / math.sqrt(a)), np.full(nw + nz, 1.0 / math.sqrt(ref))]
+        F = np.diag(dd) @ F @ np.diag(dd)
     if level is None:
         prob.add_lmi(F, "<=", name="bounded real, storage I")
         prob.minimize(g)
