@@ -7,7 +7,7 @@ from typing import Callable
 
 from drake_coop.errors import DimensionError, InfeasibleError
 
-__all__ = ["bisect", "secant_level_search", "BisectionResult"]
+__all__ = ["bisect", "bisect_from", "secant_level_search", "BisectionResult"]
 
 
 @dataclass
@@ -60,6 +60,58 @@ def bisect(feasible: Callable[[float], object], lo: float, hi: float, rel_tol: f
         else:
             lo = mid
     return BisectionResult(hi, lo, w, history)
+
+
+def bisect_from(feasible: Callable[[float], object], guess: float, lo: float = 0.0, rel_tol: float = 1e-4,
+                step: float = 1e-2, expand: int = 20, max_iter: int = 100) -> BisectionResult:
+    """Bisection that starts from a good guess of the least feasible level (e.g. the previous
+    iterate's): ``guess`` is tested, then levels a relative ``step``, ``2 step``, ``4 step`` ...
+    below it (above it when it failed) until the feasibility flips, then :func:`bisect` on that
+    bracket. A level within 1 % of the guess costs about ``2 + log2(step / rel_tol)`` tests
+    instead of the ``log2(hi / lo) / rel_tol`` of a cold bracket. ``lo``: a level known
+    infeasible (the walk down stops there).
+
+    >>> out = bisect_from(lambda g: g >= 2.0 or None, 2.05, rel_tol=1e-3)
+    >>> out.upper >= 2.0, out.upper - 2.0 <= 1e-3 * out.upper, len(out.history) < 10
+    (True, True, True)
+    """
+    if not (guess > 0 and guess > lo):
+        raise DimensionError(f"bisect_from: need guess > max(lo, 0), got guess={guess}, lo={lo}")
+
+    def test(level):
+        try:
+            return feasible(level) or None
+        except InfeasibleError:
+            return None
+
+    history, w = [], test(guess)
+    history.append((guess, w is not None))
+    hi, k = guess, 0
+    if w is not None:  # walk down to an infeasible level
+        low = lo
+        while True:
+            cand = guess * (1.0 - step * 2 ** k)
+            if cand <= lo or k > expand:
+                break
+            wc = test(cand)
+            history.append((cand, wc is not None))
+            if wc is None:
+                low = cand
+                break
+            hi, w, k = cand, wc, k + 1
+    else:  # walk up to a feasible level
+        low = guess
+        while w is None:
+            if k > expand:
+                raise InfeasibleError(f"bisect_from: no feasible level up to {hi}")
+            cand = guess * (1.0 + step * 2 ** k)
+            w = test(cand)
+            history.append((cand, w is not None))
+            if w is None:
+                low = cand
+            hi, k = cand, k + 1
+    out = bisect(lambda g: w if g == hi else test(g), low, hi, rel_tol=rel_tol, max_iter=max_iter, expand=0)
+    return BisectionResult(out.upper, out.lower, out.witness, history + out.history[1:])
 
 
 def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float, rel_tol: float = 1e-4,

@@ -87,6 +87,7 @@ from drake_coop.iqc.distributed import StackedUncertainty, kappa as kappa_of
 from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
+from drake_coop.lmi.bisection import bisect_from
 from drake_coop.network.cooperative import CooperativeSystem
 from drake_coop.parallel import as_executor
 from drake_coop.plants.f16_weights import F16_WEIGHTS
@@ -315,17 +316,23 @@ FAST = SolveOptions(backend="clarabel", fallback=False)
 
 def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None = None, rel_tol: float = 1e-3,
                              gamma_max: float = 1e3, start: float | None = None,
-                             search: str = "auto") -> RobustPerformance:
+                             search: str = "bisection") -> RobustPerformance:
     """Per-agent certificate of Table 2.2 step 18: the smallest gamma with
     ``V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0`` for the closed
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
     level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
 
-    ``search="secant"``: :func:`drake_coop.iqc.analysis.scaled_level_search`, the best z1 level
-    at fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
-    spatial row staying at level one); ``"bisection"``: feasibility LMIs; ``"auto"`` (default):
-    by the extended system's size (:func:`drake_coop.iqc.analysis.auto_search`). ``start``: the
-    first level probed (e.g. the previous iterate's gamma)."""
+    ``search="bisection"`` (default): feasibility LMIs, from ``start`` (e.g. the previous
+    iterate's gamma) by :func:`drake_coop.lmi.bisection.bisect_from` when it is given.
+    ``"secant"``: :func:`drake_coop.iqc.analysis.scaled_level_search`, the best z1 level at
+    fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
+    spatial row staying at level one); ``"auto"``: by the extended system's size
+    (:func:`drake_coop.iqc.analysis.auto_search`). Bisection is the default because with agents
+    that track their targets the level is set by the unit-level spatial row under the scaled
+    edge uncertainty, not by z1: the fixed-scale optimum of z1 sits far below the scale (0.13-0.16
+    at scales 0.92-1.31 for the F-16 agent of row 1) and on the LMI's boundary, its certificate
+    does not verify and every probe needs a feasibility LMI as well (measured: 26 SDPs and 11.3 s
+    against 14 and 4.6 s from a cold bracket)."""
     from drake_coop.iqc.analysis import auto_search, scaled_level_search
 
     if search == "auto":
@@ -356,8 +363,11 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                       stats=stats, history=history)
             cert = out.witness[0]
         elif search == "bisection":
-            out = bisect(feasible, lo, first, rel_tol=rel_tol,
-                         expand=max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1))
+            expand = max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1)
+            if start is not None and first == float(start):  # a guess (the previous iterate's level)
+                out = bisect_from(feasible, first, lo, rel_tol=rel_tol, expand=expand)
+            else:
+                out = bisect(feasible, lo, first, rel_tol=rel_tol, expand=expand)
             cert = out.witness
         else:
             raise DimensionError(f"mixed_robust_performance: search must be 'secant' or 'bisection', got {search!r}")
@@ -495,35 +505,49 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
 
 
 def implied_bound(result: dict, A, *, which: str = "K_rob", options: SolveOptions | None = None,
-                  lumped_check: bool = False) -> dict:
+                  lumped_check: bool = False, max_raise: float = 0.25) -> dict:
     """The cooperative bound implied by a distributed result (LTI plants or each grid point): the
-    assembled certificate at ``gamma = max_i gamma_i`` and whether it verifies; with
-    ``lumped_check`` also the lumped IQC analysis of the assembled closed loop (independent number,
-    must be <= the bound) and its nominal H-inf norm."""
+    least common level, from ``gamma = max_i gamma_i`` up, at which the per-agent certificates
+    assemble into a verified lumped certificate. The scaled-set notion is not monotone in the
+    level for a fixed multiplier family (an agent certified at its own gamma_i can fail at a
+    larger common one, and a fresh solve at an agent's own boundary level can fail numerically),
+    so the levels ``gamma (1 + 1e-6)`` and then ``gamma (1 + 1e-3 * 2^k)`` up to
+    ``gamma (1 + max_raise)`` are tried. ``gamma``: the verified common level (``agents_max``
+    beside it), ``verified``: whether one was found at every grid point. With ``lumped_check``
+    also the lumped IQC analysis of the assembled closed loop (independent number, must be <= the
+    bound) and its nominal H-inf norm."""
     from drake_coop.iqc import robust_performance
     from drake_coop.linear import hinf_norm
 
     gkey = "gamma_rob" if which == "K_rob" else "gamma_nom"
-    gamma = result[gkey]
-    out = {"gamma": gamma, "verified": False, "points": []}
-    if not math.isfinite(gamma):
+    g0 = result[gkey]
+    out = {"gamma": g0, "agents_max": g0, "verified": False, "points": []}
+    if not math.isfinite(g0):
         return out
     kap, unc, N = result["kappa"], result["uncertainty"], len(result["plants"])
-    ok = True
-    for k in range(len(_points(result["plants"][0]))):
-        cls = [agent_closed_loop(_points(p)[k], _points(K)[k]) for p, K in zip(result["plants"], result[which])]
-        # a hair above the bisection's level: the per-agent LMIs hold strictly there
-        cert, _ = assemble_certificate(cls, A, kap, unc, gamma * (1 + 1e-6), options)
-        pt = {"verified": bool(cert is not None and cert.verify())}
+    levels = [g0 * (1 + 1e-6)]
+    while levels[-1] < g0 * (1 + max_raise):
+        levels.append(g0 * (1 + 1e-3 * 2 ** (len(levels) - 1)))
+    points = range(len(_points(result["plants"][0])))
+    loops = [[agent_closed_loop(_points(p)[k], _points(K)[k]) for p, K in zip(result["plants"], result[which])]
+             for k in points]
+    common = None
+    for level in levels:  # the least level certified at every grid point
+        certs = [assemble_certificate(cls, A, kap, unc, level, options)[0] for cls in loops]
+        if all(c is not None and c.verify() for c in certs):
+            common = level
+            break
+    for cls in loops:
         HL = assembled_closed_loop(cls, A, kap)
-        pt["stable"] = bool(HL.is_stable())
+        pt = {"verified": common is not None, "stable": bool(HL.is_stable())}
         if lumped_check:
             lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
             # first probe at the distributed bound (the lumped level is below it when it verifies)
+            start = (common or g0) * (1 + 1e-3)
             pt["lumped_gamma"] = robust_performance(HL, lunc, ("w1", "z1"), scaled=True, options=options or FAST,
-                                                    rel_tol=1e-3, start=gamma * (1 + 1e-3)).gamma
+                                                    rel_tol=1e-3, start=start).gamma
             pt["nominal_hinf"] = hinf_norm(HL.subsystem(outputs="z1", inputs="w1"))
-        ok = ok and pt["verified"]
         out["points"].append(pt)
-    out["verified"] = ok
+    out["verified"] = common is not None
+    out["gamma"] = common if common is not None else g0
     return out

@@ -164,8 +164,9 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
         t_check = time.perf_counter()
         small = N <= scenario.lumped_check_max_agents
         checks = {k: implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
-        entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(res["gamma_nom"]),
-                     gamma_rob=_finite(res["gamma_rob"]), x_size=res["x_size"], kappa=res["kappa"],
+        entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(checks["K_nom"]["gamma"]),
+                     gamma_rob=_finite(checks["K_rob"]["gamma"]), x_size=res["x_size"], kappa=res["kappa"],
+                     agents_max={"gamma_nom": _finite(res["gamma_nom"]), "gamma_rob": _finite(res["gamma_rob"])},
                      build_s=res["build_s"] + t_build_agents, synthesis_wall_s=res["wall_s"],
                      solved_agents=res["solved_agents"], dedupe=res["dedupe"], executor=res["executor"],
                      per_agent=[{"gamma_nom": _finite(a["gamma_nom"]), "gamma_rob": _finite(a["gamma_rob"]),
@@ -173,8 +174,9 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
                                  "wall_s": a["wall_s"], "n_iterations": len(a["history"]) + 1}
                                 for a in res["agents"]],
                      certificate_check=checks, check_s=time.perf_counter() - t_check,
-                     meaning="max_i of the per-agent mixed-level certificates; their assembly certifies the same "
-                             "level for w1 -> z1 of the interconnected closed loop (certificate_check.verified)")
+                     meaning="the least common level, from max_i of the per-agent mixed-level certificates "
+                             "(agents_max) up, at which their assembly certifies w1 -> z1 of the interconnected "
+                             "closed loop (certificate_check.verified); max_i itself when none is found")
         entry["n_iterations"] = max(a["n_iterations"] for a in entry["per_agent"])
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     return entry, res
