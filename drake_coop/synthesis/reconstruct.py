@@ -100,7 +100,7 @@ def _normalized_data(p, Xc: np.ndarray):
     return nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i
 
 
-def _controller_lmi(p, Xc: np.ndarray, level=None):
+def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
     n, nw, nu, nz, ny = p.sizes
     nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
     prob = LmiProblem("hinf controller (normalized)")
@@ -113,13 +113,16 @@ def _controller_lmi(p, Xc: np.ndarray, level=None):
     F = sym_bmat([[he(At), Bt, Ct.T],
                   [None, -(g * np.eye(nw)), Dt.T],
                   [None, None, -(g * np.eye(nz))]])
-    # An ill-conditioned X_cl leaves the normalized state block orders of magnitude above the level
-    # (|Xh A0 Xih| 1.3e5 against 0.39 for a cooperative F-16 agent): clarabel then stops with a
-    # NumericalError at its first iteration and the fallback chain spends 1.5 s per solve in CSDP.
-    # A diagonal congruence D F D (same feasible Omega) brings the blocks to unit size: 0.37 s, solved.
+    # ``congruence``: an ill-conditioned X_cl leaves the normalized state block orders of magnitude
+    # above the level (|Xh A0 Xih| 1.3e5 against 0.39 for a cooperative F-16 agent): clarabel then
+    # stops with a NumericalError at its first iteration and the fallback chain spends 1.5 s per
+    # solve in CSDP. A diagonal congruence D F D (same feasible Omega) brings the blocks to unit size
+    # (0.37 s, solved), but its "most strictly feasible" Omega is another one, nearly on the state
+    # block's boundary (margin 4e-10): the F-16 single-agent K_nom analysed at 2.128 instead of 1.906
+    # with it. So it is only the last resort, after the backends' chain.
     a = np.linalg.norm(Xh @ A0 @ Xih, 2) + np.linalg.norm(XB0, 2) * np.linalg.norm(C0i, 2)
     ref = 1.0 if level is None else max(level, 1e-12)
-    if a > 1e3 * ref:
+    if congruence and a > ref:
         dd = np.r_[np.full(At.shape[0], 1.0 / math.sqrt(a)), np.full(nw + nz, 1.0 / math.sqrt(ref))]
         F = np.diag(dd) @ F @ np.diag(dd)
     if level is None:
@@ -264,7 +267,11 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
         gk = float(prob.solve(options).values["gamma"])
     level = max(gk, 1e-12) * (1 + backoff)
     prob, nk = _controller_lmi(p, Xc, level)
-    res = prob.solve(options)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:  # no backend solved it: the congruence-scaled LMI
+        prob, nk = _controller_lmi(p, Xc, level, congruence=True)
+        res = prob.solve(options)
     O = res.values["Omega"]
     return O[:nk, :nk], O[:nk, nk:], O[nk:, :nk], O[nk:, nk:], level, res
 
