@@ -51,3 +51,11 @@ def test_needs_a_norm_bound():
     G = f16_weighted_plant()
     with pytest.raises(DimensionError):
         robust_synthesis(G, Uncertainty(("d", "v"), [Sector()]), max_iter=1)
+
+
+def test_best_of_keeps_k_nom_when_the_loop_ends_above_it():
+    from drake_coop.synthesis.robust import RobustSynthesis, best_of
+
+    rob = RobustSynthesis("K_loop", 2.36, {}, None, [])
+    assert best_of(rob, 1.91, "K_nom") == (1.91, "K_nom", "K_nom (the robust loop ended above it)")
+    assert best_of(rob, 2.5, "K_nom") == (2.36, "K_loop", "robust loop")

@@ -92,7 +92,7 @@ from drake_coop.network.cooperative import CooperativeSystem
 from drake_coop.parallel import as_executor
 from drake_coop.plants.f16_weights import F16_WEIGHTS
 from drake_coop.synthesis.reconstruct import balance_states, balanced
-from drake_coop.synthesis.robust import analyze, nominal_synthesis, robust_synthesis
+from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
 __all__ = ["CooperativeDesign", "inner_loop", "cooperative_agent", "edge_uncertainty", "edge_weights", "g_group",
            "g_hat", "lumped_synthesis", "distributed_synthesis", "mixed_robust_performance", "agent_closed_loop",
@@ -242,15 +242,6 @@ def _points(plant):
     return [plant.grid_system(*p) for p in plant.points] if isinstance(plant, GridLPV) else [plant]
 
 
-def _best(rob, g_nom, K_nom):
-    """K_rob: the best certified controller of the robust loop, or K_nom when the loop ended above
-    it (the dissertation's "K_rob cannot be worse than K_nom" holds only with this choice: the
-    loop does not start from K_nom and can end above it)."""
-    if rob.gamma <= g_nom:
-        return rob.gamma, rob.controller, "robust loop"
-    return g_nom, K_nom, "K_nom (the robust loop ended above it)"
-
-
 # ---------------------------------------------------------------------------------------------- lumped
 def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = CooperativeDesign(),
                      options: SolveOptions | None = None, progress=None) -> dict:
@@ -274,7 +265,7 @@ def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = Coo
                            analysis=lambda p, K: analyze(p, K, unc, ("w1", "z1"), options=options or FAST,
                                                          rel_tol=design.analysis_tol))
     ref = _points(plant)[0]
-    g_rob, K_rob, src = _best(rob, g_nom, kn.controller)
+    g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"method": "lumped", "gamma_nom": g_nom, "gamma_rob": g_rob, "K_nom": kn.controller,
             "K_rob": K_rob, "k_rob_source": src, "gamma_rob_loop": rob.gamma, "history": rob.history, "lambda_rob": rob.lambdas, "lambda_nom": lam_nom,
             "x_size": ref.n_states + 4 * N, "build_s": build, "time_nominal_s": t_nom, "time_robust_s": rob.time_s,
@@ -409,7 +400,7 @@ def _agent_job(job: dict) -> dict:
     rob = robust_synthesis(plant, unc, ("p", "q"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
                            patience=design.patience, analysis=ana, plant_at=_at_level)
-    g_rob, K_rob, src = _best(rob, g_nom, kn.controller)
+    g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"K_nom": kn.controller, "K_rob": K_rob, "gamma_nom": g_nom, "gamma_rob": g_rob, "k_rob_source": src,
             "gamma_rob_loop": rob.gamma,
             "history": rob.history, "time_nominal_s": t_nom, "time_robust_s": rob.time_s,

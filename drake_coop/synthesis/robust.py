@@ -45,7 +45,7 @@ from drake_coop.synthesis.hinf import hinf_synthesis
 from drake_coop.synthesis.lpv import lpv_synthesis
 from drake_coop.synthesis.reconstruct import balance_states, balanced
 
-__all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze"]
+__all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze", "best_of"]
 
 
 def scaled_plant(G: StateSpace, unc: Uncertainty, lambdas, gamma: float = 1.0) -> StateSpace:
@@ -228,3 +228,13 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         gamma_scale = g_k if math.isfinite(g_k) else gamma_scale
     g, lam_named, syn, res = best
     return RobustSynthesis(syn.controller, g, lam_named, syn, res, history, converged, time.perf_counter() - t0)
+
+
+def best_of(rob: RobustSynthesis, g_nom: float, K_nom):
+    """K_rob as reported: the best certified iterate of the loop, or K_nom when the loop ended above
+    it. The loop starts from steps 1-2 (lambda = (1, 0, ...)), not from K_nom, and can end above it;
+    with K_nom as iterate 0 "K_rob cannot be worse than K_nom" (dissertation 2.4.3) holds.
+    Returns ``(gamma, controller, source)``."""
+    if rob.gamma <= g_nom:
+        return rob.gamma, rob.controller, "robust loop"
+    return g_nom, K_nom, "K_nom (the robust loop ended above it)"

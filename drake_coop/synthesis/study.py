@@ -105,7 +105,7 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_lpv, f16_weighted_plant
     from drake_coop.linear.statespace import StateSpace
     from drake_coop.report import new_figure, write_results
-    from drake_coop.synthesis.robust import analyze, nominal_synthesis, robust_synthesis
+    from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
     h, machs = scenario.h_ft, list(scenario.mach)
     plant = f16_weighted_lpv(h, machs) if len(machs) > 1 else f16_weighted_plant(h, machs[0])
@@ -118,7 +118,8 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     rob = robust_synthesis(plant, unc, max_iter=scenario.max_iter, patience=scenario.patience,
                            rel_tol=scenario.rel_tol, backoff=scenario.backoff)
     t_rob = time.perf_counter() - t1
-    fixed = {"K_nom": _fixed_set_gamma(plant, kn.controller, unc), "K_rob": _fixed_set_gamma(plant, rob.controller, unc)}
+    g_rob, K_rob, k_rob_source = best_of(rob, g_nom, kn.controller)
+    fixed = {"K_nom": _fixed_set_gamma(plant, kn.controller, unc), "K_rob": _fixed_set_gamma(plant, K_rob, unc)}
     # frequency responses of the loop ref -> alpha (d = 0, n = 0) at every grid Mach
     wn, z = 3.0, F16_WEIGHTS["W_ref"][1][1] / 6.0
     Wref = StateSpace([[0.0, 1.0], [-wn**2, -2 * z * wn]], [[0.0], [1.0]], [[wn**2, 0.0]], [[0.0]], name="W_ref")
@@ -130,7 +131,7 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     for m in machs:
         P = f16_short_period(h, m)
         Pj = P.freqresp(omega)[:, 0, 0]
-        for lab, K, style in (("K_nom", kn.controller, "-"), ("K_rob", rob.controller, ":")):
+        for lab, K, style in (("K_nom", kn.controller, "-"), ("K_rob", K_rob, ":")):
             Kj = controller_at(K, m).freqresp(omega)[:, 0, :]
             T = Pj * Kj[:, 0] / (1.0 - Pj * Kj[:, 1])
             bode[f"{lab} M={m:g}"] = np.abs(T)
@@ -143,7 +144,7 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     sim = scenario.simulation
     P = f16_short_period(h, sim.mach)
     runs = {}
-    for lab, K in (("K_nom", kn.controller), ("K_rob", rob.controller)):
+    for lab, K in (("K_nom", kn.controller), ("K_rob", K_rob)):
         Km = controller_at(K, sim.mach)
         for dzl, width in (("dead zone", sim.dead_zone), ("linear", None)):
             runs[f"{lab}, {dzl}"] = simulate_step(P, Km, Wref, sim.amplitude, width, sim.t_final, sim.samples)
@@ -174,7 +175,8 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
                  "peak_elevator": float(np.abs(r["elevator"]).max())} for k, r in runs.items()}
     results = {
         "study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
-        "gamma_nom": g_nom, "gamma_rob": rob.gamma, "lambda_nom_analysis": lam_nom, "lambda_rob": rob.lambdas,
+        "gamma_nom": g_nom, "gamma_rob": g_rob, "k_rob_source": k_rob_source, "gamma_rob_loop": rob.gamma,
+        "lambda_nom_analysis": lam_nom, "lambda_rob": rob.lambdas if k_rob_source == "robust loop" else lam_nom,
         "iterations": [{"gamma": e["gamma"], "lambda": e["lambda"], "gamma_k": e["gamma_k"],
                         "gamma_synthesis": e["gamma_synthesis"], "time_s": e["time_s"]} for e in rob.history],
         "converged": rob.converged, "time_s": t_nom + t_rob, "time_nominal_s": t_nom, "time_robust_s": t_rob,
@@ -191,7 +193,8 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
                   "W_ref = 9/(s^2 + 3.6 s + 9) (described wn 3, zeta 0.6; (2.53) prints 0.36 s)",
                   "LPV: constant storage over the Mach grid; the IQC analysis is per frozen grid point (worst)"],
     }
-    summary = {"gamma_nom (K_nom, IQC analysis)": g_nom, "gamma_rob (K_rob, IQC analysis)": rob.gamma,
+    summary = {"gamma_nom (K_nom, IQC analysis)": g_nom, "gamma_rob (K_rob, IQC analysis)": g_rob,
+               "K_rob from": k_rob_source, "best iterate of the robust loop": rob.gamma,
                "dissertation": "2.29 vs 1.95", "iterations": len(rob.history),
                "nominal H-inf of K_nom (certified)": kn.gamma,
                "fixed-set gamma K_nom / K_rob": f"{fixed['K_nom']:.4g} / {fixed['K_rob']:.4g}",
