@@ -12,8 +12,9 @@ topology_variation: 0.1        # relative slowly varying edge-weight perturbatio
 rate_bound: 1.0                # |delta'| <= 1 (phi = 1 of Table 2.3 valid up to 1.255)
 tracking: target               # W_ref follows each agent's target t (leader: W_ref r0 only; does not track)
 max_iter: 6
-patience: 2
-rel_tol: 1.0e-3
+patience: 1                     # stop at the first iteration that improves gamma by less than rel_tol
+rel_tol: 5.0e-3                # the analysis reproduces a level to ~0.5 % (bisections of one loop from
+                               # different brackets: 0.9461 / 0.9530), finer gains are noise
 backoff: 1.0e-2
 workers: 1                     # distributed agents on process:<workers>
 dedupe: true                   # identical agent problems solved once

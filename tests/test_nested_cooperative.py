@@ -14,6 +14,7 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.linear import hinf_norm
 from drake_coop.linear.statespace import StateSpace
+from drake_coop.synthesis import coop_certificates as cc
 from drake_coop.synthesis import cooperative as co
 
 logging.getLogger("drake").setLevel(logging.WARNING)
@@ -79,7 +80,7 @@ def test_distributed_certificates_imply_cooperative_bound(path2, distributed):
         assert all(g2 <= g1 for g1, g2 in zip(gs, gs[1:]))             # never increases
         assert a["gamma_rob"] <= a["gamma_nom"] * (1 + 1e-9)             # same analysis
     for which, check in (("K_nom", False), ("K_rob", True)):
-        chk = co.implied_bound(res, A, which=which, lumped_check=check)
+        chk = cc.implied_bound(res, A, which=which, lumped_check=check)
         assert chk["verified"], which                                      # assembled certificate verifies
         pt = chk["points"][0]
         assert pt["stable"]
@@ -127,9 +128,9 @@ def test_distributed_controllers_track_the_leader(path2, distributed):
 
 def test_assembled_certificate_fails_below_the_bound(path2, distributed):
     A, _ = path2
-    cls = [co.agent_closed_loop(p, K) for p, K in zip(distributed["plants"], distributed["K_rob"])]
+    cls = [cc.agent_closed_loop(p, K) for p, K in zip(distributed["plants"], distributed["K_rob"])]
     g = distributed["gamma_rob"]
-    cert, _ = co.assemble_certificate(cls, A, distributed["kappa"], distributed["uncertainty"], 0.9 * g)
+    cert, _ = cc.assemble_certificate(cls, A, distributed["kappa"], distributed["uncertainty"], 0.9 * g)
     assert cert is None or not cert.verify()
 
 
@@ -201,8 +202,8 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
         return [K.controller], {"controller": "K_nom", "gamma_single": math.nan, "time_s": 0.0}
 
     monkeypatch.setattr(table24, "single_agent_controller", single)
-    implied = co.implied_bound      # the lumped IQC cross-check of N = 3 (~30 s each) is not this test's subject
-    monkeypatch.setattr(co, "implied_bound", lambda res, A, **kw: implied(res, A, **{**kw, "lumped_check": False}))
+    implied = cc.implied_bound      # the lumped IQC cross-check of N = 3 (~30 s each) is not this test's subject
+    monkeypatch.setattr(cc, "implied_bound", lambda res, A, **kw: implied(res, A, **{**kw, "lumped_check": False}))
     monkeypatch.setattr(table24, "build_agents", lambda sc, Ks, A: [[co.cooperative_agent(
         _inner(), float(A[i].sum()), table24._design(sc)) for i in range(A.shape[0])]])
     sc = override_scenario(default_scenario("nested-table24"),

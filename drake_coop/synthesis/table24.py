@@ -136,7 +136,8 @@ def _finite(x):
 def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     """One (row, method) entry of the table; returns ``(entry, raw result)``."""
     from drake_coop.studies.nested import TABLE_2_4
-    from drake_coop.synthesis.cooperative import distributed_synthesis, edge_weights, implied_bound, lumped_synthesis
+    from drake_coop.synthesis.coop_certificates import implied_bound
+    from drake_coop.synthesis.cooperative import distributed_synthesis, edge_weights, lumped_synthesis
 
     _, graph, N, lumped_paper, dist_paper = next(r for r in TABLE_2_4 if r[0] == row)
     A = edge_weights(table_graph(graph, N, row), scenario.edge_weight)
@@ -164,6 +165,14 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
         t_check = time.perf_counter()
         small = N <= scenario.lumped_check_max_agents
         checks = {k: implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
+        # best_of at the assembly: the per-agent choice keeps gamma_rob^i <= gamma_nom^i, but the common level
+        # of the K_rob set can still end above that of the K_nom set; then K_nom is K_rob, and says so
+        if checks["K_rob"]["verified"] and checks["K_nom"]["verified"] and \
+                checks["K_rob"]["gamma"] > checks["K_nom"]["gamma"]:
+            res = {**res, "K_rob": res["K_nom"]}
+            checks["K_rob_assembled"], checks["K_rob"] = checks["K_rob"], checks["K_nom"]
+            res["agents"] = [{**a, "gamma_rob": a["gamma_nom"], "k_rob_source": "K_nom (the assembled K_rob set "
+                              "certified above the K_nom set)"} for a in res["agents"]]
         entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(checks["K_nom"]["gamma"]),
                      gamma_rob=_finite(checks["K_rob"]["gamma"]), x_size=res["x_size"], kappa=res["kappa"],
                      agents_max={"gamma_nom": _finite(res["gamma_nom"]), "gamma_rob": _finite(res["gamma_rob"])},
