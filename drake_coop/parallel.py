@@ -183,6 +183,29 @@ def _workers(workers, what) -> int | None:
     return workers
 
 
+#: thread-pool variables of the numerical libraries a worker loads (OpenBLAS / MKL / OpenMP for numpy and
+#: scipy, rayon for clarabel's faer)
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS")
+
+
+def _share_cores(workers: int) -> dict:
+    """Give spawned workers ``cores // workers`` threads each in their libraries' thread pools,
+    through the environment they inherit (variables the user set are left alone; this process
+    has loaded its libraries already and is not affected). Each worker otherwise starts one
+    thread per core: two workers on two cores ran the per-agent syntheses of Table 2.4 only
+    1.17-1.27x faster than one. Returns the variables set."""
+    threads = str(max(1, _default_workers() // max(1, workers)))
+    set_now = {}
+    for var in THREAD_VARIABLES:
+        if var not in os.environ or var in _SET_BY_US:
+            os.environ[var] = set_now[var] = threads
+            _SET_BY_US.add(var)
+    return set_now
+
+
+_SET_BY_US: set = set()
+
+
 class ProcessExecutor(Executor):
     """A local pool of spawned worker processes (``concurrent.futures.ProcessPoolExecutor``).
 
@@ -203,6 +226,7 @@ class ProcessExecutor(Executor):
         if self._pool is None:
             from concurrent.futures import ProcessPoolExecutor
 
+            _share_cores(self.workers)
             self._pool = ProcessPoolExecutor(max_workers=self.workers,
                                              mp_context=multiprocessing.get_context("spawn"))
         return self._pool

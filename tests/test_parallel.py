@@ -136,3 +136,29 @@ def test_missing_dask_is_a_clear_error(monkeypatch):
         DaskExecutor()
     with pytest.raises(SolverUnavailableError):
         get_executor("dask")
+
+
+def _thread_env(_):
+    import os
+
+    from drake_coop.parallel import THREAD_VARIABLES
+
+    return {v: os.environ.get(v) for v in THREAD_VARIABLES}
+
+
+def test_process_workers_share_the_cores(monkeypatch):
+    """Spawned workers get cores // workers threads in their libraries' pools; a user's setting stays."""
+    from drake_coop import parallel
+
+    monkeypatch.setattr(parallel, "_SET_BY_US", set())
+    for v in parallel.THREAD_VARIABLES:
+        monkeypatch.delenv(v, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "7")
+    monkeypatch.setattr(parallel, "_default_workers", lambda: 4)
+    ex = parallel.ProcessExecutor(workers=2)
+    try:
+        env = ex.map(_thread_env, [0])[0]
+    finally:
+        ex.close()
+    assert env["OPENBLAS_NUM_THREADS"] == "2" and env["OMP_NUM_THREADS"] == "2" and env["RAYON_NUM_THREADS"] == "2"
+    assert env["MKL_NUM_THREADS"] == "7"
