@@ -16,7 +16,7 @@ from pathlib import PurePath
 
 import numpy as np
 
-__all__ = ["to_jsonable", "dumps", "from_jsonable_float"]
+__all__ = ["to_jsonable", "dumps", "from_jsonable_float", "from_jsonable"]
 
 
 def _float(x: float):
@@ -98,3 +98,20 @@ def from_jsonable_float(value) -> float:
     if isinstance(value, str):
         return float(value)
     return float(value)
+
+
+def from_jsonable(obj):
+    """Inverse of the infinities' conversion over a whole structure: the strings ``"inf"`` /
+    ``"-inf"`` become floats again (NaN stays null: None).
+
+    >>> from_jsonable({"g": "inf", "rows": [{"gamma": "-inf", "graph": "DP"}]})
+    {'g': inf, 'rows': [{'gamma': -inf, 'graph': 'DP'}]}
+    """
+    if isinstance(obj, str):
+        return float(obj) if obj in ("inf", "-inf") else obj
+    if isinstance(obj, dict):
+        return {k: from_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [from_jsonable(v) for v in obj]
+    return obj
+

@@ -205,7 +205,12 @@ def _load_checkpoint(path: Path, key: str) -> dict:
         doc = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
-    return doc if doc.get("key") == key else {}
+    if doc.get("key") != key:
+        return {}
+    from drake_coop.report.jsonable import from_jsonable
+
+    # infinities are stored as "inf" (strict JSON): the entries and the single-agent info get floats back
+    return {k: from_jsonable(v) if k in ("entries", "single") else v for k, v in doc.items()}
 
 
 def _save_checkpoint(path: Path, doc: dict) -> None:
@@ -281,7 +286,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                          "simulations: Drake runs (drake_coop.systems.nested_flight) of K_nom and K_rob with the "
                          "delays (2.56) on the edges, the plants following mach_trajectory, the leader's unit step "
                          "to every agent; step metrics against r0 = 1 (2 % band)"] + sim_notes}
-    g1 = single["gamma_single"]   # a checkpoint stores inf as "inf" and NaN as null
+    g1 = single["gamma_single"]   # NaN is null in a checkpoint
     g1 = f"{g1:.4g}" if isinstance(g1, (int, float)) else str(g1)
     summary = {"inner controller": f"{single['controller']} (single-agent gamma {g1})"}
     for e in rows:
