@@ -21,6 +21,14 @@ class BisectionResult:
     history: list = field(default_factory=list)
 
 
+def _witness(feasible, level):
+    """``feasible(level)``'s witness, or None when it is falsy or raises InfeasibleError."""
+    try:
+        return feasible(level) or None
+    except InfeasibleError:
+        return None
+
+
 def bisect(feasible: Callable[[float], object], lo: float, hi: float, rel_tol: float = 1e-4,
            abs_tol: float = 1e-9, max_iter: int = 100, expand: int = 20) -> BisectionResult:
     """Bisection on a monotone feasibility test.
@@ -33,10 +41,7 @@ def bisect(feasible: Callable[[float], object], lo: float, hi: float, rel_tol: f
         raise DimensionError(f"bisect: need hi > lo, got lo={lo}, hi={hi}")
 
     def test(level):
-        try:
-            return feasible(level) or None
-        except InfeasibleError:
-            return None
+        return _witness(feasible, level)
 
     history = []
     w = test(hi)
@@ -79,10 +84,7 @@ def bisect_from(feasible: Callable[[float], object], guess: float, lo: float = 0
         raise DimensionError(f"bisect_from: need guess > max(lo, 0), got guess={guess}, lo={lo}")
 
     def test(level):
-        try:
-            return feasible(level) or None
-        except InfeasibleError:
-            return None
+        return _witness(feasible, level)
 
     history, w = [], test(guess)
     history.append((guess, w is not None))
