@@ -44,7 +44,9 @@ to ``z1`` (all agents) of the interconnected closed loop.
   ``|w1|^2 - |z1|^2 / gamma^2 + |w|^2 - kappa^2 |z|^2`` (level gamma on performance, level one on
   the spatial channel). Summed over agents, with ``|w|^2 = |A_bb z|^2 <= kappa^2 |z|^2``, it is
   a certificate of the lumped LMI at the same gamma (block-diagonal storage, the agents' lambdas):
-  ``max_i gamma_i`` bounds the lumped robust performance. :func:`assemble_certificate` builds that
+  the least common level, from ``max_i gamma_i`` up, at which every agent is certified bounds the
+  lumped robust performance (the scaled-set notion is not monotone in the level for a fixed
+  multiplier family, so ``max_i gamma_i`` itself can fail). :func:`assemble_certificate` builds that
   lumped certificate and :meth:`RobustCertificate.verify` re-checks it on the assembled closed loop
   (:mod:`drake_coop.synthesis.coop_certificates`).
 
