@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, StabilityError
-from drake_coop.iqc.uncertainty import Atom, Uncertainty
+from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect, he, secant_level_search, sym_bmat
 

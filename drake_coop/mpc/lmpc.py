@@ -285,8 +285,6 @@ class LinearMpc:
     def _setup_step_data(self, W, Qx):
         """What the per-step update needs and does not depend on the state: the weights folded
         with the objective scale, buffers, and the sparsity pattern of the constraint matrix."""
-        import scipy.sparse
-
         M, n, m, o = self.M, N_X, N_U, self.options
         Mm, c = M * m, 1.0 / self._scale
         # scaled objective: Hessian c (2 sum_r H_r^T (W_r + Q_r) H_r + 2 D R D), gradient
