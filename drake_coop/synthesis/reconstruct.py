@@ -14,6 +14,9 @@ certified):
   written for the closed loop in the coordinates ``x~ = Xh x`` (congruence by ``Xh^-1``), where
   the storage is the identity. The LMI matrix is then of order one whatever ``cond(X_cl)``
   (1e10 on the F-16 plant), and its strictness margin ``t I`` is a margin relative to ``X_cl``.
+  It is solved in the projection basis (:func:`_controller_lmi`): rows rotated by an orthogonal
+  matrix and the controller replaced by its image ``O`` under U and V, which makes the SDP's
+  constraint matrix sparse (5x faster, no clarabel NumericalError) without changing the problem.
 * **Certificate in the same coordinates** (:func:`certify_closed_loop`): the recomputed closed
   loop is transformed by ``Xh`` and the bounded-real matrix is checked with storage
   ``gamma I``; congruence preserves inertia, so this is the same inequality, evaluated where it
@@ -23,6 +26,7 @@ certified):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
@@ -100,10 +104,97 @@ def _normalized_data(p, Xc: np.ndarray):
     return nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i
 
 
-def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
+@dataclass(frozen=True)
+class _Projection:
+    """The bounded-real matrix at fixed X_cl, ``Theta(g) + he(U Omega V)`` with
+    ``Theta(g) = T0 - g E``, and its projection-lemma bases: ``U = Gam diag(su) Wu'``,
+    ``V' = Lam diag(sv) Wv'`` (thin SVDs on the numerical ranks), ``Nu`` / ``Nv`` orthonormal
+    complements of Gam / Lam, ``T = [Gam, Nu]``."""
+
+    nk: int
+    T0: np.ndarray
+    E: np.ndarray
+    U: np.ndarray
+    V: np.ndarray
+    Gam: np.ndarray
+    su: np.ndarray
+    Wu: np.ndarray
+    Lam: np.ndarray
+    sv: np.ndarray
+    Wv: np.ndarray
+    Nu: np.ndarray
+    Nv: np.ndarray
+
+    @property
+    def T(self) -> np.ndarray:
+        return np.hstack([self.Gam, self.Nu])
+
+    def omega(self, values) -> np.ndarray:
+        """Omega (minimum norm) from ``O`` with ``U Omega V = Gam O Lam'``."""
+        O = values["O"] if isinstance(values, dict) else values
+        return (self.Wu / self.su) @ O @ (self.Wv / self.sv).T
+
+
+def _projection_data(p, Xc: np.ndarray) -> _Projection:
     n, nw, nu, nz, ny = p.sizes
     nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
-    prob = LmiProblem("hinf controller (normalized)")
+    nx = n + nk
+    At0, Bt0, Ct0 = Xh @ A0 @ Xih, Xh @ B1, C1 @ Xih
+    T0 = np.block([[At0 + At0.T, Bt0, Ct0.T],
+                   [Bt0.T, np.zeros((nw, nw)), p.D11.T],
+                   [Ct0, p.D11, np.zeros((nz, nz))]])
+    E = sla.block_diag(np.zeros((nx, nx)), np.eye(nw + nz))
+    U = np.vstack([XB0, np.zeros((nw, nk + nu)), D12])
+    V = np.hstack([C0i, D21, np.zeros((nk + ny, nz))])
+    Gam, su, Wu = _orth_range(U)
+    Lam, sv, Wv = _orth_range(V.T)
+    Nu = sla.null_space(Gam.T) if 0 < Gam.shape[1] < U.shape[0] else np.zeros((U.shape[0], 0))
+    Nv = sla.null_space(Lam.T) if 0 < Lam.shape[1] < V.shape[1] else np.zeros((V.shape[1], 0))
+    if Gam.shape[1] == 0:
+        Nu = np.eye(U.shape[0])
+    if Lam.shape[1] == 0:
+        Nv = np.eye(V.shape[1])
+    return _Projection(nk, T0, E, U, V, Gam, su, Wu, Lam, sv, Wv, Nu, Nv)
+
+
+def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
+    """The bounded-real LMI at fixed ``X_cl`` as an SDP in the controller (module docstring).
+
+    Written in the projection basis (:func:`_projection_data`): rows rotated by the orthogonal
+    ``T = [Gamma, U_perp]`` and the controller entered as ``O`` with ``U Omega V = Gamma O Lambda'``.
+    An orthogonal congruence keeps every eigenvalue and the change of variables is one-to-one
+    (minimum-norm Omega where U or V lose rank), so the level, the margin ``t`` and the feasible
+    set are those of the LMI in Omega. But each entry of O now enters one row and column of the
+    LMI instead of all of them: on a cooperative F-16 agent (44 x 44 LMI, 342 controller entries)
+    the constraint matrix has 13.7e3 nonzeros instead of 275e3, clarabel takes 0.5-0.6 s instead of
+    2.6-3.2 s, and it no longer stops with a NumericalError on an ill-conditioned X_cl.
+    ``congruence``: the last resort of :func:`controller_from_lyapunov`, the Omega form with the
+    diagonal congruence below.
+    """
+    if congruence:
+        return _controller_lmi_congruence(p, Xc, level)
+    d = _projection_data(p, Xc)
+    N, r = d.T.shape[0], d.Gam.shape[1]
+    prob = LmiProblem("hinf controller (projection basis)")
+    O = prob.full(r, d.Lam.shape[1], "O")
+    TtT0, TtE = d.T.T @ d.T0 @ d.T, d.T.T @ d.E @ d.T
+    g = prob.scalar("gamma") if level is None else level
+    F = TtT0 - g * TtE + he(np.eye(N)[:, :r] @ O @ (d.Lam.T @ d.T))
+    if level is None:
+        prob.add_lmi(F, "<=", name="bounded real, storage I")
+        prob.minimize(g)
+    else:  # fixed level: the most strictly feasible controller (relative margin t <= 1)
+        t = prob.scalar("t")
+        prob.add_lmi(F + t * np.eye(N), "<=", name="bounded real, storage I, margin t")
+        prob.add_linear(t, "<=", 1.0, name="t <= 1")
+        prob.minimize(-1.0 * t)
+    return prob, d.nk, d.omega
+
+
+def _controller_lmi_congruence(p, Xc: np.ndarray, level=None):
+    n, nw, nu, nz, ny = p.sizes
+    nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
+    prob = LmiProblem("hinf controller (normalized, congruence)")
     Om = prob.full(nk + nu, nk + ny, "Omega")
     At = Xh @ A0 @ Xih + XB0 @ Om @ C0i
     Bt = Xh @ B1 + XB0 @ Om @ D21
@@ -113,27 +204,25 @@ def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
     F = sym_bmat([[he(At), Bt, Ct.T],
                   [None, -(g * np.eye(nw)), Dt.T],
                   [None, None, -(g * np.eye(nz))]])
-    # ``congruence``: an ill-conditioned X_cl leaves the normalized state block orders of magnitude
-    # above the level (|Xh A0 Xih| 1.3e5 against 0.39 for a cooperative F-16 agent): clarabel then
-    # stops with a NumericalError at its first iteration and the fallback chain spends 1.5 s per
-    # solve in CSDP. A diagonal congruence D F D (same feasible Omega) brings the blocks to unit size
-    # (0.37 s, solved), but its "most strictly feasible" Omega is another one, nearly on the state
-    # block's boundary (margin 4e-10): the F-16 single-agent K_nom analysed at 2.128 instead of 1.906
-    # with it. So it is only the last resort, after the backends' chain.
+    # an ill-conditioned X_cl leaves the normalized state block orders of magnitude above the
+    # level (|Xh A0 Xih| 1.3e5 against 0.39 for a cooperative F-16 agent). A diagonal congruence
+    # D F D (same feasible Omega) brings the blocks to unit size, but its "most strictly feasible"
+    # Omega is another one, nearly on the state block's boundary (margin 4e-10): the F-16
+    # single-agent K_nom analysed at 2.128 instead of 1.906 with it. So it is only the last resort.
     a = np.linalg.norm(Xh @ A0 @ Xih, 2) + np.linalg.norm(XB0, 2) * np.linalg.norm(C0i, 2)
     ref = 1.0 if level is None else max(level, 1e-12)
-    if congruence and a > ref:
+    if a > ref:
         dd = np.r_[np.full(At.shape[0], 1.0 / math.sqrt(a)), np.full(nw + nz, 1.0 / math.sqrt(ref))]
         F = np.diag(dd) @ F @ np.diag(dd)
     if level is None:
         prob.add_lmi(F, "<=", name="bounded real, storage I")
         prob.minimize(g)
-    else:  # fixed level: the most strictly feasible Omega (relative margin t <= 1)
+    else:
         t = prob.scalar("t")
         prob.add_lmi(F + t * np.eye(F.shape[0]), "<=", name="bounded real, storage I, margin t")
         prob.add_linear(t, "<=", 1.0, name="t <= 1")
         prob.minimize(-1.0 * t)
-    return prob, nk
+    return prob, nk, lambda values: values["Omega"]
 
 
 def _orth_range(M, rtol=1e-10):
@@ -187,22 +276,11 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bo
     level, on the cooperative F-16 agents), and such a K_nom was not robust at all under the IQC
     analysis (gamma inf / 169 against 7.79 / 8.54): it is not the default.
     """
-    n, nw, nu, nz, ny = p.sizes
-    nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i = _normalized_data(p, Xc)
-    nx = n + nk
-    At0, Bt0, Ct0 = Xh @ A0 @ Xih, Xh @ B1, C1 @ Xih
-    T0 = np.block([[At0 + At0.T, Bt0, Ct0.T],
-                   [Bt0.T, np.zeros((nw, nw)), p.D11.T],
-                   [Ct0, p.D11, np.zeros((nz, nz))]])
-    E = sla.block_diag(np.zeros((nx, nx)), np.eye(nw + nz))
-    U = np.vstack([XB0, np.zeros((nw, nk + nu)), D12])
-    V = np.hstack([C0i, D21, np.zeros((nk + ny, nz))])
-    Gam, su, Wu = _orth_range(U)
-    LamT, sv, Wv = _orth_range(V.T)
+    d = _projection_data(p, Xc)
+    nk, T0, E, U, V, Gam, su, Wu, LamT, sv, Wv, Nu, Nv = (d.nk, d.T0, d.E, d.U, d.V, d.Gam, d.su, d.Wu, d.Lam,
+                                                            d.sv, d.Wv, d.Nu, d.Nv)
     if Gam.shape[1] == 0 or LamT.shape[1] == 0:
         return None
-    Nu = sla.null_space(Gam.T) if Gam.shape[1] < U.shape[0] else np.zeros((U.shape[0], 0))
-    Nv = sla.null_space(LamT.T) if LamT.shape[1] < V.shape[1] else np.zeros((V.shape[1], 0))
     g_min = max(_level_threshold(Nu.T @ T0 @ Nu, Nu.T @ E @ Nu), _level_threshold(Nv.T @ T0 @ Nv, Nv.T @ E @ Nv))
     if level_only:
         return g_min
@@ -263,16 +341,16 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
         g = controller_explicit(p, Xc, backoff, level_only=True)
         gk = float(g) if g is not None and math.isfinite(g) else None
     if gk is None:
-        prob, nk = _controller_lmi(p, Xc)
+        prob, nk, _ = _controller_lmi(p, Xc)
         gk = float(prob.solve(options).values["gamma"])
     level = max(gk, 1e-12) * (1 + backoff)
-    prob, nk = _controller_lmi(p, Xc, level)
+    prob, nk, omega = _controller_lmi(p, Xc, level)
     try:
         res = prob.solve(options)
     except InfeasibleError:  # no backend solved it: the congruence-scaled LMI
-        prob, nk = _controller_lmi(p, Xc, level, congruence=True)
+        prob, nk, omega = _controller_lmi(p, Xc, level, congruence=True)
         res = prob.solve(options)
-    O = res.values["Omega"]
+    O = omega(res.values)
     return O[:nk, :nk], O[:nk, nk:], O[nk:, :nk], O[nk:, nk:], level, res
 
 
