@@ -235,3 +235,44 @@ def test_secant_level_search_raises_when_nothing_is_certified():
         secant_level_search(lambda s: (math.inf, None), 0.0, 1.0, expand=5)
     with pytest.raises(DimensionError):
         secant_level_search(lambda s: (1.0, None), 0.0, 0.0)
+
+
+@pytest.mark.parametrize("f, start", [(lambda s: s - 2.0, 3.0), (lambda s: s - 2.0, 1.0),
+                                      (lambda s: math.tanh(5.0 * (s - 2.0)), 0.3),
+                                      (lambda s: (s - 2.0) ** 3 + 0.01 * (s - 2.0), 10.0),
+                                      (lambda s: 1.0 - 4.0 / s ** 2, 50.0)])
+def test_margin_level_search_finds_the_root_of_the_margin(f, start):
+    """A nondecreasing margin t(s) with its root at 2: the least certified level is within rel_tol
+    above it, every probe below it is refused, and a near-linear margin takes a few probes where
+    bisection from the same bracket would take log2(width / rel_tol)."""
+    from drake_coop.lmi import margin_level_search
+
+    calls = []
+
+    def probe(s):
+        calls.append(s)
+        t = f(s)
+        return t, ("certificate", s) if t >= 0 else None
+
+    out = margin_level_search(probe, 0.1, start, rel_tol=1e-4)
+    assert out.witness == ("certificate", out.upper)
+    assert 2.0 <= out.upper <= 2.0 * (1 + 1e-4) and out.lower <= 2.0
+    assert all((s >= 2.0) == ok for s, ok in out.history)
+    assert len(calls) <= (6 if f(3.0) == 1.0 else 30)
+
+
+def test_margin_level_search_failed_probes_and_errors():
+    """A failed probe (NaN) is refused, which can only raise the result; no feasible level raises."""
+    from drake_coop.lmi import margin_level_search
+
+    def probe(s):
+        if 1.9 < s < 2.3:
+            return math.nan, None
+        return s - 2.0, (s if s >= 2.0 else None)
+
+    out = margin_level_search(probe, 0.0, 1.0, rel_tol=1e-3)
+    assert 2.3 <= out.upper <= 2.3 * (1 + 1e-3) + 1e-12
+    with pytest.raises(InfeasibleError):
+        margin_level_search(lambda s: (-1.0, None), 0.0, 1.0, expand=3)
+    with pytest.raises(DimensionError):
+        margin_level_search(lambda s: (1.0, s), 1.0, 0.5)

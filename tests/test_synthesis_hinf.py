@@ -135,3 +135,33 @@ def test_explicit_reconstruction_matches_the_sdp_one(seed):
     assert levels["projection"] == pytest.approx(levels["sdp"], rel=1e-5)
     with pytest.raises(ValueError):
         controller_from_lyapunov(p, Xc, method="riccati")
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_projection_basis_lmi_is_the_omega_lmi(seed):
+    """The reconstruction SDP in the projection basis (rows rotated by [Gamma, U_perp], controller
+    entered as O with U Omega V = Gamma O Lambda') is the bounded-real LMI in Omega: at the
+    returned Omega the normalized bounded-real matrix has largest eigenvalue -t, the SDP's margin,
+    and its constraint matrix is far sparser."""
+    from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
+    from drake_coop.synthesis.reconstruct import (_controller_lmi, _projection_data, balance_states, balanced,
+                                                  controller_explicit)
+
+    G, _ = regular_plant(seed)
+    p = plant_parts(balanced(G, balance_states([(G.A, G.B, G.C)])))
+    R, S, gopt, _ = solve_xy([p])
+    R, S, _, _ = solve_xy([p], gamma_fixed=gopt * 1.01, scale=10 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1))
+    Xc = closed_loop_lyapunov(R, S)
+    level = controller_explicit(p, Xc, level_only=True) * 1.001
+    prob, nk, omega = _controller_lmi(p, Xc, level)
+    res = prob.solve()
+    Om = omega(res.values)
+    d = _projection_data(p, Xc)
+    X = d.U @ Om @ d.V
+    F = d.T0 - level * d.E + X + X.T
+    t = float(res.values["t"])
+    assert 0 < t <= 1
+    assert np.linalg.eigvalsh(F)[-1] == pytest.approx(-t, rel=1e-4, abs=1e-9)
+    prob_min, _, _ = _controller_lmi(p, Xc)
+    assert float(prob_min.solve().values["gamma"]) == pytest.approx(level / 1.001, rel=1e-5)
+    assert res.info["nnz"] < 0.5 * F.shape[0] * (F.shape[0] + 1) / 2 * Om.size

@@ -34,7 +34,9 @@ import numpy as np
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, StabilityError
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace
-from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect, he, secant_level_search, sym_bmat
+from drake_coop.lmi import (LmiProblem, SolveOptions, SolveStatus, bisect, he, margin_level_search,
+                            secant_level_search, sym_bmat)
+from drake_coop.lmi.bisection import bisect_from
 
 __all__ = ["robust_performance", "RobustPerformance", "RobustCertificate", "extended_system",
            "ExtendedSystem"]
@@ -196,8 +198,11 @@ class RobustPerformance:
                 "certificate_max_eig": self.certificate.max_eig(), "solves": len(self.history) or 1}
 
 
-def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False, unit_rows: int = 0):
+def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False, unit_rows: int = 0, margin_var: bool = False):
     """The LMI problem; gamma2=None makes gamma^2 a decision variable (minimized).
+
+    ``margin_var`` (with a fixed gamma2): the margin is a variable ``t <= 1`` (maximized) in
+    ``F + t s I <= 0``, ``s`` the LMI's scale, instead of the constant ``margin``.
 
     ``unit_rows``: the last ``unit_rows`` performance outputs are at level one beside the inputs
     (a mixed supply ``|z_a|^2 - gamma^2 (|w|^2 - |z_b|^2)`` after multiplying through by
@@ -231,7 +236,13 @@ def _build(ext: ExtendedSystem, gamma2=None, margin=0.0, x_psd=False, unit_rows:
     else:
         F = F - gamma2 * Ew
     scale = max(1.0, float(np.abs(const).max()) if const.size else 1.0)
-    prob.add_lmi(F, "<=", margin=margin * scale, name="iqc")
+    if margin_var and gamma2 is not None:
+        t = prob.scalar("t")
+        prob.add_lmi(F + (scale * t) * np.eye(n + m), "<=", name="iqc, margin t")
+        prob.add_linear(t, "<=", 1.0, name="t <= 1")
+        prob.minimize(-1.0 * t)
+    else:
+        prob.add_lmi(F, "<=", margin=margin * scale, name="iqc")
     return prob
 
 
@@ -270,9 +281,10 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         bisection on gamma (``rel_tol``).
     margin : float
         Strictness margin of the LMI, relative to its constant term.
-    search : {"auto", "secant", "bisection"}
+    search : {"auto", "margin", "secant", "bisection"}
         Scaled set: how the least level is searched (:func:`scaled_level_search`, a few
-        optimizations at fixed scales, or bisection on feasibility LMIs). Both return a level
+        optimizations at fixed scales, :func:`scaled_margin_search`, regula falsi on the LMI's
+        largest margin, or bisection on feasibility LMIs). All return a level
         certified by a re-verified LMI, equal to within ``rel_tol``. ``"auto"``:
         :func:`auto_search`.
     start : float, optional
@@ -310,14 +322,21 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         out = scaled_level_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
                                   margin=margin, x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats,
                                   history=history)
+    elif search == "margin":
+        out = scaled_margin_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
+                                   x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats, history=history)
     elif search == "bisection":
         def feasible(gamma):
             return scaled_feasible(system, uncertainty, performance, gamma, options=options, margin=margin,
                                    x_psd=x_psd, stats=stats, history=history)
 
-        out = bisect(feasible, 0.0, start or 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
+        if start:  # a guess (e.g. the previous iterate's level): walk from it, then bisect the bracket
+            out = bisect_from(feasible, start, 0.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
+        else:
+            out = bisect(feasible, 0.0, 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
     else:
-        raise DimensionError(f"robust_performance: search must be 'auto', 'secant' or 'bisection', got {search!r}")
+        raise DimensionError(f"robust_performance: search must be 'auto', 'margin', 'secant' or 'bisection', "
+                             f"got {search!r}")
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],
                              stats["backend"], stats["iters"], history)
@@ -326,7 +345,10 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
 #: extended systems up to this many states use the secant search by default (measured here: a
 #: 30-state per-agent analysis 3 SDPs / 1.1 s instead of 9 / 2.6 s; a 60-state lumped one needs
 #: 15-37 s per fixed-scale optimization, which clarabel ends "AlmostSolved" on the LMI's boundary,
-#: against 3-10 s per feasibility probe: bisection 81 s, secant 156 s)
+#: against 3-10 s per feasibility probe: bisection 81 s, secant 156 s). The margin search is no
+#: alternative there: on the 60-state lumped loop of Table 2.4 row 1 clarabel's largest margin was
+#: negative (-1.2e-4 at level 0.46) where a feasibility LMI found a point with max eig -6.8e-5, and
+#: the search ended at 0.588 / 0.532 against bisection's 0.216 / 0.227 (K_nom / K_rob).
 SECANT_MAX_STATES = 40
 
 
@@ -374,6 +396,58 @@ def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=N
     if history is not None:
         history.append({"gamma": gamma, "feasible": ok, "lambdas": lam.tolist()})
     return (cert, lam, ext_s) if ok else None
+
+
+#: The margin a level needs in :func:`scaled_margin_search` (relative to the LMI's scale). The
+#: feasibility LMIs of bisection ask for 1e-7 as a constraint but meet it only to the solver's
+#: tolerance; here it is the maximized margin itself that is compared, and at 1e-7 that refused
+#: levels bisection certifies (F-16 agent of Table 2.4 row 1: 0.958 against 0.944). The
+#: certificate is checked by eigenvalues either way (``max eig < 0``, here <= -1e-9 s).
+MARGIN_SEARCH_MARGIN = 1e-9
+
+
+def scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = MARGIN_SEARCH_MARGIN,
+                  x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
+    """The largest margin ``t`` of the scaled-set LMI at level ``gamma`` (that of
+    :func:`scaled_feasible`, with ``F + t s I <= 0`` and ``t`` maximized, ``t <= 1``; ``s`` the
+    LMI's scale). Returns ``(t, witness)``: the witness ``(certificate, lambdas, extended system)``
+    when ``t >= margin`` and the certificate verifies -- the most strictly feasible (X, lambda)
+    at that level, never a point on the LMI's boundary. ``t`` is NaN when the solver failed.
+    One SDP like the feasibility LMI, and ``t`` says how far the level is from the least one
+    (:func:`drake_coop.lmi.margin_level_search`)."""
+    tb = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
+    ext_s = level_scaled(ext, gamma, unit_rows)
+    prob = _build(ext_s, 1.0, 0.0, x_psd, margin_var=True)
+    if stats is not None:
+        stats["build"] += time.perf_counter() - tb
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        if history is not None:
+            history.append({"gamma": gamma, "feasible": False, "margin": math.nan})
+        return math.nan, None
+    _tally(stats, res)
+    t = float(res.values["t"])
+    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
+    cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
+    ok = t >= margin and cert.verify()
+    if history is not None:
+        history.append({"gamma": gamma, "feasible": ok, "margin": t, "lambdas": lam.tolist()})
+    return t - margin, ((cert, lam, ext_s) if ok else None)
+
+
+def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
+                         margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0, rel_tol: float = 1e-4,
+                         gamma_max: float = 1e6, stats=None, history=None):
+    """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
+    :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
+    def probe(s):
+        return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
+                             unit_rows=unit_rows, stats=stats, history=history)
+
+    return margin_level_search(probe, lo, start, rel_tol=rel_tol,
+                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
 
 
 def scaled_probe(system, uncertainty, performance, scale: float, *, options=None, margin: float = 1e-7,

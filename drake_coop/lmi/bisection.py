@@ -7,7 +7,7 @@ from typing import Callable
 
 from drake_coop.errors import DimensionError, InfeasibleError
 
-__all__ = ["bisect", "bisect_from", "secant_level_search", "BisectionResult"]
+__all__ = ["bisect", "bisect_from", "secant_level_search", "margin_level_search", "BisectionResult"]
 
 
 @dataclass
@@ -200,3 +200,94 @@ def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float
     if w_hi is None:
         raise InfeasibleError("secant_level_search: no certified level")
     return BisectionResult(hi, lo, w_hi, history)
+
+
+def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float, rel_tol: float = 1e-4,
+                        step: float = 2e-2, max_iter: int = 40, expand: int = 20) -> BisectionResult:
+    """The least level at which a monotone feasibility problem is feasible, from the *margin* of each
+    probe instead of its yes / no: bisection's ``log2(width / rel_tol)`` tests become a few.
+
+    ``probe(s)`` returns ``(t, witness)``: ``t`` the largest margin by which the problem at level
+    ``s`` is feasible, less the margin required (negative when ``s`` is refused; NaN when the
+    solver failed), nondecreasing in ``s``; ``witness`` a verified certificate of ``s`` (not None
+    iff ``s`` counts as feasible). The least feasible level is the root of ``t``.
+
+    Before there is a bracket the search steps away from ``start`` (a relative ``step`` first,
+    then along the secant of the last two probes: up at most to twice the level, down at most to
+    the middle of the known bracket);
+    on a bracket it takes Illinois-modified regula falsi steps (the end point kept twice in a
+    row has its value halved, so neither end stalls; a bisection step after four in a row). Each probe is placed a hair
+    (``rel_tol / 4``) across the estimate from the last one -- below it after a feasible probe,
+    above after a refused one -- so that the next probe closes the bracket. ``upper`` is the
+    least level certified (``witness``), ``lower`` the largest refused; ``lo`` is a level known
+    infeasible (the search stays above it). A failed probe (NaN) counts as refused, which can
+    only raise the result.
+
+    >>> out = margin_level_search(lambda s: (s - 2.0, True if s >= 2.0 else None), 0.0, 3.0, rel_tol=1e-3)
+    >>> bool(2.0 <= out.upper <= 2.0 * (1 + 1e-3)), len(out.history) <= 5
+    (True, True)
+    """
+    import math
+
+    if not (start > 0 and math.isfinite(start) and start > lo):
+        raise DimensionError(f"margin_level_search: need a finite start > max(lo, 0), got start={start}, lo={lo}")
+    lo = max(float(lo), 0.0)
+    a, ta = lo, math.nan                     # largest level refused, and its margin
+    b, tb, w_b = math.inf, math.nan, None    # least level certified
+    pts, history = [], []
+    kept, streak = None, 0                   # which end the last probes moved, how often in a row
+    s, k = float(start), 0
+    hair = 0.25 * rel_tol
+    for _ in range(max_iter):
+        t, w = probe(s)
+        t = float(t)
+        ok = w is not None
+        history.append((s, ok))
+        moved = None
+        if ok and s < b:
+            b, tb, w_b, moved = s, t, w, "b"
+        elif not ok and s > a:
+            a, ta, moved = s, (t if math.isfinite(t) and t < 0 else math.nan), "a"
+        streak = streak + 1 if moved is not None and moved == kept else 1
+        kept = moved if moved is not None else kept
+        if math.isfinite(t):
+            pts.append((s, t))
+        if b < math.inf and b - a <= rel_tol * b:
+            break
+        sec = None
+        if len(pts) >= 2:
+            (s1, t1), (s2, t2) = pts[-2], pts[-1]
+            if s2 != s1 and (t2 - t1) / (s2 - s1) > 0:
+                sec = s2 - t2 * (s2 - s1) / (t2 - t1)
+        if b == math.inf:  # nothing certified yet: up
+            k += 1
+            if k > expand + 2:
+                raise InfeasibleError(f"margin_level_search: no feasible level up to {s}")
+            # the secant keeps falling short (or probes fail): overshoot it, and step at least geometrically
+            over = 0.0 if k <= 2 else 2.0 ** (k - 3)
+            least = s * (1 + (hair if k <= 2 else min(1.0, step * 4 ** (k - 2))))
+            if sec is not None and math.isfinite(sec):
+                s = min(max(sec * (1 + hair) + over * max(sec - s, 0.0), least), 2.0 * s)
+            else:
+                s = s * (1 + step * 2 ** (k - 1))
+            continue
+        if not math.isfinite(ta):  # nothing refused with a margin yet: down, not below the middle of [a, b]
+            k += 1
+            floor = 0.5 * (a + b)
+            over = 0.0 if k <= 2 else 2.0 ** (k - 3)
+            most = min(s, b) * (1 - (hair if k <= 2 else step * 2 ** (k - 3)))
+            if sec is not None and math.isfinite(sec) and sec < b:
+                s = max(min(sec * (1 - hair) - over * (b - sec), most), floor)
+            else:
+                s = max(b * (1 - step * 2 ** (k - 1)), floor)
+            continue
+        fa = ta * (0.5 ** (streak - 1) if kept == "b" else 1.0)   # Illinois: the end kept in a row
+        fb = tb * (0.5 ** (streak - 1) if kept == "a" else 1.0)
+        mid = math.sqrt(a * b) if a > 0 else 0.5 * (a + b)
+        cand = a - fa * (b - a) / (fb - fa) if fb > fa and streak < 4 else mid   # 4 in a row: bisect
+        s = cand * (1 - hair) if history[-1][1] else cand * (1 + hair)
+        if not (a < s < b):
+            s = mid
+    if w_b is None:
+        raise InfeasibleError("margin_level_search: no certified level")
+    return BisectionResult(b, a, w_b, history)

@@ -112,10 +112,10 @@ def implied_bound(result: dict, A, *, which: str = "K_rob", options: SolveOption
         pt = {"verified": common is not None, "stable": bool(HL.is_stable())}
         if lumped_check:
             lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
-            # first probe at the distributed bound (the lumped level is below it when it verifies)
-            start = (common or g0) * (1 + 1e-3)
+            # no start: a guess makes the bisection walk from it, and the lumped level is far below the
+            # distributed bound (row 1: 0.22 against 0.97); bisection on [0, 1] (doubled if need be)
             pt["lumped_gamma"] = robust_performance(HL, lunc, ("w1", "z1"), scaled=True, options=options or FAST,
-                                                    rel_tol=1e-3, start=start).gamma
+                                                    rel_tol=1e-3).gamma
             pt["nominal_hinf"] = hinf_norm(HL.subsystem(outputs="z1", inputs="w1"))
         out["points"].append(pt)
     out["verified"] = common is not None

@@ -308,24 +308,29 @@ FAST = SolveOptions(backend="clarabel", fallback=False)
 
 def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None = None, rel_tol: float = 1e-3,
                              gamma_max: float = 1e3, start: float | None = None,
-                             search: str = "bisection") -> RobustPerformance:
+                             search: str = "margin") -> RobustPerformance:
     """Per-agent certificate of Table 2.2 step 18: the smallest gamma with
     ``V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0`` for the closed
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
     level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
 
-    ``search="bisection"`` (default): feasibility LMIs, from ``start`` (e.g. the previous
-    iterate's gamma) by :func:`drake_coop.lmi.bisection.bisect_from` when it is given.
+    ``search="margin"`` (default): :func:`drake_coop.iqc.analysis.scaled_margin_search`, the
+    largest margin of the LMI at each probed level and regula falsi on it, from ``start`` (e.g.
+    the previous iterate's gamma) when it is given. Measured on the F-16 agent of row 1: 4-6
+    SDPs from a start within 5 % (0.8-1.3 s) against bisection's 6-11 (1.7-3.0 s), and the
+    level 0.938 against bisection's 0.943-0.945 (its feasibility LMIs fail near the boundary).
+    ``"bisection"``: feasibility LMIs, by :func:`drake_coop.lmi.bisection.bisect_from` from ``start``
+    when it is given.
     ``"secant"``: :func:`drake_coop.iqc.analysis.scaled_level_search`, the best z1 level at
     fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
     spatial row staying at level one); ``"auto"``: by the extended system's size
-    (:func:`drake_coop.iqc.analysis.auto_search`). Bisection is the default because with agents
-    that track their targets the level is set by the unit-level spatial row under the scaled
-    edge uncertainty, not by z1: the fixed-scale optimum of z1 sits far below the scale (0.13-0.16
-    at scales 0.92-1.31 for the F-16 agent of row 1) and on the LMI's boundary, its certificate
-    does not verify and every probe needs a feasibility LMI as well (measured: 26 SDPs and 11.3 s
-    against 14 and 4.6 s from a cold bracket)."""
-    from drake_coop.iqc.analysis import auto_search, scaled_level_search
+    (:func:`drake_coop.iqc.analysis.auto_search`). The secant search does not suit these agents:
+    with agents that track their targets the level is set by the unit-level spatial row under the
+    scaled edge uncertainty, not by z1; the fixed-scale optimum of z1 sits far below the scale
+    (0.13-0.16 at scales 0.92-1.31 for the F-16 agent of row 1) and on the LMI's boundary, its
+    certificate does not verify and every probe needs a feasibility LMI as well (measured: 26 SDPs
+    and 11.3 s against bisection's 14 and 4.6 s from a cold bracket)."""
+    from drake_coop.iqc.analysis import MARGIN_SEARCH_MARGIN, auto_search, scaled_level_search, scaled_margin_search
 
     if search == "auto":
         search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0])
@@ -354,6 +359,11 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                       x_psd=x_psd, unit_rows=1, rel_tol=rel_tol, gamma_max=gamma_max,
                                       stats=stats, history=history)
             cert = out.witness[0]
+        elif search == "margin":
+            out = scaled_margin_search(H, unc, ("p", "q"), lo=lo, start=first, options=options, margin=MARGIN_SEARCH_MARGIN,
+                                       x_psd=x_psd, unit_rows=1, rel_tol=rel_tol, gamma_max=gamma_max,
+                                       stats=stats, history=history)
+            cert = out.witness[0]
         elif search == "bisection":
             expand = max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1)
             if start is not None and first == float(start):  # a guess (the previous iterate's level)
@@ -362,7 +372,8 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                 out = bisect(feasible, lo, first, rel_tol=rel_tol, expand=expand)
             cert = out.witness
         else:
-            raise DimensionError(f"mixed_robust_performance: search must be 'secant' or 'bisection', got {search!r}")
+            raise DimensionError(f"mixed_robust_performance: search must be 'margin', 'secant' or 'bisection', "
+                                 f"got {search!r}")
     except InfeasibleError:
         return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0, history)
     return RobustPerformance(out.upper, _named(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],

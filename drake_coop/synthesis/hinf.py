@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -155,6 +155,10 @@ class HinfSynthesis:
                 "refreshed": self.refreshed, **self.timing}
 
 
+#: solver tolerance of step (2), the best-coupled (R, S) at the backed-off level
+XY_COUPLING_TOL = 1e-6
+
+
 def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="", bound: float = 1e5,
              scale: float | None = None, coupling: float = 1e-6):
     """Steps (1)/(2) for one or several plants sharing (R, S). Returns ``(R, S, gamma, result)``.
@@ -180,6 +184,9 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
         prob.add_lmi(bound * I - S, ">=", name="S bound")
         prob.minimize(g)
     else:  # the best-coupled (R, S) of bounded size at the backed-off level
+        # any well-coupled feasible point will do, not the optimum: a looser tolerance (1e-6) halves
+        # clarabel's iterations here (cooperative F-16 agents: 65 -> 32, 93 -> 38)
+        options = replace(options or SolveOptions(), tol=max((options or SolveOptions()).tol, XY_COUPLING_TOL))
         a = prob.scalar("alpha")
         margin = 1e-7 * max(1.0, gamma_fixed)
         for k, p in enumerate(parts_list):
