@@ -276,3 +276,31 @@ def test_margin_level_search_failed_probes_and_errors():
         margin_level_search(lambda s: (-1.0, None), 0.0, 1.0, expand=3)
     with pytest.raises(DimensionError):
         margin_level_search(lambda s: (1.0, s), 1.0, 0.5)
+
+
+@pytest.mark.parametrize("point, accepted", [(2.0, True), (0.5, False)])
+def test_accept_verified_takes_a_stopped_solver_point_only_when_it_verifies(monkeypatch, point, accepted):
+    """A solver stop short of convergence ("InsufficientProgress") gives a FEASIBLE result with
+    accept_verified when its point satisfies every constraint, and is a failure otherwise (or
+    without the option)."""
+    from drake_coop.lmi import SolveStatus
+    import drake_coop.lmi.solver as solver_mod
+
+    prob = LmiProblem("stopped")
+    x = prob.scalar("x")
+    prob.add_lmi(x * np.eye(2), ">=", margin=1.0)
+    prob.minimize(x)
+
+    def stopped(name, problem, data, options):
+        return np.array([point]), "failed", "InsufficientProgress", 7, 0.0, {}
+
+    monkeypatch.setattr(solver_mod, "_run_backend", stopped)
+    opts = SolveOptions(backend="clarabel", fallback=False, accept_verified=True)
+    if accepted:
+        res = prob.solve(opts)
+        assert res.status is SolveStatus.FEASIBLE and res.feasible and res.values["x"] == pytest.approx(point)
+    else:
+        with pytest.raises(InfeasibleError):
+            prob.solve(opts)
+    with pytest.raises(InfeasibleError):
+        prob.solve(SolveOptions(backend="clarabel", fallback=False))

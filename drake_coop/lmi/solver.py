@@ -26,6 +26,7 @@ _DRAKE = {"drake-clarabel": "ClarabelSolver", "csdp": "CsdpSolver", "scs": "ScsS
 
 class SolveStatus(enum.Enum):
     OPTIMAL = "optimal"            # solved and the certificate re-check passed
+    FEASIBLE = "feasible"          # stopped short of optimality, but its point verifies (SolveOptions.accept_verified)
     INFEASIBLE = "infeasible"      # the solver reports (primal) infeasibility
     UNVERIFIED = "unverified"      # the solver reports success but the certificate fails
     FAILED = "failed"              # numerical failure / iteration limit / unbounded
@@ -41,6 +42,12 @@ class SolveOptions:
     from an interior-point solver is trusted).
     tol : solver tolerance; feas_tol : allowed relative violation in the certificate re-check
     (``min eig >= -feas_tol * scale``); threads : 0 lets clarabel choose; max_iter.
+    accept_verified : a solver that stops without converging (clarabel "InsufficientProgress",
+    an iteration limit) but whose point verifies every constraint gives a FEASIBLE result instead
+    of the next backend -- for problems where any verified point will do (the coupling step of
+    the H-inf elimination: on the lumped 39-state plant of Table 2.4 row 4 clarabel stopped there
+    after 24 s with a point violating nothing by more than 5e-12, and the chain then spent
+    minutes in Drake's Clarabel and CSDP).
     """
 
     backend: str = "auto"
@@ -52,6 +59,7 @@ class SolveOptions:
     max_iter: int = 300
     verbose: bool = False
     time_limit: float | None = None
+    accept_verified: bool = False
 
     def __post_init__(self):
         if self.backend != "auto" and self.backend not in BACKENDS:
@@ -127,7 +135,7 @@ class LmiResult:
 
     @property
     def feasible(self) -> bool:
-        return self.status is SolveStatus.OPTIMAL
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE)
 
     def __getitem__(self, name):
         return self.values[name]
@@ -244,7 +252,8 @@ def solve(problem, options: SolveOptions | None = None) -> LmiResult:
         except SolverUnavailableError as exc:
             attempts.append({"backend": name, "status": "unsupported", "detail": str(exc)})
             continue
-        if x.size and not np.all(np.isfinite(x)):
+        finite = bool(np.all(np.isfinite(x)))
+        if x.size and not finite:
             code = "infeasible" if code == "infeasible" else "failed"
             x = np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
         cert = Certificate(problem, x, options.feas_tol)
@@ -252,14 +261,17 @@ def solve(problem, options: SolveOptions | None = None) -> LmiResult:
             status = SolveStatus.OPTIMAL if cert.verify() else SolveStatus.UNVERIFIED
         elif code == "infeasible":
             status = SolveStatus.INFEASIBLE
+        elif options.accept_verified and x.size and finite and cert.verify():
+            status = SolveStatus.FEASIBLE
         else:
             status = SolveStatus.FAILED
         obj = float(problem.objective.value(x)[0, 0]) if problem.objective is not None and x.size else 0.0
         attempts.append({"backend": name, "status": status.value, "solver_status": st, "solve_s": solve_s,
-                         "worst_margin": cert.worst if (x.size and code == "ok") else None})
+                         "worst_margin": cert.worst if (x.size and status is not SolveStatus.FAILED
+                                                        and code != "infeasible") else None})
         last = LmiResult(status, obj, _values(problem, x), name, data.build_s, solve_s, iters, cert, st,
                          attempts, info)
-        if status is SolveStatus.OPTIMAL:
+        if status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE):
             return last
         if status is SolveStatus.INFEASIBLE and not (options.fallback and options.fallback_on_infeasible):
             break

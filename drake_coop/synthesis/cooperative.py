@@ -244,6 +244,20 @@ def _points(plant):
 
 
 # ---------------------------------------------------------------------------------------------- lumped
+def _warm_started(analysis):
+    """``analysis(plant, K, start)`` as ``(plant, K) -> (gamma, lambdas, results)`` that starts each
+    search at the previous call's (finite) level: K_nom's, then each robust iterate's."""
+    last = [None]
+
+    def ana(p, K):
+        out = analysis(p, K, last[0])
+        if math.isfinite(out[0]):
+            last[0] = out[0]
+        return out
+
+    return ana
+
+
 def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = CooperativeDesign(),
                      options: SolveOptions | None = None, progress=None) -> dict:
     """Table 2.1 steps 10-12: K_nom and K_rob on G-hat, both analysed by :func:`analyze`.
@@ -256,15 +270,14 @@ def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = Coo
     plant = _grid([g_hat(ag, A) for ag in agents_per_point], machs)
     build = time.perf_counter() - tb
     t0 = time.perf_counter()
+    ana = _warm_started(lambda p, K, start: analyze(p, K, unc, ("w1", "z1"), options=options or FAST,
+                                                     rel_tol=design.analysis_tol, start=start))
     kn = nominal_synthesis(plant, unc, backoff=design.backoff, options=options)
-    g_nom, lam_nom, res_nom = analyze(plant, kn.controller, unc, ("w1", "z1"), options=options or FAST,
-                                      rel_tol=design.analysis_tol)
+    g_nom, lam_nom, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0
     rob = robust_synthesis(plant, unc, ("w1", "z1"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
-                           patience=design.patience, progress=progress,
-                           analysis=lambda p, K: analyze(p, K, unc, ("w1", "z1"), options=options or FAST,
-                                                         rel_tol=design.analysis_tol))
+                           patience=design.patience, progress=progress, analysis=ana)
     ref = _points(plant)[0]
     g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"method": "lumped", "gamma_nom": g_nom, "gamma_rob": g_rob, "K_nom": kn.controller,
@@ -398,14 +411,7 @@ def _agent_job(job: dict) -> dict:
     t0 = time.perf_counter()
     plant, unc, design, options = job["plant"], job["uncertainty"], job["design"], job["options"]
 
-    last = {"gamma": None}  # the previous analysis' gamma: the first level the next one probes
-
-    def ana(p, K):
-        out = _mixed_analyze(p, K, unc, options, design.analysis_tol, start=last["gamma"])
-        if math.isfinite(out[0]):
-            last["gamma"] = out[0]
-        return out
-
+    ana = _warm_started(lambda p, K, start: _mixed_analyze(p, K, unc, options, design.analysis_tol, start=start))
     kn = nominal_synthesis(plant, unc, u="u", y="y", backoff=design.backoff, options=options)
     g_nom, _, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0

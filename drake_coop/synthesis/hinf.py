@@ -186,7 +186,9 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
     else:  # the best-coupled (R, S) of bounded size at the backed-off level
         # any well-coupled feasible point will do, not the optimum: a looser tolerance (1e-6) halves
         # clarabel's iterations here (cooperative F-16 agents: 65 -> 32, 93 -> 38)
-        options = replace(options or SolveOptions(), tol=max((options or SolveOptions()).tol, XY_COUPLING_TOL))
+        # (a stop short of the optimum with a verified point is accepted: the controller is certified after)
+        options = replace(options or SolveOptions(), tol=max((options or SolveOptions()).tol, XY_COUPLING_TOL),
+                          accept_verified=True)
         a = prob.scalar("alpha")
         margin = 1e-7 * max(1.0, gamma_fixed)
         for k, p in enumerate(parts_list):
