@@ -406,7 +406,8 @@ def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=N
 MARGIN_SEARCH_MARGIN = 1e-9
 
 
-def scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = MARGIN_SEARCH_MARGIN,
+def scaled_margin(system, uncertainty, performance, gamma: float, *, options=None,
+                  margin: float = MARGIN_SEARCH_MARGIN,
                   x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
     """The largest margin ``t`` of the scaled-set LMI at level ``gamma`` (that of
     :func:`scaled_feasible`, with ``F + t s I <= 0`` and ``t`` maximized, ``t <= 1``; ``s`` the
@@ -438,7 +439,8 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
 
 
 def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
-                         margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0, rel_tol: float = 1e-4,
+                         margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
+                         rel_tol: float = 1e-4,
                          gamma_max: float = 1e6, stats=None, history=None):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""

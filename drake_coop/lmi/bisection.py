@@ -214,11 +214,11 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
 
     Before there is a bracket the search steps away from ``start`` (a relative ``step`` first,
     then along the secant of the last two probes: up at most to twice the level, down at most to
-    the middle of the known bracket);
-    on a bracket it takes Illinois-modified regula falsi steps (the end point kept twice in a
-    row has its value halved, so neither end stalls; a bisection step after four in a row). Each probe is placed a hair
-    (``rel_tol / 4``) across the estimate from the last one -- below it after a feasible probe,
-    above after a refused one -- so that the next probe closes the bracket. ``upper`` is the
+    the middle of the known bracket). On a bracket it takes Illinois-modified regula falsi steps
+    (the end point kept twice in a row has its value halved, so neither end stalls; a bisection
+    step after four in a row). Each probe is placed a hair (``rel_tol / 4``) across the estimate
+    from the last one -- below it after a feasible probe, above after a refused one -- so that
+    the next probe closes the bracket. ``upper`` is the
     least level certified (``witness``), ``lower`` the largest refused; ``lo`` is a level known
     infeasible (the search stays above it). A failed probe (NaN) counts as refused, which can
     only raise the result.

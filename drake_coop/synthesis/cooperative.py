@@ -373,9 +373,9 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                       stats=stats, history=history)
             cert = out.witness[0]
         elif search == "margin":
-            out = scaled_margin_search(H, unc, ("p", "q"), lo=lo, start=first, options=options, margin=MARGIN_SEARCH_MARGIN,
-                                       x_psd=x_psd, unit_rows=1, rel_tol=rel_tol, gamma_max=gamma_max,
-                                       stats=stats, history=history)
+            out = scaled_margin_search(H, unc, ("p", "q"), lo=lo, start=first, options=options,
+                                       margin=MARGIN_SEARCH_MARGIN, x_psd=x_psd, unit_rows=1, rel_tol=rel_tol,
+                                       gamma_max=gamma_max, stats=stats, history=history)
             cert = out.witness[0]
         elif search == "bisection":
             expand = max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1)
