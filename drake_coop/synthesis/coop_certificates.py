@@ -15,11 +15,11 @@ import math
 
 import numpy as np
 
-from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system, level_scaled
+from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system, level_scaled, scaled_margin
 from drake_coop.iqc.distributed import StackedUncertainty
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
-from drake_coop.synthesis.cooperative import FAST, _coop, _flat, _mixed_feasible, _points
+from drake_coop.synthesis.cooperative import FAST, _coop, _flat, _points
 from drake_coop.synthesis.reconstruct import balance_states, balanced
 
 __all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound"]
@@ -52,7 +52,12 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     """
     certs = []
     for H in closed_loops:
-        c = _mixed_feasible(H, unc, gamma, _storage_psd(H, unc), options)
+        # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
+        # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
+        # ~100 s per refused level on row 4 (SCS "solved inaccurate")
+        _, w = scaled_margin(H, unc, ("p", "q"), gamma, options=options or FAST, x_psd=_storage_psd(H, unc),
+                             unit_rows=1)
+        c = w[0] if w is not None else None
         if c is None:
             return None, certs
         certs.append(c)
