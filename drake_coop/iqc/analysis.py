@@ -31,11 +31,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, StabilityError
+from drake_coop.errors import CertificateError, DimensionError, StabilityError
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace
-from drake_coop.lmi import (LmiProblem, SolveOptions, SolveStatus, bisect, he, margin_level_search,
-                            secant_level_search, sym_bmat)
+from drake_coop.lmi import LmiProblem, SolveOptions, bisect, he, sym_bmat
 from drake_coop.lmi.bisection import bisect_from
 
 __all__ = ["robust_performance", "RobustPerformance", "RobustCertificate", "extended_system",
@@ -282,14 +281,16 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
     margin : float
         Strictness margin of the LMI, relative to its constant term.
     search : {"auto", "margin", "secant", "bisection"}
-        Scaled set: how the least level is searched (:func:`scaled_level_search`, a few
-        optimizations at fixed scales, :func:`scaled_margin_search`, regula falsi on the LMI's
+        Scaled set: how the least level is searched (:func:`~drake_coop.iqc.scaled.scaled_level_search`, a few
+        optimizations at fixed scales, :func:`~drake_coop.iqc.scaled.scaled_margin_search`, regula falsi on the LMI's
         largest margin, or bisection on feasibility LMIs). All return a level
         certified by a re-verified LMI, equal to within ``rel_tol``. ``"auto"``:
-        :func:`auto_search`.
+        :func:`~drake_coop.iqc.scaled.auto_search`.
     start : float, optional
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
     """
+    from drake_coop.iqc.scaled import auto_search, scaled_feasible, scaled_level_search, scaled_margin_search
+
     if not isinstance(system, StateSpace) and hasattr(system, "lumped"):
         system = system.lumped()  # a CooperativeSystem: analyse its lumped model F_L(S, A kron I)
     x_psd = _storage_psd(system, uncertainty)
@@ -340,194 +341,6 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],
                              stats["backend"], stats["iters"], history)
-
-
-#: extended systems up to this many states use the secant search by default (measured here: a
-#: 30-state per-agent analysis 3 SDPs / 1.1 s instead of 9 / 2.6 s; a 60-state lumped one needs
-#: 15-37 s per fixed-scale optimization, which clarabel ends "AlmostSolved" on the LMI's boundary,
-#: against 3-10 s per feasibility probe: bisection 81 s, secant 156 s). The margin search is no
-#: alternative there: on the 60-state lumped loop of Table 2.4 row 1 clarabel's largest margin was
-#: negative (-1.2e-4 at level 0.46) where a feasibility LMI found a point with max eig -6.8e-5, and
-#: the search ended at 0.588 / 0.532 against bisection's 0.216 / 0.227 (K_nom / K_rob).
-SECANT_MAX_STATES = 40
-
-
-def auto_search(n_states: int) -> str:
-    """The scaled-set search for an extended system of ``n_states`` states (see SECANT_MAX_STATES)."""
-    return "secant" if n_states <= SECANT_MAX_STATES else "bisection"
-
-
-def level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
-    """(2.26) divided through: the performance outputs (but the last ``unit_rows``) over gamma."""
-    if not ext.n_z:
-        return ext
-    sc = np.ones(ext.C.shape[0])
-    sc[ext.C.shape[0] - ext.n_z:ext.C.shape[0] - unit_rows] = 1.0 / gamma
-    return ExtendedSystem(ext.A, ext.B, ext.C * sc[:, None], ext.D * sc[:, None], ext.n_d, ext.n_w, ext.n_z,
-                          ext.rows, ext.atoms)
-
-
-def _tally(stats, res):
-    if stats is not None:
-        stats["solve"] += res.solve_s
-        stats["backend"], stats["iters"] = res.backend, stats["iters"] + res.iterations
-
-
-def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=None, margin: float = 1e-7,
-                    x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
-    """Is the scaled-set level ``gamma`` certified? ``(certificate, lambdas, extended system)`` or
-    None (a feasibility LMI in (X, lambda) on the system with ``v / gamma`` and ``z / gamma``)."""
-    tb = time.perf_counter()
-    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
-    ext_s = level_scaled(ext, gamma, unit_rows)
-    prob = _build(ext_s, 1.0, margin, x_psd)
-    if stats is not None:
-        stats["build"] += time.perf_counter() - tb
-    try:
-        res = prob.solve(options)
-    except InfeasibleError:
-        if history is not None:
-            history.append({"gamma": gamma, "feasible": False})
-        return None
-    _tally(stats, res)
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
-    cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
-    ok = cert.verify()
-    if history is not None:
-        history.append({"gamma": gamma, "feasible": ok, "lambdas": lam.tolist()})
-    return (cert, lam, ext_s) if ok else None
-
-
-#: The margin a level needs in :func:`scaled_margin_search` (relative to the LMI's scale). The
-#: feasibility LMIs of bisection ask for 1e-7 as a constraint but meet it only to the solver's
-#: tolerance; here it is the maximized margin itself that is compared, and at 1e-7 that refused
-#: levels bisection certifies (F-16 agent of Table 2.4 row 1: 0.958 against 0.944). The
-#: certificate is checked by eigenvalues either way (``max eig < 0``, here <= -1e-9 s).
-MARGIN_SEARCH_MARGIN = 1e-9
-
-
-def scaled_margin(system, uncertainty, performance, gamma: float, *, options=None,
-                  margin: float = MARGIN_SEARCH_MARGIN,
-                  x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
-    """The largest margin ``t`` of the scaled-set LMI at level ``gamma`` (that of
-    :func:`scaled_feasible`, with ``F + t s I <= 0`` and ``t`` maximized, ``t <= 1``; ``s`` the
-    LMI's scale). Returns ``(t, witness)``: the witness ``(certificate, lambdas, extended system)``
-    when ``t >= margin`` and the certificate verifies -- the most strictly feasible (X, lambda)
-    at that level, never a point on the LMI's boundary. ``t`` is NaN when the solver failed.
-    One SDP like the feasibility LMI, and ``t`` says how far the level is from the least one
-    (:func:`drake_coop.lmi.margin_level_search`)."""
-    tb = time.perf_counter()
-    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
-    ext_s = level_scaled(ext, gamma, unit_rows)
-    prob = _build(ext_s, 1.0, 0.0, x_psd, margin_var=True)
-    if stats is not None:
-        stats["build"] += time.perf_counter() - tb
-    try:
-        res = prob.solve(options)
-    except InfeasibleError:
-        if history is not None:
-            history.append({"gamma": gamma, "feasible": False, "margin": math.nan})
-        return math.nan, None
-    _tally(stats, res)
-    t = float(res.values["t"])
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
-    cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
-    ok = t >= margin and cert.verify()
-    if history is not None:
-        history.append({"gamma": gamma, "feasible": ok, "margin": t, "lambdas": lam.tolist()})
-    return t - margin, ((cert, lam, ext_s) if ok else None)
-
-
-def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
-                         margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
-                         rel_tol: float = 1e-4,
-                         gamma_max: float = 1e6, stats=None, history=None):
-    """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
-    :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
-    def probe(s):
-        return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
-                             unit_rows=unit_rows, stats=stats, history=history)
-
-    return margin_level_search(probe, lo, start, rel_tol=rel_tol,
-                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
-
-
-def scaled_probe(system, uncertainty, performance, scale: float, *, options=None, margin: float = 1e-7,
-                 x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
-    """The best performance level ``g`` at the fixed uncertainty scale ``scale`` (filters read
-    ``v / scale``): one SDP, minimizing ``t = g^2`` in the LMI multiplied through by ``g^2``
-    (``X~ = t X``, ``lambda~ = t lambda``). Returns ``(g, witness)``; the witness
-    ``(certificate, lambdas, extended system)`` certifies the scaled-set level ``scale`` when
-    ``g < scale``: ``X = X~ / t``, ``lambda = lambda~ / t`` satisfy the level-``scale`` LMI
-    because ``|z|^2 / t >= |z|^2 / scale^2`` (re-verified numerically, as always)."""
-    tb = time.perf_counter()
-    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / scale)
-    prob = _build(ext, None, margin, x_psd, unit_rows)
-    if stats is not None:
-        stats["build"] += time.perf_counter() - tb
-    try:
-        res = prob.solve(options)
-    except InfeasibleError as exc:
-        if exc.status is SolveStatus.INFEASIBLE:  # the solver's infeasibility certificate: no level at this scale
-            if history is not None:
-                history.append({"gamma": scale, "feasible": False, "level": math.inf})
-            return math.inf, None
-        # a numerical failure (e.g. clarabel "InsufficientProgress") says nothing about the level: taking it
-        # for infeasibility raised the search's lower bound past feasible levels (a directed-path agent:
-        # 1.28 returned where 0.97 is certified). The feasibility LMI at this scale decides instead.
-        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
-                            unit_rows=unit_rows, stats=stats, history=history)
-        return (math.nan, w) if w is not None else (math.inf, None)
-    _tally(stats, res)
-    t = float(res.values["gamma2"])
-    g = math.sqrt(max(t, 0.0))
-    if not g < scale:
-        if history is not None:
-            history.append({"gamma": scale, "feasible": False, "level": g})
-        return g, None
-    if t <= 1e-12 * scale**2:  # (almost) no performance output: certify the level directly
-        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
-                            unit_rows=unit_rows, stats=stats, history=history)
-        return g, w
-    ext_s = level_scaled(ext, scale, unit_rows)
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] / t for k in range(len(ext.atoms))])
-    X = res.values["X"] / t
-    cert = RobustCertificate(ext_s, 0.5 * (X + X.T), lam, scale, lmi_level=1.0, x_psd=x_psd)
-    ok = cert.verify()
-    if history is not None:
-        history.append({"gamma": scale, "feasible": ok, "level": g, "lambdas": lam.tolist()})
-    if not ok:
-        # the optimum sits on the LMI's boundary and the solver's tolerance can break it there
-        # (large lumped LMIs): the feasibility LMI at this level finds an interior point instead
-        w = scaled_feasible(system, uncertainty, performance, scale, options=options, margin=margin, x_psd=x_psd,
-                            unit_rows=unit_rows, stats=stats, history=history)
-        return g, w
-    return g, (cert, lam, ext_s)
-
-
-def scaled_level_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
-                        margin: float = 1e-7, x_psd: bool = False, unit_rows: int = 0, rel_tol: float = 1e-4,
-                        gamma_max: float = 1e6, stats=None, history=None):
-    """The least certified scaled-set level by :func:`drake_coop.lmi.secant_level_search` over
-    :func:`scaled_probe` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
-    def probe(s):
-        return scaled_probe(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
-                            unit_rows=unit_rows, stats=stats, history=history)
-
-    out = secant_level_search(probe, lo, start, rel_tol=rel_tol,
-                              expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
-    # The optimizations' multipliers sit on the boundary of their set (a weight at its bound):
-    # a robust synthesis loop built on them went astray (F-16 grid: 2.80 -> 4.41 instead of
-    # 2.80 -> 2.38 with bisection's). One feasibility LMI at the certified level gives an interior
-    # solution there, like the one bisection returns
-    # (at the level itself, else a relative rel_tol above it, still within the search's tolerance)
-    for level in (out.upper, out.upper * (1 + rel_tol)):
-        w = scaled_feasible(system, uncertainty, performance, level, options=options, margin=margin, x_psd=x_psd,
-                            unit_rows=unit_rows, stats=stats, history=history)
-        if w is not None:
-            out.upper, out.witness = level, w
-            break
-    return out
 
 
 def _clip_lambdas(ext: ExtendedSystem, lam) -> np.ndarray:

@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system, level_scaled, scaled_margin
+from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system
+from drake_coop.iqc.scaled import level_scaled, scaled_margin
 from drake_coop.iqc.distributed import StackedUncertainty
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions

@@ -84,7 +84,8 @@ import numpy as np
 from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError
 from drake_coop.graphs.graph import as_adjacency
 from drake_coop.iqc import ConstantDelay, NormBound, SlowlyVarying, Uncertainty
-from drake_coop.iqc.analysis import RobustPerformance, _named, _storage_psd, extended_system, scaled_feasible
+from drake_coop.iqc.analysis import RobustPerformance, _named, _storage_psd, extended_system
+from drake_coop.iqc.scaled import scaled_feasible
 from drake_coop.iqc.distributed import StackedUncertainty, kappa as kappa_of
 from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
@@ -307,7 +308,7 @@ def _at_level(G: StateSpace, gamma_scale: float) -> StateSpace:
 
 def _mixed_feasible(H, unc, gamma, x_psd, options, stats=None, history=None):
     """The mixed-level supply's feasibility LMI at ``gamma`` (z1 at level gamma, the spatial row
-    at level one): :func:`drake_coop.iqc.analysis.scaled_feasible` with one unit row; the
+    at level one): :func:`drake_coop.iqc.scaled.scaled_feasible` with one unit row; the
     certificate or None."""
     w = scaled_feasible(H, unc, ("p", "q"), gamma, options=options, margin=1e-7, x_psd=x_psd, unit_rows=1,
                         stats=stats, history=history)
@@ -327,23 +328,23 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
     level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
 
-    ``search="margin"`` (default): :func:`drake_coop.iqc.analysis.scaled_margin_search`, the
+    ``search="margin"`` (default): :func:`drake_coop.iqc.scaled.scaled_margin_search`, the
     largest margin of the LMI at each probed level and regula falsi on it, from ``start`` (e.g.
     the previous iterate's gamma) when it is given. Measured on the F-16 agent of row 1: 4-6
     SDPs from a start within 5 % (0.8-1.3 s) against bisection's 6-11 (1.7-3.0 s), and the
     level 0.938 against bisection's 0.943-0.945 (its feasibility LMIs fail near the boundary).
     ``"bisection"``: feasibility LMIs, by :func:`drake_coop.lmi.bisection.bisect_from` from ``start``
     when it is given.
-    ``"secant"``: :func:`drake_coop.iqc.analysis.scaled_level_search`, the best z1 level at
+    ``"secant"``: :func:`drake_coop.iqc.scaled.scaled_level_search`, the best z1 level at
     fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
     spatial row staying at level one); ``"auto"``: by the extended system's size
-    (:func:`drake_coop.iqc.analysis.auto_search`). The secant search does not suit these agents:
+    (:func:`drake_coop.iqc.scaled.auto_search`). The secant search does not suit these agents:
     with agents that track their targets the level is set by the unit-level spatial row under the
     scaled edge uncertainty, not by z1; the fixed-scale optimum of z1 sits far below the scale
     (0.13-0.16 at scales 0.92-1.31 for the F-16 agent of row 1) and on the LMI's boundary, its
     certificate does not verify and every probe needs a feasibility LMI as well (measured: 26 SDPs
     and 11.3 s against bisection's 14 and 4.6 s from a cold bracket)."""
-    from drake_coop.iqc.analysis import MARGIN_SEARCH_MARGIN, auto_search, scaled_level_search, scaled_margin_search
+    from drake_coop.iqc.scaled import MARGIN_SEARCH_MARGIN, auto_search, scaled_level_search, scaled_margin_search
 
     if search == "auto":
         search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0])
