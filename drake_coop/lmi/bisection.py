@@ -116,6 +116,14 @@ def bisect_from(feasible: Callable[[float], object], guess: float, lo: float = 0
     return BisectionResult(out.upper, out.lower, out.witness, history + out.history[1:])
 
 
+def _secant_root(s1, f1, s2, f2, rising: bool = False):
+    """Root of the line through ``(s1, f1)`` and ``(s2, f2)``; None when it is not defined (or,
+    with ``rising``, when the line does not increase)."""
+    if s1 == s2 or f1 == f2 or (rising and (f2 - f1) / (s2 - s1) <= 0):
+        return None
+    return s2 - f2 * (s2 - s1) / (f2 - f1)
+
+
 def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float, rel_tol: float = 1e-4,
                         max_iter: int = 60, expand: int = 20) -> BisectionResult:
     """The least level ``gamma*`` with ``g(gamma*) <= gamma*`` for a nonincreasing ``g``, found with
@@ -170,9 +178,7 @@ def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float
         cand = None
         if len(pts) >= 2:
             (s1, g1), (s2, g2) = pts[-2], pts[-1]
-            f1, f2 = g1 - s1, g2 - s2
-            if f1 != f2 and s1 != s2:
-                cand = s2 - f2 * (s2 - s1) / (f2 - f1)
+            cand = _secant_root(s1, g1 - s1, s2, g2 - s2)
         elif pts:  # one evaluation: a fixed-point step; from above, g(s) is only a lower bound and
             # the root is usually close to it (slope of g small), so aim a little above it
             s1, g1 = pts[-1]
@@ -254,11 +260,7 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
             pts.append((s, t))
         if b < math.inf and b - a <= rel_tol * b:
             break
-        sec = None
-        if len(pts) >= 2:
-            (s1, t1), (s2, t2) = pts[-2], pts[-1]
-            if s2 != s1 and (t2 - t1) / (s2 - s1) > 0:
-                sec = s2 - t2 * (s2 - s1) / (t2 - t1)
+        sec = _secant_root(*pts[-2], *pts[-1], rising=True) if len(pts) >= 2 else None
         if b == math.inf:  # nothing certified yet: up
             k += 1
             if k > expand + 2:
