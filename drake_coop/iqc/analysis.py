@@ -318,14 +318,15 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
     # in gamma^2): 3-5 SDPs instead of 10-15 (:func:`drake_coop.lmi.secant_level_search`)
     stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
     if search == "auto":
-        search = auto_search(extended_system(system, uncertainty, performance).A.shape[0])
+        search = auto_search(extended_system(system, uncertainty, performance).A.shape[0], x_psd)
     if search == "secant":
         out = scaled_level_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
                                   margin=margin, x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats,
                                   history=history)
-    elif search == "margin":
+    elif search in ("margin", "kyp"):
         out = scaled_margin_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
-                                   x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats, history=history)
+                                   x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats, history=history,
+                                   kyp=search == "kyp")
     elif search == "bisection":
         def feasible(gamma):
             return scaled_feasible(system, uncertainty, performance, gamma, options=options, margin=margin,
@@ -336,7 +337,7 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         else:
             out = bisect(feasible, 0.0, 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
     else:
-        raise DimensionError(f"robust_performance: search must be 'auto', 'margin', 'secant' or 'bisection', "
+        raise DimensionError(f"robust_performance: search must be 'auto', 'kyp', 'margin', 'secant' or 'bisection', "
                              f"got {search!r}")
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],

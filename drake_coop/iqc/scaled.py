@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from drake_coop.errors import InfeasibleError
+from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.iqc.analysis import ExtendedSystem, RobustCertificate, _build, _clip_lambdas, extended_system
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
 
@@ -31,8 +31,17 @@ __all__ = ["scaled_feasible", "scaled_margin", "scaled_margin_search", "scaled_p
 SECANT_MAX_STATES = 40
 
 
-def auto_search(n_states: int) -> str:
-    """The scaled-set search for an extended system of ``n_states`` states (see SECANT_MAX_STATES)."""
+def auto_search(n_states: int, x_psd: bool = False) -> str:
+    """The scaled-set search for an extended system of ``n_states`` states: ``"kyp"``
+    (:mod:`drake_coop.iqc.kyp`) unless the storage must be X >= 0, then the secant search up to
+    SECANT_MAX_STATES states and bisection above.
+
+    Measured here (Table 2.4 row 1, one Mach): the 60-state lumped K_nom loop 0.170 in 9 probes
+    / 6.9 s by KYP against bisection's 0.276 in 13 / 66.6 s (its feasibility LMIs fail below
+    0.27); the 30-state per-agent loop 0.9346 in 10 probes / 1.2 s cold (margin LMI: 0.9361,
+    14 / 4.5 s) and 4 / 0.7 s from a start within 2 % (0.9 s)."""
+    if not x_psd:
+        return "kyp"
     return "secant" if n_states <= SECANT_MAX_STATES else "bisection"
 
 
@@ -122,13 +131,25 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
 def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
                          margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
                          rel_tol: float = 1e-4,
-                         gamma_max: float = 1e6, stats=None, history=None):
+                         gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
-    :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
+    :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
+    ``kyp`` over :func:`drake_coop.iqc.kyp.kyp_scaled_margin`, the same LMI solved in the
+    frequency domain."""
+    grid = []  # the KYP search's frequency grid, grown over the levels
+
     def probe(s):
+        if kyp:
+            from drake_coop.iqc.kyp import kyp_scaled_margin
+
+            return kyp_scaled_margin(system, uncertainty, performance, s, options=options, margin=margin,
+                                     unit_rows=unit_rows, stats=stats, history=history, grid=grid)
         return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
                              unit_rows=unit_rows, stats=stats, history=history)
 
+    if kyp and x_psd:
+        raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
+                             "without a norm bound) needs the LMI")
     return margin_level_search(probe, lo, start, rel_tol=rel_tol,
                                expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
 

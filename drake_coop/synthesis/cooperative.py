@@ -322,7 +322,7 @@ FAST = SolveOptions(backend="clarabel", fallback=False)
 
 def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None = None, rel_tol: float = 1e-3,
                              gamma_max: float = 1e3, start: float | None = None,
-                             search: str = "margin") -> RobustPerformance:
+                             search: str = "auto") -> RobustPerformance:
     """Per-agent certificate of Table 2.2 step 18: the smallest gamma with
     ``V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0`` for the closed
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
@@ -346,10 +346,9 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     and 11.3 s against bisection's 14 and 4.6 s from a cold bracket)."""
     from drake_coop.iqc.scaled import MARGIN_SEARCH_MARGIN, auto_search, scaled_level_search, scaled_margin_search
 
-    if search == "auto":
-        search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0])
-
     x_psd = _storage_psd(H, unc)
+    if search == "auto":
+        search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0], x_psd)
     options = FAST if options is None else options
     stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
     history = []
@@ -373,10 +372,10 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                       x_psd=x_psd, unit_rows=1, rel_tol=rel_tol, gamma_max=gamma_max,
                                       stats=stats, history=history)
             cert = out.witness[0]
-        elif search == "margin":
+        elif search in ("margin", "kyp"):
             out = scaled_margin_search(H, unc, ("p", "q"), lo=lo, start=first, options=options,
                                        margin=MARGIN_SEARCH_MARGIN, x_psd=x_psd, unit_rows=1, rel_tol=rel_tol,
-                                       gamma_max=gamma_max, stats=stats, history=history)
+                                       gamma_max=gamma_max, stats=stats, history=history, kyp=search == "kyp")
             cert = out.witness[0]
         elif search == "bisection":
             expand = max(1, int(math.log2(gamma_max / max(lo, 1e-6))) + 1)

@@ -1,0 +1,317 @@
+"""The IQC LMI solved in the frequency domain, its storage X from the KYP lemma.
+
+The scaled-set LMI of :mod:`drake_coop.iqc.scaled` at a fixed level is
+
+    L(X, lambda) = [[A'X + XA, XB], [B'X, 0]] + M(lambda) < 0,
+    M(lambda) = M_0 + sum_k lambda_k M_k,
+
+on the extended system (A, B) (:func:`~drake_coop.iqc.analysis._lmi_matrix` with X = 0 is
+M(lambda)). For Hurwitz A the strict KYP lemma makes it equivalent to the frequency-domain
+inequality
+
+    Phi(w, lambda) = [T(w); I]^* M(lambda) [T(w); I] < 0   for all w in [0, inf],
+    T(w) = (jwI - A)^{-1} B,
+
+with X of any sign. The LMI has n(n+1)/2 storage entries (4100 on the ~90-state lumped loops of
+Table 2.4, 1-2 min per SDP here); the inequality has only the multiplier weights, and it is
+linear in them at every frequency. So:
+
+1. *Cutting planes in frequency.* Maximize the margin ``tau`` with ``Phi(w_i, lambda) + tau I <= 0``
+   on a grid of frequencies (an SDP with a few dozen variables and small LMIs). The grid is a
+   relaxation: a level refused on it is refused by the LMI.
+2. *Exact check.* ``Phi(w) + tau' I < 0`` for all w (``tau' = tau / 2``) holds iff the Hamiltonian
+   of that Popov function has no imaginary eigenvalue (its value at w = inf is on the grid). Its
+   imaginary eigenvalues are the frequencies where the inequality breaks: they and the midpoints
+   between them join the grid, and 1-2 repeat.
+3. *Storage.* With M(lambda) + diag(e1 I, e2 I) (e2 = tau'/2, e1 small enough to keep the
+   inequality) the Riccati equation of the Popov function has a stabilizing solution X
+   (Willems 1971; A is Hurwitz), at which the perturbed L is <= 0 by its Schur complement; the
+   LMI itself then holds with margin min(e1, e2).
+
+The result is a :class:`~drake_coop.iqc.analysis.RobustCertificate` re-verified by eigenvalues
+like every other; steps 1-3 only find it. Storage with a sign constraint (X >= 0, hard IQCs
+without a norm bound) is not what the KYP lemma gives: those problems keep the LMI.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.iqc.analysis import LAMBDA_MIN, ExtendedSystem, RobustCertificate, _clip_lambdas, _lmi_matrix
+from drake_coop.lmi import LmiProblem
+from drake_coop.lmi.affine import AffineMatrix
+
+__all__ = ["kyp_margin", "kyp_scaled_margin", "frequency_grid", "KYP_ROUNDS"]
+
+#: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
+KYP_ROUNDS = 12
+_CHUNK = 64  # frequencies per batched resolvent solve
+
+
+def frequency_grid(A: np.ndarray, points: int = 12, dense: bool = False) -> np.ndarray:
+    """Frequencies for A's dynamics: 0, ``points`` log-spaced over two decades beyond its
+    eigenvalue magnitudes, and the damped natural frequencies of its lightly damped modes (where
+    the inequality binds first; all of them with ``dense``, and ``points`` per decade)."""
+    ev = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    mag = np.abs(ev[np.abs(ev) > 1e-12])
+    if mag.size == 0:
+        mag = np.array([1.0])
+    lo, hi = max(mag.min(), 1e-9) / 100.0, mag.max() * 100.0
+    if dense:
+        points = int(points * max(1.0, np.log10(hi / lo)))
+    light = ev[(ev.imag > 1e-9) & (np.abs(ev.real) < (1.0 if dense else 0.3) * np.abs(ev))]
+    grid = np.unique(np.concatenate([[0.0], np.geomspace(lo, hi, points), np.abs(light.imag)]))
+    # merge frequencies within 1 % of each other (a grid of near twins only costs LMIs)
+    keep = np.concatenate([[True], grid[1:] > 1.01 * grid[:-1]])
+    return grid[keep]
+
+
+class _Pieces:
+    """Frequency responses of the LMI's pieces: ``Phi_k(w) = H_k(w)^* P_k H_k(w)`` per atom and
+    ``Phi_0(w) = H_z^* H_z - E_w`` (level one), ``H(w) = C T(w) + D``."""
+
+    def __init__(self, ext: ExtendedSystem):
+        self.ext = ext
+        n, m = ext.B.shape
+        self.n, self.m = n, m
+        zero = np.zeros(len(ext.atoms))
+        self.M0 = _lmi_matrix(ext, np.zeros((n, n)), zero, 1.0)  # M(0): the constant part
+        self.Mk = []
+        for k in range(len(ext.atoms)):
+            e = np.zeros(len(ext.atoms))
+            e[k] = 1.0
+            self.Mk.append(_lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
+        self.scale = 1.0  # the margin absolute: the supply is normalized by -I on w at every level
+
+    def at(self, omegas) -> tuple[np.ndarray, list]:
+        """``(Phi_0, [Phi_k])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m)."""
+        ext, n, m = self.ext, self.n, self.m
+        omegas = np.asarray(omegas, dtype=float)
+        F = omegas.size
+        G = np.zeros((F, n + m, m), dtype=complex)  # [T(w); I]
+        G[:, n:, :] = np.eye(m)
+        fin = np.where(np.isfinite(omegas))[0]
+        I = np.eye(n)
+        for c in range(0, fin.size, _CHUNK):
+            idx = fin[c:c + _CHUNK]
+            Z = 1j * omegas[idx, None, None] * I - ext.A
+            G[idx, :n, :] = np.linalg.solve(Z, np.broadcast_to(ext.B, (idx.size, n, m)))
+        GH = np.conj(np.swapaxes(G, 1, 2))
+
+        def form(Mat):
+            return GH @ (Mat @ G)
+
+        return form(self.M0), [form(Mk) for Mk in self.Mk]
+
+    def value(self, omegas, lam) -> np.ndarray:
+        P0, Pk = self.at(omegas)
+        return P0 + sum(l * P for l, P in zip(lam, Pk))
+
+
+def _embed(H: np.ndarray) -> np.ndarray:
+    """Hermitian H <= 0 as the real symmetric [[Re, -Im], [Im, Re]] <= 0."""
+    return np.block([[H.real, -H.imag], [H.imag, H.real]])
+
+
+def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options):
+    """Step 1: max t, ``Phi(w_i, lambda) + t s I <= 0`` on the grid and at w = inf, t <= 1.
+    Returns (t, lambda) or (nan, None) on a solver failure."""
+    K = len(pieces.Mk)
+    pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
+    P0, Pk = pieces.at(pts)
+    prob = LmiProblem("kyp multipliers")
+    lams = [prob.scalar(f"lambda{k}") for k in range(K)]
+    t = prob.scalar("t")
+    s = pieces.scale
+    for i in range(pts.size):
+        herm = [0.5 * (P[i] + np.conj(P[i]).T) for P in [P0] + Pk]
+        real = not np.isfinite(pts[i]) or pts[i] == 0.0
+        mats = [H.real if real else _embed(H) for H in herm]
+        q = mats[0].shape[0]
+        coef = np.column_stack([Mk.ravel() for Mk in mats[1:]] + [(s * np.eye(q)).ravel()])
+        prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
+    for k, lk in enumerate(lams):
+        prob.add_linear(lk, ">=", lam_lo[k], name=f"lambda{k} bound")
+    prob.add_linear(t, "<=", 1.0, name="t <= 1")
+    prob.minimize(-1.0 * t)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        return math.nan, None, 0.0
+    lam = np.array([res.values[f"lambda{k}"] for k in range(K)])
+    return float(res.values["t"]), lam, res.solve_s
+
+
+def _popov_parts(pieces: _Pieces, lam):
+    M = pieces.M0 + sum(l * Mk for l, Mk in zip(lam, pieces.Mk))
+    M = 0.5 * (M + M.T)
+    n = pieces.n
+    return M[:n, :n], M[:n, n:], M[n:, n:]
+
+
+def _largest(pieces: _Pieces, omegas, lam) -> np.ndarray:
+    """``lambda_max(Phi(w, lambda))`` at each of ``omegas``."""
+    vals = pieces.value(omegas, lam)
+    return np.array([np.linalg.eigvalsh(0.5 * (V + np.conj(V).T))[-1] for V in vals])
+
+
+def _violated_peaks(pieces: _Pieces, dense, lam, tau) -> np.ndarray:
+    """The local maxima of ``lambda_max(Phi) + tau`` on the dense grid where it is >= 0."""
+    g = _largest(pieces, dense, lam) + tau
+    up = np.concatenate([[True], g[1:] >= g[:-1]]) & np.concatenate([g[:-1] >= g[1:], [True]])
+    return dense[up & (g >= 0)]
+
+
+def _crossings(pieces: _Pieces, lam, tau) -> np.ndarray:
+    """Step 2: the frequencies where ``Phi(w, lambda) + tau I`` is singular and not negative
+    (imaginary eigenvalues of its Hamiltonian). Empty: the inequality holds at every w (it holds
+    at w = inf, where R + tau I < 0 is on the grid)."""
+    m = pieces.m
+    Q, S, R = _popov_parts(pieces, lam)
+    R = R + tau * np.eye(m)
+    A, B = pieces.ext.A, pieces.ext.B
+    Ri = np.linalg.inv(R)
+    Ac = A - B @ Ri @ S.T
+    Ham = np.block([[Ac, -B @ Ri @ B.T], [-(Q - S @ Ri @ S.T), -Ac.T]])
+    ev = np.linalg.eigvals(Ham)
+    tol = 1e-7 * max(1.0, np.abs(ev).max())
+    w = np.unique(np.round(np.abs(ev.imag[np.abs(ev.real) <= tol]), 12))
+    if w.size == 0:
+        return w
+    # a near-imaginary pair of a satisfied inequality would loop: keep the frequencies where the
+    # largest eigenvalue is really >= 0 (it is at a true crossing)
+    return w[_largest(pieces, w, lam) + tau > -1e-9 * pieces.scale]
+
+
+def _storage(pieces: _Pieces, lam, tau, t_norm: float):
+    """Step 3: X of the Riccati equation with ``M(lambda) + diag(e1 I, e2 I)`` (``e2 = tau / 2``;
+    ``e1 = tau / (4 (1 + |T|^2))``, ``|T|`` the largest gain of ``(jwI - A)^{-1} B`` seen, and
+    ten times smaller), yielded for the certificate check."""
+    n, m = pieces.n, pieces.m
+    ext = pieces.ext
+    Q0, S, R0 = _popov_parts(pieces, lam)
+    e2 = 0.5 * tau
+    for e1 in (0.25 * tau / (1.0 + t_norm**2), 0.025 * tau / (1.0 + t_norm**2)):
+        try:
+            X = sla.solve_continuous_are(ext.A, ext.B, Q0 + e1 * np.eye(n), R0 + e2 * np.eye(m), s=S)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        X = 0.5 * (X + X.T)
+        if np.all(np.isfinite(X)):
+            yield X
+
+
+def _gain(pieces: _Pieces, omegas) -> float:
+    """The largest ``|(jwI - A)^{-1} B|`` over ``omegas``."""
+    ext, n, m = pieces.ext, pieces.n, pieces.m
+    out = 0.0
+    for c in range(0, omegas.size, _CHUNK):
+        g = omegas[c:c + _CHUNK]
+        T = np.linalg.solve(1j * g[:, None, None] * np.eye(n) - ext.A, np.broadcast_to(ext.B, (g.size, n, m)))
+        out = max(out, float(np.max(np.linalg.norm(T, ord=2, axis=(1, 2)))))
+    return out
+
+
+def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = 1e-9, omegas=None, stats=None,
+               grid_out: list | None = None):
+    """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
+
+    Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
+    eigenvalue on a dense grid and, when there are none, the Hamiltonian's crossings (with the
+    midpoints between them). Returns ``(t, lambdas, X)``: ``t`` the grid's largest margin
+    (relative to the LMI's scale, <= 1; NaN when an SDP failed) and ``X`` a storage at which
+    :class:`~drake_coop.iqc.analysis.RobustCertificate` verifies, or None (``t < margin``, or
+    no verified storage was found in ``KYP_ROUNDS`` rounds). ``omegas`` is the starting grid
+    (default :func:`frequency_grid`); the final one is appended to ``grid_out`` when given (a
+    search over levels of one system passes it on: the cuts found at one level are the
+    binding frequencies of the next, and the margins of refused levels come from one growing grid)."""
+    if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
+        raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
+    pieces = _Pieces(ext)
+    lam_lo = np.array([LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
+    grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
+    dense = frequency_grid(ext.A, 40, dense=True)
+    t, lam = math.nan, None
+    out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
+    if grid_out is not None:
+        grid_out.append(out[3])
+    return out[:3]
+
+
+def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats):
+    ext = pieces.ext
+    t, lam = math.nan, None
+    for _ in range(KYP_ROUNDS):
+        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options)
+        if stats is not None:
+            stats["solve"] += solve_s
+            stats["iters"] += 1
+        if lam is None:
+            return t, lam, None, grid
+        lam = np.maximum(lam, lam_lo)
+        refused = not t >= margin
+        # the grid's t bounds the margin from above; at this lambda the margin is -max lambda_max(Phi).
+        # Refused: t is accepted once the dense grid is within a quarter of it (so that the margins of
+        # refused levels, which steer the search, come from a converged grid); feasible: once the
+        # inequality holds with tau = t / 2 on the dense grid and then exactly (Hamiltonian)
+        tau = (1.25 * t if refused else 0.5 * t) * pieces.scale
+        w = _violated_peaks(pieces, dense, lam, tau)
+        if w.size == 0:
+            if refused:
+                return t, lam, None, grid
+            w = _crossings(pieces, lam, tau)
+            if w.size == 0:
+                break
+            ws = np.sort(w)
+            w = np.concatenate([ws, np.sqrt(ws[:-1] * ws[1:]), 0.5 * ws[:1], 2.0 * ws[-1:]])
+        grid = np.unique(np.concatenate([grid, w]))
+    else:
+        return t, lam, None, grid
+    for X in _storage(pieces, lam, tau, _gain(pieces, dense)):
+        if RobustCertificate(ext, X, lam, 1.0, lmi_level=1.0).verify():
+            return t, lam, X, grid
+    return t, lam, None, grid
+
+
+def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = 1e-9,
+                      unit_rows: int = 0, stats=None, history=None, grid: list | None = None):
+    """:func:`drake_coop.iqc.scaled.scaled_margin` by :func:`kyp_margin`: ``(t - margin, witness)``
+    at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
+    ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
+    the same list to every level)."""
+    from drake_coop.iqc.analysis import extended_system
+    from drake_coop.iqc.scaled import level_scaled
+
+    tb = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
+    ext_s = level_scaled(ext, gamma, unit_rows)
+    if stats is not None:
+        stats["build"] += time.perf_counter() - tb
+    found = []
+    t, lam, X = kyp_margin(ext_s, options=options, margin=margin, stats=stats, grid_out=found,
+                           omegas=grid[0] if grid else None)
+    if grid is not None:
+        grid[:] = found
+    w = None
+    if X is not None:
+        lam = _clip_lambdas(ext_s, lam)
+        cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
+        w = (cert, lam, ext_s) if cert.verify() else None
+    if w is None and math.isfinite(t) and t >= margin:
+        # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
+        from drake_coop.iqc.scaled import scaled_margin
+
+        t_lmi, w = scaled_margin(system, uncertainty, performance, gamma, options=options, unit_rows=unit_rows,
+                                 stats=stats)
+        if w is not None and stats is not None:
+            stats["kyp_fallbacks"] = stats.get("kyp_fallbacks", 0) + 1
+    if history is not None:
+        history.append({"gamma": gamma, "feasible": w is not None, "margin": t,
+                        "lambdas": None if lam is None else np.asarray(lam).tolist(), "method": "kyp"})
+    return (t - margin if math.isfinite(t) else math.nan), w

@@ -1,0 +1,109 @@
+"""drake_coop.iqc.kyp: the scaled-set IQC LMI solved in the frequency domain, its storage by the
+KYP lemma -- against the LMI solved directly, and against the frequency-domain inequality on a
+dense grid."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_coop.errors import DimensionError
+from drake_coop.iqc import ConstantDelay, NormBound, Sector, SlowlyVarying, Uncertainty, robust_performance
+from drake_coop.iqc.analysis import _lmi_matrix, extended_system
+from drake_coop.iqc.kyp import _crossings, _largest, _Pieces, frequency_grid, kyp_margin, kyp_scaled_margin
+from drake_coop.iqc.scaled import level_scaled, scaled_margin
+from drake_coop.linear import StateSpace, hinf_norm
+
+
+def plant(seed, n=5, small=0.6):
+    """A stable M, SISO uncertainty channel d -> v, performance w -> z (two inputs, one output)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.3) * np.eye(n)
+    M = StateSpace(A, rng.standard_normal((n, 3)), rng.standard_normal((2, n)), 0.1 * rng.standard_normal((2, 3)),
+                   inputs={"d": 1, "w": 2}, outputs={"v": 1, "z": 1})
+    g = hinf_norm(M["v", "d"])
+    return M.copy(C=M.C * np.array([[small / g], [1.0]]), D=M.D * np.array([[small / g], [1.0]]))
+
+
+UNCERTAINTIES = {
+    "sector": Uncertainty(("d", "v"), [NormBound(), Sector(0.0, 1.0)]),
+    "slowly varying": Uncertainty(("d", "v"), [NormBound(), SlowlyVarying(1.0)]),
+    "delay": Uncertainty(("d", "v"), [NormBound(bound=2.0), ConstantDelay(1.0, order=2)]),
+}
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+@pytest.mark.parametrize("kind", sorted(UNCERTAINTIES))
+def test_kyp_level_is_the_lmi_level(seed, kind):
+    """Same LMI, two ways to solve it: the KYP search certifies the level of the LMI margin
+    search (each returned level re-verified by eigenvalues), and it is never below it by more
+    than the search tolerance -- a KYP level far below would be a certificate the LMI cannot have."""
+    M, unc = plant(seed), UNCERTAINTIES[kind]
+    kyp = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    lmi = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="margin")
+    assert kyp.certificate.verify() and lmi.certificate.verify()
+    assert kyp.certificate.gamma == kyp.gamma
+    assert kyp.gamma == pytest.approx(lmi.gamma, rel=2e-3)
+    # the level just under the KYP one is refused by the LMI as well (the frequency-domain
+    # refusal is exact: the grid is a relaxation of the inequality)
+    t_lmi, w_lmi = scaled_margin(M, unc, ("w", "z"), kyp.gamma * (1 - 5e-3))
+    assert w_lmi is None and t_lmi < 0
+
+
+def test_kyp_storage_satisfies_the_inequality_on_a_dense_grid():
+    """At the returned multipliers the frequency-domain inequality holds on a dense grid (the
+    KYP lemma's other side), and the Riccati storage makes the LMI negative definite."""
+    M, unc = plant(1), UNCERTAINTIES["slowly varying"]
+    res = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    cert = res.certificate
+    pieces = _Pieces(cert.ext)
+    dense = np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 4000)])
+    assert np.max(_largest(pieces, dense, cert.lambdas)) < 0
+    L = _lmi_matrix(cert.ext, cert.X, cert.lambdas, 1.0)
+    assert np.linalg.eigvalsh(L)[-1] < 0
+    assert cert.max_eig() < 0
+
+
+def test_kyp_refusal_and_crossings():
+    """Below the level, the grid SDP refuses; at multipliers that break the inequality the
+    Hamiltonian's crossings are frequencies where lambda_max(Phi) >= 0."""
+    M, unc = plant(0), UNCERTAINTIES["sector"]
+    res = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    low = res.gamma * 0.8
+    t, w = kyp_scaled_margin(M, unc, ("w", "z"), low)
+    assert w is None and t < 0
+    ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / low), low)
+    t, lam, X = kyp_margin(ext)
+    assert X is None and t < 0
+    pieces = _Pieces(ext)
+    w = _crossings(pieces, lam, 0.0)
+    assert w.size > 0
+    assert np.all(_largest(pieces, w, lam) > -1e-6)
+
+
+def test_kyp_errors():
+    M, unc = plant(0), UNCERTAINTIES["sector"]
+    ext = extended_system(M, unc, ("w", "z"))
+    bad = ext.__class__(ext.A + 10 * np.eye(ext.A.shape[0]), ext.B, ext.C, ext.D, ext.n_d, ext.n_w, ext.n_z, ext.rows,
+                        ext.atoms)
+    with pytest.raises(DimensionError, match="stable"):
+        kyp_margin(bad)
+    # X >= 0 (hard IQCs without a norm bound) is not what the KYP lemma gives
+    hard = Uncertainty(("d", "v"), [Sector(0.0, 1.0)])
+    from drake_coop.iqc.scaled import scaled_margin_search
+
+    with pytest.raises(DimensionError, match="X >= 0"):
+        scaled_margin_search(M, hard, ("w", "z"), lo=0.0, start=1.0, x_psd=True, kyp=True)
+    # auto picks the LMI there, and still certifies
+    res = robust_performance(M, hard, ("w", "z"), scaled=True, rel_tol=1e-3)
+    assert res.certificate.verify() and math.isfinite(res.gamma)
+
+
+def test_frequency_grid_covers_the_modes():
+    A = np.diag([-0.01, -100.0]) + np.array([[0, 0], [0, 0]])
+    A = np.block([[A, np.zeros((2, 2))], [np.zeros((2, 2)), np.array([[-0.05, 7.0], [-7.0, -0.05]])]])
+    g = frequency_grid(A)
+    assert g[0] == 0.0 and g[1] <= 1e-4 and g[-1] >= 1e4
+    assert np.min(np.abs(g - 7.0)) < 1e-9   # the lightly damped mode's frequency is on the grid
+    assert np.all(g[2:] > 1.01 * g[1:-1] - 1e-15)
