@@ -280,10 +280,11 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         bisection on gamma (``rel_tol``).
     margin : float
         Strictness margin of the LMI, relative to its constant term.
-    search : {"auto", "margin", "secant", "bisection"}
+    search : {"auto", "kyp", "margin", "secant", "bisection"}
         Scaled set: how the least level is searched (:func:`~drake_coop.iqc.scaled.scaled_level_search`, a few
         optimizations at fixed scales, :func:`~drake_coop.iqc.scaled.scaled_margin_search`, regula falsi on the LMI's
-        largest margin, or bisection on feasibility LMIs). All return a level
+        largest margin -- ``"kyp"``: the same with each level solved in the frequency domain,
+        :mod:`drake_coop.iqc.kyp` -- or bisection on feasibility LMIs). All return a level
         certified by a re-verified LMI, equal to within ``rel_tol``. ``"auto"``:
         :func:`~drake_coop.iqc.scaled.auto_search`.
     start : float, optional

@@ -47,11 +47,22 @@ from drake_coop.iqc.analysis import LAMBDA_MIN, ExtendedSystem, RobustCertificat
 from drake_coop.lmi import LmiProblem
 from drake_coop.lmi.affine import AffineMatrix
 
-__all__ = ["kyp_margin", "kyp_scaled_margin", "frequency_grid", "KYP_ROUNDS"]
+__all__ = ["kyp_margin", "kyp_scaled_margin", "frequency_grid", "KYP_ROUNDS", "KYP_MARGIN"]
 
 #: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
 KYP_ROUNDS = 12
 _CHUNK = 64  # frequencies per batched resolvent solve
+#: the least grid margin (relative to the LMI's scale) taken for feasible. The LMI searches need
+#: 1e-9 against their solvers' noise (MARGIN_SEARCH_MARGIN); here the certificate's eigenvalues
+#: decide every level, and the margin at levels near the least one is ~1e-9-1e-8 (the LMI's own
+#: measure, s (I + T^* T)): 1e-9 refused levels it certifies (lumped K_nom loop of Table 2.4 row 1:
+#: 0.1811 against 0.1702)
+KYP_MARGIN = 1e-12
+#: where the grid finds a margin but no Riccati storage verifies, the LMI decides the level up to
+#: this many states; above, the level counts as refused (lumped loops of Table 2.4 row 1, ~60
+#: states: 3 such LMIs cost 33 s of a 603 s run, and the LMI there fails below levels the KYP search
+#: certifies)
+LMI_FALLBACK_STATES = 40
 
 
 def frequency_grid(A: np.ndarray, points: int = 12, dense: bool = False) -> np.ndarray:
@@ -87,7 +98,16 @@ class _Pieces:
             e = np.zeros(len(ext.atoms))
             e[k] = 1.0
             self.Mk.append(_lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
-        self.scale = 1.0  # the margin absolute: the supply is normalized by -I on w at every level
+        # the margin: t I on the inequality (absolute; the supply has -I on w at every level). The
+        # LMI's own margin t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets
+        # its tolerance long before the margins of ~1e-9 near the least level (Table 2.4 row 1's
+        # lumped loop: 0.1811 certified, against 0.1702 with the absolute margin). The absolute
+        # margin rewards large norm-bound weights instead (2.7e6 there): the witness handed on is
+        # therefore the economical one of :func:`kyp_margin`.
+        self.scale = 1.0
+        self.W = np.zeros((n + m, n + m))
+        self.W[n:, n:] = np.eye(m)
+        self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])
 
     def at(self, omegas) -> tuple[np.ndarray, list]:
         """``(Phi_0, [Phi_k])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m)."""
@@ -107,11 +127,12 @@ class _Pieces:
         def form(Mat):
             return GH @ (Mat @ G)
 
-        return form(self.M0), [form(Mk) for Mk in self.Mk]
+        return form(self.M0), [form(Mk) for Mk in self.Mk] + [form(self.W)]
 
-    def value(self, omegas, lam) -> np.ndarray:
+    def value(self, omegas, lam, tau: float = 0.0) -> np.ndarray:
+        """``Phi(w, lambda) + tau I`` at each of ``omegas``."""
         P0, Pk = self.at(omegas)
-        return P0 + sum(l * P for l, P in zip(lam, Pk))
+        return P0 + sum(l * P for l, P in zip(list(lam) + [tau], Pk))
 
 
 def _embed(H: np.ndarray) -> np.ndarray:
@@ -119,13 +140,14 @@ def _embed(H: np.ndarray) -> np.ndarray:
     return np.block([[H.real, -H.imag], [H.imag, H.real]])
 
 
-def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options):
-    """Step 1: max t, ``Phi(w_i, lambda) + t s I <= 0`` on the grid and at w = inf, t <= 1.
-    Returns (t, lambda) or (nan, None) on a solver failure."""
-    K = len(pieces.Mk)
+def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = None):
+    """Step 1: max t, ``Phi(w_i, lambda) + t s I <= 0`` on the grid and at w = inf, t <= 1; with
+    ``t_fixed``, the least weighted sum of the lambdas at that margin instead (the economical
+    multiplier). Returns ``(t, lambda, solve_s)``, lambda None on a solver failure."""
+    K = len(pieces.Mk)  # the multipliers; the last piece of ``at`` is the margin's
     pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
     P0, Pk = pieces.at(pts)
-    prob = LmiProblem("kyp multipliers")
+    prob = LmiProblem("kyp multipliers" if t_fixed is None else "kyp economical multipliers")
     lams = [prob.scalar(f"lambda{k}") for k in range(K)]
     t = prob.scalar("t")
     s = pieces.scale
@@ -133,13 +155,19 @@ def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options):
         herm = [0.5 * (P[i] + np.conj(P[i]).T) for P in [P0] + Pk]
         real = not np.isfinite(pts[i]) or pts[i] == 0.0
         mats = [H.real if real else _embed(H) for H in herm]
-        q = mats[0].shape[0]
-        coef = np.column_stack([Mk.ravel() for Mk in mats[1:]] + [(s * np.eye(q)).ravel()])
+        coef = np.column_stack([Mk.ravel() for Mk in mats[1:-1]] + [(s * mats[-1]).ravel()])
         prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
     for k, lk in enumerate(lams):
         prob.add_linear(lk, ">=", lam_lo[k], name=f"lambda{k} bound")
-    prob.add_linear(t, "<=", 1.0, name="t <= 1")
-    prob.minimize(-1.0 * t)
+    if t_fixed is None:
+        prob.add_linear(t, "<=", 1.0, name="t <= 1")
+        prob.minimize(-1.0 * t)
+    else:
+        prob.add_linear(t, "==", float(t_fixed), name="t fixed")
+        obj = 0.0 * t
+        for lk, c in zip(lams, pieces.weights):
+            obj = obj + (1.0 / c) * lk
+        prob.minimize(obj)
     try:
         res = prob.solve(options)
     except InfeasibleError:
@@ -148,33 +176,32 @@ def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options):
     return float(res.values["t"]), lam, res.solve_s
 
 
-def _popov_parts(pieces: _Pieces, lam):
-    M = pieces.M0 + sum(l * Mk for l, Mk in zip(lam, pieces.Mk))
+def _popov_parts(pieces: _Pieces, lam, tau: float = 0.0):
+    """``(Q, S, R)`` of ``M(lambda) + tau W`` (W the margin's matrix: Phi + tau I)."""
+    M = pieces.M0 + sum(l * Mk for l, Mk in zip(lam, pieces.Mk)) + tau * pieces.W
     M = 0.5 * (M + M.T)
     n = pieces.n
     return M[:n, :n], M[:n, n:], M[n:, n:]
 
 
-def _largest(pieces: _Pieces, omegas, lam) -> np.ndarray:
-    """``lambda_max(Phi(w, lambda))`` at each of ``omegas``."""
-    vals = pieces.value(omegas, lam)
+def _largest(pieces: _Pieces, omegas, lam, tau: float = 0.0) -> np.ndarray:
+    """``lambda_max(Phi(w, lambda) + tau I)`` at each of ``omegas``."""
+    vals = pieces.value(omegas, lam, tau)
     return np.array([np.linalg.eigvalsh(0.5 * (V + np.conj(V).T))[-1] for V in vals])
 
 
 def _violated_peaks(pieces: _Pieces, dense, lam, tau) -> np.ndarray:
-    """The local maxima of ``lambda_max(Phi) + tau`` on the dense grid where it is >= 0."""
-    g = _largest(pieces, dense, lam) + tau
+    """The local maxima of ``lambda_max(Phi + tau I)`` on the dense grid where it is >= 0."""
+    g = _largest(pieces, dense, lam, tau)
     up = np.concatenate([[True], g[1:] >= g[:-1]]) & np.concatenate([g[:-1] >= g[1:], [True]])
     return dense[up & (g >= 0)]
 
 
 def _crossings(pieces: _Pieces, lam, tau) -> np.ndarray:
-    """Step 2: the frequencies where ``Phi(w, lambda) + tau I`` is singular and not negative
-    (imaginary eigenvalues of its Hamiltonian). Empty: the inequality holds at every w (it holds
-    at w = inf, where R + tau I < 0 is on the grid)."""
-    m = pieces.m
-    Q, S, R = _popov_parts(pieces, lam)
-    R = R + tau * np.eye(m)
+    """Step 2: the frequencies where ``Phi(w, lambda) + tau I`` (the Popov function of
+    ``M(lambda) + tau W``) is singular and not negative: imaginary eigenvalues of its Hamiltonian.
+    Empty: the inequality holds at every w (it holds at w = inf, where R + tau I < 0 is on the grid)."""
+    Q, S, R = _popov_parts(pieces, lam, tau)
     A, B = pieces.ext.A, pieces.ext.B
     Ri = np.linalg.inv(R)
     Ac = A - B @ Ri @ S.T
@@ -186,20 +213,20 @@ def _crossings(pieces: _Pieces, lam, tau) -> np.ndarray:
         return w
     # a near-imaginary pair of a satisfied inequality would loop: keep the frequencies where the
     # largest eigenvalue is really >= 0 (it is at a true crossing)
-    return w[_largest(pieces, w, lam) + tau > -1e-9 * pieces.scale]
+    return w[_largest(pieces, w, lam, tau) > -1e-9 * pieces.scale]
 
 
-def _storage(pieces: _Pieces, lam, tau, t_norm: float):
-    """Step 3: X of the Riccati equation with ``M(lambda) + diag(e1 I, e2 I)`` (``e2 = tau / 2``;
-    ``e1 = tau / (4 (1 + |T|^2))``, ``|T|`` the largest gain of ``(jwI - A)^{-1} B`` seen, and
-    ten times smaller), yielded for the certificate check."""
+def _storage(pieces: _Pieces, lam, tau, gain: float):
+    """Step 3: X of the Riccati equation of ``M(lambda) + diag(e1 I, e2 I)``, ``e2 = tau / 2`` and
+    ``e1 = tau / (4 (1 + gain^2))`` (then ten times smaller), ``gain`` the largest
+    ``|(jwI - A)^{-1} B|`` seen: the inequality, which holds with margin tau, keeps a margin, and
+    the LMI holds with margin min(e1, e2). Yielded for the certificate check."""
     n, m = pieces.n, pieces.m
     ext = pieces.ext
     Q0, S, R0 = _popov_parts(pieces, lam)
-    e2 = 0.5 * tau
-    for e1 in (0.25 * tau / (1.0 + t_norm**2), 0.025 * tau / (1.0 + t_norm**2)):
+    for e1 in (0.25 * tau / (1.0 + gain**2), 0.025 * tau / (1.0 + gain**2)):
         try:
-            X = sla.solve_continuous_are(ext.A, ext.B, Q0 + e1 * np.eye(n), R0 + e2 * np.eye(m), s=S)
+            X = sla.solve_continuous_are(ext.A, ext.B, Q0 + e1 * np.eye(n), R0 + 0.5 * tau * np.eye(m), s=S)
         except (np.linalg.LinAlgError, ValueError):
             continue
         X = 0.5 * (X + X.T)
@@ -218,8 +245,8 @@ def _gain(pieces: _Pieces, omegas) -> float:
     return out
 
 
-def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = 1e-9, omegas=None, stats=None,
-               grid_out: list | None = None):
+def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN, omegas=None, stats=None,
+               grid_out: list | None = None, economize: bool = False):
     """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
 
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
@@ -230,25 +257,33 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = 1e-9, omega
     no verified storage was found in ``KYP_ROUNDS`` rounds). ``omegas`` is the starting grid
     (default :func:`frequency_grid`); the final one is appended to ``grid_out`` when given (a
     search over levels of one system passes it on: the cuts found at one level are the
-    binding frequencies of the next, and the margins of refused levels come from one growing grid)."""
+    binding frequencies of the next, and the margins of refused levels come from one growing grid).
+
+    ``economize``: once a storage verifies at the largest margin t, the least weighted sum of the
+    lambdas (each over its quadratic form's largest entry) at the margin t / 2 is sought the same
+    way, and returned when its storage verifies. The largest margin alone rewards large weights on
+    the norm bound; these multipliers are what a robust synthesis step factorizes next."""
     if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
         raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
     pieces = _Pieces(ext)
     lam_lo = np.array([LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
     grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
     dense = frequency_grid(ext.A, 40, dense=True)
-    t, lam = math.nan, None
     out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
+    if economize and out[2] is not None:
+        eco = _kyp_rounds(pieces, out[3], dense, lam_lo, options, margin, stats, t_fixed=0.5 * out[0])
+        if eco[2] is not None:
+            out = (out[0], eco[1], eco[2], eco[3])
     if grid_out is not None:
         grid_out.append(out[3])
     return out[:3]
 
 
-def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats):
+def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None):
     ext = pieces.ext
     t, lam = math.nan, None
     for _ in range(KYP_ROUNDS):
-        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options)
+        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed)
         if stats is not None:
             stats["solve"] += solve_s
             stats["iters"] += 1
@@ -279,12 +314,13 @@ def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats):
     return t, lam, None, grid
 
 
-def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = 1e-9,
-                      unit_rows: int = 0, stats=None, history=None, grid: list | None = None):
+def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
+                      unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
+                      economize: bool = False):
     """:func:`drake_coop.iqc.scaled.scaled_margin` by :func:`kyp_margin`: ``(t - margin, witness)``
     at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
     ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
-    the same list to every level)."""
+    the same list to every level). ``economize``: see :func:`kyp_margin`."""
     from drake_coop.iqc.analysis import extended_system
     from drake_coop.iqc.scaled import level_scaled
 
@@ -295,7 +331,7 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
         stats["build"] += time.perf_counter() - tb
     found = []
     t, lam, X = kyp_margin(ext_s, options=options, margin=margin, stats=stats, grid_out=found,
-                           omegas=grid[0] if grid else None)
+                           omegas=grid[0] if grid else None, economize=economize)
     if grid is not None:
         grid[:] = found
     w = None
@@ -303,7 +339,7 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
         lam = _clip_lambdas(ext_s, lam)
         cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
         w = (cert, lam, ext_s) if cert.verify() else None
-    if w is None and math.isfinite(t) and t >= margin:
+    if w is None and math.isfinite(t) and t >= margin and ext_s.n_states <= LMI_FALLBACK_STATES:
         # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
         from drake_coop.iqc.scaled import scaled_margin
 

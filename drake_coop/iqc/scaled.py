@@ -142,7 +142,7 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
         if kyp:
             from drake_coop.iqc.kyp import kyp_scaled_margin
 
-            return kyp_scaled_margin(system, uncertainty, performance, s, options=options, margin=margin,
+            return kyp_scaled_margin(system, uncertainty, performance, s, options=options,
                                      unit_rows=unit_rows, stats=stats, history=history, grid=grid)
         return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
                              unit_rows=unit_rows, stats=stats, history=history)
@@ -150,8 +150,16 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
-    return margin_level_search(probe, lo, start, rel_tol=rel_tol,
-                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
+                              expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    if kyp:  # the witness handed on: the economical multipliers at the level found
+        from drake_coop.iqc.kyp import kyp_scaled_margin
+
+        _, w = kyp_scaled_margin(system, uncertainty, performance, out.upper, options=options, unit_rows=unit_rows,
+                                 stats=stats, history=history, grid=grid, economize=True)
+        if w is not None:
+            out.witness = w
+    return out
 
 
 def scaled_probe(system, uncertainty, performance, scale: float, *, options=None, margin: float = 1e-7,

@@ -328,7 +328,11 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     loop ``H`` (inputs ``d, p = [w1; w]``, outputs ``v, q = [z1; kappa z]``). gamma = inf when no
     level up to ``gamma_max`` is certified (e.g. ``kappa ||H_zw|| >= 1``).
 
-    ``search="margin"`` (default): :func:`drake_coop.iqc.scaled.scaled_margin_search`, the
+    ``search="auto"`` (default): ``"kyp"`` (:func:`drake_coop.iqc.scaled.auto_search`), the
+    margin search below with each level's LMI solved in the frequency domain
+    (:mod:`drake_coop.iqc.kyp`): on the F-16 agent of row 1, 0.9346 in 4 probes / 0.7 s from a
+    start within 2 %, 10 / 1.2 s cold.
+    ``search="margin"``: :func:`drake_coop.iqc.scaled.scaled_margin_search`, the
     largest margin of the LMI at each probed level and regula falsi on it, from ``start`` (e.g.
     the previous iterate's gamma) when it is given. Measured on the F-16 agent of row 1: 4-6
     SDPs from a start within 5 % (0.8-1.3 s) against bisection's 6-11 (1.7-3.0 s), and the
@@ -337,8 +341,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     when it is given.
     ``"secant"``: :func:`drake_coop.iqc.scaled.scaled_level_search`, the best z1 level at
     fixed uncertainty scales (the supply multiplied through by gamma^2 is linear in it, the
-    spatial row staying at level one); ``"auto"``: by the extended system's size
-    (:func:`drake_coop.iqc.scaled.auto_search`). The secant search does not suit these agents:
+    spatial row staying at level one). The secant search does not suit these agents:
     with agents that track their targets the level is set by the unit-level spatial row under the
     scaled edge uncertainty, not by z1; the fixed-scale optimum of z1 sits far below the scale
     (0.13-0.16 at scales 0.92-1.31 for the F-16 agent of row 1) and on the LMI's boundary, its
