@@ -52,11 +52,10 @@ __all__ = ["kyp_margin", "kyp_scaled_margin", "frequency_grid", "KYP_ROUNDS", "K
 #: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
 KYP_ROUNDS = 12
 _CHUNK = 64  # frequencies per batched resolvent solve
-#: the least grid margin (relative to the LMI's scale) taken for feasible. The LMI searches need
-#: 1e-9 against their solvers' noise (MARGIN_SEARCH_MARGIN); here the certificate's eigenvalues
-#: decide every level, and the margin at levels near the least one is ~1e-9-1e-8 (the LMI's own
-#: measure, s (I + T^* T)): 1e-9 refused levels it certifies (lumped K_nom loop of Table 2.4 row 1:
-#: 0.1811 against 0.1702)
+#: the least grid margin taken for feasible (the margin is absolute: ``Phi + t I``, and the supply
+#: has -I on w at every level). Any t > 0 would do, as the certificate's eigenvalues decide every
+#: level; this only spares the Riccati step a margin of zero. The LMI searches need 1e-9 of their
+#: scale against their solvers' noise (MARGIN_SEARCH_MARGIN)
 KYP_MARGIN = 1e-12
 #: where the grid finds a margin but no Riccati storage verifies, the LMI decides the level up to
 #: this many states; above, the level counts as refused (lumped loops of Table 2.4 row 1, ~60
@@ -98,19 +97,19 @@ class _Pieces:
             e = np.zeros(len(ext.atoms))
             e[k] = 1.0
             self.Mk.append(_lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
-        # the margin: t I on the inequality (absolute; the supply has -I on w at every level). The
-        # LMI's own margin t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets
-        # its tolerance long before the margins of ~1e-9 near the least level (Table 2.4 row 1's
-        # lumped loop: 0.1811 certified, against 0.1702 with the absolute margin). The absolute
-        # margin rewards large norm-bound weights instead (2.7e6 there): the witness handed on is
-        # therefore the economical one of :func:`kyp_margin`.
-        self.scale = 1.0
+        # the margin: t I on the inequality (the Popov function of M + t W). The LMI's own margin
+        # t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets its tolerance
+        # long before the margins of ~1e-9 near the least level (Table 2.4 row 1's lumped loop: 0.1811
+        # certified, against 0.1702 with t I). The margin t I rewards large norm-bound weights instead
+        # (2.7e6 there, 57 in the LMI's solution): the witness handed on is therefore the economical
+        # one of :func:`kyp_margin`.
         self.W = np.zeros((n + m, n + m))
         self.W[n:, n:] = np.eye(m)
         self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])
 
     def at(self, omegas) -> tuple[np.ndarray, list]:
-        """``(Phi_0, [Phi_k])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m)."""
+        """``(Phi_0, [Phi_k, ..., I])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m), the
+        last one the margin's (``[T; I]^* W [T; I] = I``)."""
         ext, n, m = self.ext, self.n, self.m
         omegas = np.asarray(omegas, dtype=float)
         F = omegas.size
@@ -127,7 +126,7 @@ class _Pieces:
         def form(Mat):
             return GH @ (Mat @ G)
 
-        return form(self.M0), [form(Mk) for Mk in self.Mk] + [form(self.W)]
+        return form(self.M0), [form(Mk) for Mk in self.Mk] + [np.broadcast_to(np.eye(m), (F, m, m))]
 
     def value(self, omegas, lam, tau: float = 0.0) -> np.ndarray:
         """``Phi(w, lambda) + tau I`` at each of ``omegas``."""
@@ -141,7 +140,7 @@ def _embed(H: np.ndarray) -> np.ndarray:
 
 
 def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = None):
-    """Step 1: max t, ``Phi(w_i, lambda) + t s I <= 0`` on the grid and at w = inf, t <= 1; with
+    """Step 1: max t, ``Phi(w_i, lambda) + t I <= 0`` on the grid and at w = inf, t <= 1; with
     ``t_fixed``, the least weighted sum of the lambdas at that margin instead (the economical
     multiplier). Returns ``(t, lambda, solve_s)``, lambda None on a solver failure."""
     K = len(pieces.Mk)  # the multipliers; the last piece of ``at`` is the margin's
@@ -150,12 +149,11 @@ def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = 
     prob = LmiProblem("kyp multipliers" if t_fixed is None else "kyp economical multipliers")
     lams = [prob.scalar(f"lambda{k}") for k in range(K)]
     t = prob.scalar("t")
-    s = pieces.scale
     for i in range(pts.size):
         herm = [0.5 * (P[i] + np.conj(P[i]).T) for P in [P0] + Pk]
         real = not np.isfinite(pts[i]) or pts[i] == 0.0
         mats = [H.real if real else _embed(H) for H in herm]
-        coef = np.column_stack([Mk.ravel() for Mk in mats[1:-1]] + [(s * mats[-1]).ravel()])
+        coef = np.column_stack([Mk.ravel() for Mk in mats])[:, 1:]
         prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
     for k, lk in enumerate(lams):
         prob.add_linear(lk, ">=", lam_lo[k], name=f"lambda{k} bound")
@@ -213,7 +211,7 @@ def _crossings(pieces: _Pieces, lam, tau) -> np.ndarray:
         return w
     # a near-imaginary pair of a satisfied inequality would loop: keep the frequencies where the
     # largest eigenvalue is really >= 0 (it is at a true crossing)
-    return w[_largest(pieces, w, lam, tau) > -1e-9 * pieces.scale]
+    return w[_largest(pieces, w, lam, tau) > -1e-9]
 
 
 def _storage(pieces: _Pieces, lam, tau, gain: float):
@@ -252,7 +250,7 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
     eigenvalue on a dense grid and, when there are none, the Hamiltonian's crossings (with the
     midpoints between them). Returns ``(t, lambdas, X)``: ``t`` the grid's largest margin
-    (relative to the LMI's scale, <= 1; NaN when an SDP failed) and ``X`` a storage at which
+    (absolute, ``Phi + t I``; <= 1; NaN when an SDP failed) and ``X`` a storage at which
     :class:`~drake_coop.iqc.analysis.RobustCertificate` verifies, or None (``t < margin``, or
     no verified storage was found in ``KYP_ROUNDS`` rounds). ``omegas`` is the starting grid
     (default :func:`frequency_grid`); the final one is appended to ``grid_out`` when given (a
@@ -295,7 +293,7 @@ def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=Non
         # Refused: t is accepted once the dense grid is within a quarter of it (so that the margins of
         # refused levels, which steer the search, come from a converged grid); feasible: once the
         # inequality holds with tau = t / 2 on the dense grid and then exactly (Hamiltonian)
-        tau = (1.25 * t if refused else 0.5 * t) * pieces.scale
+        tau = 1.25 * t if refused else 0.5 * t
         w = _violated_peaks(pieces, dense, lam, tau)
         if w.size == 0:
             if refused:
