@@ -118,10 +118,18 @@ class CooperativeDesign:
     backoff: float = 1e-2
     analysis_tol: float = 1e-3
     tracking: str = "target"
+    #: synthesis on the balanced truncation of each synthesis plant (Hankel singular values below this
+    #: times the largest removed; :func:`drake_coop.linear.reduction.balanced_truncation`), every gamma
+    #: from the IQC analysis of the full closed loop. The robustly closed F-16 agents have two states
+    #: each at ~1e-8; None: the full plants
+    synthesis_reduction: float | None = 1e-7
 
     def __post_init__(self):
         if self.tracking not in ("target", "leader"):
             raise DimensionError(f"CooperativeDesign: tracking must be 'target' or 'leader', got {self.tracking!r}")
+        if self.synthesis_reduction is not None and not (0 <= self.synthesis_reduction < 1):
+            raise DimensionError(f"CooperativeDesign: synthesis_reduction must be None or in [0, 1), got "
+                                 f"{self.synthesis_reduction}")
         if not (self.edge_weight > 0 and self.max_delay > 0 and self.topology_variation >= 0):
             raise DimensionError(f"CooperativeDesign: need edge_weight > 0, max_delay > 0, topology_variation >= 0; "
                                  f"got {self.edge_weight}, {self.max_delay}, {self.topology_variation}")
@@ -273,12 +281,13 @@ def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = Coo
     t0 = time.perf_counter()
     ana = _warm_started(lambda p, K, start: analyze(p, K, unc, ("w1", "z1"), options=options or FAST,
                                                      rel_tol=design.analysis_tol, start=start))
-    kn = nominal_synthesis(plant, unc, backoff=design.backoff, options=options)
+    kn = nominal_synthesis(plant, unc, backoff=design.backoff, options=options, reduction=design.synthesis_reduction)
     g_nom, lam_nom, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0
     rob = robust_synthesis(plant, unc, ("w1", "z1"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
-                           patience=design.patience, progress=progress, analysis=ana)
+                           patience=design.patience, progress=progress, analysis=ana,
+                           reduction=design.synthesis_reduction)
     ref = _points(plant)[0]
     g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"method": "lumped", "gamma_nom": g_nom, "gamma_rob": g_rob, "K_nom": kn.controller,
@@ -415,12 +424,14 @@ def _agent_job(job: dict) -> dict:
     plant, unc, design, options = job["plant"], job["uncertainty"], job["design"], job["options"]
 
     ana = _warm_started(lambda p, K, start: _mixed_analyze(p, K, unc, options, design.analysis_tol, start=start))
-    kn = nominal_synthesis(plant, unc, u="u", y="y", backoff=design.backoff, options=options)
+    kn = nominal_synthesis(plant, unc, u="u", y="y", backoff=design.backoff, options=options,
+                           reduction=design.synthesis_reduction)
     g_nom, _, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0
     rob = robust_synthesis(plant, unc, ("p", "q"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
-                           patience=design.patience, analysis=ana, plant_at=_at_level)
+                           patience=design.patience, analysis=ana, plant_at=_at_level,
+                           reduction=design.synthesis_reduction)
     g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"K_nom": kn.controller, "K_rob": K_rob, "gamma_nom": g_nom, "gamma_rob": g_rob, "k_rob_source": src,
             "gamma_rob_loop": rob.gamma,

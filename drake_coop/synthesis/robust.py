@@ -39,6 +39,7 @@ import numpy as np
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
 from drake_coop.linear.lpv import GridLPV
+from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.statespace import StateSpace, append, connect
 from drake_coop.lmi import SolveOptions
 from drake_coop.synthesis.hinf import hinf_synthesis
@@ -89,9 +90,20 @@ def _map(plant, f):
     return f(plant)
 
 
-def _synthesize(plant, u, y, backoff, options, name):
+def _synthesize(plant, u, y, backoff, options, name, reduction=None):
+    """H-inf (LTI) or grid LPV synthesis. ``reduction``: a stable LTI plant is first truncated to
+    its balanced states with Hankel singular values above ``reduction`` times the largest
+    (:func:`~drake_coop.linear.reduction.balanced_truncation`) and the controller synthesized on
+    that model; its ``gamma`` and certificate are the model's (``timing`` records the states kept
+    and the error bound). Callers analyse the controller on the full plant."""
     if isinstance(plant, GridLPV):
         return lpv_synthesis(plant, u, y, backoff=backoff, options=options, name=name)
+    if reduction and plant.is_stable():
+        model, bound = balanced_truncation(plant, reduction)
+        syn = hinf_synthesis(model, u, y, backoff=backoff, options=options, name=name)
+        syn.timing.update({"model_states": model.n_states, "plant_states": plant.n_states,
+                           "truncation_bound": bound})
+        return syn
     return hinf_synthesis(plant, u, y, backoff=backoff, options=options, name=name)
 
 
@@ -123,13 +135,15 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
 
 
 def nominal_synthesis(plant, unc: Uncertainty, u="u", y="y", *, backoff: float = 1e-2,
-                      options: SolveOptions | None = None, name: str = "K_nom"):
-    """K_nom: H-inf synthesis on the performance channel alone (the uncertainty channel removed)."""
+                      options: SolveOptions | None = None, name: str = "K_nom", reduction: float | None = None):
+    """K_nom: H-inf synthesis on the performance channel alone (the uncertainty channel removed).
+    ``reduction``: synthesis on a balanced truncation (:func:`_synthesize`); the returned gamma is
+    then the truncated model's."""
     def nominal(G):
         return G.subsystem(outputs=[g for g in G.outputs if g != unc.v_group],
                            inputs=[g for g in G.inputs if g != unc.d_group])
 
-    return _synthesize(_map(plant, nominal), u, y, backoff, options, name)
+    return _synthesize(_map(plant, nominal), u, y, backoff, options, name, reduction)
 
 
 @dataclass
@@ -153,7 +167,8 @@ class RobustSynthesis:
 def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="y", *, max_iter: int = 10,
                      rel_tol: float = 1e-3, backoff: float = 1e-2, options: SolveOptions | None = None,
                      analysis_tol: float = 1e-4, patience: int = 2, name: str = "K_rob",
-                     progress=None, analysis=None, plant_at=None) -> RobustSynthesis:
+                     progress=None, analysis=None, plant_at=None,
+                     reduction: float | None = None) -> RobustSynthesis:
     """The robust synthesis loop of Table 2.1, steps 1-9 (module docstring).
 
     Parameters
@@ -176,6 +191,10 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
     plant_at : callable, optional
         ``plant_at(G, gamma_scale) -> G'`` applied to each frozen plant before step 6 (a plant
         whose performance scaling follows the current level, as the distributed synthesis needs).
+    reduction : float, optional
+        Step 7 on the balanced truncation of G_scl (states with Hankel singular values below
+        ``reduction`` times the largest removed, :func:`_synthesize`); step 8 analyses the
+        controller on the full plant, so every gamma of the loop is the full closed loop's.
 
     Returns
     -------
@@ -202,7 +221,7 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
                                 gamma_scale)
 
         scl = _map(plant, _scl)
-        syn = _synthesize(scl, u, y, backoff, options, name)
+        syn = _synthesize(scl, u, y, backoff, options, name, reduction)
         K = syn.controller
         if analysis is None:
             g_k, lam_named, res = analyze(plant, K, unc, performance, u, y, options, analysis_tol,
