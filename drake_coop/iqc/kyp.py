@@ -244,7 +244,7 @@ def _gain(pieces: _Pieces, omegas) -> float:
 
 
 def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN, omegas=None, stats=None,
-               grid_out: list | None = None, economize: bool = False):
+               grid_out: list | None = None, economize: float | None = None):
     """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
 
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
@@ -257,21 +257,22 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     search over levels of one system passes it on: the cuts found at one level are the
     binding frequencies of the next, and the margins of refused levels come from one growing grid).
 
-    ``economize``: once a storage verifies at the largest margin t, the least weighted sum of the
-    lambdas (each over its quadratic form's largest entry) at the margin t / 2 is sought the same
-    way, and returned when its storage verifies. The largest margin alone rewards large weights on
-    the norm bound; these multipliers are what a robust synthesis step factorizes next."""
+    ``economize``: the largest margin t at this level, already found (a search's earlier probe):
+    instead of maximizing it again, the least weighted sum of the lambdas (each over its quadratic
+    form's largest entry) at the margin t / 2 is sought the same way; ``X`` is None when its
+    storage does not verify. The largest margin alone rewards large weights on the norm bound;
+    these multipliers are what a robust synthesis step factorizes next."""
     if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
         raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
     pieces = _Pieces(ext)
     lam_lo = np.array([LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
     grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
     dense = frequency_grid(ext.A, 40, dense=True)
-    out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
-    if economize and out[2] is not None:
-        eco = _kyp_rounds(pieces, out[3], dense, lam_lo, options, margin, stats, t_fixed=0.5 * out[0])
-        if eco[2] is not None:
-            out = (out[0], eco[1], eco[2], eco[3])
+    if economize is None:
+        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
+    else:
+        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=0.5 * economize)
+        out = (economize,) + out[1:]
     if grid_out is not None:
         grid_out.append(out[3])
     return out[:3]
@@ -314,7 +315,7 @@ def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=Non
 
 def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
                       unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
-                      economize: bool = False):
+                      economize: float | None = None):
     """:func:`drake_coop.iqc.scaled.scaled_margin` by :func:`kyp_margin`: ``(t - margin, witness)``
     at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
     ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
@@ -337,7 +338,8 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
         lam = _clip_lambdas(ext_s, lam)
         cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
         w = (cert, lam, ext_s) if cert.verify() else None
-    if w is None and math.isfinite(t) and t >= margin and ext_s.n_states <= LMI_FALLBACK_STATES:
+    if (w is None and economize is None and math.isfinite(t) and t >= margin
+            and ext_s.n_states <= LMI_FALLBACK_STATES):
         # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
         from drake_coop.iqc.scaled import scaled_margin
 
@@ -347,5 +349,6 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
             stats["kyp_fallbacks"] = stats.get("kyp_fallbacks", 0) + 1
     if history is not None:
         history.append({"gamma": gamma, "feasible": w is not None, "margin": t,
-                        "lambdas": None if lam is None else np.asarray(lam).tolist(), "method": "kyp"})
+                        "lambdas": None if lam is None else np.asarray(lam).tolist(), "method": "kyp",
+                        "economical": economize is not None})
     return (t - margin if math.isfinite(t) else math.nan), w

@@ -136,27 +136,29 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
     ``kyp`` over :func:`drake_coop.iqc.kyp.kyp_scaled_margin`, the same LMI solved in the
     frequency domain."""
-    grid = []  # the KYP search's frequency grid, grown over the levels
-
-    def probe(s):
-        if kyp:
-            from drake_coop.iqc.kyp import kyp_scaled_margin
-
-            return kyp_scaled_margin(system, uncertainty, performance, s, options=options,
-                                     unit_rows=unit_rows, stats=stats, history=history, grid=grid)
-        return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
-                             unit_rows=unit_rows, stats=stats, history=history)
-
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
+    from drake_coop.iqc.kyp import KYP_MARGIN, kyp_scaled_margin
+
+    grid = []     # the KYP search's frequency grid, grown over the levels
+    margins = {}  # and the largest margin found at each level
+
+    def probe(s):
+        if kyp:
+            t, w = kyp_scaled_margin(system, uncertainty, performance, s, options=options,
+                                     unit_rows=unit_rows, stats=stats, history=history, grid=grid)
+            margins[s] = t + KYP_MARGIN
+            return t, w
+        return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
+                             unit_rows=unit_rows, stats=stats, history=history)
+
     out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
                               expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
-    if kyp:  # the witness handed on: the economical multipliers at the level found
-        from drake_coop.iqc.kyp import kyp_scaled_margin
-
+    if kyp and math.isfinite(margins.get(out.upper, math.nan)):
+        # the witness handed on: the economical multipliers at the level found (its margin is known)
         _, w = kyp_scaled_margin(system, uncertainty, performance, out.upper, options=options, unit_rows=unit_rows,
-                                 stats=stats, history=history, grid=grid, economize=True)
+                                 stats=stats, history=history, grid=grid, economize=margins[out.upper])
         if w is not None:
             out.witness = w
     return out
