@@ -23,6 +23,13 @@ storage ``gamma I`` in those coordinates, re-checked by eigenvalues; a fresh
 :func:`drake_coop.lmi.hinf_bound` otherwise). A nonzero D22 is removed before and restored after
 (``K = K0 (I + D22 K0)^-1``).
 
+Steps (1)-(2) by Riccati equations (``method``): for a regular plant (D12, D21 of full rank)
+each projected LMI is a strict Riccati inequality (:mod:`.riccati`), so the least level is a
+bisection on two Riccati equations and (R, S) at the backed-off level are their stabilizing
+solutions, in the contragredient coordinates where ``R = S`` is diagonal and X_cl has a closed
+form. Same level as the LMIs (to their accuracy), no SDP; the reconstruction (4) and the
+certificate (5) are unchanged. ``"auto"`` uses it from :data:`RICCATI_MIN_STATES` states.
+
 Measured on the F-16 weighted plant (Fig. 2.5, nominal channel): before these measures the
 step-1 optimum was 0.1188 and the certified controller 0.2217 (100 % back-off needed); now
 0.0865 and 0.0874 at 1 % back-off, the two-Riccati optimum being 0.0854.
@@ -42,7 +49,8 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
 from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                              controller_from_lyapunov)
+                                              controller_explicit, controller_from_lyapunov)
+from drake_coop.synthesis.riccati import contragredient, diagonal_storage, is_regular, riccati_level, riccati_pt
 
 __all__ = ["hinf_synthesis", "HinfSynthesis", "PlantParts", "plant_parts", "add_elimination_lmis",
            "closed_loop_lyapunov", "controller_from_lyapunov", "certify_closed_loop"]
@@ -155,6 +163,19 @@ class HinfSynthesis:
                 "refreshed": self.refreshed, **self.timing}
 
 
+#: ``method="auto"`` takes the Riccati path from this many plant states: below it the SDPs are
+#: cheap and their bounded, best-coupled (R, S) gave the more robust controllers (F-16 single
+#: agent at Mach 0.6, robust loop: IQC level 1.59 by the LMIs in 1.2 s, 2.10 by the Riccati path);
+#: above it the step-1 SDP costs 30-60 s and the Riccati K_nom was the better one (lumped G-hat of
+#: Table 2.4 row 1: IQC level 0.207 against 0.214, synthesis 1.8 s against 5.6 s)
+RICCATI_MIN_STATES = 24
+#: the Riccati path's strictness ``eps`` (:mod:`.riccati`), tried in turn until a controller is
+#: certified: in near-singular problems the storages are small where control and estimation are
+#: cheap, and a small eps leaves X_cl too ill-conditioned to certify
+RICCATI_EPS_LADDER = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+#: least ratio of the contragredient values sigma (the eigenvalues of X_cl spread as 1 / sigma)
+XCL_RCOND = 1e-6
+
 #: solver tolerance of step (2), the best-coupled (R, S) at the backed-off level
 XY_COUPLING_TOL = 1e-6
 
@@ -205,7 +226,8 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
 
 
 def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,
-                   name: str = "K", balance: bool = True, reconstruction: str = "projection") -> HinfSynthesis:
+                   name: str = "K", balance: bool = True, reconstruction: str = "projection",
+                   method: str = "auto") -> HinfSynthesis:
     """Full-order H-inf output-feedback controller by elimination and reconstruction.
 
     Parameters
@@ -223,6 +245,13 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     reconstruction : {"projection", "sdp", "explicit"}
         How the controller level is found at fixed X_cl (:func:`controller_from_lyapunov`):
         "projection" saves one SDP per synthesis and gives the same level to 1e-6.
+    method : {"auto", "lmi", "riccati"}
+        How steps (1)-(2) find gamma_opt and (R, S): "lmi" by the SDPs of :func:`solve_xy`;
+        "riccati" by the two Riccati equations of :mod:`.riccati` (D12 of full column rank and
+        D21 of full row rank needed; same level, no SDP); "auto" takes "riccati" where the plant
+        is regular and has at least :data:`RICCATI_MIN_STATES` states, and falls back to "lmi"
+        if that path yields no certified controller. The reconstruction and the certificate
+        are the same either way.
 
     Returns
     -------
@@ -241,41 +270,87 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     """
     if backoff < 0 or not math.isfinite(backoff):
         raise DimensionError(f"hinf_synthesis: backoff must be a finite number >= 0, got {backoff}")
+    if method not in ("auto", "lmi", "riccati"):
+        raise ValueError(f"hinf_synthesis: method must be 'auto', 'lmi' or 'riccati', got {method!r}")
     t0 = time.perf_counter()
     p0 = plant_parts(G, u, y)
     d = balance_states([(G.A, G.B, G.C)]) if balance and G.n_states else np.ones(G.n_states)
     Gb = balanced(G, d)
     p = plant_parts(Gb, u, y)
-    R, S, gopt, r1 = solve_xy([p], options)
-    scale = 10.0 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1.0)
+    if method == "riccati" or (method == "auto" and G.n_states >= RICCATI_MIN_STATES):
+        regular = is_regular(p)
+        if method == "riccati" and not regular:
+            raise DimensionError(f"hinf_synthesis: method='riccati' needs D12 of full column rank and D21 of full "
+                                 f"row rank ({G.name or 'G'}); use method='lmi'")
+        if regular:
+            last = None
+            for eps in RICCATI_EPS_LADDER:
+                try:
+                    return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "riccati", eps)
+                except (CertificateError, InfeasibleError) as exc:
+                    last = exc
+            if method == "riccati":
+                raise last
+    return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "lmi")
+
+
+def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, method, eps=None):
+    """Steps (1)-(5) of :func:`hinf_synthesis` on the balanced plant ``Gb`` (parts ``p``).
+
+    The Riccati path works in the contragredient coordinates of its (P, T)
+    (:func:`~drake_coop.synthesis.riccati.contragredient`), where ``R = S`` is diagonal."""
+    if method == "riccati":
+        gopt = riccati_level(p, eps=eps)
+    else:
+        R, S, gopt, r1 = solve_xy([p], options)
+        scale = 10.0 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1.0)
     t1 = time.perf_counter()
     ny_names, nu_names = G._resolve(y, "output"), G._resolve(u, "input")
     last = None
+    n = G.n_states
     for attempt in range(3):  # an uncertifiable reconstruction is retried with 10x the back-off
         bo = backoff * 10 ** attempt
         gb = gopt * (1 + bo)
-        t2 = time.perf_counter()
+        V = Vi = None
         try:
-            if bo > 0:
+            if method == "riccati":
+                P, T, _ = riccati_pt(p, gb, eps)
+                V, Vi, sig = contragredient(P, T)
+                if sig[-1] < XCL_RCOND * sig[0]:  # X_cl would be as ill-conditioned: a larger eps
+                    raise CertificateError(f"hinf_synthesis: the Riccati storages span {sig[0] / sig[-1]:.1e}")
+                R = S = np.diag(1.0 / sig)
+                Xc = diagonal_storage(sig)
+            elif bo > 0:
                 R, S, _, _ = solve_xy([p], options, gamma_fixed=gb, scale=scale)
-            Xc = closed_loop_lyapunov(R, S)
-            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(p, Xc, options, method=reconstruction)
-        except (CertificateError, InfeasibleError) as exc:
-            last = exc
+            Gw = Gb if V is None else Gb.copy(A=Vi @ Gb.A @ V, B=Vi @ Gb.B, C=Gb.C @ V)
+            pw = p if V is None else plant_parts(Gw, u, y)
+            if V is None:
+                Xc = closed_loop_lyapunov(R, S)
+            # the closed form first: a storage too ill-conditioned for it fails here in milliseconds,
+            # not in the reconstruction SDP (which then stalls: 4 x 13 s on the lumped row-4 G_scl)
+            if V is not None and controller_explicit(pw, Xc, level_only=False) is None:
+                raise CertificateError("hinf_synthesis: no closed-form controller at the Riccati storage")
+            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(pw, Xc, options, method=reconstruction)
+        except (CertificateError, InfeasibleError, np.linalg.LinAlgError) as exc:
+            last = exc if not isinstance(exc, np.linalg.LinAlgError) else CertificateError(
+                f"hinf_synthesis: the Riccati storages are not positive definite ({exc})")
             continue
         t3 = time.perf_counter()
         Ak, Bk, Ck, Dk = _restore_d22(Ak, Bk, Ck, Dk, p0.D22)
         K = StateSpace(Ak, Bk, Ck, Dk, inputs=[(g, G.outputs[g]) for g in ny_names],
                        outputs=[(g, G.inputs[g]) for g in nu_names], name=name)
-        cl_b = Gb.lft_lower(K, inputs=u, outputs=y)  # exactly the closed loop, balanced coordinates
-        cert, refreshed = certify_closed_loop(cl_b, Xc, gk, fallback=attempt == 2 or backoff == 0)
+        cl_w = Gw.lft_lower(K, inputs=u, outputs=y)  # exactly the closed loop, working coordinates
+        cert, refreshed = certify_closed_loop(cl_w, Xc, gk, fallback=attempt == 2 or backoff == 0)
         if cert is not None:
             break
     else:
         raise last if last is not None else CertificateError("hinf_synthesis: no certified controller")
     cl = G.lft_lower(K, inputs=u, outputs=y)
     t4 = time.perf_counter()
-    Tb = np.diag(np.r_[1.0 / d, np.ones(K.n_states)])
-    timing = {"xy_s": t1 - t0, "reconstruct_s": t3 - t1, "certify_s": t4 - t3, "total_s": t4 - t0}
-    return HinfSynthesis(K, cert.gamma, gopt, gb, cl, cert, d[:, None] * R * d[None, :],
-                         S / d[:, None] / d[None, :], Tb @ Xc @ Tb, timing, refreshed)
+    # x = Tm x_w: the working coordinates from the plant's
+    Tm = d[:, None] * (np.eye(n) if V is None else V)
+    Tmi = (np.eye(n) if Vi is None else Vi) / d[None, :]
+    Tx = sla.block_diag(Tmi, np.eye(K.n_states))
+    timing = {"xy_s": t1 - t0, "reconstruct_s": t3 - t1, "certify_s": t4 - t3, "total_s": t4 - t0, "method": method}
+    return HinfSynthesis(K, cert.gamma, gopt, gb, cl, cert, Tm @ R @ Tm.T, Tmi.T @ S @ Tmi,
+                         Tx.T @ Xc @ Tx, timing, refreshed)

@@ -178,6 +178,7 @@ def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
     prob = LmiProblem("hinf controller (projection basis)")
     O = prob.full(r, d.Lam.shape[1], "O")
     TtT0, TtE = d.T.T @ d.T0 @ d.T, d.T.T @ d.E @ d.T
+    TtT0, TtE = 0.5 * (TtT0 + TtT0.T), 0.5 * (TtE + TtE.T)  # symmetric up to rounding of large entries
     g = prob.scalar("gamma") if level is None else level
     F = TtT0 - g * TtE + he(np.eye(N)[:, :r] @ O @ (d.Lam.T @ d.T))
     if level is None:
