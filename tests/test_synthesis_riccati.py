@@ -128,3 +128,15 @@ def test_riccati_needs_a_regular_plant():
         hinf_synthesis(G, method="riccati")
     with pytest.raises(ValueError, match="method"):
         hinf_synthesis(G, method="dgkf")
+
+
+def test_square_d12_d21_leave_no_complement():
+    """nz = nu and nw = ny: the kernels E, E2 are empty and the level floor is 0."""
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((4, 4)) - 2 * np.eye(4)
+    G = StateSpace(A, rng.standard_normal((4, 2)), rng.standard_normal((2, 4)), np.array([[0.3, 1.0], [1.0, 0.0]]),
+                   inputs={"w": 1, "u": 1}, outputs={"z": 1, "y": 1})
+    p = plant_parts(G)
+    assert riccati_level(p) == pytest.approx(solve_xy([p])[2], rel=1e-3)
+    r = hinf_synthesis(G, method="riccati")
+    assert r.certificate.verify() and hinf_norm(r.closed_loop) <= r.gamma * (1 + 1e-9)

@@ -283,25 +283,33 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
             raise DimensionError(f"hinf_synthesis: method='riccati' needs D12 of full column rank and D21 of full "
                                  f"row rank ({G.name or 'G'}); use method='lmi'")
         if regular:
-            last = None
-            for eps in RICCATI_EPS_LADDER:
-                try:
-                    return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "riccati", eps)
-                except (CertificateError, InfeasibleError) as exc:
-                    last = exc
-            if method == "riccati":
-                raise last
+            try:
+                return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "riccati")
+            except (CertificateError, InfeasibleError):
+                if method == "riccati":
+                    raise
     return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "lmi")
 
 
-def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, method, eps=None):
+def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, method):
     """Steps (1)-(5) of :func:`hinf_synthesis` on the balanced plant ``Gb`` (parts ``p``).
 
     The Riccati path works in the contragredient coordinates of its (P, T)
-    (:func:`~drake_coop.synthesis.riccati.contragredient`), where ``R = S`` is diagonal."""
-    if method == "riccati":
-        gopt = riccati_level(p, eps=eps)
-    else:
+    (:func:`~drake_coop.synthesis.riccati.contragredient`), where ``R = S`` is diagonal; at each
+    back-off it tries the strictness values of :data:`RICCATI_EPS_LADDER` in turn (the smallest
+    gives the least level, a larger one a better-conditioned storage)."""
+    levels = {}
+
+    spent = [0.0]
+
+    def level(eps):
+        if eps not in levels:
+            tl = time.perf_counter()
+            levels[eps] = riccati_level(p, eps=eps)
+            spent[0] += time.perf_counter() - tl
+        return levels[eps]
+
+    if method == "lmi":
         R, S, gopt, r1 = solve_xy([p], options)
         scale = 10.0 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1.0)
     t1 = time.perf_counter()
@@ -310,30 +318,37 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     n = G.n_states
     for attempt in range(3):  # an uncertifiable reconstruction is retried with 10x the back-off
         bo = backoff * 10 ** attempt
-        gb = gopt * (1 + bo)
-        V = Vi = None
-        try:
-            if method == "riccati":
-                P, T, _ = riccati_pt(p, gb, eps)
-                V, Vi, sig = contragredient(P, T)
-                if sig[-1] < XCL_RCOND * sig[0]:  # X_cl would be as ill-conditioned: a larger eps
-                    raise CertificateError(f"hinf_synthesis: the Riccati storages span {sig[0] / sig[-1]:.1e}")
-                R = S = np.diag(1.0 / sig)
-                Xc = diagonal_storage(sig)
-            elif bo > 0:
-                R, S, _, _ = solve_xy([p], options, gamma_fixed=gb, scale=scale)
-            Gw = Gb if V is None else Gb.copy(A=Vi @ Gb.A @ V, B=Vi @ Gb.B, C=Gb.C @ V)
-            pw = p if V is None else plant_parts(Gw, u, y)
-            if V is None:
-                Xc = closed_loop_lyapunov(R, S)
-            # the closed form first: a storage too ill-conditioned for it fails here in milliseconds,
-            # not in the reconstruction SDP (which then stalls: 4 x 13 s on the lumped row-4 G_scl)
-            if V is not None and controller_explicit(pw, Xc, level_only=False) is None:
-                raise CertificateError("hinf_synthesis: no closed-form controller at the Riccati storage")
-            Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(pw, Xc, options, method=reconstruction)
-        except (CertificateError, InfeasibleError, np.linalg.LinAlgError) as exc:
-            last = exc if not isinstance(exc, np.linalg.LinAlgError) else CertificateError(
-                f"hinf_synthesis: the Riccati storages are not positive definite ({exc})")
+        for eps in (RICCATI_EPS_LADDER if method == "riccati" else (None,)):
+            V = Vi = None
+            try:
+                if method == "riccati":
+                    gopt = level(eps)
+                    gb = gopt * (1 + bo)
+                    P, T, _ = riccati_pt(p, gb, eps)
+                    V, Vi, sig = contragredient(P, T)
+                    if sig[-1] < XCL_RCOND * sig[0]:  # X_cl would be as ill-conditioned: a larger eps
+                        raise CertificateError(f"hinf_synthesis: the Riccati storages span {sig[0] / sig[-1]:.1e}")
+                    R = S = np.diag(1.0 / sig)
+                    Xc = diagonal_storage(sig)
+                    Gw = Gb.copy(A=Vi @ Gb.A @ V, B=Vi @ Gb.B, C=Gb.C @ V)
+                    pw = plant_parts(Gw, u, y)
+                    # the closed form first: a storage too ill-conditioned for it fails here in
+                    # milliseconds, not in the reconstruction SDP (4 x 13 s on the lumped row-4 G_scl)
+                    if controller_explicit(pw, Xc, level_only=False) is None:
+                        raise CertificateError("hinf_synthesis: no closed-form controller at the Riccati storage")
+                else:
+                    gb = gopt * (1 + bo)
+                    if bo > 0:
+                        R, S, _, _ = solve_xy([p], options, gamma_fixed=gb, scale=scale)
+                    Gw, pw = Gb, p
+                    Xc = closed_loop_lyapunov(R, S)
+                Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(pw, Xc, options, method=reconstruction)
+            except (CertificateError, InfeasibleError, np.linalg.LinAlgError) as exc:
+                last = exc if not isinstance(exc, np.linalg.LinAlgError) else CertificateError(
+                    f"hinf_synthesis: the Riccati storages are not positive definite ({exc})")
+                continue
+            break
+        else:
             continue
         t3 = time.perf_counter()
         Ak, Bk, Ck, Dk = _restore_d22(Ak, Bk, Ck, Dk, p0.D22)
@@ -351,6 +366,9 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     Tm = d[:, None] * (np.eye(n) if V is None else V)
     Tmi = (np.eye(n) if Vi is None else Vi) / d[None, :]
     Tx = sla.block_diag(Tmi, np.eye(K.n_states))
-    timing = {"xy_s": t1 - t0, "reconstruct_s": t3 - t1, "certify_s": t4 - t3, "total_s": t4 - t0, "method": method}
+    timing = {"xy_s": t1 - t0 + spent[0], "reconstruct_s": t3 - t1 - spent[0], "certify_s": t4 - t3,
+              "total_s": t4 - t0, "method": method}
+    if method == "riccati":
+        timing["riccati_eps"] = eps
     return HinfSynthesis(K, cert.gamma, gopt, gb, cl, cert, Tm @ R @ Tm.T, Tmi.T @ S @ Tmi,
                          Tx.T @ Xc @ Tx, timing, refreshed)

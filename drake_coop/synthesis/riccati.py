@@ -32,6 +32,16 @@ orthogonal plant these are the two-Riccati conditions of Doyle, Glover, Khargone
 
 The least level is found by bisection on these three conditions (two Riccati equations of the
 plant's order per probe, milliseconds for 40 states where the step-1 SDP took 30-60 s).
+
+Conditioning. In the cooperative F-16 plants control and estimation are nearly free in some
+directions (D12 = 0.02, noise 0.01): there P and T are both of order eps, so ``R = P^-1`` and
+``S = T^-1`` are huge and ``I - R S`` is lost to rounding in the plant's coordinates. In the
+contragredient coordinates (:func:`contragredient`) ``R = S = diag(1/sigma)`` and X_cl has a
+closed form (:func:`diagonal_storage`); a larger eps bounds ``1/sigma`` as the LMI's
+``R, S <= bound I`` does. Measured on the nominal G-hat of Table 2.4 row 1 (22 states after
+truncation): exact level 0.0846, at eps 1e-6 0.0918 and a certified controller 0.0929 in 2.0 s,
+against the LMI path's 0.0933 / 0.0943 in 4.4 s (its bound 1e5 costs 10 % of the level); on row
+4's (33 states) 0.0924 in 10.5 s against 0.0932 in 64 s.
 """
 
 from __future__ import annotations
