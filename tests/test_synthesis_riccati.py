@@ -108,6 +108,10 @@ def test_riccati_path_controller_is_certified(seed):
     assert r.gamma <= 1.05 * r.gamma_opt
     # R, S, X_cl are returned in the plant's coordinates: they satisfy the LMIs at the back-off level
     assert max(projected_lmis(plant_parts(G), r.R, r.S, r.gamma_backoff * (1 + 1e-6))) < 0
+    # the default reconstruction there is the closed form; the SDP one reaches the same level
+    r_sdp = hinf_synthesis(G, method="riccati", backoff=1e-2, reconstruction="projection")
+    assert r_sdp.certificate.verify() and hinf_norm(r_sdp.closed_loop) <= r_sdp.gamma * (1 + 1e-9)
+    assert r_sdp.gamma == pytest.approx(r.gamma, rel=2e-3)
 
 
 def test_auto_takes_riccati_for_large_regular_plants_only():

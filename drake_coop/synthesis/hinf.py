@@ -226,7 +226,7 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
 
 
 def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,
-                   name: str = "K", balance: bool = True, reconstruction: str = "projection",
+                   name: str = "K", balance: bool = True, reconstruction: str | None = None,
                    method: str = "auto") -> HinfSynthesis:
     """Full-order H-inf output-feedback controller by elimination and reconstruction.
 
@@ -242,9 +242,13 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     balance : bool
         Work in balanced state coordinates (:func:`balance_states`; the controller does not
         depend on them). False reproduces the raw-coordinate computation.
-    reconstruction : {"projection", "sdp", "explicit"}
-        How the controller level is found at fixed X_cl (:func:`controller_from_lyapunov`):
-        "projection" saves one SDP per synthesis and gives the same level to 1e-6.
+    reconstruction : {None, "projection", "sdp", "explicit"}
+        How the controller is found at fixed X_cl (:func:`controller_from_lyapunov`):
+        "projection" saves one SDP per synthesis and gives the same level to 1e-6; "explicit"
+        is the closed-form central solution (no SDP). None (default): "projection" on the LMI
+        path, "explicit" on the Riccati path, where the central controller is the natural one
+        and the reconstruction SDP was the largest cost left (lumped Table 2.4 row 4: 250 s and
+        gamma_nom / gamma_rob 0.273 / 0.232 with it, 437 s and 0.267 / 0.223 with "projection").
     method : {"auto", "lmi", "riccati"}
         How steps (1)-(2) find gamma_opt and (R, S): "lmi" by the SDPs of :func:`solve_xy`;
         "riccati" by the two Riccati equations of :mod:`.riccati` (D12 of full column rank and
@@ -334,7 +338,8 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
                     pw = plant_parts(Gw, u, y)
                     # the closed form first: a storage too ill-conditioned for it fails here in
                     # milliseconds, not in the reconstruction SDP (4 x 13 s on the lumped row-4 G_scl)
-                    if controller_explicit(pw, Xc, level_only=False) is None:
+                    central = controller_explicit(pw, Xc)
+                    if central is None:
                         raise CertificateError("hinf_synthesis: no closed-form controller at the Riccati storage")
                 else:
                     gb = gopt * (1 + bo)
@@ -342,7 +347,11 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
                         R, S, _, _ = solve_xy([p], options, gamma_fixed=gb, scale=scale)
                     Gw, pw = Gb, p
                     Xc = closed_loop_lyapunov(R, S)
-                Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(pw, Xc, options, method=reconstruction)
+                recon = reconstruction or ("explicit" if method == "riccati" else "projection")
+                if method == "riccati" and recon == "explicit":
+                    Ak, Bk, Ck, Dk, gk = central[:5]
+                else:
+                    Ak, Bk, Ck, Dk, gk, _ = controller_from_lyapunov(pw, Xc, options, method=recon)
             except (CertificateError, InfeasibleError, np.linalg.LinAlgError) as exc:
                 last = exc if not isinstance(exc, np.linalg.LinAlgError) else CertificateError(
                     f"hinf_synthesis: the Riccati storages are not positive definite ({exc})")

@@ -275,7 +275,10 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bo
     Measured: the central solution reaches the level but is a high-gain controller (largest
     |A_K| entry 1.5e6 against 4e3-1e4 for the most strictly feasible SDP solution at the same
     level, on the cooperative F-16 agents), and such a K_nom was not robust at all under the IQC
-    analysis (gamma inf / 169 against 7.79 / 8.54): it is not the default.
+    analysis (gamma inf / 169 against 7.79 / 8.54): it is not the default of the LMI path. On the
+    Riccati path of :func:`~drake_coop.synthesis.hinf.hinf_synthesis` (storage from the Riccati
+    equations, contragredient coordinates) it is, and was robust there: the lumped robust loop of
+    Table 2.4 row 4 ended at 0.232 with it and at 0.223 with the SDP, in 250 s instead of 437 s.
     """
     d = _projection_data(p, Xc)
     nk, T0, E, U, V, Gam, su, Wu, LamT, sv, Wv, Nu, Nv = (d.nk, d.T0, d.E, d.U, d.V, d.Gam, d.su, d.Wu, d.Lam,
