@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from drake_coop.errors import DimensionError
 from drake_coop.mpc.task_priority import (DISSERTATION_PRIORITY, null_space_recursion, relative_task_matrix,
@@ -16,6 +16,7 @@ def _random_tasks(seed, n_s, sizes):
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 10_000), n_s=st.integers(3, 12), sizes=st.lists(st.integers(1, 4), min_size=1, max_size=5))
+@example(seed=1062, n_s=3, sizes=[3])  # a full-rank first task: Phi_1 is round-off, and must be symmetric too
 def test_projections_are_idempotent_symmetric_and_nested(seed, n_s, sizes):
     Ms, _ = _random_tasks(seed, n_s, sizes)
     rec = null_space_recursion(Ms)

@@ -107,6 +107,7 @@ def null_space_recursion(Ms) -> NullSpaceRecursion:
     Mp = _pinv(Ms[0], np.linalg.norm(Ms[0], 2))
     Psi = Mp @ pick(0)
     Phi = np.eye(n_s) - Mp @ Ms[0]
+    Phi = 0.5 * (Phi + Phi.T)                          # as every later stage: a symmetric projector
     Phis, Psis = [Phi], [Psi]
     for t in range(1, len(Ms)):
         MP = Ms[t] @ Phi
