@@ -50,7 +50,8 @@ from drake_coop.lmi import LmiProblem, SolveOptions, he, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
 from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
                                               controller_explicit, controller_from_lyapunov)
-from drake_coop.synthesis.riccati import contragredient, diagonal_storage, is_regular, riccati_level, riccati_pt
+from drake_coop.synthesis.riccati import (contragredient, diagonal_storage, is_regular, plant_sides, riccati_level,
+                                          riccati_pt)
 
 __all__ = ["hinf_synthesis", "HinfSynthesis", "PlantParts", "plant_parts", "add_elimination_lmis",
            "closed_loop_lyapunov", "controller_from_lyapunov", "certify_closed_loop"]
@@ -303,13 +304,13 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     back-off it tries the strictness values of :data:`RICCATI_EPS_LADDER` in turn (the smallest
     gives the least level, a larger one a better-conditioned storage)."""
     levels = {}
-
     spent = [0.0]
+    sides = plant_sides(p) if method == "riccati" else None
 
     def level(eps):
         if eps not in levels:
             tl = time.perf_counter()
-            levels[eps] = riccati_level(p, eps=eps)
+            levels[eps] = riccati_level(p, eps=eps, sides=sides)
             spent[0] += time.perf_counter() - tl
         return levels[eps]
 
@@ -328,7 +329,7 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
                 if method == "riccati":
                     gopt = level(eps)
                     gb = gopt * (1 + bo)
-                    P, T, _ = riccati_pt(p, gb, eps)
+                    P, T, _ = riccati_pt(p, gb, eps, sides)
                     V, Vi, sig = contragredient(P, T)
                     if sig[-1] < XCL_RCOND * sig[0]:  # X_cl would be as ill-conditioned: a larger eps
                         raise CertificateError(f"hinf_synthesis: the Riccati storages span {sig[0] / sig[-1]:.1e}")

@@ -53,7 +53,7 @@ import scipy.linalg as sla
 
 from drake_coop.errors import InfeasibleError
 
-__all__ = ["is_regular", "riccati_pt", "riccati_xy", "contragredient", "diagonal_storage", "riccati_level", "RICCATI_EPS", "REGULAR_RCOND"]
+__all__ = ["is_regular", "plant_sides", "riccati_pt", "riccati_xy", "contragredient", "diagonal_storage", "riccati_level", "RICCATI_EPS", "REGULAR_RCOND"]
 
 #: relative strictness of the Riccati equations (``eps`` of the module docstring, times the scale
 #: of the constant terms); it bounds R and S as the LMI's ``R, S <= bound I`` does
@@ -130,15 +130,15 @@ def riccati_pt(p, gamma: float, eps: float | None = None, sides: _Sides | None =
     level is not reached (module docstring)."""
     sd = sides or _Sides(p)
     if not gamma > sd.floor:
-        raise InfeasibleError(f"riccati_xy: gamma {gamma:.6g} is not above the D11 bound {sd.floor:.6g}")
+        raise InfeasibleError(f"riccati_pt: gamma {gamma:.6g} is not above the D11 bound {sd.floor:.6g}")
     e = (RICCATI_EPS if eps is None else eps) * sd.scale
     P = _solve(sd.x, gamma, e, sd.n)
     T = _solve(sd.y, gamma, e, sd.n) if P is not None else None
     if P is None or T is None:
-        raise InfeasibleError(f"riccati_xy: no positive stabilizing Riccati solution at gamma {gamma:.6g}")
+        raise InfeasibleError(f"riccati_pt: no positive stabilizing Riccati solution at gamma {gamma:.6g}")
     rho = float(np.max(np.abs(np.linalg.eigvals(P @ T))))
     if not rho < 1.0:
-        raise InfeasibleError(f"riccati_xy: rho(P T) = {rho:.6g} >= 1 at gamma {gamma:.6g}")
+        raise InfeasibleError(f"riccati_pt: rho(P T) = {rho:.6g} >= 1 at gamma {gamma:.6g}")
     return P, T, rho
 
 
@@ -182,10 +182,17 @@ def diagonal_storage(sig: np.ndarray) -> np.ndarray:
     return np.block([[np.diag(a), np.diag(-c)], [np.diag(-c), np.diag(a)]])
 
 
-def riccati_level(p, rel_tol: float = 1e-5, eps: float | None = None, hi: float | None = None) -> float:
+def plant_sides(p) -> _Sides:
+    """The gamma-independent data of the two Riccati inequalities of ``p``: build it once and pass it
+    as ``sides`` to :func:`riccati_level` / :func:`riccati_pt` for several levels or eps."""
+    return _Sides(p)
+
+
+def riccati_level(p, rel_tol: float = 1e-5, eps: float | None = None, hi: float | None = None,
+                  sides: _Sides | None = None) -> float:
     """Least level of the Riccati test, by bisection (``rel_tol`` relative); the plant must be
     regular (:func:`is_regular`). ``hi``: a level known or guessed to be feasible."""
-    sd = _Sides(p)
+    sd = sides or _Sides(p)
 
     def ok(g):
         try:
@@ -202,7 +209,7 @@ def riccati_level(p, rel_tol: float = 1e-5, eps: float | None = None, hi: float 
         lo, hi = hi, 2.0 * hi
     else:
         raise InfeasibleError("riccati_level: no feasible level below 2^60 (is the plant stabilizable and detectable?)")
-    # probe down first: a start far above the level costs few steps
+    # geometric midpoints while the bracket spans more than a factor 4, arithmetic ones after
     while hi - lo > rel_tol * hi:
         mid = math.sqrt(lo * hi) if lo > 0 and hi / lo > 4 else 0.5 * (lo + hi)
         lo, hi = (lo, mid) if ok(mid) else (mid, hi)
