@@ -96,8 +96,13 @@ def _kernel(M) -> np.ndarray:
     return sla.null_space(M, rcond=1e-10) if M.size else np.eye(M.shape[1])
 
 
-def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = "", margin: float = 0.0):
-    """Add the two projected LMIs of (2.49) for plant ``p`` (R, S, g: variables or constants)."""
+def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = "", margin: float = 0.0,
+                         s_rates=None):
+    """Add the two projected LMIs of (2.49) for plant ``p`` (R, S, g: variables or constants).
+
+    ``s_rates``: terms added to the S-side state block, one S-side LMI per term (the vertices
+    ``sum_i +-nu_i dS/drho_i`` of a parameter-dependent S with rate bounds, :mod:`.lpv`);
+    None or empty: one LMI without."""
     n, nw, nu, nz, ny = p.sizes
     NR = _kernel(np.hstack([p.B2.T, p.D12.T]))
     NS = _kernel(np.hstack([p.C2, p.D21]))
@@ -109,11 +114,13 @@ def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = ""
         TR = sla.block_diag(NR, Iw)
         prob.add_lmi(TR.T @ HR @ TR, "<=", margin=margin, name=f"theta{tag}")
     if NS.shape[1]:
-        HS = sym_bmat([[he(S @ p.A), S @ p.B1, p.C1.T],
-                       [None, -(g * Iw), p.D11.T],
-                       [None, None, -(g * Iz)]])
         TS = sla.block_diag(NS, Iz)
-        prob.add_lmi(TS.T @ HS @ TS, "<=", margin=margin, name=f"phi{tag}")
+        for v, term in enumerate(s_rates or [None]):
+            top = he(S @ p.A) if term is None else he(S @ p.A) + term
+            HS = sym_bmat([[top, S @ p.B1, p.C1.T],
+                           [None, -(g * Iw), p.D11.T],
+                           [None, None, -(g * Iz)]])
+            prob.add_lmi(TS.T @ HS @ TS, "<=", margin=margin, name=f"phi{tag}" + (f" vertex {v}" if term is not None else ""))
 
 
 def closed_loop_lyapunov(R: np.ndarray, S: np.ndarray) -> np.ndarray:

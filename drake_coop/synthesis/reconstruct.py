@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from drake_coop.errors import CertificateError, InfeasibleError
+from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, hinf_bound, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
@@ -157,7 +157,7 @@ def _projection_data(p, Xc: np.ndarray) -> _Projection:
     return _Projection(nk, T0, E, U, V, Gam, su, Wu, Lam, sv, Wv, Nu, Nv)
 
 
-def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
+def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False, rate_terms=None):
     """The bounded-real LMI at fixed ``X_cl`` as an SDP in the controller (module docstring).
 
     Written in the projection basis (:func:`_projection_data`): rows rotated by the orthogonal
@@ -170,23 +170,43 @@ def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False):
     2.6-3.2 s, and it no longer stops with a NumericalError on an ill-conditioned X_cl.
     ``congruence``: the last resort of :func:`controller_from_lyapunov`, the Omega form with the
     diagonal congruence below.
+    ``rate_terms``: derivatives ``dX_cl`` (closed-loop state coordinates) of a parameter-dependent
+    storage at the vertices of the rate bounds; the LMI is then imposed once per term with it
+    added to the state block (one controller for every rate, :mod:`.lpv`).
     """
     if congruence:
+        if rate_terms:
+            raise DimensionError("controller LMI: rate terms need the projection basis form")
         return _controller_lmi_congruence(p, Xc, level)
     d = _projection_data(p, Xc)
     N, r = d.T.shape[0], d.Gam.shape[1]
     prob = LmiProblem("hinf controller (projection basis)")
     O = prob.full(r, d.Lam.shape[1], "O")
-    TtT0, TtE = d.T.T @ d.T0 @ d.T, d.T.T @ d.E @ d.T
-    TtT0, TtE = 0.5 * (TtT0 + TtT0.T), 0.5 * (TtE + TtE.T)  # symmetric up to rounding of large entries
+    TtE = d.T.T @ d.E @ d.T
+    TtE = 0.5 * (TtE + TtE.T)
+    T0s = [d.T0]
+    if rate_terms:
+        _, Xih = normalizing_root(Xc)
+        nx = Xc.shape[0]
+        T0s = []
+        for D in rate_terms:
+            T0 = d.T0.copy()
+            T0[:nx, :nx] += Xih @ D @ Xih
+            T0s.append(T0)
     g = prob.scalar("gamma") if level is None else level
-    F = TtT0 - g * TtE + he(np.eye(N)[:, :r] @ O @ (d.Lam.T @ d.T))
+    t = None if level is None else prob.scalar("t")
+    for v, T0 in enumerate(T0s):
+        TtT0 = d.T.T @ T0 @ d.T
+        TtT0 = 0.5 * (TtT0 + TtT0.T)  # symmetric up to rounding of large entries
+        F = TtT0 - g * TtE + he(np.eye(N)[:, :r] @ O @ (d.Lam.T @ d.T))
+        tag = f", rate vertex {v}" if rate_terms else ""
+        if level is None:
+            prob.add_lmi(F, "<=", name="bounded real, storage I" + tag)
+        else:  # fixed level: the most strictly feasible controller (relative margin t <= 1)
+            prob.add_lmi(F + t * np.eye(N), "<=", name="bounded real, storage I, margin t" + tag)
     if level is None:
-        prob.add_lmi(F, "<=", name="bounded real, storage I")
         prob.minimize(g)
-    else:  # fixed level: the most strictly feasible controller (relative margin t <= 1)
-        t = prob.scalar("t")
-        prob.add_lmi(F + t * np.eye(N), "<=", name="bounded real, storage I, margin t")
+    else:
         prob.add_linear(t, "<=", 1.0, name="t <= 1")
         prob.minimize(-1.0 * t)
     return prob, d.nk, d.omega
@@ -322,7 +342,7 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bo
 
 
 def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = None, backoff: float = 1e-3,
-                             method: str = "projection"):
+                             method: str = "projection", rate_terms=None, level_hint: float | None = None):
     """Controller matrices at fixed ``X_cl`` (plant ``p`` with D22 = 0).
 
     The least level gamma_K, then at ``gamma_K (1 + backoff)`` the most strictly feasible
@@ -333,9 +353,28 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
     central solution; fast but high-gain, see :func:`controller_explicit`), the SDPs if it
     fails. The caller certifies the closed loop (:func:`certify_closed_loop`). Returns
     ``(Ak, Bk, Ck, Dk, level, LmiResult or None)``.
+
+    ``rate_terms`` (a parameter-dependent storage's derivatives at the rate vertices, see
+    :func:`_controller_lmi`): one controller for all of them, found by the SDPs whatever the
+    ``method`` (the projection-lemma level holds for one LMI, not for several with one Omega).
+    ``level_hint``: a level at which X_cl is known to admit a controller (the synthesis level it
+    was built for), used when the SDP that minimizes the level fails (clarabel reported
+    "PrimalInfeasible" for it on ill-conditioned storages of the F-16 scaled plants).
     """
     if method not in ("projection", "explicit", "sdp"):
         raise ValueError(f"controller_from_lyapunov: method must be 'projection', 'explicit' or 'sdp', got {method!r}")
+    if rate_terms:
+        prob, nk, _ = _controller_lmi(p, Xc, rate_terms=rate_terms)
+        try:
+            level = max(float(prob.solve(options).values["gamma"]), 1e-12) * (1 + backoff)
+        except InfeasibleError:
+            if level_hint is None:
+                raise
+            level = float(level_hint)
+        prob, nk, omega = _controller_lmi(p, Xc, level, rate_terms=rate_terms)
+        res = prob.solve(options)
+        O = omega(res.values)
+        return O[:nk, :nk], O[:nk, nk:], O[nk:, :nk], O[nk:, nk:], level, res
     gk = None
     if method == "explicit":
         out = controller_explicit(p, Xc, backoff)
@@ -346,7 +385,12 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
         gk = float(g) if g is not None and math.isfinite(g) else None
     if gk is None:
         prob, nk, _ = _controller_lmi(p, Xc)
-        gk = float(prob.solve(options).values["gamma"])
+        try:
+            gk = float(prob.solve(options).values["gamma"])
+        except InfeasibleError:
+            if level_hint is None:
+                raise
+            gk = float(level_hint) / (1 + backoff)
     level = max(gk, 1e-12) * (1 + backoff)
     prob, nk, omega = _controller_lmi(p, Xc, level)
     try:
