@@ -6,7 +6,8 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import NormBound, Sector, Uncertainty, ZamesFalb
 from drake_coop.plants.f16_weights import f16_weighted_plant
-from drake_coop.synthesis.robust import analyze, nominal_synthesis, robust_synthesis, scaled_plant
+from drake_coop.synthesis.robust import (HANDOFF_MARGIN, analyze, nominal_synthesis, robust_synthesis,
+                                         scaled_plant)
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +60,68 @@ def test_best_of_keeps_k_nom_when_the_loop_ends_above_it():
     rob = RobustSynthesis("K_loop", 2.36, {}, None, [])
     assert best_of(rob, 1.91, "K_nom") == (1.91, "K_nom", "K_nom (the robust loop ended above it)")
     assert best_of(rob, 2.5, "K_nom") == (2.36, "K_loop", "robust loop")
+
+
+def test_handoff_multipliers_give_the_synthesis_room(case):
+    """Why step 9 hands over the multipliers of largest norm-bound weight: with the analysis' own
+    (lambda_1 at its floor) the scaled plant's norm is pinned at the scale for every controller;
+    with the handoff ones K_nom is strictly inside and the synthesis optimum is below the scale."""
+    from drake_coop.iqc.scaled import synthesis_multipliers
+    from drake_coop.linear import hinf_norm
+    from drake_coop.synthesis import hinf_synthesis
+
+    G, unc, kn, g_nom, rob = case
+    Gp = G.subsystem(outputs=["v", "z", "y"], inputs=["d", "w", "u"])
+    _, lam, res = analyze(G, kn.controller, unc)
+    assert lam["norm_bound"] < 1e-4
+    pinned = scaled_plant(Gp, unc, list(lam.values()), g_nom)
+    assert hinf_norm(pinned.lft_lower(kn.controller, inputs="u", outputs="y")) >= g_nom * (1 - 1e-3)
+    level = g_nom * (1 + HANDOFF_MARGIN)
+    H = G.lft_lower(kn.controller, inputs="u", outputs="y")
+    lam_h = synthesis_multipliers(H, unc, ("w", "z"), level)
+    assert lam_h is not None and lam_h[0] > 1e-3 and np.all(lam_h >= 0)
+    scl = scaled_plant(Gp, unc, lam_h, level)
+    assert hinf_norm(scl.lft_lower(kn.controller, inputs="u", outputs="y")) <= level * (1 + 1e-4)
+    assert hinf_synthesis(scl).gamma_opt < 0.98 * level
+    # refused below the least level
+    assert synthesis_multipliers(H, unc, ("w", "z"), 0.5 * g_nom) is None
+
+
+def test_start_from_k_nom_improves_on_it(case):
+    G, unc, kn, g_nom, _ = case
+    rob = robust_synthesis(G, unc, max_iter=2, patience=2, start=(kn.controller, g_nom))
+    first = rob.history[0]
+    assert first["gamma_scale"] == pytest.approx(g_nom * (1 + HANDOFF_MARGIN))
+    assert first["lambda_used"][0] > 1e-3  # the handoff multipliers, not lambda = (1, 0, 0)
+    assert rob.gamma < 0.9 * g_nom
+    g_again, _, res = analyze(G, rob.controller, unc)
+    assert res[0].certificate.verify() and g_again <= rob.gamma * (1 + 1e-3)
+
+
+def test_handoff_and_start_errors():
+    G = f16_weighted_plant()
+    unc = Uncertainty(("d", "v"), [NormBound(), Sector()])
+    with pytest.raises(DimensionError, match="handoff"):
+        robust_synthesis(G, unc, max_iter=1, handoff=0.0)
+    with pytest.raises(DimensionError, match="start needs handoff"):
+        robust_synthesis(G, unc, max_iter=1, handoff=None, start=("K", 1.0))
+    with pytest.raises(DimensionError, match="finite and > 0"):
+        robust_synthesis(G, unc, max_iter=1, start=("K", float("nan")))
+
+
+def test_grid_loop_with_frozen_storage_beats_k_nom():
+    """On the Mach grid the frozen storage (R, S of each point free; what the frozen-point analysis
+    measures) lets the loop beat K_nom; the first iterate already does (measured 2.61 -> 1.84)."""
+    from drake_coop.plants.f16_weights import f16_weighted_lpv
+
+    P = f16_weighted_lpv(15000.0, [0.4, 0.6, 0.8])
+    unc = Uncertainty(("d", "v"), [NormBound(), Sector(), ZamesFalb()])
+    storage = (2, {"M": 0.0})
+    kn = nominal_synthesis(P, unc, storage=storage)
+    g_nom, _, _ = analyze(P, kn.controller, unc)
+    rob = robust_synthesis(P, unc, max_iter=1, storage=storage, start=(kn.controller, g_nom))
+    assert len(rob.history[0]["lambda_used"]) == 3  # one multiplier per grid point
+    assert rob.gamma < 0.9 * g_nom
+    g_again, _, res = analyze(P, rob.controller, unc)
+    assert all(r.certificate.verify() for r in res) and g_again <= rob.gamma * (1 + 1e-3)
+    assert all(v["certificate"].verify() for v in rob.synthesis.points.values())

@@ -139,10 +139,19 @@ def _embed(H: np.ndarray) -> np.ndarray:
     return np.block([[H.real, -H.imag], [H.imag, H.real]])
 
 
-def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = None):
+#: the cap on every weight when the norm-bound weights are maximized (``objective="norm_bound"``):
+#: they are bounded wherever v depends on w, the cap only keeps a degenerate problem bounded
+NORM_BOUND_CAP = 1e6
+
+
+def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = None,
+              objective: str = "economical"):
     """Step 1: max t, ``Phi(w_i, lambda) + t I <= 0`` on the grid and at w = inf, t <= 1; with
-    ``t_fixed``, the least weighted sum of the lambdas at that margin instead (the economical
-    multiplier). Returns ``(t, lambda, solve_s)``, lambda None on a solver failure."""
+    ``t_fixed``, at that margin, the least weighted sum of the lambdas (``objective="economical"``,
+    the economical multiplier) or the largest norm-bound weights (``"norm_bound"``, each over its
+    quadratic form's largest entry, every weight capped at NORM_BOUND_CAP: the multipliers of
+    :func:`drake_coop.iqc.scaled.synthesis_multipliers`). Returns ``(t, lambda, solve_s)``, lambda
+    None on a solver failure."""
     K = len(pieces.Mk)  # the multipliers; the last piece of ``at`` is the margin's
     pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
     P0, Pk = pieces.at(pts)
@@ -163,8 +172,16 @@ def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = 
     else:
         prob.add_linear(t, "==", float(t_fixed), name="t fixed")
         obj = 0.0 * t
-        for lk, c in zip(lams, pieces.weights):
-            obj = obj + (1.0 / c) * lk
+        if objective == "economical":
+            for lk, c in zip(lams, pieces.weights):
+                obj = obj + (1.0 / c) * lk
+        elif objective == "norm_bound":
+            for lk, c, at in zip(lams, pieces.weights, pieces.ext.atoms):
+                prob.add_linear(lk, "<=", NORM_BOUND_CAP / c, name="weight cap")
+                if at.requires_positive:
+                    obj = obj - (1.0 / c) * lk
+        else:
+            raise DimensionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
         prob.minimize(obj)
     try:
         res = prob.solve(options)
@@ -244,7 +261,7 @@ def _gain(pieces: _Pieces, omegas) -> float:
 
 
 def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN, omegas=None, stats=None,
-               grid_out: list | None = None, economize: float | None = None):
+               grid_out: list | None = None, economize: float | None = None, objective: str = "economical"):
     """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
 
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
@@ -261,7 +278,8 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     instead of maximizing it again, the least weighted sum of the lambdas (each over its quadratic
     form's largest entry) at the margin t / 2 is sought the same way; ``X`` is None when its
     storage does not verify. The largest margin alone rewards large weights on the norm bound;
-    these multipliers are what a robust synthesis step factorizes next."""
+    ``objective="norm_bound"`` seeks the largest norm-bound weights there instead (see
+    :func:`_grid_sdp`)."""
     if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
         raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
     pieces = _Pieces(ext)
@@ -271,18 +289,19 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     if economize is None:
         out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
     else:
-        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=0.5 * economize)
+        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=0.5 * economize,
+                          objective=objective)
         out = (economize,) + out[1:]
     if grid_out is not None:
         grid_out.append(out[3])
     return out[:3]
 
 
-def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None):
+def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None, objective="economical"):
     ext = pieces.ext
     t, lam = math.nan, None
     for _ in range(KYP_ROUNDS):
-        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed)
+        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed, objective)
         if stats is not None:
             stats["solve"] += solve_s
             stats["iters"] += 1

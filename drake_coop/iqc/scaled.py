@@ -18,7 +18,7 @@ from drake_coop.iqc.analysis import ExtendedSystem, RobustCertificate, _build, _
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
 
 __all__ = ["scaled_feasible", "scaled_margin", "scaled_margin_search", "scaled_probe", "scaled_level_search",
-           "level_scaled", "auto_search", "SECANT_MAX_STATES", "MARGIN_SEARCH_MARGIN"]
+           "level_scaled", "auto_search", "synthesis_multipliers", "SECANT_MAX_STATES", "MARGIN_SEARCH_MARGIN"]
 
 
 #: extended systems up to this many states use the secant search by default (measured here: a
@@ -240,3 +240,59 @@ def scaled_level_search(system, uncertainty, performance, *, lo: float, start: f
             out.upper, out.witness = level, w
             break
     return out
+
+
+def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, options=None, margin: float = 1e-7,
+                          unit_rows: int = 0, max_lmi_states: int | None = None):
+    """The multipliers a robust synthesis step factorizes next: at the scaled-set level ``gamma``
+    (a little above the certified one), those with the largest norm-bound weights. Returns the
+    lambdas (array), or None when the level is refused or the problem has no norm bound.
+
+    Why: the J-spectral factor of ``Pi_lambda`` (2.23) has ``Pi_11 = lambda_1 / gamma^2`` (the
+    norm bound is the only multiplier with ``Pi_11 > 0`` here). With lambda_1 -> 0 the factor's
+    ``d_lambda -> v_lambda`` channel tends to the identity whatever the controller, so the
+    H-inf norm of ``F_l(G_scl, K)`` stays at the scale gamma for every K and the synthesis step
+    cannot lower it (measured on the F-16 agent at Mach 0.6: 2.7730 for K_nom at every scale,
+    the analysis lambda_1 = 1e-6). The analysis itself drops lambda_1 (the sector IQC implies the
+    norm bound for a dead zone), and so does the economical witness. The multipliers of largest
+    norm-bound weight at a slightly larger level keep that channel's gain below the scale and
+    leave the synthesis room: the single-agent loop at Mach 0.6 goes 2.77 -> 1.85 -> 1.46 -> 1.38
+    with them, and jumps between 1.66 and 2.39 with the analysis multipliers.
+
+    The extended system's LMI decides up to ``max_lmi_states`` states (default
+    :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES`), above it the KYP grid SDP
+    (:func:`~drake_coop.iqc.kyp.kyp_margin`, ``objective="norm_bound"`` at half the largest
+    margin). No certificate is needed: the analysis of the next controller certifies."""
+    from drake_coop.iqc.kyp import KYP_MARGIN, LMI_FALLBACK_STATES, NORM_BOUND_CAP, kyp_margin
+    from drake_coop.synthesis.reconstruct import balance_states, balanced
+
+    if system.n_states:  # a state similarity leaves the lambdas feasible; unbalanced, clarabel's optimum
+        # was off (the F-16 K_nom loop at Mach 0.6: lambda_1 = 2e-5 raw, 0.068 balanced)
+        system = balanced(system, balance_states([(system.A, system.B, system.C)]))
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
+    ext_s = level_scaled(ext, gamma, unit_rows)
+    if not any(a.requires_positive for a in ext_s.atoms):
+        return None
+    limit = LMI_FALLBACK_STATES if max_lmi_states is None else max_lmi_states
+    if ext_s.n_states > limit:
+        t, _, _ = kyp_margin(ext_s, options=options)
+        if not (math.isfinite(t) and t >= KYP_MARGIN):
+            return None
+        _, lam, _ = kyp_margin(ext_s, options=options, economize=t, objective="norm_bound")
+        return None if lam is None else _clip_lambdas(ext_s, lam)
+    prob = _build(ext_s, 1.0, margin, False, unit_rows)
+    obj = None
+    C, D = ext_s.C, ext_s.D
+    for k, (sl, at) in enumerate(zip(ext_s.rows, ext_s.atoms)):
+        CD = np.hstack([C[sl], D[sl]])
+        c = max(1e-12, float(np.abs(CD.T @ at.P @ CD).max()))
+        lk = prob.variables[f"lambda{k}"].expr
+        prob.add_linear(lk, "<=", NORM_BOUND_CAP / c, name=f"{at.name} weight cap")
+        if at.requires_positive:
+            obj = (-1.0 / c) * lk if obj is None else obj - (1.0 / c) * lk
+    prob.minimize(obj)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        return None
+    return _clip_lambdas(ext_s, [res.values[f"lambda{k}"] for k in range(len(ext_s.atoms))])

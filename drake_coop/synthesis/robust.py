@@ -38,6 +38,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
+from drake_coop.iqc.scaled import synthesis_multipliers
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.statespace import StateSpace, append, connect
@@ -77,27 +78,41 @@ def scaled_plant(G: StateSpace, unc: Uncertainty, lambdas, gamma: float = 1.0) -
     return scl.scale_outputs(gain[:, None]).copy(name=f"G_scl({G.name})")
 
 
+#: the robust loop factorizes, for its next synthesis, the multipliers of
+#: :func:`~drake_coop.iqc.scaled.synthesis_multipliers` at this much (relative) above the level
+#: just certified (measured on the F-16 agent at Mach 0.6 from K_nom: 0 -> best 1.62, the loop
+#: oscillating; 0.01 -> 1.364; 0.03 -> 1.365)
+HANDOFF_MARGIN = 0.02
+
+
 def _points(plant):
     return [plant.grid_system(*pt) for pt in plant.points] if isinstance(plant, GridLPV) else [plant]
 
 
-def _map(plant, f):
+def _map(plant, f, indexed: bool = False):
+    """``f`` on every frozen plant (a GridLPV of the results for a GridLPV); ``f(G, k)`` with the
+    point's index ``k`` when ``indexed``."""
+    def g(G, k):
+        return f(G, k) if indexed else f(G)
+
     if isinstance(plant, GridLPV):
         from drake_coop.linear.lpv import Parameter
 
         return GridLPV([Parameter(p.name, p.values, p.rate) for p in plant.parameters],
-                       {pt: f(plant.grid_system(*pt)) for pt in plant.points})
-    return f(plant)
+                       {pt: g(plant.grid_system(*pt), k) for k, pt in enumerate(plant.points)})
+    return g(plant, 0)
 
 
-def _synthesize(plant, u, y, backoff, options, name, reduction=None):
+def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=None):
     """H-inf (LTI) or grid LPV synthesis. ``reduction``: a stable LTI plant is first truncated to
     its balanced states with Hankel singular values above ``reduction`` times the largest
     (:func:`~drake_coop.linear.reduction.balanced_truncation`) and the controller synthesized on
     that model; its ``gamma`` and certificate are the model's (``timing`` records the states kept
-    and the error bound). Callers analyse the controller on the full plant."""
+    and the error bound). Callers analyse the controller on the full plant. ``storage``: the
+    ``(basis, rates)`` of :func:`lpv_synthesis` for a GridLPV plant (None: constant storage)."""
     if isinstance(plant, GridLPV):
-        return lpv_synthesis(plant, u, y, backoff=backoff, options=options, name=name)
+        basis, rates = storage if storage is not None else (None, None)
+        return lpv_synthesis(plant, u, y, backoff=backoff, options=options, name=name, basis=basis, rates=rates)
     if reduction and plant.is_stable():
         model, bound = balanced_truncation(plant, reduction)
         syn = hinf_synthesis(model, u, y, backoff=backoff, options=options, name=name)
@@ -114,19 +129,25 @@ def _closed_loops(plant, syn, u, y):
     return [plant.lft_lower(syn.controller, inputs=u, outputs=y)]
 
 
-def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
-            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | None = None):
-    """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
-    worst frozen point. ``start``: the first level probed (a guess such as the previous
-    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``."""
+def _balanced_loops(plant, controller, u="u", y="y"):
+    """``F_l(plant, controller)`` at every frozen point, each in balanced state coordinates (a state
+    similarity leaves the IQC analysis unchanged and conditions its LMI)."""
     if isinstance(plant, GridLPV):
         cls = [plant.grid_system(*pt).lft_lower(controller.grid_system(*pt), inputs=u, outputs=y)
                for pt in plant.points]
     else:
         cls = [plant.lft_lower(controller, inputs=u, outputs=y)]
-    # a state similarity leaves the IQC analysis unchanged and conditions its LMI (clarabel then
-    # solves levels it failed on in raw coordinates: 1.582 instead of 1.717, in 0.5 s, not 30 s)
-    cls = [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in cls]
+    return [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in cls]
+
+
+def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
+            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | None = None):
+    """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
+    worst frozen point. ``start``: the first level probed (a guess such as the previous
+    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``."""
+    # balanced coordinates: clarabel then solves levels it failed on in raw coordinates (1.582
+    # instead of 1.717, in 0.5 s, not 30 s)
+    cls = _balanced_loops(plant, controller, u, y)
     start = start if start is not None and math.isfinite(start) and start > 0 else None
     res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=start)
            for H in cls]
@@ -135,15 +156,16 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
 
 
 def nominal_synthesis(plant, unc: Uncertainty, u="u", y="y", *, backoff: float = 1e-2,
-                      options: SolveOptions | None = None, name: str = "K_nom", reduction: float | None = None):
+                      options: SolveOptions | None = None, name: str = "K_nom", reduction: float | None = None,
+                      storage=None):
     """K_nom: H-inf synthesis on the performance channel alone (the uncertainty channel removed).
     ``reduction``: synthesis on a balanced truncation (:func:`_synthesize`); the returned gamma is
-    then the truncated model's."""
+    then the truncated model's. ``storage``: ``(basis, rates)`` of a GridLPV synthesis."""
     def nominal(G):
         return G.subsystem(outputs=[g for g in G.outputs if g != unc.v_group],
                            inputs=[g for g in G.inputs if g != unc.d_group])
 
-    return _synthesize(_map(plant, nominal), u, y, backoff, options, name, reduction)
+    return _synthesize(_map(plant, nominal), u, y, backoff, options, name, reduction, storage)
 
 
 @dataclass
@@ -168,7 +190,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
                      rel_tol: float = 1e-3, backoff: float = 1e-2, options: SolveOptions | None = None,
                      analysis_tol: float = 1e-4, patience: int = 2, name: str = "K_rob",
                      progress=None, analysis=None, plant_at=None,
-                     reduction: float | None = None) -> RobustSynthesis:
+                     reduction: float | None = None, initial=None,
+                     handoff: float | None = HANDOFF_MARGIN, start=None, storage=None) -> RobustSynthesis:
     """The robust synthesis loop of Table 2.1, steps 1-9 (module docstring).
 
     Parameters
@@ -195,6 +218,20 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         Step 7 on the balanced truncation of G_scl (states with Hankel singular values below
         ``reduction`` times the largest removed, :func:`_synthesize`); step 8 analyses the
         controller on the full plant, so every gamma of the loop is the full closed loop's.
+    initial : (lambdas, gamma), optional
+        Start steps 3-6 from these multiplier weights and scale instead of steps 1-2.
+    start : (controller, gamma), optional
+        Start from a controller certified at ``gamma`` (e.g. K_nom and its analysis): the first
+        synthesis factorizes the handoff multipliers of its closed loops (needs ``handoff``).
+    storage : (basis, rates), optional
+        A GridLPV plant's storage in step 7 (:func:`lpv_synthesis`); None: constant.
+    handoff : float or None
+        Step 9 hands the next synthesis, at every frozen point, the multipliers of largest
+        norm-bound weight at the level ``(1 + handoff) gamma_k``
+        (:func:`~drake_coop.iqc.scaled.synthesis_multipliers`; the analysis' own lambdas where
+        that level is refused), and that level as the scale. None: the analysis' lambdas (of
+        the worst point) at the scale ``gamma_k``, as Table 2.1 reads; also what a custom
+        ``analysis`` whose LMI is not that of :func:`analyze` should use.
 
     Returns
     -------
@@ -208,20 +245,43 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
     first = next((k for k, a in enumerate(atoms) if a.requires_positive), None)
     if first is None:
         raise DimensionError("robust_synthesis: the uncertainty needs a NormBound multiplier (lambda_1 > 0)")
+    if handoff is not None and not (handoff > 0 and math.isfinite(handoff)):
+        raise DimensionError(f"robust_synthesis: handoff must be a finite number > 0 or None, got {handoff}")
+    n_pts = len(_points(plant))
     lam = np.zeros(len(atoms))
     lam[[k for k, a in enumerate(atoms) if a.requires_positive]] = 1.0  # every block's norm bound (stacked blocks)
     gamma_scale = 1.0
+    if initial is not None:
+        lam0, gamma_scale = initial
+        lam = np.asarray(list(lam0.values()) if isinstance(lam0, dict) else lam0, dtype=float).copy()
+        if lam.shape != (len(atoms),):
+            raise DimensionError(f"robust_synthesis: initial lambdas need {len(atoms)} entries, got {lam.shape}")
+        if not (gamma_scale > 0 and math.isfinite(gamma_scale)):
+            raise DimensionError(f"robust_synthesis: the initial scale must be finite and > 0, got {gamma_scale}")
+    lam_pts = [lam] * n_pts  # the weights factorized at each frozen point
+    if start is not None:
+        if handoff is None or initial is not None:
+            raise DimensionError("robust_synthesis: start needs handoff, and excludes initial")
+        K0, g0 = start
+        if not (g0 > 0 and math.isfinite(g0)):
+            raise DimensionError(f"robust_synthesis: the start controller's level must be finite and > 0, got {g0}")
+        gamma_scale = g0 * (1.0 + handoff)
+        picked = [synthesis_multipliers(H, unc, performance, gamma_scale, options=options)
+                  for H in _balanced_loops(plant, K0, u, y)]
+        if any(p is None for p in picked):
+            raise DimensionError(f"robust_synthesis: the start controller is not certified at {gamma_scale:.6g}")
+        lam_pts = picked
     best, history, converged, stall = None, [], False, 0
     w_g, z_g = performance
     for j in range(1, max_iter + 1):
         tj = time.perf_counter()
-        def _scl(G):
+        def _scl(G, k):
             G = G if plant_at is None else plant_at(G, gamma_scale)
-            return scaled_plant(G.subsystem(outputs=[unc.v_group, z_g, y], inputs=[unc.d_group, w_g, u]), unc, lam,
-                                gamma_scale)
+            return scaled_plant(G.subsystem(outputs=[unc.v_group, z_g, y], inputs=[unc.d_group, w_g, u]), unc,
+                                lam_pts[k], gamma_scale)
 
-        scl = _map(plant, _scl)
-        syn = _synthesize(scl, u, y, backoff, options, name, reduction)
+        scl = _map(plant, _scl, indexed=True)
+        syn = _synthesize(scl, u, y, backoff, options, name, reduction, storage)
         K = syn.controller
         if analysis is None:
             g_k, lam_named, res = analyze(plant, K, unc, performance, u, y, options, analysis_tol,
@@ -229,8 +289,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         else:
             g_k, lam_named, res = analysis(plant, K)
         entry = {"iteration": j, "gamma_k": g_k, "gamma_synthesis": syn.gamma, "gamma_scale": gamma_scale,
-                 "lambda_used": lam.tolist(), "lambda": list(lam_named.values()),
-                 "time_s": time.perf_counter() - tj}
+                 "lambda_used": [np.asarray(lp).tolist() for lp in lam_pts] if n_pts > 1 else np.asarray(lam_pts[0]).tolist(),
+                 "lambda": list(lam_named.values()), "time_s": time.perf_counter() - tj}
         improved = best is None or g_k < best[0] * (1 - rel_tol)
         if best is None or g_k < best[0]:
             best = (g_k, lam_named, syn, res)
@@ -242,9 +302,19 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         if stall >= patience:
             converged = True
             break
+        if not math.isfinite(g_k):
+            continue  # no certificate: the next synthesis keeps this one's weights and scale
         if lam_named:
             lam = np.array(list(lam_named.values()))
-        gamma_scale = g_k if math.isfinite(g_k) else gamma_scale
+        lam_pts, gamma_scale = [lam] * n_pts, g_k
+        if handoff is not None:
+            th = time.perf_counter()
+            level = g_k * (1.0 + handoff)
+            picked = [synthesis_multipliers(H, unc, performance, level, options=options)
+                      for H in _balanced_loops(plant, K, u, y)]
+            lam_pts, gamma_scale = [lam if p is None else p for p in picked], level
+            entry["handoff_level"], entry["handoff_s"] = level, time.perf_counter() - th
+            entry["handoff_refused_points"] = sum(p is None for p in picked)
     g, lam_named, syn, res = best
     return RobustSynthesis(syn.controller, g, lam_named, syn, res, history, converged, time.perf_counter() - t0)
 
