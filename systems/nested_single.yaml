@@ -8,6 +8,10 @@ max_iter: 8
 patience: 2
 rel_tol: 1.0e-3
 backoff: 1.0e-2
+start: nominal                 # the loop starts from K_nom's closed loop; "table": lambda = (1, 0, 0) (Table 2.1 steps 1-2)
+handoff: 0.02                  # next synthesis: multipliers of largest norm-bound weight at 1.02 x the level certified
+storage_degree: 2              # grid LPV storage polynomial in Mach; null: parameter-independent (the dissertation's)
+mach_rate: 0.0                 # |dM/dt| bound for that storage; 0 = frozen (what the frozen-point IQC analysis measures)
 simulation:
   mach: 0.6
   amplitude: 0.01              # reference step [rad]

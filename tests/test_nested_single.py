@@ -28,3 +28,16 @@ def test_small_run_writes_results(tmp_path):
     # the Drake run with the dead zone respects it: |elevator| <= width
     sim = d["simulation"]["K_nom, dead zone"]
     assert np.max(np.abs(sim["elevator"])) <= 0.01 + 1e-9
+
+
+def test_scenario_storage_and_start_errors():
+    import pytest
+
+    from drake_coop.errors import ScenarioError
+
+    for bad in ({"start": "warm"}, {"storage_degree": -1}, {"storage_degree": None, "mach_rate": 0.1},
+                {"mach_rate": float("inf")}, {"handoff": 0.0}, {"handoff": None}):
+        with pytest.raises(ScenarioError):
+            scenario_from_dict({"study": "nested-single", **bad})
+    sc = scenario_from_dict({"study": "nested-single", "start": "table", "handoff": None, "storage_degree": None})
+    assert sc.start == "table" and sc.storage_degree is None

@@ -64,6 +64,19 @@ class NestedSingleScenario:
     max_iter, patience, rel_tol : robust loop settings (:func:`~drake_coop.synthesis.robust_synthesis`).
     backoff : float
         H-inf back-off of every synthesis.
+    start : str
+        ``nominal``: the loop's first synthesis factorizes the handoff multipliers of K_nom's
+        closed loop (``start`` of :func:`~drake_coop.synthesis.robust_synthesis`); ``table``:
+        Table 2.1 steps 1-2 (lambda = (1, 0, ...), gamma = 1).
+    handoff : float or None
+        Relative level above the certified one at which step 9 picks the next synthesis'
+        multipliers (largest norm-bound weight); None: the analysis' own multipliers.
+    storage_degree : int or None
+        Grid LPV storage (:func:`~drake_coop.synthesis.lpv_synthesis`): None, parameter
+        independent (the dissertation's); an int, R and S polynomial in Mach of that degree.
+    mach_rate : float
+        ``|dM/dt|`` bound for a polynomial storage: 0 (frozen storage, what the frozen-point IQC
+        analysis measures; R and S then both vary) or > 0 (S varies, R constant, rate terms).
     simulation : StepTracking
     """
 
@@ -78,9 +91,23 @@ class NestedSingleScenario:
     patience: int = 2
     rel_tol: float = 1e-3
     backoff: float = 1e-2
+    start: str = "nominal"
+    handoff: Optional[float] = 0.02
+    storage_degree: Optional[int] = 2
+    mach_rate: float = 0.0
     simulation: StepTracking = field(default_factory=StepTracking)
 
     def __post_init__(self):
+        _require(self.start in ("nominal", "table"), "start", f"must be 'nominal' or 'table', got {self.start!r}")
+        _require(self.handoff is None or (isinstance(self.handoff, (int, float)) and 0 < self.handoff < 1), "handoff",
+                 f"must be null or in (0, 1), got {self.handoff!r}")
+        _require(self.start == "table" or self.handoff is not None, "start", "start: nominal needs a handoff")
+        _require(self.storage_degree is None or (isinstance(self.storage_degree, int) and self.storage_degree >= 0),
+                 "storage_degree", f"must be null or an integer >= 0, got {self.storage_degree!r}")
+        _require(math.isfinite(self.mach_rate) and self.mach_rate >= 0, "mach_rate",
+                 f"must be finite and >= 0, got {self.mach_rate}")
+        _require(self.storage_degree is not None or self.mach_rate == 0, "mach_rate",
+                 "a rate bound needs a polynomial storage (storage_degree)")
         known = {"norm_bound", "sector", "zames_falb"}
         bad = [m for m in self.multipliers if m not in known]
         _require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
@@ -135,6 +162,10 @@ class NestedTable24Scenario:
         cooperative plant (every synthesis then on the grid with common storage).
     single_multipliers : single-agent IQCs for the inner K_rob (``drake-coop nested single``).
     inner : ``K_rob`` or ``K_nom``: the single-agent controller inside each agent (Fig. 2.6).
+    inner_start : ``nominal`` or ``table``: where the inner K_rob's loop starts (``start`` of
+        ``drake-coop nested single``).
+    lumped_handoff : the lumped loop's step-9 handoff margin (``handoff`` of ``nested single``;
+        null: the analysis' multipliers). The distributed loop keeps its analysis' multipliers.
     edge_weight, max_delay, topology_variation, rate_bound : the cooperative design
         (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`).
     tracking : ``target`` (default) or ``leader``: what each agent's performance output compares
@@ -189,6 +220,8 @@ class NestedTable24Scenario:
     mach: List[float] = field(default_factory=lambda: [0.6])
     single_multipliers: List[str] = field(default_factory=lambda: ["norm_bound", "sector", "zames_falb"])
     inner: str = "K_rob"
+    inner_start: str = "nominal"
+    lumped_handoff: Optional[float] = 0.02
     edge_weight: float = 0.25
     max_delay: float = 1.0
     topology_variation: float = 0.1
@@ -217,6 +250,11 @@ class NestedTable24Scenario:
         _require(len(set(self.rows)) == len(self.rows), "rows", f"a row is given twice: {self.rows}")
         _require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
         _require(self.inner in ("K_rob", "K_nom"), "inner", f"must be K_rob or K_nom, got {self.inner!r}")
+        _require(self.inner_start in ("nominal", "table"), "inner_start",
+                 f"must be 'nominal' or 'table', got {self.inner_start!r}")
+        _require(self.lumped_handoff is None or (isinstance(self.lumped_handoff, (int, float))
+                                                 and 0 < self.lumped_handoff < 1), "lumped_handoff",
+                 f"must be null or in (0, 1), got {self.lumped_handoff!r}")
         _require("norm_bound" in self.single_multipliers, "single_multipliers", "the norm bound is needed")
         _require(0 < self.edge_weight <= 0.5, "edge_weight", f"must be in (0, 0.5] (row sums <= 1), got "
                  f"{self.edge_weight}")

@@ -123,10 +123,15 @@ class CooperativeDesign:
     #: from the IQC analysis of the full closed loop. The robustly closed F-16 agents have two states
     #: each at ~1e-8; None: the full plants
     synthesis_reduction: float | None = 1e-7
+    #: the lumped loop's step 9 (:func:`~drake_coop.synthesis.robust.robust_synthesis`'s ``handoff``);
+    #: the distributed loop keeps its mixed-level analysis' own multipliers
+    handoff: float | None = 0.02
 
     def __post_init__(self):
         if self.tracking not in ("target", "leader"):
             raise DimensionError(f"CooperativeDesign: tracking must be 'target' or 'leader', got {self.tracking!r}")
+        if self.handoff is not None and not (0 < self.handoff < 1):
+            raise DimensionError(f"CooperativeDesign: handoff must be None or in (0, 1), got {self.handoff}")
         if self.synthesis_reduction is not None and not (0 <= self.synthesis_reduction < 1):
             raise DimensionError(f"CooperativeDesign: synthesis_reduction must be None or in [0, 1), got "
                                  f"{self.synthesis_reduction}")
@@ -287,7 +292,7 @@ def lumped_synthesis(agents_per_point, A, machs, design: CooperativeDesign = Coo
     rob = robust_synthesis(plant, unc, ("w1", "z1"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
                            patience=design.patience, progress=progress, analysis=ana,
-                           reduction=design.synthesis_reduction)
+                           reduction=design.synthesis_reduction, handoff=design.handoff)
     ref = _points(plant)[0]
     g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"method": "lumped", "gamma_nom": g_nom, "gamma_rob": g_rob, "K_nom": kn.controller,
@@ -431,7 +436,7 @@ def _agent_job(job: dict) -> dict:
     rob = robust_synthesis(plant, unc, ("p", "q"), max_iter=design.max_iter, rel_tol=design.rel_tol,
                            backoff=design.backoff, options=options, analysis_tol=design.analysis_tol,
                            patience=design.patience, analysis=ana, plant_at=_at_level,
-                           reduction=design.synthesis_reduction)
+                           reduction=design.synthesis_reduction, handoff=None)  # the mixed-level LMI is not analyze's
     g_rob, K_rob, src = best_of(rob, g_nom, kn.controller)
     return {"K_nom": kn.controller, "K_rob": K_rob, "gamma_nom": g_nom, "gamma_rob": g_rob, "k_rob_source": src,
             "gamma_rob_loop": rob.gamma,

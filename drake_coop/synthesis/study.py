@@ -98,6 +98,24 @@ def _fixed_set_gamma(plant, K, unc):
     return worst
 
 
+def _storage(scenario, machs):
+    """``(basis, rates)`` of the grid LPV syntheses (None: LTI plant or constant storage)."""
+    if len(machs) < 2 or scenario.storage_degree is None:
+        return None
+    return scenario.storage_degree, {"M": scenario.mach_rate}
+
+
+def _storage_note(scenario, machs) -> str:
+    if len(machs) < 2:
+        return "LTI plant (one Mach)"
+    if scenario.storage_degree is None:
+        return "LPV: constant storage over the Mach grid; the IQC analysis is per frozen grid point (worst)"
+    kind = ("frozen (R and S of each grid point free: what the frozen-point analysis measures)"
+            if scenario.mach_rate == 0 else f"S polynomial, R constant, |dM/dt| <= {scenario.mach_rate:g}")
+    return (f"LPV: storage of degree {scenario.storage_degree} in Mach, {kind}; the IQC analysis is per frozen "
+            f"grid point (worst)")
+
+
 def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     """K_nom vs K_rob (Table 2.1 steps 1-9) with Bode plots and Drake step tracking."""
     from drake_coop.linear import hinf_norm
@@ -111,12 +129,15 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     plant = f16_weighted_lpv(h, machs) if len(machs) > 1 else f16_weighted_plant(h, machs[0])
     unc = single_agent_uncertainty(scenario.multipliers)
     t0 = time.perf_counter()
-    kn = nominal_synthesis(plant, unc, backoff=scenario.backoff)
+    storage = _storage(scenario, machs)
+    kn = nominal_synthesis(plant, unc, backoff=scenario.backoff, storage=storage)
     g_nom, lam_nom, _ = analyze(plant, kn.controller, unc)
     t_nom = time.perf_counter() - t0
     t1 = time.perf_counter()
     rob = robust_synthesis(plant, unc, max_iter=scenario.max_iter, patience=scenario.patience,
-                           rel_tol=scenario.rel_tol, backoff=scenario.backoff)
+                           rel_tol=scenario.rel_tol, backoff=scenario.backoff, storage=storage,
+                           handoff=scenario.handoff,
+                           start=(kn.controller, g_nom) if scenario.start == "nominal" else None)
     t_rob = time.perf_counter() - t1
     g_rob, K_rob, k_rob_source = best_of(rob, g_nom, kn.controller)
     fixed = {"K_nom": _fixed_set_gamma(plant, kn.controller, unc), "K_rob": _fixed_set_gamma(plant, K_rob, unc)}
@@ -191,7 +212,12 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
                   "certificate, as expected: the plant is open-loop unstable at M >= 0.6 and a full-sector "
                   "nonlinearity includes losing the elevator",
                   "W_ref = 9/(s^2 + 3.6 s + 9) (described wn 3, zeta 0.6; (2.53) prints 0.36 s)",
-                  "LPV: constant storage over the Mach grid; the IQC analysis is per frozen grid point (worst)"],
+                  _storage_note(scenario, machs),
+                  "robust loop: " + ("starts from K_nom (its closed loop's handoff multipliers)"
+                                     if scenario.start == "nominal" else "Table 2.1 steps 1-2 (lambda = (1, 0, 0))")
+                  + (f"; each synthesis factorizes the multipliers of largest norm-bound weight at "
+                     f"(1 + {scenario.handoff:g}) x the level certified" if scenario.handoff else
+                     "; each synthesis factorizes the analysis multipliers")],
     }
     summary = {"gamma_nom (K_nom, IQC analysis)": g_nom, "gamma_rob (K_rob, IQC analysis)": g_rob,
                "K_rob from": k_rob_source, "best iterate of the robust loop": rob.gamma,

@@ -97,9 +97,15 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
     unc = single_agent_uncertainty(scenario.single_multipliers)
     t0 = time.perf_counter()
     if scenario.inner == "K_rob":
+        start = None
+        if scenario.inner_start == "nominal":
+            kn = nominal_synthesis(plant, unc, backoff=scenario.backoff)
+            start = (kn.controller, analyze(plant, kn.controller, unc)[0])
         res = robust_synthesis(plant, unc, max_iter=scenario.max_iter, patience=scenario.patience,
-                               rel_tol=scenario.rel_tol, backoff=scenario.backoff)
+                               rel_tol=scenario.rel_tol, backoff=scenario.backoff, start=start)
         K, gamma = res.controller, res.gamma
+        if start is not None and start[1] < gamma:  # the loop ended above K_nom: K_rob is K_nom (best_of)
+            K, gamma = start
     else:
         K = nominal_synthesis(plant, unc, backoff=scenario.backoff).controller
         gamma = analyze(plant, K, unc)[0]
@@ -126,7 +132,7 @@ def _design(scenario):
     return CooperativeDesign(edge_weight=scenario.edge_weight, max_delay=scenario.max_delay,
                              topology_variation=scenario.topology_variation, rate_bound=scenario.rate_bound,
                              tracking=scenario.tracking, max_iter=scenario.max_iter, patience=scenario.patience,
-                             rel_tol=scenario.rel_tol, backoff=scenario.backoff)
+                             rel_tol=scenario.rel_tol, backoff=scenario.backoff, handoff=scenario.lumped_handoff)
 
 
 def _finite(x):
