@@ -239,3 +239,16 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
     (sim2,) = doc2["simulations"]
     assert sim2["t_final"] == 2.0 and sim2["K_rob"]["max_abs_elevator_rad"] <= 0.01 + 1e-9
     assert "diverged_at_s" in sim2["K_rob"]      # the unit step behind the dead zone may diverge: reported
+
+
+def test_inner_start_and_lumped_handoff_are_checked():
+    from drake_coop.errors import ScenarioError
+    from drake_coop.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"study": "nested-table24"})
+    assert sc.inner_start == "nominal" and sc.lumped_handoff is None
+    for bad in ({"inner_start": "warm"}, {"lumped_handoff": 1.5}, {"lumped_handoff": 0.0}):
+        with pytest.raises(ScenarioError):
+            scenario_from_dict({"study": "nested-table24", **bad})
+    with pytest.raises(DimensionError, match="handoff"):
+        co.CooperativeDesign(handoff=0.0)

@@ -125,3 +125,20 @@ def test_grid_loop_with_frozen_storage_beats_k_nom():
     g_again, _, res = analyze(P, rob.controller, unc)
     assert all(r.certificate.verify() for r in res) and g_again <= rob.gamma * (1 + 1e-3)
     assert all(v["certificate"].verify() for v in rob.synthesis.points.values())
+
+
+def test_handoff_multipliers_by_kyp_match_the_lmi(case):
+    """The frequency-domain branch (used above 40 states) on the same loop: the same kind of
+    multipliers, K_nom strictly inside the scaled plant's bound."""
+    from drake_coop.iqc.scaled import synthesis_multipliers
+    from drake_coop.linear import hinf_norm
+
+    G, unc, kn, g_nom, _ = case
+    level = g_nom * (1 + HANDOFF_MARGIN)
+    H = G.lft_lower(kn.controller, inputs="u", outputs="y")
+    lam_lmi = synthesis_multipliers(H, unc, ("w", "z"), level)
+    lam_kyp = synthesis_multipliers(H, unc, ("w", "z"), level, max_lmi_states=0)
+    assert lam_kyp is not None and lam_kyp[0] > 0.1 * lam_lmi[0]
+    Gp = G.subsystem(outputs=["v", "z", "y"], inputs=["d", "w", "u"])
+    scl = scaled_plant(Gp, unc, lam_kyp, level)
+    assert hinf_norm(scl.lft_lower(kn.controller, inputs="u", outputs="y")) <= level * (1 + 1e-4)

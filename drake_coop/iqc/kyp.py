@@ -261,7 +261,8 @@ def _gain(pieces: _Pieces, omegas) -> float:
 
 
 def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN, omegas=None, stats=None,
-               grid_out: list | None = None, economize: float | None = None, objective: str = "economical"):
+               grid_out: list | None = None, economize: float | None = None, objective: str = "economical",
+               max_rounds: int = KYP_ROUNDS):
     """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
 
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
@@ -279,7 +280,8 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     form's largest entry) at the margin t / 2 is sought the same way; ``X`` is None when its
     storage does not verify. The largest margin alone rewards large weights on the norm bound;
     ``objective="norm_bound"`` seeks the largest norm-bound weights there instead (see
-    :func:`_grid_sdp`)."""
+    :func:`_grid_sdp`). ``max_rounds``: at most this many grid SDPs (the lambdas of the last are
+    returned, X None if the rounds ran out)."""
     if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
         raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
     pieces = _Pieces(ext)
@@ -287,20 +289,21 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
     dense = frequency_grid(ext.A, 40, dense=True)
     if economize is None:
-        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats)
+        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, rounds=max_rounds)
     else:
         out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=0.5 * economize,
-                          objective=objective)
+                          objective=objective, rounds=max_rounds)
         out = (economize,) + out[1:]
     if grid_out is not None:
         grid_out.append(out[3])
     return out[:3]
 
 
-def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None, objective="economical"):
+def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None, objective="economical",
+                rounds=KYP_ROUNDS):
     ext = pieces.ext
     t, lam = math.nan, None
-    for _ in range(KYP_ROUNDS):
+    for _ in range(rounds):
         t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed, objective)
         if stats is not None:
             stats["solve"] += solve_s

@@ -262,7 +262,8 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
     The extended system's LMI decides up to ``max_lmi_states`` states (default
     :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES`), above it the KYP grid SDP
     (:func:`~drake_coop.iqc.kyp.kyp_margin`, ``objective="norm_bound"`` at half the largest
-    margin). No certificate is needed: the analysis of the next controller certifies."""
+    margin, one SDP on the largest margin's grid). No certificate is needed: the analysis of the
+    next controller certifies."""
     from drake_coop.iqc.kyp import KYP_MARGIN, LMI_FALLBACK_STATES, NORM_BOUND_CAP, kyp_margin
     from drake_coop.synthesis.reconstruct import balance_states, balanced
 
@@ -275,10 +276,14 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
         return None
     limit = LMI_FALLBACK_STATES if max_lmi_states is None else max_lmi_states
     if ext_s.n_states > limit:
-        t, _, _ = kyp_margin(ext_s, options=options)
+        # the largest margin with its converged grid, then one SDP on that grid: no certificate is
+        # needed here, and refining the grid for these multipliers once took 765 s (a lumped G-hat loop)
+        grid = []
+        t, _, _ = kyp_margin(ext_s, options=options, grid_out=grid)
         if not (math.isfinite(t) and t >= KYP_MARGIN):
             return None
-        _, lam, _ = kyp_margin(ext_s, options=options, economize=t, objective="norm_bound")
+        _, lam, _ = kyp_margin(ext_s, options=options, economize=t, objective="norm_bound", omegas=grid[0],
+                               max_rounds=1)
         return None if lam is None else _clip_lambdas(ext_s, lam)
     prob = _build(ext_s, 1.0, margin, False, unit_rows)
     obj = None

@@ -164,8 +164,10 @@ class NestedTable24Scenario:
     inner : ``K_rob`` or ``K_nom``: the single-agent controller inside each agent (Fig. 2.6).
     inner_start : ``nominal`` or ``table``: where the inner K_rob's loop starts (``start`` of
         ``drake-coop nested single``).
-    lumped_handoff : the lumped loop's step-9 handoff margin (``handoff`` of ``nested single``;
-        null: the analysis' multipliers). The distributed loop keeps its analysis' multipliers.
+    lumped_handoff : the lumped loop's step-9 handoff margin (``handoff`` of ``nested single``);
+        null (default): the analysis' multipliers, which keep the norm-bound weight large on G-hat
+        (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`). The distributed loop
+        keeps its analysis' multipliers.
     edge_weight, max_delay, topology_variation, rate_bound : the cooperative design
         (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`).
     tracking : ``target`` (default) or ``leader``: what each agent's performance output compares
@@ -221,7 +223,7 @@ class NestedTable24Scenario:
     single_multipliers: List[str] = field(default_factory=lambda: ["norm_bound", "sector", "zames_falb"])
     inner: str = "K_rob"
     inner_start: str = "nominal"
-    lumped_handoff: Optional[float] = 0.02
+    lumped_handoff: Optional[float] = None
     edge_weight: float = 0.25
     max_delay: float = 1.0
     topology_variation: float = 0.1

@@ -123,9 +123,12 @@ class CooperativeDesign:
     #: from the IQC analysis of the full closed loop. The robustly closed F-16 agents have two states
     #: each at ~1e-8; None: the full plants
     synthesis_reduction: float | None = 1e-7
-    #: the lumped loop's step 9 (:func:`~drake_coop.synthesis.robust.robust_synthesis`'s ``handoff``);
-    #: the distributed loop keeps its mixed-level analysis' own multipliers
-    handoff: float | None = 0.02
+    #: the lumped loop's step 9 (:func:`~drake_coop.synthesis.robust.robust_synthesis`'s ``handoff``).
+    #: None (the analysis' multipliers): on G-hat the analysis keeps the norm-bound weight large, and
+    #: the handoff's largest one runs to its cap (1e6) and costs KYP rounds (Table 2.4 row 1 lumped:
+    #: 0.1277 / 0.1131 in 58 s without, 0.1277 / 0.1148 in 834 s with 0.02, one handoff 765 s). The
+    #: distributed loop always keeps its mixed-level analysis' own multipliers
+    handoff: float | None = None
 
     def __post_init__(self):
         if self.tracking not in ("target", "leader"):

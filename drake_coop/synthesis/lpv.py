@@ -65,8 +65,8 @@ def polynomial_basis(plant: GridLPV, degree: int) -> list:
     Examples
     --------
     >>> P = GridLPV([Parameter("M", (0.4, 0.6, 0.8))], lambda m: StateSpace([[-m]], [[1.0]], [[1.0]], [[0.0]]))
-    >>> [round(f((0.8,)), 6) for f, _ in polynomial_basis(P, 2)], [round(g((0.8,))[0], 6) for _, g in polynomial_basis(P, 2)]
-    ([1.0, 1.0, 1.0], [0.0, 10.0, 20.0])
+    >>> [round(f((0.8,)), 6) for f, _ in polynomial_basis(P, 2)], [round(float(g((0.8,))[0]), 9) for _, g in polynomial_basis(P, 2)]
+    ([1.0, 1.0, 1.0], [0.0, 5.0, 10.0])
     """
     import itertools
 

@@ -302,6 +302,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         if stall >= patience:
             converged = True
             break
+        if j == max_iter:
+            break
         if not math.isfinite(g_k):
             continue  # no certificate: the next synthesis keeps this one's weights and scale
         if lam_named:
