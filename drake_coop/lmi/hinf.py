@@ -29,7 +29,7 @@ from drake_coop.lmi.affine import he, sym_bmat
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.solver import LmiResult, SolveOptions
 
-__all__ = ["hinf_bound", "HinfBound", "HinfCertificate", "bounded_real_matrix"]
+__all__ = ["hinf_bound", "HinfBound", "HinfCertificate", "RateCertificate", "bounded_real_matrix"]
 
 
 def bounded_real_matrix(A, B, C, D, X, gamma) -> np.ndarray:
@@ -60,6 +60,36 @@ class HinfCertificate:
     def verify(self) -> bool:
         """Strict: the LMI matrix negative definite and X positive definite."""
         return bool(self.max_eig() < 0.0 and self.min_eig_X() > 0.0)
+
+
+@dataclass
+class RateCertificate:
+    """The bounded-real LMI with a time-varying storage (a grid point of an LPV synthesis with
+    parameter-dependent storage), in the coordinates where the storage is the identity:
+    ``(A, B, C, D)`` the system there,
+    ``rate_terms`` the storage's derivative ``X^-1/2 dX X^-1/2`` at each vertex of the rate box.
+    :meth:`verify` re-checks ``A' X + X A + rate + C'C ... < 0`` at ``X = gamma I`` for every
+    vertex (the dissipation inequality along every admissible parameter rate)."""
+
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    C: np.ndarray = field(repr=False)
+    D: np.ndarray = field(repr=False)
+    rate_terms: list = field(repr=False)
+    gamma: float = math.inf
+
+    def max_eig(self) -> float:
+        n = self.A.shape[0]
+        M0 = bounded_real_matrix(self.A, self.B, self.C, self.D, self.gamma * np.eye(n), self.gamma)
+        worst = -math.inf
+        for T in self.rate_terms or [np.zeros((n, n))]:
+            M = M0.copy()
+            M[:n, :n] += self.gamma * T
+            worst = max(worst, float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1]))
+        return worst
+
+    def verify(self) -> bool:
+        return bool(self.max_eig() < 0.0)
 
 
 @dataclass

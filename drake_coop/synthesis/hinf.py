@@ -123,14 +123,19 @@ def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = ""
             prob.add_lmi(TS.T @ HS @ TS, "<=", margin=margin, name=f"phi{tag}" + (f" vertex {v}" if term is not None else ""))
 
 
-def closed_loop_lyapunov(R: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """``X_cl`` with ``X_cl = [[S, N], [N', *]]`` and ``X_cl^-1 = [[R, M], [M', *]]``, ``M N' = I - R S``."""
+def closed_loop_lyapunov(R: np.ndarray, S: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
+    """``X_cl`` with ``X_cl = [[S, N], [N', *]]`` and ``X_cl^-1 = [[R, M], [M', *]]``, ``M N' = I - R S``:
+    M and N' the balanced halves of an SVD of ``I - R S``, or ``N' = M^-1 (I - R S)`` for a given M
+    (one M for several S, as a parameter-dependent storage needs, :mod:`.lpv`)."""
     n = R.shape[0]
     U, sig, Vt = np.linalg.svd(np.eye(n) - R @ S)
     if sig.size and sig[-1] <= 1e-12 * max(1.0, sig[0]):
         raise CertificateError("hinf_synthesis: I - R S is singular; raise the back-off")
-    M = U * np.sqrt(sig)
-    Nt = np.sqrt(sig)[:, None] * Vt
+    if M is None:
+        M = U * np.sqrt(sig)
+        Nt = np.sqrt(sig)[:, None] * Vt
+    else:
+        Nt = np.linalg.solve(M, np.eye(n) - R @ S)
     P1 = np.block([[R, np.eye(n)], [M.T, np.zeros((n, n))]])
     P2 = np.block([[np.eye(n), S], [np.zeros((n, n)), Nt]])
     X = np.linalg.solve(P1.T, P2.T).T  # X P1 = P2
@@ -198,39 +203,97 @@ def solve_xy(parts_list, options=None, gamma_fixed: float | None = None, tag="",
     is maximized under ``R, S <= scale I`` (``result.values["alpha"]``; ``alpha > 1`` makes
     ``I - R S`` nonsingular with margin).
     """
+    R, S, _, gam, res = solve_xy_storage(parts_list, None, options, gamma_fixed, tag, bound, scale, coupling)
+    return R[0], S[0], gam, res
+
+
+def rate_vertices(dS, nu):
+    """``sum_i s_i nu_i dS_i`` over the sign vectors s of the parameters that move (``nu_i > 0``
+    and ``dS_i`` not None); an empty list when none does (frozen storage)."""
+    import itertools
+
+    moving = [i for i in range(len(nu)) if nu[i] > 0 and dS[i] is not None]
+    out = []
+    for signs in (itertools.product((1.0, -1.0), repeat=len(moving)) if moving else ()):
+        term = None
+        for sgn, i in zip(signs, moving):
+            t = (sgn * nu[i]) * dS[i]
+            term = t if term is None else term + t
+        out.append(term)
+    return out
+
+
+def solve_xy_storage(parts_list, storage=None, options=None, gamma_fixed: float | None = None, tag="",
+                     bound: float = 1e5, scale: float | None = None, coupling: float = 1e-6):
+    """:func:`solve_xy` with a parameter-dependent storage ``storage = (F, dF, nu)``
+    (:mod:`.lpv`): ``S = sum_k F[j, k] S_k`` at plant j, its S-side LMI at every rate vertex
+    (``dF[j, k, i]``: derivatives in parameter i, ``nu``: rate bounds), coupling and bound at every
+    plant; R constant, or ``sum_k F[j, k] R_k`` too when no parameter moves (all ``nu`` zero).
+    None: one (R, S) for all plants. Returns ``([R per plant], [S per plant], [[dS/drho_i per
+    plant]], gamma, result)``."""
+    P = len(parts_list)
+    F, dF, nu = storage if storage is not None else (np.ones((P, 1)), np.zeros((P, 1, 0)), np.zeros(0))
     scale = bound if scale is None else min(float(scale), bound)
     n = parts_list[0].sizes[0]
+    nb = F.shape[1]
+    frozen = not np.any(np.asarray(nu) > 0)  # no rate terms: R may depend on the parameters too
     prob = LmiProblem("hinf elimination" + tag)
-    R = prob.symmetric(n, "R")
-    S = prob.symmetric(n, "S")
+    name = (lambda c, k: c) if nb == 1 else (lambda c, k: f"{c}{k}")
+    Rk = [prob.symmetric(n, name("R", k)) for k in range(nb if frozen else 1)]
+    Sk = [prob.symmetric(n, name("S", k)) for k in range(nb)]
     I = np.eye(n)
+
+    def comb(c, mats):
+        out = None
+        for ck, V in zip(c, mats):
+            if ck:
+                out = ck * V if out is None else out + ck * V
+        return out
+
     if gamma_fixed is None:
-        g = prob.scalar("gamma")
-        for k, p in enumerate(parts_list):
-            add_elimination_lmis(prob, p, R, S, g, tag=f"[{k}]")
-        prob.add_lmi(sym_bmat([[R, I], [None, S]]), ">=", name="coupling")
-        prob.add_lmi(bound * I - R, ">=", name="R bound")
-        prob.add_lmi(bound * I - S, ">=", name="S bound")
-        prob.minimize(g)
+        g, margin, lim = prob.scalar("gamma"), 0.0, bound
     else:  # the best-coupled (R, S) of bounded size at the backed-off level
         # any well-coupled feasible point will do, not the optimum: a looser tolerance (1e-6) halves
         # clarabel's iterations here (cooperative F-16 agents: 65 -> 32, 93 -> 38)
         # (a stop short of the optimum with a verified point is accepted: the controller is certified after)
         options = replace(options or SolveOptions(), tol=max((options or SolveOptions()).tol, XY_COUPLING_TOL),
                           accept_verified=True)
+        g, margin, lim = float(gamma_fixed), 1e-7 * max(1.0, gamma_fixed), scale
         a = prob.scalar("alpha")
-        margin = 1e-7 * max(1.0, gamma_fixed)
-        for k, p in enumerate(parts_list):
-            add_elimination_lmis(prob, p, R, S, gamma_fixed, tag=f"[{k}]", margin=margin)
-        prob.add_lmi(sym_bmat([[R, a * I], [None, S]]), ">=", margin=coupling, name="coupling alpha")
-        prob.add_lmi(scale * I - R, ">=", name="R bound")
-        prob.add_lmi(scale * I - S, ">=", name="S bound")
+    storages = {}  # distinct storages (rows of F) -> (R, S)
+    for j, p in enumerate(parts_list):
+        Sj = Sk[0] if nb == 1 else comb(F[j], Sk)
+        Rj = Rk[0] if len(Rk) == 1 else comb(F[j], Rk)
+        dS = [comb(dF[j, :, i], Sk) for i in range(dF.shape[2])]
+        add_elimination_lmis(prob, p, Rj, Sj, g, tag=f"[{j}]", margin=margin, s_rates=rate_vertices(dS, nu))
+        storages.setdefault(tuple(F[j]), (j, Rj, Sj))
+    for count, (j, Rj, Sj) in enumerate(storages.values()):
+        at = "" if len(storages) == 1 else f"[{j}]"
+        if gamma_fixed is None:
+            prob.add_lmi(sym_bmat([[Rj, I], [None, Sj]]), ">=", name="coupling" + at)
+        else:
+            prob.add_lmi(sym_bmat([[Rj, a * I], [None, Sj]]), ">=", margin=coupling, name="coupling alpha" + at)
+        if len(Rk) > 1 or count == 0:
+            prob.add_lmi(lim * I - Rj, ">=", name="R bound" + at)
+        prob.add_lmi(lim * I - Sj, ">=", name="S bound" + at)
+    if gamma_fixed is None:
+        prob.minimize(g)
+    else:
         prob.add_linear(a, ">=", 1.0, name="alpha >= 1")
         prob.minimize(-1.0 * a)
     res = prob.solve(options)
-    Rv, Sv = res.values["R"], res.values["S"]
+
+    def value(v):
+        return 0.5 * (res.values[v] + res.values[v].T)
+
+    Sv = [value(name("S", k)) for k in range(nb)]
+    Rv = [value(name("R", k)) for k in range(len(Rk))]
+    S_pts = [Sv[0] if nb == 1 else sum(c * V for c, V in zip(F[j], Sv)) for j in range(P)]
+    R_pts = [Rv[0] if len(Rv) == 1 else sum(c * V for c, V in zip(F[j], Rv)) for j in range(P)]
+    dS_pts = [[sum(c * V for c, V in zip(dF[j, :, i], Sv)) if np.any(dF[j, :, i]) else None
+               for i in range(dF.shape[2])] for j in range(P)]
     gam = float(res.values["gamma"]) if gamma_fixed is None else float(gamma_fixed)
-    return 0.5 * (Rv + Rv.T), 0.5 * (Sv + Sv.T), gam, res
+    return R_pts, S_pts, dS_pts, gam, res
 
 
 def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,

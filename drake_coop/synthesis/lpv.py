@@ -47,12 +47,11 @@ from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
 from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
-from drake_coop.lmi import LmiProblem, sym_bmat
-from drake_coop.lmi.hinf import bounded_real_matrix
-from drake_coop.synthesis.hinf import XY_COUPLING_TOL, add_elimination_lmis, closed_loop_lyapunov, plant_parts, \
-    solve_xy, _restore_d22
+from drake_coop.lmi.hinf import RateCertificate
+from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, rate_vertices, solve_xy, solve_xy_storage, \
+    _restore_d22
 from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                              controller_from_lyapunov, normalizing_root)
+                                              controller_from_lyapunov)
 
 __all__ = ["lpv_synthesis", "LpvSynthesis", "RateCertificate", "polynomial_basis"]
 
@@ -100,35 +99,6 @@ def polynomial_basis(plant: GridLPV, degree: int) -> list:
         return f, grad
 
     return [make(e) for e in exps]
-
-
-@dataclass
-class RateCertificate:
-    """The bounded-real LMI of one grid point with a parameter-dependent storage, in the
-    coordinates where the storage is the identity: ``(A, B, C, D)`` the closed loop there,
-    ``rate_terms`` the storage's derivative ``X^-1/2 dX X^-1/2`` at each vertex of the rate box.
-    :meth:`verify` re-checks ``A' X + X A + rate + C'C ... < 0`` at ``X = gamma I`` for every
-    vertex (the dissipation inequality along every admissible parameter rate)."""
-
-    A: np.ndarray = field(repr=False)
-    B: np.ndarray = field(repr=False)
-    C: np.ndarray = field(repr=False)
-    D: np.ndarray = field(repr=False)
-    rate_terms: list = field(repr=False)
-    gamma: float = math.inf
-
-    def max_eig(self) -> float:
-        n = self.A.shape[0]
-        M0 = bounded_real_matrix(self.A, self.B, self.C, self.D, self.gamma * np.eye(n), self.gamma)
-        worst = -math.inf
-        for T in self.rate_terms or [np.zeros((n, n))]:
-            M = M0.copy()
-            M[:n, :n] += self.gamma * T
-            worst = max(worst, float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1]))
-        return worst
-
-    def verify(self) -> bool:
-        return bool(self.max_eig() < 0.0)
 
 
 @dataclass
@@ -210,7 +180,7 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
         S_pts = [S] * len(pts)
         scale = 10.0 * max(np.linalg.norm(R, 2), np.linalg.norm(S, 2), 1.0)
     else:
-        R_pts, S_pts, dS_pts, gopt = _solve_xy_basis(parts, funcs, options)
+        R_pts, S_pts, dS_pts, gopt, _ = solve_xy_storage(parts, funcs, options, tag=" (grid)")
         # a tighter bound than the constant storage's 10x: the coupling is maximized at it, and with
         # R, S near 5e4 on F-16 scaled plants the closed-loop storage lost the controller at a grid
         # point (level 7e10 at 1 % back-off; 1.62 with the bound at 2x)
@@ -226,7 +196,8 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
                 R, S, _, _ = solve_xy(parts, options, gamma_fixed=gb, tag=" (grid)", scale=scale)
                 S_pts = [S] * len(pts)
             elif bo > 0:
-                R_pts, S_pts, dS_pts, _ = _solve_xy_basis(parts, funcs, options, gamma_fixed=gb, scale=scale)
+                R_pts, S_pts, dS_pts, _, _ = solve_xy_storage(parts, funcs, options, gamma_fixed=gb, tag=" (grid)",
+                                                              scale=scale)
             if funcs is None:
                 Xcs, dXs = [closed_loop_lyapunov(R, S)] * len(pts), [None] * len(pts)
             else:
@@ -248,8 +219,7 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
             K = StateSpace(Ak, Bk, Ck, Dk, inputs=[(g, ref.outputs[g]) for g in y_names],
                            outputs=[(g, ref.inputs[g]) for g in u_names], name=name)
             clb = Gb.lft_lower(K, inputs=u, outputs=y)
-            cert = (certify_closed_loop(clb, Xc, gk, fallback=False)[0] if not dX
-                    else _certify_rates(clb, Xc, dX, gk))
+            cert, _ = certify_closed_loop(clb, Xc, gk, fallback=False, rate_terms=dX)
             cl = plant.grid_system(*pt).lft_lower(K, inputs=u, outputs=y)
             if cert is None:
                 ok = False
@@ -314,134 +284,21 @@ def _basis_values(plant: GridLPV, basis, rates):
     return F, dF, nu
 
 
-def _rate_vertices(dS, nu):
-    """``sum_i s_i nu_i dS_i`` over the sign vectors s of the parameters that move (nu_i > 0 and
-    dS_i != 0); an empty list when none does (frozen storage)."""
-    import itertools
-
-    moving = [i for i in range(len(nu)) if nu[i] > 0 and dS[i] is not None]
-    if not moving:
-        return []
-    out = []
-    for signs in itertools.product((1.0, -1.0), repeat=len(moving)):
-        term = None
-        for sgn, i in zip(signs, moving):
-            t = (sgn * nu[i]) * dS[i]
-            term = t if term is None else term + t
-        out.append(term)
-    return out
-
-
-def _solve_xy_basis(parts, funcs, options, gamma_fixed=None, bound: float = 1e5, scale=None,
-                    coupling: float = 1e-6):
-    """:func:`~drake_coop.synthesis.hinf.solve_xy` with ``S(rho) = sum_k F[rho, k] S_k``: the S-side
-    LMI of every point at every rate vertex, coupling and bound at every point. R is constant,
-    or, when no parameter moves (all rates 0), ``R(rho) = sum_k F[rho, k] R_k`` as well. Returns
-    ``([R at each point], [S at each point], [[dS/drho_i at each point]], gamma)``."""
-    from dataclasses import replace
-
-    F, dF, nu = funcs
-    n = parts[0].sizes[0]
-    scale = bound if scale is None else min(float(scale), bound)
-    frozen = not np.any(nu > 0)  # no rate terms: R may depend on the parameters too
-    prob = LmiProblem("hinf elimination (grid, parameter-dependent storage)")
-    Rk = [prob.symmetric(n, f"R{k}") for k in range(F.shape[1])] if frozen else [prob.symmetric(n, "R")]
-    Sk = [prob.symmetric(n, f"S{k}") for k in range(F.shape[1])]
-    I = np.eye(n)
-
-    def comb(c, mats=Sk):
-        out = None
-        for ck, Sv in zip(c, mats):
-            if ck:
-                out = ck * Sv if out is None else out + ck * Sv
-        return out
-
-    if gamma_fixed is None:
-        g, margin, lim = prob.scalar("gamma"), 0.0, bound
-    else:
-        g, margin, lim = float(gamma_fixed), 1e-7 * max(1.0, gamma_fixed), scale
-        a = prob.scalar("alpha")
-        options = replace(options or SolveOptions(), tol=max((options or SolveOptions()).tol, XY_COUPLING_TOL),
-                          accept_verified=True)
-    for j, p in enumerate(parts):
-        Sj = comb(F[j])
-        R = comb(F[j], Rk) if frozen else Rk[0]
-        dS = [comb(dF[j, :, i]) for i in range(dF.shape[2])]
-        add_elimination_lmis(prob, p, R, Sj, g, tag=f"[{j}]", margin=margin, s_rates=_rate_vertices(dS, nu))
-        if gamma_fixed is None:
-            prob.add_lmi(sym_bmat([[R, I], [None, Sj]]), ">=", name=f"coupling[{j}]")
-        else:
-            prob.add_lmi(sym_bmat([[R, a * I], [None, Sj]]), ">=", margin=coupling, name=f"coupling alpha[{j}]")
-        prob.add_lmi(lim * I - Sj, ">=", name=f"S bound[{j}]")
-        if frozen or j == 0:
-            prob.add_lmi(lim * I - R, ">=", name=f"R bound[{j}]")
-    if gamma_fixed is None:
-        prob.minimize(g)
-    else:
-        prob.add_linear(a, ">=", 1.0, name="alpha >= 1")
-        prob.minimize(-1.0 * a)
-    res = prob.solve(options)
-
-    def value(name):
-        return 0.5 * (res.values[name] + res.values[name].T)
-
-    Sv = [value(f"S{k}") for k in range(len(Sk))]
-    S_pts = [sum(c * S for c, S in zip(F[j], Sv)) for j in range(len(parts))]
-    if frozen:
-        Rv = [value(f"R{k}") for k in range(len(Rk))]
-        R_pts = [sum(c * Rm for c, Rm in zip(F[j], Rv)) for j in range(len(parts))]
-    else:
-        R_pts = [value("R")] * len(parts)
-    dS_pts = [[sum(c * S for c, S in zip(dF[j, :, i], Sv)) if np.any(dF[j, :, i]) else None
-               for i in range(dF.shape[2])] for j in range(len(parts))]
-    gam = float(res.values["gamma"]) if gamma_fixed is None else float(gamma_fixed)
-    return R_pts, S_pts, dS_pts, gam
-
-
 def _storages(R_pts, S_pts, dS_pts, funcs):
     """``X_cl`` at every point and its derivative at the rate vertices (module docstring). Frozen
     (no parameter moves): each point's own factorization of ``I - R S``, no derivatives.
     Otherwise (R constant) one constant ``M`` (that of the point where ``I - R S`` is worst
     conditioned)."""
     _, _, nu = funcs
-    vert = [_rate_vertices(dS, nu) for dS in dS_pts]
+    vert = [rate_vertices(dS, nu) for dS in dS_pts]
     if not any(vert):
         return [closed_loop_lyapunov(R, S) for R, S in zip(R_pts, S_pts)], [None] * len(S_pts)
     R = R_pts[0]
     n = R.shape[0]
     conds = [np.linalg.cond(np.eye(n) - R @ S) for S in S_pts]
     U, sig, _ = np.linalg.svd(np.eye(n) - R @ S_pts[int(np.argmax(conds))])
-    if sig.size and sig[-1] <= 1e-12 * max(1.0, sig[0]):
-        raise CertificateError("lpv_synthesis: I - R S is singular; raise the back-off")
     M = U * np.sqrt(sig)
-    Mi = np.linalg.inv(M)
-    E = np.vstack([np.eye(n), -Mi @ R])
-    P1 = np.block([[R, np.eye(n)], [M.T, np.zeros((n, n))]])
-    Xcs, dXs = [], []
-    for S, v in zip(S_pts, vert):
-        Nt = Mi @ (np.eye(n) - R @ S)
-        P2 = np.block([[np.eye(n), S], [np.zeros((n, n)), Nt]])
-        X = np.linalg.solve(P1.T, P2.T).T  # X P1 = P2
-        Xcs.append(0.5 * (X + X.T))
-        dXs.append([E @ (0.5 * (T + T.T)) @ E.T for T in v] if v else None)
+    E = np.vstack([np.eye(n), -np.linalg.solve(M, R)])
+    Xcs = [closed_loop_lyapunov(R, S, M) for S in S_pts]
+    dXs = [[E @ (0.5 * (T + T.T)) @ E.T for T in v] if v else None for v in vert]
     return Xcs, dXs
-
-
-def _certify_rates(cl: StateSpace, Xc, dX, gamma, backoff: float = 1e-6):
-    """:class:`RateCertificate` of ``cl`` with storage ``Xc`` and derivatives ``dX`` at ``gamma``
-    (raised by up to 1e-3 relative), or None."""
-    if not cl.is_stable():
-        return None
-    try:
-        Xh, Xih = normalizing_root(Xc)
-    except CertificateError:
-        return None
-    A, B, C, D = Xh @ cl.A @ Xih, Xh @ cl.B, cl.C @ Xih, cl.D
-    T = [Xih @ Di @ Xih for Di in dX]
-    bo = 0.0
-    for _ in range(4):
-        cert = RateCertificate(A, B, C, D, T, gamma * (1 + bo))
-        if cert.verify():
-            return cert
-        bo = max(10 * bo, backoff)
-    return None

@@ -34,7 +34,7 @@ import scipy.linalg as sla
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, hinf_bound, sym_bmat
-from drake_coop.lmi.hinf import HinfCertificate
+from drake_coop.lmi.hinf import HinfCertificate, RateCertificate
 
 __all__ = ["balance_states", "balanced", "normalizing_root", "controller_explicit", "controller_from_lyapunov",
            "certify_closed_loop"]
@@ -403,13 +403,15 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
 
 
 def certify_closed_loop(cl: StateSpace, Xc: np.ndarray | None, gamma: float, backoff: float = 1e-6,
-                        fallback: bool = True):
+                        fallback: bool = True, rate_terms=None):
     """A strictly verified bounded-real certificate of ``||cl|| < gamma_c``.
 
     First from the synthesis storage: the closed loop in the coordinates where ``X_cl = I``
     (the certificate holds that similar realization and storage ``gamma_c I``); else, with
     ``fallback``, from a fresh :func:`hinf_bound` on ``cl`` itself. Returns
-    ``(certificate, refreshed)``; ``(None, False)`` when neither applies.
+    ``(certificate, refreshed)``; ``(None, False)`` when neither applies. ``rate_terms``: the
+    storage's derivatives at the rate vertices (a parameter-dependent storage): the certificate
+    is then a :class:`~drake_coop.lmi.hinf.RateCertificate` with them, and there is no fallback.
     """
     if Xc is not None and cl.is_stable():
         try:
@@ -418,14 +420,16 @@ def certify_closed_loop(cl: StateSpace, Xc: np.ndarray | None, gamma: float, bac
             Xh = None
         if Xh is not None:
             A, B, C, D = Xh @ cl.A @ Xih, Xh @ cl.B, cl.C @ Xih, cl.D
+            T = [Xih @ Dx @ Xih for Dx in rate_terms] if rate_terms else None
             bo = 0.0
             for _ in range(4):
                 gc = gamma * (1 + bo)
-                cert = HinfCertificate(A, B, C, D, gc * np.eye(A.shape[0]), gc)
+                cert = (RateCertificate(A, B, C, D, T, gc) if T else
+                        HinfCertificate(A, B, C, D, gc * np.eye(A.shape[0]), gc))
                 if cert.verify():
                     return cert, False
                 bo = max(10 * bo, backoff)
-    if not fallback:
+    if not fallback or rate_terms:
         return None, False
     try:
         hb = hinf_bound(cl, backoff=backoff)
