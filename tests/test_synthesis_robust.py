@@ -142,3 +142,13 @@ def test_handoff_multipliers_by_kyp_match_the_lmi(case):
     Gp = G.subsystem(outputs=["v", "z", "y"], inputs=["d", "w", "u"])
     scl = scaled_plant(Gp, unc, lam_kyp, level)
     assert hinf_norm(scl.lft_lower(kn.controller, inputs="u", outputs="y")) <= level * (1 + 1e-4)
+
+
+def test_initial_weights_replace_steps_1_2(case):
+    G, unc, kn, g_nom, _ = case
+    _, lam, _ = analyze(G, kn.controller, unc)
+    rob = robust_synthesis(G, unc, max_iter=1, initial=(lam, g_nom), handoff=None)
+    assert rob.history[0]["gamma_scale"] == g_nom
+    assert rob.history[0]["lambda_used"] == pytest.approx(list(lam.values()))
+    with pytest.raises(DimensionError, match="initial lambdas"):
+        robust_synthesis(G, unc, max_iter=1, initial=([1.0], 1.0))
