@@ -122,22 +122,25 @@ def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=Non
     return hinf_synthesis(plant, u, y, backoff=backoff, options=options, name=name)
 
 
-def _closed_loops(plant, syn, u, y):
+def _frozen_loops(plant, controller, u="u", y="y"):
+    """``F_l(plant, controller)`` at every frozen point (one for an LTI plant)."""
     if isinstance(plant, GridLPV):
-        return [plant.grid_system(*pt).lft_lower(syn.points[pt]["controller"], inputs=u, outputs=y)
+        return [plant.grid_system(*pt).lft_lower(controller.grid_system(*pt), inputs=u, outputs=y)
                 for pt in plant.points]
-    return [plant.lft_lower(syn.controller, inputs=u, outputs=y)]
+    return [plant.lft_lower(controller, inputs=u, outputs=y)]
 
 
 def _balanced_loops(plant, controller, u="u", y="y"):
-    """``F_l(plant, controller)`` at every frozen point, each in balanced state coordinates (a state
-    similarity leaves the IQC analysis unchanged and conditions its LMI)."""
-    if isinstance(plant, GridLPV):
-        cls = [plant.grid_system(*pt).lft_lower(controller.grid_system(*pt), inputs=u, outputs=y)
-               for pt in plant.points]
-    else:
-        cls = [plant.lft_lower(controller, inputs=u, outputs=y)]
-    return [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in cls]
+    """:func:`_frozen_loops`, each in balanced state coordinates (a state similarity leaves the
+    IQC analysis unchanged and conditions its LMI)."""
+    return [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in _frozen_loops(plant, controller, u, y)]
+
+
+def _handoff(plant, controller, unc, performance, level, u, y, options):
+    """:func:`~drake_coop.iqc.scaled.synthesis_multipliers` of every frozen closed loop at ``level``
+    (None where it is refused; the function balances each loop itself)."""
+    return [synthesis_multipliers(H, unc, performance, level, options=options)
+            for H in _frozen_loops(plant, controller, u, y)]
 
 
 def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
@@ -266,8 +269,7 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         if not (g0 > 0 and math.isfinite(g0)):
             raise DimensionError(f"robust_synthesis: the start controller's level must be finite and > 0, got {g0}")
         gamma_scale = g0 * (1.0 + handoff)
-        picked = [synthesis_multipliers(H, unc, performance, gamma_scale, options=options)
-                  for H in _balanced_loops(plant, K0, u, y)]
+        picked = _handoff(plant, K0, unc, performance, gamma_scale, u, y, options)
         if any(p is None for p in picked):
             raise DimensionError(f"robust_synthesis: the start controller is not certified at {gamma_scale:.6g}")
         lam_pts = picked
@@ -312,8 +314,7 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         if handoff is not None:
             th = time.perf_counter()
             level = g_k * (1.0 + handoff)
-            picked = [synthesis_multipliers(H, unc, performance, level, options=options)
-                      for H in _balanced_loops(plant, K, u, y)]
+            picked = _handoff(plant, K, unc, performance, level, u, y, options)
             lam_pts, gamma_scale = [lam if p is None else p for p in picked], level
             entry["handoff_level"], entry["handoff_s"] = level, time.perf_counter() - th
             entry["handoff_refused_points"] = sum(p is None for p in picked)
@@ -323,7 +324,7 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
 
 def best_of(rob: RobustSynthesis, g_nom: float, K_nom):
     """K_rob as reported: the best certified iterate of the loop, or K_nom when the loop ended above
-    it. The loop starts from steps 1-2 (lambda = (1, 0, ...)), not from K_nom, and can end above it;
+    it. A loop from steps 1-2 (lambda = (1, 0, ...)), or from K_nom's handoff, can end above it;
     with K_nom as iterate 0 "K_rob cannot be worse than K_nom" (dissertation 2.4.3) holds.
     Returns ``(gamma, controller, source)``."""
     if rob.gamma <= g_nom:

@@ -89,7 +89,7 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
     """The inner controller (K_rob or K_nom of the single agent) at each Mach of the scenario;
     returns ``(controllers per Mach, info)``."""
     from drake_coop.plants.f16_weights import f16_weighted_lpv, f16_weighted_plant
-    from drake_coop.synthesis.robust import analyze, nominal_synthesis, robust_synthesis
+    from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
     from drake_coop.synthesis.study import controller_at, single_agent_uncertainty
 
     machs = list(scenario.mach)
@@ -103,9 +103,7 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
             start = (kn.controller, analyze(plant, kn.controller, unc)[0])
         res = robust_synthesis(plant, unc, max_iter=scenario.max_iter, patience=scenario.patience,
                                rel_tol=scenario.rel_tol, backoff=scenario.backoff, start=start)
-        K, gamma = res.controller, res.gamma
-        if start is not None and start[1] < gamma:  # the loop ended above K_nom: K_rob is K_nom (best_of)
-            K, gamma = start
+        gamma, K, _ = best_of(res, start[1], start[0]) if start is not None else (res.gamma, res.controller, "")
     else:
         K = nominal_synthesis(plant, unc, backoff=scenario.backoff).controller
         gamma = analyze(plant, K, unc)[0]
