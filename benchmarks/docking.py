@@ -34,7 +34,7 @@ from drake_coop.mpc.reference import align_yaw
 from drake_coop.plants.quadrotor import QuadrotorParams
 from drake_coop.report import to_jsonable
 from drake_coop.report.atomic import atomic_write_text
-from drake_coop.scenario import default_scenario
+from drake_coop.studies.registry import default_scenario
 from drake_coop.studies.dock import simulate_docking
 from drake_coop.mpc.docking_metrics import docking_metrics  # noqa: E402
 

@@ -26,8 +26,8 @@ def main(argv=None):
     from drake_coop.parallel import get_executor
     from drake_coop.report.atomic import atomic_write_text
     from drake_coop.report.jsonable import dumps
-    from drake_coop.scenario import default_scenario, override_scenario
-    from drake_coop.synthesis import table24
+    from drake_coop.studies.registry import default_scenario, override_scenario
+    from drake_coop.studies.nested import table24
 
     logging.getLogger("drake").setLevel(logging.WARNING)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -48,7 +48,7 @@ def main(argv=None):
     for row in rows:
         # timing only: no lumped IQC cross-check of the distributed rows (the assembled certificate is still verified)
         sc = override_scenario(sc0, {"rows": str(row), "dedupe": "false", "lumped_check_max_agents": "0"})
-        methods = [m for m in table24._methods(sc, row) if not (args.no_lumped and m == "lumped")]
+        methods = [m for m in sc.methods(row) if not (args.no_lumped and m == "lumped")]
         for method in methods:
             for w in (workers if method == "distributed" else [1]):
                 for dedupe in ((False, True) if method == "distributed" and w == workers[0] else (False,)):

@@ -80,7 +80,7 @@ def cmd_info(args) -> int:
     import platform
 
     from drake_coop import __version__
-    from drake_coop.scenario import bundled_scenario_path, study_info, studies
+    from drake_coop.studies.registry import bundled_scenario_path, study_info, studies
 
     print(f"drake-coop {__version__} (Python {platform.python_version()}, {platform.platform()})")
     print("packages:")
@@ -97,14 +97,11 @@ def cmd_info(args) -> int:
     print(f"  {'solver':<16} {'available':<10} {'enabled':<8}")
     for name, avail, enabled in _solver_rows():
         print(f"  {name:<16} {avail:<10} {enabled:<8}")
-    try:
-        from drake_coop.lmi import available_backends  # may not exist yet
-    except ImportError:
-        available_backends = None
-    if callable(available_backends):
-        print("drake_coop LMI backends:")
-        for row in available_backends():
-            print("  " + "  ".join(f"{k}={v}" for k, v in dict(row).items()))
+    from drake_coop.lmi import available_backends
+
+    print("drake_coop LMI backends:")
+    for row in available_backends():
+        print("  " + "  ".join(f"{k}={v}" for k, v in dict(row).items()))
     print("studies:")
     for name in studies():
         info = study_info(name)
@@ -120,7 +117,7 @@ def run_study(scenario, out_dir, source: str = "") -> object:
     The runner registered with the study is imported now and called as
     ``runner(scenario, out_dir, source=source)``.
     """
-    from drake_coop.scenario import study_info
+    from drake_coop.studies.registry import study_info
 
     info = study_info(scenario.study)
     module, func = info.runner.split(":")
@@ -150,7 +147,7 @@ def _run_and_report(scenario, args, source: str) -> int:
 
 def cmd_demo(args) -> int:
     """Run the demo study with the bundled (or a given) scenario."""
-    from drake_coop.scenario import bundled_scenario_path, load_scenario, study_info
+    from drake_coop.studies.registry import bundled_scenario_path, load_scenario, study_info
 
     if args.scenario:
         scenario, source = load_scenario(args.scenario), args.scenario
@@ -168,7 +165,7 @@ def cmd_demo(args) -> int:
 
 def cmd_run(args) -> int:
     """Run the study named by a scenario file's ``study`` key."""
-    from drake_coop.scenario import load_scenario
+    from drake_coop.studies.registry import load_scenario
 
     return _run_and_report(load_scenario(args.scenario), args, args.scenario)
 
@@ -223,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_study(args) -> int:
     """Run a registered study from its bundled scenario (or ``--scenario FILE``)."""
-    from drake_coop.scenario import default_scenario, load_scenario
+    from drake_coop.studies.registry import default_scenario, load_scenario
 
     if args.scenario:
         scenario, source = load_scenario(args.scenario), args.scenario
@@ -234,7 +231,7 @@ def cmd_study(args) -> int:
     overrides = {k: v for k, v in (getattr(args, "overrides", None) or {}).items()
                  if getattr(args, f"opt_{k}", None) is not None}
     if overrides:
-        from drake_coop.scenario import override_scenario
+        from drake_coop.studies.registry import override_scenario
 
         given = {k: getattr(args, f"opt_{k}") for k in overrides}
         scenario = override_scenario(scenario, given)
@@ -244,7 +241,7 @@ def cmd_study(args) -> int:
 
 def _add_study_commands(sub) -> None:
     """One subcommand per registered study with a ``command`` path: ``drake-coop dock proximity``."""
-    from drake_coop.scenario import studies, study_info
+    from drake_coop.studies.registry import studies, study_info
 
     groups: dict = {}
     for name in studies():

@@ -1,10 +1,14 @@
-"""YAML scenario files -> documented, frozen dataclasses.
+"""YAML scenario files -> documented, frozen dataclasses (the generic loader).
 
-A scenario file names its study in the top-level key ``study:``; :func:`load_scenario` looks the
-study up in a small registry (:func:`register_study`) and converts the rest of the file into that
-study's dataclass, recursively for nested dataclasses. The conversion is strict: unknown keys,
-missing required keys and values of the wrong type are :class:`~drake_coop.errors.ScenarioError`
-s whose message names the file, the key path (``sweep.points``) and the expected type.
+:func:`load_dataclass` reads a YAML file and converts it into a given frozen dataclass,
+recursively for nested dataclasses; :func:`from_mapping` does the same for data already parsed.
+The conversion is strict: unknown keys, missing required keys and values of the wrong type are
+:class:`~drake_coop.errors.ScenarioError` s whose message names the file, the key path
+(``sweep.points``) and the expected type. Range checks live in each dataclass's
+``__post_init__`` (:func:`require`), and are reported with the full key path.
+
+Which dataclass a file belongs to (its ``study:`` key) is decided by the study registry,
+:mod:`drake_coop.studies.registry`; this module knows nothing of studies.
 
 Supported field types: ``int``, ``float`` (an integer is accepted), ``bool``, ``str``,
 ``list[float]``, ``list[int]``, ``tuple[...]``, ``Optional[...]``, ``Literal[...]`` and nested
@@ -13,123 +17,40 @@ a key given twice in one mapping is an error.
 
 Examples
 --------
->>> s = scenario_from_dict({"study": "demo", "sweep": {"points": 6}})
->>> s.sweep.points, s.sweep.a_max, s.flight_condition.h_ft
-(6, 1.0, 1000.0)
->>> scenario_from_dict({"study": "demo", "sweep": {"points": "six"}})
+>>> from dataclasses import dataclass
+>>> @dataclass(frozen=True)
+... class Grid:
+...     points: int = 21
+...     a_max: float = 1.0
+...     def __post_init__(self):
+...         require(self.points >= 3, "points", f"must be >= 3, got {self.points}")
+>>> from_mapping(Grid, {"points": 6})
+Grid(points=6, a_max=1.0)
+>>> from_mapping(Grid, {"points": "six"}, source="grid.yaml", prefix="sweep")
 Traceback (most recent call last):
 ...
-drake_coop.errors.ScenarioError: <dict>: key 'sweep.points': expected int, got str 'six'
+drake_coop.errors.ScenarioError: grid.yaml: key 'sweep.points': expected int, got str 'six'
+>>> from_mapping(Grid, {"points": 2}, source="grid.yaml", prefix="sweep")
+Traceback (most recent call last):
+...
+drake_coop.errors.ScenarioError: grid.yaml: key 'sweep.points': must be >= 3, got 2
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 import types
 import typing
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Optional
+from typing import Any, Literal
 
 import yaml
 
 from drake_coop.errors import ScenarioError
 
-__all__ = [
-    "StudyInfo", "register_study", "study_info", "studies",
-    "load_scenario", "scenario_from_dict", "scenario_to_dict", "default_scenario",
-    "bundled_scenario_path", "ScenarioValueError",
-    "FlightCondition", "Sweep", "Simulation", "Reference", "DemoScenario",
-]
-
-
-# ----------------------------------------------------------------------------- registry
-@dataclass(frozen=True)
-class StudyInfo:
-    """A registered study: its scenario dataclass, its runner and its bundled scenario file.
-
-    ``runner`` is ``"module:function"``, imported only when the study is run, called as
-    ``function(scenario, out_dir, source=...)`` (``source``: where the scenario came from). ``default_file`` is a file name in the repository's
-    top-level ``systems/`` folder (absent from an installed wheel; the dataclass defaults are
-    then used).
-    """
-
-    name: str
-    cls: type
-    runner: str
-    default_file: Optional[str] = None
-    summary: str = ""
-    command: tuple = ()
-    options: tuple = ()
-
-
-_STUDIES: dict[str, StudyInfo] = {}
-
-#: Modules that register studies (scenario dataclasses only; runners are imported when run).
-#: Each later study adds its module here; a module not present in this checkout is skipped.
-STUDY_MODULES = (
-    "drake_coop.studies.dock",
-    "drake_coop.studies.walk",
-    "drake_coop.studies.iqc",
-    "drake_coop.studies.edges",
-    "drake_coop.studies.nested",
-)
-_loaded = False
-
-
-def _load_study_modules() -> None:
-    global _loaded
-    if _loaded:
-        return
-    _loaded = True
-    import importlib
-    import importlib.util
-
-    for mod in STUDY_MODULES:
-        parent = mod.rsplit(".", 1)[0]
-        if importlib.util.find_spec(parent) is None or importlib.util.find_spec(mod) is None:
-            continue
-        importlib.import_module(mod)
-
-
-def register_study(name: str, runner: str, default_file: str | None = None, summary: str = "",
-                   command: tuple = (), options: tuple = ()):
-    """Class decorator registering a frozen scenario dataclass under the study ``name``.
-
-    ``command`` is the study's CLI path, e.g. ``("dock", "proximity")`` for
-    ``drake-coop dock proximity``; empty: reachable only through ``drake-coop run``.
-    ``options`` names top-level scenario fields the CLI exposes as overrides, e.g. ``("runs",)``
-    gives ``drake-coop edges distributed --runs 100`` (see :func:`override_scenario`).
-    """
-
-    def deco(cls):
-        if not dataclasses.is_dataclass(cls):
-            raise TypeError(f"register_study({name!r}): {cls.__name__} is not a dataclass")
-        known = {f.name for f in dataclasses.fields(cls) if f.init}
-        bad = [o for o in options if o not in known]
-        if bad:
-            raise TypeError(f"register_study({name!r}): options {bad} are not fields of {cls.__name__}")
-        _STUDIES[name] = StudyInfo(name, cls, runner, default_file, summary, tuple(command), tuple(options))
-        return cls
-
-    return deco
-
-
-def studies() -> list[str]:
-    """Names of the registered studies."""
-    _load_study_modules()
-    return sorted(_STUDIES)
-
-
-def study_info(name: str, source: str = "<dict>") -> StudyInfo:
-    """The registry entry of a study; a ScenarioError naming the known studies otherwise."""
-    _load_study_modules()
-    if name not in _STUDIES:
-        raise ScenarioError(f"{source}: key 'study': unknown study {name!r}; known studies are {studies()}")
-    return _STUDIES[name]
-
+__all__ = ["ScenarioValueError", "require", "read_yaml", "from_mapping", "load_dataclass", "scenario_to_dict",
+           "override_fields"]
 
 class ScenarioValueError(ScenarioError):
     """A value of the right type but outside its allowed range; ``key`` is relative to its dataclass."""
@@ -140,7 +61,9 @@ class ScenarioValueError(ScenarioError):
         self.reason = message
 
 
-def _require(ok: bool, key: str, message: str) -> None:
+def require(ok: bool, key: str, message: str) -> None:
+    """In a scenario dataclass's ``__post_init__``: raise :class:`ScenarioValueError` for the field
+    ``key`` (relative to the dataclass) unless ``ok``; the loader adds the file and key path."""
     if not ok:
         raise ScenarioValueError(key, message)
 
@@ -151,24 +74,74 @@ def _require(ok: bool, key: str, message: str) -> None:
 _FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*\.?[0-9_]*|\.[0-9_]+)(?:[eE][-+]?[0-9]+)?$")
 
 
-def _reject_duplicate_keys(node) -> None:
+def _reject_duplicate_keys(root) -> None:
     """yaml.safe_load keeps the last of repeated keys silently; scan the node tree (composed by
-    the safe loader, no objects constructed) and refuse them."""
-    if isinstance(node, yaml.MappingNode):
-        seen = set()
-        for key_node, value_node in node.value:
-            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else id(key_node)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"key {key!r} appears twice in one mapping", key_node.start_mark)
-            seen.add(key)
-            _reject_duplicate_keys(value_node)
-    elif isinstance(node, yaml.SequenceNode):
-        for item in node.value:
-            _reject_duplicate_keys(item)
+    the safe loader, no objects constructed) and refuse them. Each node is visited once, so a
+    tree of aliases (a "billion laughs" file) is scanned in time linear in the file, not in its
+    expansion."""
+    seen_nodes = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in seen_nodes:
+            continue
+        seen_nodes.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            keys = set()
+            for key_node, value_node in node.value:
+                key = key_node.value if isinstance(key_node, yaml.ScalarNode) else id(key_node)
+                if key in keys:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key {key!r} appears twice in one mapping", key_node.start_mark)
+                keys.add(key)
+                stack.append(value_node)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
 
 
-def _read_yaml(path: Path) -> Any:
+#: The largest number of nodes a scenario file may expand to through aliases (a scenario has a
+#: few hundred; an alias bomb billions).
+MAX_EXPANDED_NODES = 1_000_000
+
+
+def _expanded_size(root) -> int:
+    """The number of nodes of the tree once every alias is expanded, capped just above the limit
+    (counted with memoized subtree sizes, so the count itself stays linear in the file)."""
+    sizes: dict = {}
+    order, stack = [], [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in sizes:
+            continue
+        sizes[id(node)] = None
+        order.append(node)
+        if isinstance(node, yaml.MappingNode):
+            stack.extend(v for kv in node.value for v in kv)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+    for node in reversed(order):  # children are sized before their parents
+        if isinstance(node, yaml.MappingNode):
+            kids = [v for kv in node.value for v in kv]
+        elif isinstance(node, yaml.SequenceNode):
+            kids = node.value
+        else:
+            kids = []
+        sizes[id(node)] = min(1 + sum(sizes[id(k)] or 0 for k in kids), MAX_EXPANDED_NODES + 1)
+    return sizes[id(root)] if root is not None else 0
+
+
+def read_yaml(path) -> Any:
+    """Parse a YAML file with the safe loader, refusing repeated keys and alias bombs.
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    ScenarioError
+        Not a UTF-8 text file, a directory, malformed YAML, a key given twice in one mapping, or
+        more than ``MAX_EXPANDED_NODES`` nodes once aliases are expanded.
+    """
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -178,7 +151,11 @@ def _read_yaml(path: Path) -> Any:
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     try:
-        _reject_duplicate_keys(yaml.compose(text, Loader=yaml.SafeLoader))
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        _reject_duplicate_keys(root)
+        if _expanded_size(root) > MAX_EXPANDED_NODES:
+            raise ScenarioError(f"{path}: expands to more than {MAX_EXPANDED_NODES} nodes through YAML aliases; "
+                                "a scenario file needs no such nesting")
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -288,40 +265,42 @@ def _build(cls, data, prefix: str, source: str):
         raise ScenarioError(f"{source}: key {path(exc.key)!r}: {exc.reason}") from None
 
 
-def scenario_from_dict(data: dict, source: str = "<dict>"):
-    """Convert an already parsed scenario mapping (with its ``study`` key) to its dataclass."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{source}: expected a mapping with a 'study' key at the top level, got {_got(data)}")
-    if "study" not in data:
-        raise ScenarioError(f"{source}: key 'study': missing required key (expected str, one of {studies()})")
-    if not isinstance(data["study"], str):
-        raise ScenarioError(f"{source}: key 'study': expected str, got {_got(data['study'])}")
-    info = study_info(data["study"], source)
-    return _build(info.cls, data, "", source)
 
 
-def load_scenario(path) -> Any:
-    """Read a YAML scenario file and return the dataclass of the study it names.
+def from_mapping(cls, data, source: str = "<dict>", prefix: str = ""):
+    """Convert parsed YAML data (a mapping) into the frozen dataclass ``cls``, strictly.
 
     Parameters
     ----------
-    path : str or os.PathLike
-        The YAML file.
+    cls : type
+        A dataclass; nested dataclass fields are converted recursively.
+    data : mapping
+        The parsed data; unknown keys and missing required keys are errors.
+    source : str
+        Where the data came from (a file name), used in error messages.
+    prefix : str
+        The key path of ``data`` inside its file (empty at the top level).
 
-    Returns
-    -------
-    dataclass instance
-        Of the class registered for the file's ``study``.
+    Raises
+    ------
+    ScenarioError
+        Naming ``source``, the key path and what was expected.
+    """
+    return _build(cls, data, prefix, source)
+
+
+def load_dataclass(path, cls):
+    """Read the YAML file ``path`` and convert it into the dataclass ``cls`` (:func:`from_mapping`).
 
     Raises
     ------
     FileNotFoundError
         The file does not exist.
     ScenarioError
-        Malformed YAML, unknown study, unknown / missing key, wrong type or value out of range.
+        Malformed YAML, unknown / missing key, wrong type or value out of range.
     """
     path = Path(path)
-    return scenario_from_dict(_read_yaml(path), source=str(path))
+    return from_mapping(cls, read_yaml(path), source=str(path))
 
 
 def scenario_to_dict(scenario) -> dict:
@@ -337,179 +316,49 @@ def scenario_to_dict(scenario) -> dict:
     return plain(dataclasses.asdict(scenario))
 
 
-def override_scenario(scenario, overrides: dict, source: str = "command line"):
-    """A copy of ``scenario`` with top-level fields replaced by command-line text.
+
+def override_fields(scenario, overrides: dict, source: str = "command line"):
+    """A copy of the dataclass ``scenario`` with top-level fields replaced by command-line text.
 
     Each value is parsed with ``yaml.safe_load`` (``"100"`` -> 100, ``"true"`` -> True); for a
     list field, a comma-separated text becomes a list (``"1,4"`` -> [1, 4]). The result is checked
     like a scenario file: a wrong type or value is a ScenarioError naming ``--<field>``.
 
-    >>> from drake_coop.scenario import default_scenario
-    >>> override_scenario(default_scenario("edges-nominal"), {"a0": "0.4"}).a0
-    0.4
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class S:
+    ...     a0: float = 0.3
+    ...     rows: tuple[int, ...] = (1,)
+    >>> override_fields(S(), {"a0": "0.4", "rows": "1,4"})
+    S(a0=0.4, rows=(1, 4))
+    >>> override_fields(S(), {"a0": "[1"})
+    Traceback (most recent call last):
+    ...
+    drake_coop.errors.ScenarioError: command line: --a0: not a valid value ('[1': ...
     """
-    info = study_info(scenario.study)
-    hints = typing.get_type_hints(info.cls)
+    cls = type(scenario)
+    hints = typing.get_type_hints(cls)
     data = scenario_to_dict(scenario)
     for key, text in overrides.items():
+        flag = f"--{key.replace('_', '-')}"
         if key not in data:
-            raise ScenarioError(f"{source}: --{key.replace('_', '-')}: {info.cls.__name__} has no field {key!r}")
+            raise ScenarioError(f"{source}: {flag}: {cls.__name__} has no field {key!r}")
+        if isinstance(text, str) and not text.strip():
+            raise ScenarioError(f"{source}: {flag}: an empty value; give a {_type_name(hints[key])}")
         is_list = typing.get_origin(hints[key]) in (list, tuple)
-        if is_list and isinstance(text, str):
-            value = [yaml.safe_load(part) for part in text.split(",") if part.strip()]
-        else:
-            value = yaml.safe_load(text) if isinstance(text, str) else text
+        try:
+            if is_list and isinstance(text, str):
+                value = [yaml.safe_load(part) for part in text.split(",") if part.strip()]
+            else:
+                value = yaml.safe_load(text) if isinstance(text, str) else text
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ScenarioError(f"{source}: {flag}: not a valid value ({text!r}: {problem})") from None
         data[key] = value
     try:
-        return scenario_from_dict(data, source=source)
+        return from_mapping(cls, data, source=source)
     except ScenarioError as exc:
         msg = str(exc)
         for key in overrides:
             msg = msg.replace(f"key {key!r}", f"--{key.replace('_', '-')}")
         raise ScenarioError(msg) from None
-
-
-def bundled_scenario_path(study: str) -> Path | None:
-    """The study's scenario file in the repository's ``systems/`` folder, or None if absent."""
-    info = study_info(study)
-    if not info.default_file:
-        return None
-    path = Path(__file__).resolve().parent.parent / "systems" / info.default_file
-    return path if path.is_file() else None
-
-
-def default_scenario(study: str):
-    """The bundled scenario file of a study if present, else its dataclass defaults."""
-    path = bundled_scenario_path(study)
-    return load_scenario(path) if path is not None else study_info(study).cls()
-
-
-# ----------------------------------------------------------------------------- demo study
-@dataclass(frozen=True)
-class FlightCondition:
-    """Trim point of the F-16 VISTA short-period LPV model (3.56)-(3.57).
-
-    Attributes
-    ----------
-    h_ft : float
-        Altitude in feet.
-    mach : float
-        Mach number.
-    """
-
-    h_ft: float = 1000.0
-    mach: float = 0.35
-
-    def __post_init__(self):
-        _require(math.isfinite(self.h_ft) and self.h_ft >= 0, "h_ft", f"must be finite and >= 0, got {self.h_ft}")
-        _require(math.isfinite(self.mach) and self.mach > 0, "mach", f"must be finite and > 0, got {self.mach}")
-
-
-@dataclass(frozen=True)
-class Sweep:
-    """Grid of the free edge weight ``a`` of A(a) (3.59) and the refinement of its minimum.
-
-    Attributes
-    ----------
-    a_min, a_max : float
-        Interval of ``a``, inside [0, 1] (edge weights are in [0, 1]).
-    points : int
-        Number of equally spaced grid points, including both ends (>= 3).
-    refine : bool
-        Refine the grid minimum with a bounded scalar minimization of gamma(a).
-    xatol : float
-        Absolute tolerance on ``a`` of that refinement.
-    """
-
-    a_min: float = 0.0
-    a_max: float = 1.0
-    points: int = 21
-    refine: bool = True
-    xatol: float = 1e-6
-
-    def __post_init__(self):
-        _require(0.0 <= self.a_min <= 1.0, "a_min", f"must be in [0, 1], got {self.a_min}")
-        _require(0.0 <= self.a_max <= 1.0, "a_max", f"must be in [0, 1], got {self.a_max}")
-        _require(self.a_min < self.a_max, "a_max", f"must be > a_min = {self.a_min}, got {self.a_max}")
-        _require(self.points >= 3, "points", f"must be >= 3, got {self.points}")
-        _require(self.xatol > 0, "xatol", f"must be > 0, got {self.xatol}")
-
-
-@dataclass(frozen=True)
-class Simulation:
-    """Step-response simulation of the cooperative Drake Diagram.
-
-    Attributes
-    ----------
-    t_final : float
-        Simulated time in seconds.
-    step_agent : int
-        Agent (1-based) whose input ``w1`` receives the step; the others get zero.
-    amplitude : float
-        Height of the step, applied at t = 0 from the zero state.
-    a : float or None
-        Edge weight of A(a) for the simulation; None uses the refined minimizer.
-    samples : int
-        Number of logged samples (equally spaced, both ends included).
-    accuracy : float
-        Target accuracy of Drake's error-controlled integrator.
-    """
-
-    t_final: float = 10.0
-    step_agent: int = 1
-    amplitude: float = 1.0
-    a: Optional[float] = None
-    samples: int = 201
-    accuracy: float = 1e-8
-
-    def __post_init__(self):
-        _require(math.isfinite(self.t_final) and self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
-        _require(self.step_agent >= 1, "step_agent", f"must be >= 1, got {self.step_agent}")
-        _require(math.isfinite(self.amplitude), "amplitude", f"must be finite, got {self.amplitude}")
-        _require(self.a is None or 0.0 <= self.a <= 1.0, "a", f"must be null or in [0, 1], got {self.a}")
-        _require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
-        _require(0 < self.accuracy < 1, "accuracy", f"must be in (0, 1), got {self.accuracy}")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """The dissertation's published numbers for the study, shown next to ours (3.3.1)."""
-
-    a_opt: float = 0.491
-    gamma_opt: float = 0.832
-    a0: float = 0.3
-    gamma0: float = 1.0874
-    source: str = "dissertation 3.3.1, Figure 3.6 and (3.61)"
-
-
-@register_study("demo", runner="drake_coop.demo:run_demo", default_file="f16_three_agents.yaml",
-                summary="gamma(a) sweep of the chapter-3 three-F-16 system, A(a) of (3.59)")
-@dataclass(frozen=True)
-class DemoScenario:
-    """The demo study: H-inf norm of the three-F-16 cooperative system over the edge weight a.
-
-    Attributes
-    ----------
-    study : str
-        Always ``"demo"``.
-    name, description : str
-        Free text shown in the report.
-    flight_condition : FlightCondition
-    sweep : Sweep
-    simulation : Simulation
-    reference : Reference
-    """
-
-    study: Literal["demo"] = "demo"
-    name: str = "f16_three_agents"
-    description: str = ("Chapter-3 cooperative system of three F-16 VISTA short-period agents at "
-                        "h = 1000 ft, M = 0.35, connected by A(a) of (3.59); nominal H-inf "
-                        "performance gamma(a) from w1 to z1 over a in [0, 1].")
-    flight_condition: FlightCondition = field(default_factory=FlightCondition)
-    sweep: Sweep = field(default_factory=Sweep)
-    simulation: Simulation = field(default_factory=Simulation)
-    reference: Reference = field(default_factory=Reference)
-
-    def __post_init__(self):
-        _require(self.simulation.step_agent <= 3, "simulation.step_agent",
-                 f"must be 1, 2 or 3 (three agents), got {self.simulation.step_agent}")

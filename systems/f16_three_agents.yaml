@@ -11,10 +11,10 @@
 #
 # Run it with `drake-coop run systems/f16_three_agents.yaml` (or `drake-coop demo`, which uses this
 # file by default). Every key below is optional except `study`; an omitted key takes the value shown
-# here, which is also the default built into drake_coop.scenario.DemoScenario. Unknown keys and
+# here, which is also the default built into drake_coop.studies.demo.scenario.DemoScenario. Unknown keys and
 # values of the wrong type are errors. Floats may be written as 1e-6.
 
-# Which study this file is for; selects the dataclass and the runner (drake_coop.demo.run_demo).
+# Which study this file is for; selects the dataclass and the runner (drake_coop.studies.demo.run.run_demo).
 study: demo
 
 # Free text, shown in the HTML report.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
-from drake_coop.scenario import default_scenario
+from drake_coop.studies.registry import default_scenario
 from drake_coop.studies.walk import WalkPhysics, run_walk
 
 

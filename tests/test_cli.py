@@ -145,13 +145,16 @@ def test_console_script_exit_code(tmp_path):
 
 def test_demo_without_the_systems_folder_uses_builtin_defaults(tmp_path, monkeypatch, capsys):
     """As from an installed wheel: no bundled scenario file, the dataclass defaults are used."""
-    import drake_coop.scenario as sc
+    import drake_coop.studies.registry as sc
 
     monkeypatch.setattr(sc, "bundled_scenario_path", lambda study: None)
     monkeypatch.chdir(tmp_path)
     assert main(["demo"]) == 0
     doc = json.loads((tmp_path / "results" / "demo" / "results.json").read_text())
-    assert doc["scenario"] == sc.scenario_to_dict(sc.DemoScenario())
+    from drake_coop.scenario import scenario_to_dict
+    from drake_coop.studies.demo import DemoScenario
+
+    assert doc["scenario"] == scenario_to_dict(DemoScenario())
     assert len(doc["sweep"]["a"]) == 21 and 0.0 < doc["a_min"] < 1.0
     assert "built-in defaults" in capsys.readouterr().out
 
@@ -181,7 +184,7 @@ def test_library_errors_map_to_exit_codes(tmp_path, monkeypatch, capsys, error, 
 
 def test_study_option_overrides_are_checked_like_the_scenario_file(capsys):
     """``--runs -1`` is bad input naming the option; a list field takes comma-separated values."""
-    from drake_coop.scenario import default_scenario, override_scenario
+    from drake_coop.studies.registry import default_scenario, override_scenario
 
     assert main(["edges", "distributed", "--runs", "-1", "--out", "unused"]) == 2
     err = capsys.readouterr().err

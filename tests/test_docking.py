@@ -8,7 +8,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_coop.plants.quadrotor import QuadrotorParams
-from drake_coop.scenario import default_scenario
+from drake_coop.studies.registry import default_scenario
 from drake_coop.studies.dock import build_controller, run_dock
 from drake_coop.systems.docking import DockingConfig, MakeDockingDiagram, set_initial_state
 

@@ -141,7 +141,7 @@ def test_per_agent_parts_go_through_the_executor():
 
 
 def test_study_runner_writes_the_results_folder(tmp_path):
-    from drake_coop.edges.distributed_study import run_distributed_study
+    from drake_coop.studies.edges.distributed import run_distributed_study
     from drake_coop.studies.edges import EdgesDistributedScenario
 
     sc = EdgesDistributedScenario(runs=2, seed=3, max_loop1=2)
@@ -169,7 +169,7 @@ def test_disturbance_run_matches_the_lumped_model():
     """The Drake run of Fig. 4.5 against an independent scipy simulation of F_L(G, Upsilon)."""
     from scipy.signal import lsim
 
-    from drake_coop.edges.distributed_study import _system, simulate_disturbances
+    from drake_coop.studies.edges.distributed import _system, simulate_disturbances
     from drake_coop.plants.chapter4 import chapter4_initial_adjacency
     from drake_coop.studies.edges import Disturbances
 
@@ -183,10 +183,10 @@ def test_disturbance_run_matches_the_lumped_model():
 
 def test_disturbance_pulses_must_fit_in_the_run():
     from drake_coop.errors import ScenarioError
-    from drake_coop.scenario import scenario_from_dict
+    from drake_coop.studies.registry import scenario_from_dict
 
     with pytest.raises(ScenarioError, match="t_final"):
-        from drake_coop.edges.distributed_study import _system, simulate_disturbances
+        from drake_coop.studies.edges.distributed import _system, simulate_disturbances
         from drake_coop.plants.chapter4 import chapter4_initial_adjacency
         from drake_coop.studies.edges import Disturbances
 

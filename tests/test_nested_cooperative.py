@@ -156,8 +156,8 @@ def test_table24_study_one_row(tmp_path, monkeypatch):
     """The runner on row 1 (distributed only) with the stand-in agents: results keys, checkpoint, resume."""
     import json
 
-    from drake_coop.scenario import default_scenario, override_scenario
-    from drake_coop.synthesis import table24
+    from drake_coop.studies.registry import default_scenario, override_scenario
+    from drake_coop.studies.nested import table24
 
     monkeypatch.setattr(table24, "single_agent_controller",
                         lambda sc: ([None] * len(sc.mach), {"controller": "stand-in", "gamma_single": 1.0, "time_s": 0}))
@@ -168,8 +168,8 @@ def test_table24_study_one_row(tmp_path, monkeypatch):
     monkeypatch.setattr(table24, "build_agents", agents)
     sc = override_scenario(default_scenario("nested-table24"),
                            {"rows": "1", "lumped_max_agents": "0", "max_iter": "1", "patience": "1"})
-    monkeypatch.setattr(table24, "_ss_to_json", lambda K: None)
-    monkeypatch.setattr(table24, "_ss_from_json", lambda d: None)
+    monkeypatch.setattr(table24, "system_to_dict", lambda K: None)
+    monkeypatch.setattr(table24, "system_from_dict", lambda d: None)
     table24.run_table24(sc, tmp_path)
     doc = json.loads((tmp_path / "results.json").read_text())
     (row,) = doc["rows"]
@@ -192,10 +192,10 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
     import json
 
     from drake_coop.plants.f16_weights import f16_weighted_plant
-    from drake_coop.scenario import default_scenario, override_scenario
-    from drake_coop.synthesis import table24
+    from drake_coop.studies.registry import default_scenario, override_scenario
+    from drake_coop.studies.nested import table24
     from drake_coop.synthesis.robust import nominal_synthesis
-    from drake_coop.synthesis.study import single_agent_uncertainty
+    from drake_coop.studies.nested.single import single_agent_uncertainty
 
     def single(sc):
         K = nominal_synthesis(f16_weighted_plant(sc.h_ft, sc.mach[0]), single_agent_uncertainty(), backoff=1e-2)
@@ -243,7 +243,7 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
 
 def test_inner_start_and_lumped_handoff_are_checked():
     from drake_coop.errors import ScenarioError
-    from drake_coop.scenario import scenario_from_dict
+    from drake_coop.studies.registry import scenario_from_dict
 
     sc = scenario_from_dict({"study": "nested-table24"})
     assert sc.inner_start == "nominal" and sc.lumped_handoff is None

@@ -19,8 +19,8 @@ from drake_coop.plants.f16 import f16_short_period
 from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_plant
 from drake_coop.synthesis import cooperative as co
 from drake_coop.synthesis.robust import nominal_synthesis
-from drake_coop.synthesis.study import single_agent_uncertainty
-from drake_coop.synthesis.table24 import table_graph
+from drake_coop.studies.nested.single import single_agent_uncertainty
+from drake_coop.studies.nested.table24 import table_graph
 from drake_coop.systems import nested_flight as nf
 
 logging.getLogger("drake").setLevel(logging.WARNING)

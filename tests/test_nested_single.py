@@ -4,18 +4,18 @@ import json
 
 import numpy as np
 
-from drake_coop.scenario import default_scenario, scenario_from_dict, study_info
+from drake_coop.studies.registry import default_scenario, scenario_from_dict, study_info
 
 
 def test_registered_with_bundled_yaml():
     info = study_info("nested-single")
-    assert info.command == ("nested", "single") and info.runner == "drake_coop.synthesis.study:run_single"
+    assert info.command == ("nested", "single") and info.runner == "drake_coop.studies.nested.single:run_single"
     sc = default_scenario("nested-single")
     assert list(sc.mach) == [0.4, 0.6, 0.8] and sc.multipliers == ["norm_bound", "sector", "zames_falb"]
 
 
 def test_small_run_writes_results(tmp_path):
-    from drake_coop.synthesis.study import run_single
+    from drake_coop.studies.nested.single import run_single
 
     sc = scenario_from_dict({"study": "nested-single", "mach": [0.6], "max_iter": 2, "patience": 1,
                              "simulation": {"t_final": 2.0, "samples": 41}})

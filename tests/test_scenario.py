@@ -8,10 +8,11 @@ from typing import Literal, Optional
 
 import pytest
 
-from drake_coop import scenario as sc
 from drake_coop.errors import ScenarioError
-from drake_coop.scenario import (DemoScenario, bundled_scenario_path, default_scenario, load_scenario,
-                                 scenario_from_dict, scenario_to_dict)
+from drake_coop.scenario import scenario_to_dict
+from drake_coop.studies import registry as sc
+from drake_coop.studies.demo.scenario import DemoScenario, Sweep
+from drake_coop.studies.registry import bundled_scenario_path, default_scenario, load_scenario, scenario_from_dict
 
 
 def _write(tmp_path, text, name="s.yaml"):
@@ -120,7 +121,7 @@ def test_scenario_to_dict_round_trips():
 
 def test_direct_construction_validates():
     with pytest.raises(ScenarioError, match="points"):
-        sc.Sweep(points=1)
+        Sweep(points=1)
 
 
 @dataclass(frozen=True)

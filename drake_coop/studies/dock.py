@@ -20,7 +20,8 @@ from typing import Literal
 
 import numpy as np
 
-from drake_coop.scenario import _require, register_study, scenario_to_dict
+from drake_coop.scenario import require, scenario_to_dict
+from drake_coop.studies.registry import register_study
 
 __all__ = ["DockInitial", "DockPriority", "DockLmpc", "DockNmpc", "DockSimulation", "DockReference",
            "DockProximityScenario", "DockLongRangeScenario", "build_controller", "simulate_docking", "docking_figures", "run_dock"]
@@ -34,8 +35,8 @@ class DockInitial:
     rover: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5, 0.0)
 
     def __post_init__(self):
-        _require(len(self.quadrotor) == 12, "quadrotor", f"needs 12 entries, got {len(self.quadrotor)}")
-        _require(len(self.rover) == 5, "rover", f"needs 5 entries, got {len(self.rover)}")
+        require(len(self.quadrotor) == 12, "quadrotor", f"needs 12 entries, got {len(self.quadrotor)}")
+        require(len(self.rover) == 5, "rover", f"needs 5 entries, got {len(self.rover)}")
 
 
 @dataclass(frozen=True)
@@ -67,8 +68,8 @@ class DockLmpc:
     solver: Literal["osqp", "clarabel"] = "osqp"
 
     def __post_init__(self):
-        _require(self.horizon >= 2, "horizon", f"must be >= 2, got {self.horizon}")
-        _require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        require(self.horizon >= 2, "horizon", f"must be >= 2, got {self.horizon}")
+        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
 
 
 @dataclass(frozen=True)
@@ -86,9 +87,9 @@ class DockNmpc:
     solver: Literal["snopt", "ipopt"] = "snopt"
 
     def __post_init__(self):
-        _require(1 <= self.control_horizon <= self.horizon, "control_horizon",
+        require(1 <= self.control_horizon <= self.horizon, "control_horizon",
                  f"must be in [1, horizon], got {self.control_horizon}")
-        _require(self.t_f > 0 and self.e_d > 0, "t_f", f"t_f and e_d must be > 0, got {self.t_f}, {self.e_d}")
+        require(self.t_f > 0 and self.e_d > 0, "t_f", f"t_f and e_d must be > 0, got {self.t_f}, {self.e_d}")
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ class DockSimulation:
     meshcat: bool = True
 
     def __post_init__(self):
-        _require(self.time_limit > 0 and self.time_step > 0, "time_limit", "time_limit and time_step must be > 0")
+        require(self.time_limit > 0 and self.time_step > 0, "time_limit", "time_limit and time_step must be > 0")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,8 @@ from typing import Literal, Optional
 
 import numpy as np
 
-from drake_coop.scenario import _require, register_study, scenario_to_dict
+from drake_coop.scenario import require, scenario_to_dict
+from drake_coop.studies.registry import register_study
 
 __all__ = ["WalkPlanner", "WalkPhysics", "WalkScenario", "run_walk", "summarize"]
 
@@ -47,15 +48,15 @@ class WalkPlanner:
     attitude_tau: Optional[float] = 0.3
 
     def __post_init__(self):
-        _require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
-        _require(self.n_n >= 2 and self.n_p >= 2, "n_n", f"n_n and n_p must be >= 2, got {self.n_n}, {self.n_p}")
-        _require(1 <= self.n_min <= self.n_n, "n_min", f"must be in [1, n_n], got {self.n_min}")
-        _require(self.steps >= 1, "steps", f"must be >= 1, got {self.steps}")
-        _require(self.mu > 0, "mu", f"must be > 0, got {self.mu}")
-        _require(self.n_future is None or self.n_future >= 2, "n_future", f"must be null or >= 2, got {self.n_future}")
-        _require(self.capture_margin is None or self.capture_margin >= 0, "capture_margin",
+        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        require(self.n_n >= 2 and self.n_p >= 2, "n_n", f"n_n and n_p must be >= 2, got {self.n_n}, {self.n_p}")
+        require(1 <= self.n_min <= self.n_n, "n_min", f"must be in [1, n_n], got {self.n_min}")
+        require(self.steps >= 1, "steps", f"must be >= 1, got {self.steps}")
+        require(self.mu > 0, "mu", f"must be > 0, got {self.mu}")
+        require(self.n_future is None or self.n_future >= 2, "n_future", f"must be null or >= 2, got {self.n_future}")
+        require(self.capture_margin is None or self.capture_margin >= 0, "capture_margin",
                  f"must be null or >= 0, got {self.capture_margin}")
-        _require(self.attitude_tau is None or self.attitude_tau > 0, "attitude_tau",
+        require(self.attitude_tau is None or self.attitude_tau > 0, "attitude_tau",
                  f"must be null or > 0, got {self.attitude_tau}")
 
 
@@ -87,11 +88,11 @@ class WalkPhysics:
     meshcat: bool = True
 
     def __post_init__(self):
-        _require(self.time_step > 0, "time_step", f"must be > 0, got {self.time_step}")
-        _require(self.kp >= 0 and self.kd >= 0, "kp", f"gains must be >= 0, got {self.kp}, {self.kd}")
-        _require(self.steps is None or self.steps >= 1, "steps", f"must be null or >= 1, got {self.steps}")
-        _require(self.control_dt > 0, "control_dt", f"must be > 0, got {self.control_dt}")
-        _require(self.swing_clearance >= 0 and self.touchdown_depth >= 0, "swing_clearance",
+        require(self.time_step > 0, "time_step", f"must be > 0, got {self.time_step}")
+        require(self.kp >= 0 and self.kd >= 0, "kp", f"gains must be >= 0, got {self.kp}, {self.kd}")
+        require(self.steps is None or self.steps >= 1, "steps", f"must be null or >= 1, got {self.steps}")
+        require(self.control_dt > 0, "control_dt", f"must be > 0, got {self.control_dt}")
+        require(self.swing_clearance >= 0 and self.touchdown_depth >= 0, "swing_clearance",
                  f"must be >= 0, got {self.swing_clearance}, {self.touchdown_depth}")
 
 

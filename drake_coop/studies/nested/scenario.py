@@ -1,7 +1,7 @@
 """Scenarios of the nested robust synthesis studies of chapter 2 (``drake-coop nested single``,
 ``drake-coop nested table-2.4``).
 
-The runners live in :mod:`drake_coop.synthesis.study` and :mod:`drake_coop.synthesis.table24`.
+The runners live in :mod:`drake_coop.studies.nested.single` and :mod:`drake_coop.studies.nested.table24`.
 """
 
 from __future__ import annotations
@@ -10,7 +10,9 @@ import math
 from dataclasses import dataclass, field
 from typing import List, Optional
 
-from drake_coop.scenario import _require, register_study
+from drake_coop.scenario import require
+from drake_coop.studies.nested.reference import TABLE_2_4, table_row
+from drake_coop.studies.registry import register_study
 
 __all__ = ["NestedSingleScenario", "StepTracking", "NestedTable24Scenario", "TABLE_2_4"]
 
@@ -41,13 +43,13 @@ class StepTracking:
     samples: int = 501
 
     def __post_init__(self):
-        _require(self.mach > 0, "mach", f"must be > 0, got {self.mach}")
-        _require(math.isfinite(self.amplitude), "amplitude", "must be finite")
-        _require(self.dead_zone >= 0, "dead_zone", f"must be >= 0, got {self.dead_zone}")
-        _require(self.t_final > 0 and self.samples >= 2, "t_final", "need t_final > 0 and samples >= 2")
+        require(self.mach > 0, "mach", f"must be > 0, got {self.mach}")
+        require(math.isfinite(self.amplitude), "amplitude", "must be finite")
+        require(self.dead_zone >= 0, "dead_zone", f"must be >= 0, got {self.dead_zone}")
+        require(self.t_final > 0 and self.samples >= 2, "t_final", "need t_final > 0 and samples >= 2")
 
 
-@register_study("nested-single", runner="drake_coop.synthesis.study:run_single", default_file="nested_single.yaml",
+@register_study("nested-single", runner="drake_coop.studies.nested.single:run_single", default_file="nested_single.yaml",
                 summary="single-agent K_nom vs K_rob with IQCs (2.4, 2.29 vs 1.95)", command=("nested", "single"))
 @dataclass(frozen=True)
 class NestedSingleScenario:
@@ -98,47 +100,26 @@ class NestedSingleScenario:
     simulation: StepTracking = field(default_factory=StepTracking)
 
     def __post_init__(self):
-        _require(self.start in ("nominal", "table"), "start", f"must be 'nominal' or 'table', got {self.start!r}")
-        _require(self.handoff is None or (isinstance(self.handoff, (int, float)) and 0 < self.handoff < 1), "handoff",
+        require(self.start in ("nominal", "table"), "start", f"must be 'nominal' or 'table', got {self.start!r}")
+        require(self.handoff is None or (isinstance(self.handoff, (int, float)) and 0 < self.handoff < 1), "handoff",
                  f"must be null or in (0, 1), got {self.handoff!r}")
-        _require(self.start == "table" or self.handoff is not None, "start", "start: nominal needs a handoff")
-        _require(self.storage_degree is None or (isinstance(self.storage_degree, int) and self.storage_degree >= 0),
+        require(self.start == "table" or self.handoff is not None, "start", "start: nominal needs a handoff")
+        require(self.storage_degree is None or (isinstance(self.storage_degree, int) and self.storage_degree >= 0),
                  "storage_degree", f"must be null or an integer >= 0, got {self.storage_degree!r}")
-        _require(math.isfinite(self.mach_rate) and self.mach_rate >= 0, "mach_rate",
+        require(math.isfinite(self.mach_rate) and self.mach_rate >= 0, "mach_rate",
                  f"must be finite and >= 0, got {self.mach_rate}")
-        _require(self.storage_degree is not None or self.mach_rate == 0, "mach_rate",
+        require(self.storage_degree is not None or self.mach_rate == 0, "mach_rate",
                  "a rate bound needs a polynomial storage (storage_degree)")
         known = {"norm_bound", "sector", "zames_falb"}
         bad = [m for m in self.multipliers if m not in known]
-        _require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
-        _require("norm_bound" in self.multipliers, "multipliers", "the norm bound is needed (lambda_1 > 0)")
-        _require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
-        _require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
-        _require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
+        require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
+        require("norm_bound" in self.multipliers, "multipliers", "the norm bound is needed (lambda_1 > 0)")
+        require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
+        require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
+        require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
 
 
-#: Table 2.4 of the dissertation: (row, graph, N, lumped (time_s, gamma_nom, gamma_rob, X size) or None,
-#: distributed (time_s, gamma_nom, gamma_rob, X size) or None). Rows 2-12 give one set of numbers, in the
-#: distributed columns (2.4.3 quotes rows 2 and 6 as distributed results).
-TABLE_2_4 = (
-    (1, "DP", 2, (542.94, 5.23, 4.56, 68), (203.79, 5.61, 4.91, 24)),
-    (2, "DP", 3, None, (287.16, 5.41, 5.03, 24)),
-    (3, "DG", 3, None, (362.99, 5.64, 5.23, 24)),
-    (4, "DG", 3, (3360.0, 5.76, 5.17, 102), (306.55, 5.59, 5.22, 24)),
-    (5, "DC", 3, None, (331.16, 5.60, 5.35, 24)),
-    (6, "DP", 4, None, (450.30, 5.62, 4.91, 24)),
-    (7, "DC", 4, None, (454.87, 5.62, 5.14, 24)),
-    (8, "DP", 5, None, (558.54, 5.62, 5.15, 24)),
-    (9, "DC", 5, None, (555.07, 5.62, 5.15, 24)),
-    (10, "DP", 6, None, (1412.59, 5.62, 5.14, 24)),
-    (11, "DC", 6, None, (1424.58, 5.62, 5.14, 24)),
-    (12, "DP", 10, None, (922.3607, 5.62, 5.14, 24)),
-    (13, "DP", 20, None, None),
-    (14, "DP", 50, None, None),
-)
-
-
-@register_study("nested-table24", runner="drake_coop.synthesis.table24:run_table24",
+@register_study("nested-table24", runner="drake_coop.studies.nested.table24:run_table24",
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
@@ -246,49 +227,56 @@ class NestedTable24Scenario:
     delay_period: float = 0.01
 
     def __post_init__(self):
-        known = {r[0] for r in TABLE_2_4}
+        known = {r.row for r in TABLE_2_4}
         bad = [r for r in self.rows if r not in known]
-        _require(self.rows and not bad, "rows", f"rows must be among {sorted(known)}, got {self.rows}")
-        _require(len(set(self.rows)) == len(self.rows), "rows", f"a row is given twice: {self.rows}")
-        _require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
-        _require(self.inner in ("K_rob", "K_nom"), "inner", f"must be K_rob or K_nom, got {self.inner!r}")
-        _require(self.inner_start in ("nominal", "table"), "inner_start",
+        require(self.rows and not bad, "rows", f"rows must be among {sorted(known)}, got {self.rows}")
+        require(len(set(self.rows)) == len(self.rows), "rows", f"a row is given twice: {self.rows}")
+        require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
+        require(self.inner in ("K_rob", "K_nom"), "inner", f"must be K_rob or K_nom, got {self.inner!r}")
+        require(self.inner_start in ("nominal", "table"), "inner_start",
                  f"must be 'nominal' or 'table', got {self.inner_start!r}")
-        _require(self.lumped_handoff is None or (isinstance(self.lumped_handoff, (int, float))
+        require(self.lumped_handoff is None or (isinstance(self.lumped_handoff, (int, float))
                                                  and 0 < self.lumped_handoff < 1), "lumped_handoff",
                  f"must be null or in (0, 1), got {self.lumped_handoff!r}")
-        _require("norm_bound" in self.single_multipliers, "single_multipliers", "the norm bound is needed")
-        _require(0 < self.edge_weight <= 0.5, "edge_weight", f"must be in (0, 0.5] (row sums <= 1), got "
+        require("norm_bound" in self.single_multipliers, "single_multipliers", "the norm bound is needed")
+        require(0 < self.edge_weight <= 0.5, "edge_weight", f"must be in (0, 0.5] (row sums <= 1), got "
                  f"{self.edge_weight}")
-        _require(self.max_delay > 0 and self.topology_variation >= 0 and self.rate_bound >= 0, "max_delay",
+        require(self.max_delay > 0 and self.topology_variation >= 0 and self.rate_bound >= 0, "max_delay",
                  "need max_delay > 0, topology_variation >= 0, rate_bound >= 0")
-        _require(self.tracking in ("target", "leader"), "tracking", f"must be target or leader, got {self.tracking!r}")
-        _require(self.rate_bound <= 1.2550, "rate_bound", "phi = 1 with H = 1/(s+1) holds for rate <= 1.255")
-        _require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
-        _require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
-        _require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
-        _require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
-        _require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
+        require(self.tracking in ("target", "leader"), "tracking", f"must be target or leader, got {self.tracking!r}")
+        require(self.rate_bound <= 1.2550, "rate_bound", "phi = 1 with H = 1/(s+1) holds for rate <= 1.255")
+        require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
+        require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
+        require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
+        require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
+        require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
         bad = [r for r in self.simulate_rows if r not in known]
-        _require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
-        _require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",
+        require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
+        require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",
                  f"a row is given twice: {self.simulate_rows}")
-        _require(math.isfinite(self.t_final) and self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
-        _require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
-        _require(self.dead_zone is None or (math.isfinite(self.dead_zone) and self.dead_zone >= 0), "dead_zone",
+        require(math.isfinite(self.t_final) and self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
+        require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require(self.dead_zone is None or (math.isfinite(self.dead_zone) and self.dead_zone >= 0), "dead_zone",
                  f"must be null (linear) or a half width >= 0, got {self.dead_zone}")
         steps = 0.25 / self.delay_period if self.delay_period > 0 else math.nan
-        _require(math.isfinite(steps) and abs(steps - round(steps)) < 1e-9, "delay_period",
+        require(math.isfinite(steps) and abs(steps - round(steps)) < 1e-9, "delay_period",
                  f"must be > 0 and divide 0.25 s (the delays of (2.56)), got {self.delay_period}")
         tr = self.mach_trajectory
-        _require(len(tr) >= 1 and all(len(p) == 2 for p in tr), "mach_trajectory",
+        require(len(tr) >= 1 and all(len(p) == 2 for p in tr), "mach_trajectory",
                  f"need [[time, Mach], ...] pairs, got {tr}")
         times = [p[0] for p in tr]
-        _require(times[0] >= 0 and all(b > a for a, b in zip(times, times[1:])), "mach_trajectory",
+        require(times[0] >= 0 and all(b > a for a, b in zip(times, times[1:])), "mach_trajectory",
                  f"times must be >= 0 and strictly increasing, got {times}")
         from drake_coop.plants.f16 import F16_ENVELOPE
 
         lo, hi = F16_ENVELOPE["M"] if len(self.mach) == 1 else (min(self.mach), max(self.mach))
         where = "the F-16 envelope (2.52)" if len(self.mach) == 1 else "the Mach grid of the scheduled controllers"
         out = [p for p in tr if not lo <= p[1] <= hi]
-        _require(not out, "mach_trajectory", f"Mach must stay in [{lo:g}, {hi:g}] ({where}); {out} is outside")
+        require(not out, "mach_trajectory", f"Mach must stay in [{lo:g}, {hi:g}] ({where}); {out} is outside")
+
+    def methods(self, row: int) -> list:
+        """The methods run for a row: ``"lumped"`` where the dissertation has a lumped result and N
+        is at most ``lumped_max_agents``, then ``"distributed"``."""
+        spec = table_row(row)
+        return (["lumped"] if spec.lumped is not None and spec.n_agents <= self.lumped_max_agents else []) + \
+            ["distributed"]

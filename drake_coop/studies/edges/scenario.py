@@ -1,7 +1,7 @@
 """Scenarios of the edge-weight studies of chapter 3 (``drake-coop edges nominal|robust|envelope``).
 
 and of the distributed study of chapter 4 (``drake-coop edges distributed``). Runners live in
-:mod:`drake_coop.edges.study` and :mod:`drake_coop.edges.distributed_study`.
+:mod:`drake_coop.studies.edges.chapter3` and :mod:`drake_coop.studies.edges.distributed`.
 """
 
 from __future__ import annotations
@@ -10,7 +10,9 @@ import math
 from dataclasses import dataclass, field
 from typing import List, Literal
 
-from drake_coop.scenario import FlightCondition, _require, register_study
+from drake_coop.scenario import require
+from drake_coop.studies.common import FlightCondition
+from drake_coop.studies.registry import register_study
 
 __all__ = ["EdgesNominalScenario", "EdgesRobustScenario", "EdgesEnvelopeScenario", "EdgesDistributedScenario",
            "Uncertain", "TimeDomain", "Disturbances"]
@@ -35,9 +37,9 @@ class Uncertain:
     def __post_init__(self):
         known = {"norm_bound", "sector", "zames_falb"}
         bad = [m for m in self.multipliers if m not in known]
-        _require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
-        _require(len(self.multipliers) > 0, "multipliers", "give at least one")
-        _require(math.isfinite(self.d_gain) and self.d_gain > 0, "d_gain", f"must be > 0, got {self.d_gain}")
+        require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
+        require(len(self.multipliers) > 0, "multipliers", "give at least one")
+        require(math.isfinite(self.d_gain) and self.d_gain > 0, "d_gain", f"must be > 0, got {self.d_gain}")
 
 
 @dataclass(frozen=True)
@@ -63,13 +65,13 @@ class TimeDomain:
     samples: int = 401
 
     def __post_init__(self):
-        _require(self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
-        _require(self.step_agent >= 1, "step_agent", f"must be >= 1, got {self.step_agent}")
-        _require(self.t_set >= 0 and self.zeta > 0, "zeta", "need t_set >= 0 and zeta > 0")
-        _require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require(self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
+        require(self.step_agent >= 1, "step_agent", f"must be >= 1, got {self.step_agent}")
+        require(self.t_set >= 0 and self.zeta > 0, "zeta", "need t_set >= 0 and zeta > 0")
+        require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
 
 
-@register_study("edges-nominal", runner="drake_coop.edges.study:run_nominal", default_file="edges_nominal.yaml",
+@register_study("edges-nominal", runner="drake_coop.studies.edges.chapter3:run_nominal", default_file="edges_nominal.yaml",
                 summary="nominal edge-weight sLMI on the three-F-16 system (Fig. 3.6)", command=("edges", "nominal"))
 @dataclass(frozen=True)
 class EdgesNominalScenario:
@@ -101,12 +103,12 @@ class EdgesNominalScenario:
     proximal: float = 1e-3
 
     def __post_init__(self):
-        _require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
-        _require(self.sweep_points >= 3 and self.check_points >= 3, "sweep_points", "need >= 3 points")
-        _require(self.max_iter >= 1, "max_iter", "must be >= 1")
+        require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
+        require(self.sweep_points >= 3 and self.check_points >= 3, "sweep_points", "need >= 3 points")
+        require(self.max_iter >= 1, "max_iter", "must be >= 1")
 
 
-@register_study("edges-robust", runner="drake_coop.edges.study:run_robust", default_file="edges_robust.yaml",
+@register_study("edges-robust", runner="drake_coop.studies.edges.chapter3:run_robust", default_file="edges_robust.yaml",
                 summary="robust edge-weight sLMI with IQCs (Fig. 3.7, Fig. 3.9)", command=("edges", "robust"))
 @dataclass(frozen=True)
 class EdgesRobustScenario:
@@ -133,12 +135,12 @@ class EdgesRobustScenario:
     time_domain: TimeDomain = field(default_factory=TimeDomain)
 
     def __post_init__(self):
-        _require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
-        _require(self.sweep_points >= 3, "sweep_points", "need >= 3 points")
-        _require(self.rounds >= 1 and self.max_iter >= 1, "rounds", "rounds and max_iter must be >= 1")
+        require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
+        require(self.sweep_points >= 3, "sweep_points", "need >= 3 points")
+        require(self.rounds >= 1 and self.max_iter >= 1, "rounds", "rounds and max_iter must be >= 1")
 
 
-@register_study("edges-envelope", runner="drake_coop.edges.study:run_envelope", default_file="edges_envelope.yaml",
+@register_study("edges-envelope", runner="drake_coop.studies.edges.chapter3:run_envelope", default_file="edges_envelope.yaml",
                 summary="robust edge weights over the flight envelope (Fig. 3.10)", command=("edges", "envelope"))
 @dataclass(frozen=True)
 class EdgesEnvelopeScenario:
@@ -164,8 +166,8 @@ class EdgesEnvelopeScenario:
     executor: str = "process"
 
     def __post_init__(self):
-        _require(len(self.h_ft) >= 1 and len(self.mach) >= 1, "h_ft", "need at least one grid point")
-        _require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
+        require(len(self.h_ft) >= 1 and len(self.mach) >= 1, "h_ft", "need at least one grid point")
+        require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
 
 
 @dataclass(frozen=True)
@@ -199,23 +201,23 @@ class Disturbances:
     samples: int = 2001
 
     def __post_init__(self):
-        _require(math.isfinite(self.amplitude) and self.amplitude > 0, "amplitude", f"must be > 0, got {self.amplitude}")
-        _require(self.width > 0, "width", f"must be > 0, got {self.width}")
-        _require(self.t_first >= 0 and self.spacing >= 0, "t_first", "need t_first >= 0 and spacing >= 0")
-        _require(self.gap >= self.width, "gap", f"must be >= width ({self.width}) so the pulses do not overlap")
-        _require(self.t_final > self.t_first, "t_final", f"must be > t_first, got {self.t_final}")
-        _require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require(math.isfinite(self.amplitude) and self.amplitude > 0, "amplitude", f"must be > 0, got {self.amplitude}")
+        require(self.width > 0, "width", f"must be > 0, got {self.width}")
+        require(self.t_first >= 0 and self.spacing >= 0, "t_first", "need t_first >= 0 and spacing >= 0")
+        require(self.gap >= self.width, "gap", f"must be >= width ({self.width}) so the pulses do not overlap")
+        require(self.t_final > self.t_first, "t_final", f"must be > t_first, got {self.t_final}")
+        require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
 
     def times(self, n_agents: int):
         """``[(T1_i, T2_i)]`` for the agents; a ScenarioValueError if a pulse ends after t_final."""
         out = [(self.t_first + k * self.spacing, self.t_first + k * self.spacing + self.gap) for k in range(n_agents)]
         last = out[-1][1] + self.width
-        _require(last <= self.t_final, "t_final",
+        require(last <= self.t_final, "t_final",
                  f"the last pulse (agent {n_agents}) ends at {last:g} s, after t_final = {self.t_final:g} s")
         return out
 
 
-@register_study("edges-distributed", runner="drake_coop.edges.distributed_study:run_distributed_study",
+@register_study("edges-distributed", runner="drake_coop.studies.edges.distributed:run_distributed_study",
                 default_file="edges_distributed.yaml", command=("edges", "distributed"), options=("runs", "seed"),
                 summary="distributed edge-weight synthesis, Algorithm 4 (six agents (4.46), Figs. 4.3, 4.5)")
 @dataclass(frozen=True)
@@ -261,7 +263,7 @@ class EdgesDistributedScenario:
     disturbances: Disturbances = field(default_factory=Disturbances)
 
     def __post_init__(self):
-        _require(self.n_agents >= 2, "n_agents", f"must be >= 2, got {self.n_agents}")
-        _require(self.runs >= 0, "runs", f"must be >= 0, got {self.runs}")
-        _require(self.max_loop1 >= 1 and self.max_loop2 >= 1, "max_loop1", "max_loop1 and max_loop2 must be >= 1")
-        _require(self.tol > 0, "tol", f"must be > 0, got {self.tol}")
+        require(self.n_agents >= 2, "n_agents", f"must be >= 2, got {self.n_agents}")
+        require(self.runs >= 0, "runs", f"must be >= 0, got {self.runs}")
+        require(self.max_loop1 >= 1 and self.max_loop2 >= 1, "max_loop1", "max_loop1 and max_loop2 must be >= 1")
+        require(self.tol > 0, "tol", f"must be > 0, got {self.tol}")

@@ -6,7 +6,7 @@ steps 10-12); K_nom and K_rob of each, all gammas from the same IQC analysis. Ev
 entry is checkpointed atomically to ``checkpoint.json`` in the results folder, and a rerun with
 ``resume`` skips the entries already there (same scenario settings only). The entry's K_nom and
 K_rob are stored beside it (``controllers`` of the checkpoint, not in ``results.json``); after the
-rows, the ``simulate_rows`` are simulated in Drake (:mod:`drake_coop.studies.nested_flight`,
+rows, the ``simulate_rows`` are simulated in Drake (:mod:`drake_coop.studies.nested.flight`,
 Figs. 2.10-2.13). Simulation-only settings do not enter the checkpoint key.
 """
 
@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_coop.linear.serialize import system_from_dict, system_to_dict
 from drake_coop.scenario import scenario_to_dict
+from drake_coop.studies.nested.reference import table_row
 
 __all__ = ["run_table24", "table_graph", "single_agent_controller", "build_agents", "run_row"]
 
@@ -48,40 +50,9 @@ def table_graph(kind: str, N: int, row: int | None = None) -> np.ndarray:
     return A
 
 
-def _ss_to_json(K):
-    return {"A": K.A.tolist(), "B": K.B.tolist(), "C": K.C.tolist(), "D": K.D.tolist(),
-            "inputs": list(K.inputs.items()), "outputs": list(K.outputs.items())}
-
-
-def _ss_from_json(d):
-    from drake_coop.linear.statespace import StateSpace
-
-    return StateSpace(np.array(d["A"], dtype=float), np.array(d["B"], dtype=float), np.array(d["C"], dtype=float),
-                      np.array(d["D"], dtype=float), inputs=[tuple(g) for g in d["inputs"]], outputs=[tuple(g) for g in d["outputs"]])
-
-
-def _ctrl_to_json(K):
-    """A controller for the checkpoint: a StateSpace, or a GridLPV as its grid and per-point systems."""
-    from drake_coop.linear.lpv import GridLPV
-
-    if isinstance(K, GridLPV):
-        return {"grid": [[p.name, list(p.values)] for p in K.parameters],
-                "points": [[list(pt), _ss_to_json(K.grid_system(*pt))] for pt in K.points]}
-    return _ss_to_json(K)
-
-
-def _ctrl_from_json(d):
-    from drake_coop.linear.lpv import GridLPV, Parameter
-
-    if isinstance(d, dict) and "grid" in d:
-        return GridLPV([Parameter(n, tuple(float(v) for v in vals)) for n, vals in d["grid"]],
-                       {tuple(float(x) for x in pt): _ss_from_json(ss) for pt, ss in d["points"]})
-    return _ss_from_json(d)
-
-
 def _controllers_json(res) -> dict:
     """K_nom and K_rob of a row, always as lists (one per agent, or the single lumped K)."""
-    return {k: [_ctrl_to_json(K) for K in (res[k] if isinstance(res[k], list) else [res[k]])]
+    return {k: [system_to_dict(K) for K in (res[k] if isinstance(res[k], list) else [res[k]])]
             for k in ("K_nom", "K_rob")}
 
 
@@ -90,7 +61,7 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
     returns ``(controllers per Mach, info)``."""
     from drake_coop.plants.f16_weights import f16_weighted_lpv, f16_weighted_plant
     from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
-    from drake_coop.synthesis.study import controller_at, single_agent_uncertainty
+    from drake_coop.studies.nested.single import controller_at, single_agent_uncertainty
 
     machs = list(scenario.mach)
     plant = f16_weighted_lpv(scenario.h_ft, machs) if len(machs) > 1 else f16_weighted_plant(scenario.h_ft, machs[0])
@@ -139,20 +110,19 @@ def _finite(x):
 
 def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     """One (row, method) entry of the table; returns ``(entry, raw result)``."""
-    from drake_coop.studies.nested import TABLE_2_4
     from drake_coop.synthesis.coop_certificates import implied_bound
     from drake_coop.synthesis.cooperative import distributed_synthesis, edge_weights, lumped_synthesis
 
-    _, graph, N, lumped_paper, dist_paper = next(r for r in TABLE_2_4 if r[0] == row)
+    spec = table_row(row)
+    graph, N = spec.graph, spec.n_agents
     A = edge_weights(table_graph(graph, N, row), scenario.edge_weight)
     tb = time.perf_counter()
     agents = build_agents(scenario, Ks, A)
     t_build_agents = time.perf_counter() - tb
     design = _design(scenario)
-    paper = lumped_paper if method == "lumped" else dist_paper
+    paper = spec.paper(method)
     entry = {"row": row, "graph": graph, "n_agents": N, "method": method, "adjacency": A.tolist(),
-             "paper": ({"time_s": paper[0], "gamma_nom": paper[1], "gamma_rob": paper[2], "x_size": paper[3]}
-                       if paper else None)}
+             "paper": paper.as_dict() if paper else None}
     if method == "lumped":
         res = lumped_synthesis(agents, A, scenario.mach, design)
         entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(res["gamma_nom"]),
@@ -225,13 +195,6 @@ def _save_checkpoint(path: Path, doc: dict) -> None:
     atomic_write_text(path, dumps(doc))
 
 
-def _methods(scenario, row):
-    from drake_coop.studies.nested import TABLE_2_4
-
-    _, _, N, lumped_paper, _ = next(r for r in TABLE_2_4 if r[0] == row)
-    return (["lumped"] if lumped_paper is not None and N <= scenario.lumped_max_agents else []) + ["distributed"]
-
-
 def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     """All requested rows (checkpointed), figures 2.14 / 2.15, the table next to the paper's."""
     from drake_coop.parallel import as_executor
@@ -245,17 +208,17 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     ck.setdefault("entries", {})
     ck.setdefault("controllers", {})
     if "single" in ck:
-        Ks = [_ss_from_json(k) for k in ck["single"]["controllers"]]
+        Ks = [system_from_dict(k) for k in ck["single"]["controllers"]]
         single = ck["single"]["info"]
     else:
         Ks, single = single_agent_controller(scenario)
-        ck["single"] = {"controllers": [_ss_to_json(K) for K in Ks], "info": single}
+        ck["single"] = {"controllers": [system_to_dict(K) for K in Ks], "info": single}
         _save_checkpoint(ck_path, ck)
     executor, owned = as_executor("inline" if scenario.workers == 1 else f"process:{scenario.workers}")
     raws = {}
     try:
         for row in scenario.rows:
-            for method in _methods(scenario, row):
+            for method in scenario.methods(row):
                 tag = f"{row}/{method}"
                 if tag in ck["entries"]:
                     continue
@@ -267,9 +230,9 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     finally:
         if owned:
             executor.close()
-    rows = [ck["entries"][f"{r}/{m}"] for r in scenario.rows for m in _methods(scenario, r)]
+    rows = [ck["entries"][f"{r}/{m}"] for r in scenario.rows for m in scenario.methods(r)]
     figures = _figures(rows, new_figure)
-    from drake_coop.studies.nested_flight import simulate_table_rows, summary_line
+    from drake_coop.studies.nested.flight import simulate_table_rows, summary_line
 
     sims, sim_figures, sim_notes = simulate_table_rows(scenario, ck["entries"], ck["controllers"], Ks, new_figure)
     figures.update(sim_figures)

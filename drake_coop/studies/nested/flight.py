@@ -84,8 +84,8 @@ def simulate_table_rows(scenario, entries: dict, controllers: dict, Ks, new_figu
     Ks : list
         Single-agent controllers at the scenario's Mach numbers.
     """
-    from drake_coop.studies.nested import TABLE_2_4
-    from drake_coop.synthesis.table24 import _ctrl_from_json, _methods
+    from drake_coop.linear.serialize import system_from_dict
+    from drake_coop.studies.nested.reference import table_row
     from drake_coop.systems.nested_flight import paper_delays, simulate_nested_flight
 
     sims, figures, notes = [], {}, []
@@ -96,11 +96,12 @@ def simulate_table_rows(scenario, entries: dict, controllers: dict, Ks, new_figu
         return sims, figures, notes
     inner = _inner(Ks, list(scenario.mach))
     for row in scenario.simulate_rows:
-        _, graph, N, _, _ = next(r for r in TABLE_2_4 if r[0] == row)
+        spec = table_row(row)
+        graph, N = spec.graph, spec.n_agents
         if row not in scenario.rows:
             notes.append(f"simulation of row {row} skipped: the row is not among the computed rows {scenario.rows}")
             continue
-        for method in _methods(scenario, row):
+        for method in scenario.methods(row):
             tag = f"{row}/{method}"
             if tag not in entries or tag not in controllers:
                 notes.append(f"simulation of row {row} ({method}) skipped: no stored controllers (checkpoint from "
@@ -114,7 +115,7 @@ def simulate_table_rows(scenario, entries: dict, controllers: dict, Ks, new_figu
                              "mach_trajectory": [list(p) for p in scenario.mach_trajectory],
                              "dead_zone": scenario.dead_zone, "t_final": scenario.t_final, "r0": 1.0}
             for lab in ("K_nom", "K_rob"):
-                Kc = [_ctrl_from_json(d) for d in stored[lab]]
+                Kc = [system_from_dict(d) for d in stored[lab]]
                 coop = Kc if method == "distributed" else Kc[0]
                 run = simulate_nested_flight(A, inner, coop, method=method, h_ft=scenario.h_ft,
                                              mach_trajectory=scenario.mach_trajectory, delays=delays,

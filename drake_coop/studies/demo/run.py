@@ -12,7 +12,7 @@ lumped StateSpace. Results go to a results folder (``results.json``, two PNG fig
 Examples
 --------
 >>> import tempfile
->>> from drake_coop.scenario import scenario_from_dict
+>>> from drake_coop.studies.registry import scenario_from_dict
 >>> s = scenario_from_dict({"study": "demo", "sweep": {"points": 5},
 ...                         "simulation": {"t_final": 1.0, "samples": 11}})
 >>> r = run_demo(s, tempfile.mkdtemp())
@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_coop.linear import StateSpace, hinf_norm, hinf_peak, sigma_max
-from drake_coop.scenario import DemoScenario, scenario_to_dict
+from drake_coop.scenario import scenario_to_dict
+from drake_coop.studies.demo.scenario import DemoScenario
 
 __all__ = ["DemoResult", "gamma_of_a", "lumped_at", "simulate_step_response", "run_demo"]
 
