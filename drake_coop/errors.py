@@ -17,6 +17,7 @@ __all__ = [
     "NotWellPosedError",
     "EnvelopeError",
     "GraphError",
+    "OptionError",
 ]
 
 
@@ -70,3 +71,7 @@ class CertificateError(DrakeCoopError, RuntimeError):
 
 class GraphError(DrakeCoopError, ValueError):
     """A graph or adjacency matrix is invalid (negative weight, self loop, repeated edge ...)."""
+
+
+class OptionError(DrakeCoopError, ValueError):
+    """An option string or value not among the allowed ones; names the option and the allowed values."""
