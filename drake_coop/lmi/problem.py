@@ -215,9 +215,8 @@ class LmiProblem:
                                           f"violated (min eigenvalue {lo:.3e})")
                 continue
             if m <= SMALL_LMI:
-                F = [G.const]
-                for k in used:
-                    F.append(coef[:, k].toarray().reshape(m, m))
+                dense = coef[:, used].toarray()  # one extraction, not one sparse slice per variable
+                F = [G.const] + [dense[:, t].reshape(m, m) for t in range(used.size)]
                 prog.AddLinearMatrixInequalityConstraint(F, x[used])
             else:
                 S = prog.NewSymmetricContinuousVariables(m, f"S_{c.name}")
