@@ -34,11 +34,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, StabilityError
+from drake_coop.errors import CertificateError, DimensionError, OptionError, StabilityError
+from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
 from drake_coop.edges.distributed_certify import (DistributedCertificate, certify_distributed,
                                                   rates_from_values)
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
 from drake_coop.edges.distributed_model import agent_margin, cooperative_blocks, synthetic_matrix
+from drake_coop.edges.distributed_sparse import sparse_sequential
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.lmi import LmiProblem, SolveOptions, sequential_lmi
 from drake_coop.parallel import as_executor
@@ -53,7 +55,9 @@ class DistributedSynthesis:
     ``bound_*``: Theorem 4.3.2's gamma (bounds ``max(||H||, ||Upsilon||_2)``);
     ``sound_bound_*``: distributed certificate of ``||F_L(G, Upsilon)||_inf``;
     ``true_norm_*``: that norm by the Hamiltonian method. ``iterations``: every iterate of every
-    loop (index 0: Phase 1) with its objective and its check against (4.24).
+    loop (index 0: Phase 1) with its objective and its check against (4.24). ``solve_s``: the SDP
+    solver's own time; ``build_s``: model building (our LMI data and the MathematicalProgram);
+    ``n_sdps``: SDPs solved; ``synthetic``: the form of cG's inequality used ("full" or "cliques").
     """
 
     upsilon_initial: np.ndarray
@@ -72,6 +76,9 @@ class DistributedSynthesis:
     loop1_passes: int
     certificate: DistributedCertificate = field(repr=False, default=None)
     theorem_certificate: DistributedCertificate = field(repr=False, default=None)
+    build_s: float = 0.0
+    synthetic: str = "full"
+    n_sdps: int = 0
 
     @property
     def gammas(self) -> list:
@@ -90,6 +97,7 @@ class DistributedSynthesis:
                 "sound_bound_initial": self.sound_bound_initial, "sound_bound_final": self.sound_bound_final,
                 "true_norm_initial": self.true_norm_initial, "true_norm_final": self.true_norm_final,
                 "iterations": self.iterations, "time_s": self.time_s, "solve_s": self.solve_s,
+                "build_s": self.build_s, "synthetic": self.synthetic, "n_sdps": self.n_sdps,
                 "converged": self.converged, "loop1_passes": self.loop1_passes}
 
 
@@ -107,9 +115,11 @@ def _check_iterate(blocks, edges, values, y11, channel, executor, tol) -> dict:
     ag_eig = max(ev for ev, _ in ag)
     x_min = min(x for _, x in ag)
     ch = float(np.linalg.norm(U, 2) ** 2 - g) if channel == "theorem" else -math.inf
-    ok = ag_eig <= tol and x_min >= -tol and cg_eig <= tol * scale and ch <= tol * max(1.0, g)
+    cg_ok = cg_eig <= tol * scale and ch <= tol * max(1.0, g)
+    ok = ag_eig <= tol and x_min >= -tol and cg_ok
     return {"agents_max_eig": ag_eig, "x_min_eig": x_min, "synthetic_max_eig": cg_eig,
-            "channel_max_eig": ch if math.isfinite(ch) else None, "feasible": bool(ok)}
+            "channel_max_eig": ch if math.isfinite(ch) else None, "feasible": bool(ok),
+            "synthetic_ok": bool(cg_ok)}
 
 
 def _balance(values, edges, N) -> float:
@@ -132,7 +142,8 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
                            objective: str = "sound", options: SolveOptions | None = None, max_loop1: int = 10,
                            max_loop2: int = 40, tol: float = 1e-4, loop2_tol: float = 1e-5,
                            proximal: float = 0.0, margin: float = DEFAULT_MARGIN, split: str = "young",
-                           executor=None, true_norms: bool = True) -> DistributedSynthesis:
+                           executor=None, true_norms: bool = True,
+                           synthetic: SyntheticForm = "auto") -> DistributedSynthesis:
     """Algorithm 4: distributed nominal H-inf edge-weight synthesis from ``upsilon0``.
 
     Parameters
@@ -162,10 +173,17 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
         re-verification); see :mod:`drake_coop.parallel`.
     true_norms : bool
         Compute the true lumped norms (Hamiltonian method) at the start and the end.
+    synthetic : {"auto", "full", "cliques"}
+        How cG's inequality is written: one block of size ``N n_z``, or one small block per node
+        (its in-neighbours) tied by zero-sum exchange terms
+        (:mod:`drake_coop.edges.distributed_cliques`; exact on chordal patterns such as the directed
+        path, an inner approximation otherwise). "auto": per node when that costs at most an eighth of
+        the full block (sparse graphs), else one block. Every certificate re-checks the full block.
     """
     t0 = time.perf_counter()
     if objective not in ("sound", "theorem"):
-        raise DimensionError(f"synthesize_distributed: objective must be 'sound' or 'theorem', got {objective!r}")
+        raise OptionError(f"synthesize_distributed: objective must be one of ('sound', 'theorem'), "
+                          f"got {objective!r}")
     U0 = np.asarray(coop.adjacency if upsilon0 is None else upsilon0, float)
     ex, owned = as_executor(executor)
     try:
@@ -175,12 +193,17 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
                                  f"(max Re pole {np.max(H0.poles().real):.3g})")
         blocks = cooperative_blocks(coop, ex)
         edges = EdgeSet.from_adjacency(U0, topology, keep_row_sums)
-        solve_s = 0.0
+        mask = edges.mask()
+        cover = choose_cover(edges, blocks[0].n_z, synthetic)
+        form_name = "full" if cover is None else "cliques"
+        cert_kw = dict(options=options, margin=margin, executor=ex, topology=mask, synthetic=form_name)
+        solve_s = build_s = 0.0
+        n_sdps = 1
         history = []
         # ---------------- Phase 1: (4.45) with Upsilon0 given -> gamma0, X0, rates0
-        cert0, vals = certify_distributed(blocks, U0, channel=objective, options=options, margin=margin,
-                                          executor=ex, return_values=True)
+        cert0, vals = certify_distributed(blocks, U0, channel=objective, return_values=True, **cert_kw)
         solve_s += cert0.solve_s
+        build_s += cert0.build_s
         vals = dict(vals, v=edges.weights(U0))
         _record(history, "phase 1", 0, 0, vals, edges,
                 _check_iterate(blocks, edges, vals, None, objective, ex, 1e-7))
@@ -190,31 +213,50 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
             g_before = float(vals["g"])
             N = len(blocks)
             y11 = [np.atleast_2d(vals[f"Y11_{i}"]) for i in range(N)]
-            start = {k: val for k, val in vals.items() if k[0] in "XYgv" and not k.startswith("Y11_")}
+            start = {k: val for k, val in vals.items() if k[0] in "XYgvR" and not k.startswith("Y11_")}
             start["v"] = np.asarray(start["v"], float).reshape(-1, 1)
             eps = _balance(start, edges, N)
             if split == "young":
                 for i in range(N):
                     Y12 = np.atleast_2d(start[f"Y12_{i}"])
                     start[f"T{i}"] = Y12.T @ Y12 / eps
-            form = formulation(blocks, edges, y11=y11, channel=objective, margin=margin, split=split, epsilon=eps)
+            form = formulation(blocks, edges, y11=y11, channel=objective, margin=margin, split=split, epsilon=eps,
+                               cover=cover, node_bmis=cover is None)
             # ---------------- loop 2: sequential convex-concave optimization (4.39)-(4.41)
-            seq = sequential_lmi(form, start, options=options, max_iter=max_loop2, tol=loop2_tol,
-                                 proximal=proximal)
+            checks = []
+            if cover is None:
+                seq = sequential_lmi(form, start, options=options, max_iter=max_loop2, tol=loop2_tol,
+                                     proximal=proximal)
+            else:  # cG per node: the same inner approximations, written node by node
+
+                def check(values, y11=y11):
+                    # as the engine's: the iterate must satisfy cG's original (non-linearized) block;
+                    # the plain LMIs (agents, X_i > 0) hold to the solver's verified tolerance
+                    checks.append(_check_iterate(blocks, edges, values, y11, objective, ex, 1e-7))
+                    return checks[-1]["synthetic_ok"], checks[-1]["synthetic_max_eig"]
+
+                seq = sparse_sequential(lambda p: form(p).objective, cover, edges, y11, eps, start, check,
+                                        options=options, max_iter=max_loop2, tol=loop2_tol)
             solve_s += sum(it.solve_s for it in seq.iterates)
+            build_s += sum(it.build_s for it in seq.iterates)
+            n_sdps += len(seq.iterates) - 1 + (1 if seq.stopped else 0) + 1  # loop 2, then the loop-1 step
             for k, it in enumerate(seq.iterates[1:], start=1):
-                chk = _check_iterate(blocks, edges, it.values, y11, objective, ex, 1e-7)
+                chk = checks[k - 1] if checks else _check_iterate(blocks, edges, it.values, y11, objective, ex, 1e-7)
                 _record(history, "loop 2", m, k, it.values, edges, chk)
             last = seq.final.values
-            # ---------------- loop 1 step: all rates (Y11 too) re-optimized at the new Upsilon
-            U_m = edges.matrix(last["v"])
-            cert_m, vals_m = certify_distributed(blocks, U_m, channel=objective, options=options, margin=margin,
-                                                 executor=ex, return_values=True)
+            # ---------------- loop 1 step: all rates (Y11 too) re-optimized at the new Upsilon. The
+            # solver meets ``v >= 0`` and the row sums only to its tolerance (weights of -1e-10 were
+            # seen at N = 48): the iterate is projected back into the set (clipped, row sums restored)
+            # and certified there, so every accepted point is a valid adjacency.
+            U_m = edges.matrix(last["v"], clip=True)
+            v_m = edges.weights(U_m)
+            cert_m, vals_m = certify_distributed(blocks, U_m, channel=objective, return_values=True, **cert_kw)
             solve_s += cert_m.solve_s
+            build_s += cert_m.build_s
             if float(vals_m["g"]) <= float(last["g"]) * (1 + 1e-9):
-                vals = dict(vals_m, v=np.asarray(last["v"], float).ravel())
-            else:  # solver round-off: keep the loop-2 point and its rates
-                vals = dict(last, **{f"Y11_{i}": y for i, y in enumerate(y11)})
+                vals = dict(vals_m, v=v_m)
+            else:  # solver round-off: keep the loop-2 rates at the projected point
+                vals = dict(last, v=v_m, **{f"Y11_{i}": y for i, y in enumerate(y11)})
             _record(history, "loop 1", m, len(seq.iterates) - 1, vals, edges,
                     _check_iterate(blocks, edges, vals, None, objective, ex, 1e-7))
             if g_before - float(vals["g"]) <= tol * g_before:
@@ -222,20 +264,24 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
                 break
         U_fin = edges.matrix(vals["v"], clip=True)
         # ---------------- certified numbers at the start and at the reported (clipped) Upsilon
-        sound0 = cert0 if objective == "sound" else certify_distributed(blocks, U0, options=options, executor=ex)
-        thm0 = cert0 if objective == "theorem" else certify_distributed(blocks, U0, channel="theorem",
-                                                                        options=options, executor=ex)
-        sound1 = certify_distributed(blocks, U_fin, options=options, executor=ex)
-        thm1 = certify_distributed(blocks, U_fin, channel="theorem", options=options, executor=ex)
+        sound0 = cert0 if objective == "sound" else certify_distributed(blocks, U0, **cert_kw)
+        thm0 = cert0 if objective == "theorem" else certify_distributed(blocks, U0, channel="theorem", **cert_kw)
+        sound1 = certify_distributed(blocks, U_fin, **cert_kw)
+        thm1 = certify_distributed(blocks, U_fin, channel="theorem", **cert_kw)
         for c in (sound0, thm0, sound1, thm1):
             if not c.verify(ex):  # pragma: no cover - certify_distributed already verified
                 raise CertificateError("synthesize_distributed: a final certificate does not verify")
+        extra = [c for c in (sound0, thm0) if c is not cert0] + [sound1, thm1]
+        solve_s += sum(c.solve_s for c in extra)
+        build_s += sum(c.build_s for c in extra)
+        n_sdps += len(extra)
         tn0 = tn1 = math.nan
         if true_norms:
             tn0 = hinf_norm(H0)
             tn1 = hinf_norm(coop.with_adjacency(U_fin).performance_map())
         return DistributedSynthesis(U0, U_fin, objective, thm0.gamma, thm1.gamma, sound0.gamma, sound1.gamma, tn0,
-                                    tn1, history, time.perf_counter() - t0, solve_s, converged, m, sound1, thm1)
+                                    tn1, history, time.perf_counter() - t0, solve_s, converged, m, sound1, thm1,
+                                    build_s=build_s, synthetic=form_name, n_sdps=n_sdps)
     finally:
         if owned:
             ex.close()

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_coop.errors import CertificateError
+from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
 from drake_coop.edges.distributed_model import SupplyRate, agent_margin, synthetic_matrix
 from drake_coop.lmi import LmiProblem, SolveOptions
@@ -101,19 +102,26 @@ class DistributedCertificate:
 
 def certify_distributed(blocks, upsilon, *, channel: str = "sound", options: SolveOptions | None = None,
                         margin: float = DEFAULT_MARGIN, backoff: float = 1e-6, executor=None,
-                        return_values: bool = False):
+                        return_values: bool = False, topology=None, synthetic: SyntheticForm = "auto"):
     """Phase 1 / certification: minimize g over (4.24) at the fixed ``upsilon`` with free rates.
 
     Returns a :class:`DistributedCertificate` whose ``gamma = sqrt(g_opt) (1 + backoff)`` passed
     :meth:`DistributedCertificate.verify` (the back-off grows tenfold until it does); with
     ``return_values`` also the solver's variable values (a start for Algorithm 4).
+
+    ``topology`` (boolean mask, default the nonzeros of ``upsilon``) fixes the per-node cliques of
+    cG's inequality; ``synthetic`` chooses its form (:func:`~drake_coop.edges.distributed_cliques.choose_cover`:
+    one block, or one block per node on sparse graphs). Either way :meth:`DistributedCertificate.verify`
+    re-checks the full cG matrix.
     """
     U = np.asarray(upsilon, float)
-    edges = EdgeSet.from_adjacency(U, keep_row_sums=False)
-    prob = LmiProblem(f"distributed certificate ({channel})")
-    form = formulation(blocks, edges, upsilon=U, channel=channel, margin=margin)(prob)
-    prob.minimize(form.objective)
+    edges = EdgeSet.from_adjacency(U, topology, keep_row_sums=False)
+    cover = choose_cover(edges, blocks[0].n_z, synthetic)
     t0 = time.perf_counter()
+    prob = LmiProblem(f"distributed certificate ({channel})")
+    form = formulation(blocks, edges, upsilon=U, channel=channel, margin=margin, cover=cover)(prob)
+    prob.minimize(form.objective)
+    model_s = time.perf_counter() - t0
     res = prob.solve(options)
     g_opt = max(float(res.values["g"]), 0.0)
     N = len(blocks)
@@ -124,9 +132,9 @@ def certify_distributed(blocks, upsilon, *, channel: str = "sound", options: Sol
     bo = backoff
     for _ in range(8):
         gamma = max(gs, floor, 1e-12) * (1.0 + bo)
-        cert = DistributedCertificate(gamma, gs, channel, U, list(blocks), X, rates, res.solve_s, res.build_s, bo)
+        cert = DistributedCertificate(gamma, gs, channel, U, list(blocks), X, rates, res.solve_s,
+                                      model_s + res.build_s, bo)
         if cert.verify(executor):
-            cert.solve_s = time.perf_counter() - t0
             return (cert, dict(res.values)) if return_values else cert
         bo *= 10.0
     raise CertificateError(f"certify_distributed: the solver's rates do not certify any gamma up to "

@@ -31,10 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from drake_coop.errors import DimensionError, GraphError
-from drake_coop.lmi import AffineMatrix, Bmi, Formulation, bmat, he, split_quadratic, sym_bmat
+from drake_coop.edges.distributed_cliques import add_fixed_cliques, append_lmi, clique_bmis, declare_exchange
+from drake_coop.errors import DimensionError, GraphError, OptionError
+from drake_coop.lmi import AffineMatrix, Bmi, Formulation, LmiProblem, bmat, he, split_quadratic, sym_bmat
 
-__all__ = ["EdgeSet", "formulation", "DEFAULT_MARGIN"]
+__all__ = ["EdgeSet", "formulation", "agent_templates", "DEFAULT_MARGIN"]
 
 #: strictness of the agents' inequalities and of X_i > 0 (relative to entries of order one)
 DEFAULT_MARGIN = 1e-7
@@ -73,6 +74,13 @@ class EdgeSet:
     def n_edges(self) -> int:
         return len(self.edges)
 
+    def mask(self) -> np.ndarray:
+        """Boolean ``n x n`` mask of the edges."""
+        M = np.zeros((self.n, self.n), bool)
+        for i, j in self.edges:
+            M[i, j] = True
+        return M
+
     def weights(self, upsilon) -> np.ndarray:
         U = np.asarray(upsilon, float)
         return np.array([U[i, j] for i, j in self.edges])
@@ -109,9 +117,78 @@ def _blkdiag(blocks):
     return bmat([[blocks[i] if i == j else None for j in range(N)] for i in range(N)])
 
 
+# ------------------------------------------------------------------ per-agent LMI templates
+# An agent's inequality depends only on its own variables (X_i, Y12_i, Y22_i, Y11_i) and g. Its
+# coefficient matrix is built once per distinct agent (a tiny LmiProblem) and placed at the agent's
+# variable indices: N identical agents cost one small build, not N chains of sparse products.
+_AGENT_VARS = ("X", "Y12", "Y22", "Y11", "g")
+
+
+def _agent_template(b, nz: int):
+    p = LmiProblem("agent template")
+    X = p.symmetric(b.n_x, "X")
+    Y12 = p.full(nz, nz, "Y12")
+    Y22 = p.symmetric(nz, "Y22")
+    Y11 = p.symmetric(nz, "Y11")
+    g = p.scalar("g")
+    m1, nw = b.n_w1, b.n_w
+    Yi = sym_bmat([[Y11, Y12], [None, Y22]])
+    T1 = sym_bmat([[he(X @ b.A), X @ b.B1, X @ b.B],
+                   [None, -g * np.eye(m1), np.zeros((m1, nw))],
+                   [None, None, np.zeros((nw, nw))]])
+    P, Nm = b.performance_rows(), b.spatial_rows()
+    F = (T1 + P.T @ P + Nm.T @ Yi @ Nm).symmetric_part()
+    cols = {n: p.variables[n].indices for n in _AGENT_VARS}
+    return F.const, sp.csr_matrix(F.coef).tocoo(), cols
+
+
+def _template_key(b) -> tuple:
+    return tuple((M.shape, M.tobytes()) for M in (b.A, b.B1, b.B, b.C1, b.D1, b.E1, b.C, b.F1))
+
+
+def agent_templates(blocks, nz: int) -> list:
+    """One template per agent (shared between agents with equal matrices)."""
+    cache, out = {}, []
+    for b in blocks:
+        key = _template_key(b)
+        if key not in cache:
+            cache[key] = _agent_template(b, nz)
+        out.append(cache[key])
+    return out
+
+
+def _append_lmi(prob, const, coef, sense: str, margin: float, name: str):
+    """An LMI given by symmetric data (const, coef over prob's variables), without re-checking it."""
+    coef = sp.csr_matrix(coef)
+    if coef.shape[1] != prob.num_vars:
+        coef = sp.csr_matrix((coef.data, coef.indices, coef.indptr), shape=(coef.shape[0], prob.num_vars))
+    append_lmi(prob, AffineMatrix(const, coef, prob), sense, margin, name)
+
+
+def _place(prob, template, index: dict, y11=None):
+    """The template's LMI data at the agent's global variable indices (Y11 folded in when fixed)."""
+    const, coo, cols = template
+    m = const.shape[0]
+    gidx = np.full(max(int(c.max()) for c in cols.values()) + 1, -1)
+    for n in _AGENT_VARS:
+        if n in index:
+            gidx[cols[n]] = index[n]
+    const = const.copy()
+    if y11 is not None:
+        Y = np.asarray(y11, float)
+        iu, ju = np.triu_indices(Y.shape[0])
+        vals = np.zeros(gidx.size)
+        vals[cols["Y11"]] = Y[iu, ju]
+        sel = np.isin(coo.col, cols["Y11"])
+        np.add.at(const.ravel(), coo.row[sel], coo.data[sel] * vals[coo.col[sel]])
+    keep = gidx[coo.col] >= 0
+    coef = sp.csr_matrix((coo.data[keep], (coo.row[keep], gidx[coo.col[keep]])), shape=(m * m, prob.num_vars))
+    return const, coef
+
+
 def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str = "sound",
                 margin: float = DEFAULT_MARGIN, bmi_margin: float = 0.0, split: str = "young",
-                epsilon: float = 1.0):
+                epsilon: float = 1.0, cover=None, node_bmis: bool = True):
     """The ``formulate(prob)`` callable of (4.24).
 
     Parameters
@@ -137,11 +214,19 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
         step). Both are inner approximations exact at the iterate ((4.40): the split is not unique).
     epsilon : float
         The scale ``eps`` of the "young" split (fixed during one loop-2 run).
+    cover : CliqueCover, optional
+        Write cG's inequality as one block per node (:mod:`drake_coop.edges.distributed_cliques`;
+        only with the "young" split); None: one block of size ``N n_z``.
+    node_bmis : bool
+        With a cover and Upsilon variable: return the nodes' BMIs (for
+        :func:`drake_coop.lmi.sequential_lmi`); False leaves them to
+        :func:`drake_coop.edges.distributed_sparse.sparse_sequential`, which writes their
+        linearizations directly.
     """
     if split not in ("young", "engine"):
-        raise DimensionError(f"distributed synthesis: split must be 'young' or 'engine', got {split!r}")
+        raise OptionError(f"distributed synthesis: split must be one of ('young', 'engine'), got {split!r}")
     if channel not in ("sound", "theorem"):
-        raise DimensionError(f"distributed synthesis: channel must be 'sound' or 'theorem', got {channel!r}")
+        raise OptionError(f"distributed synthesis: channel must be one of ('sound', 'theorem'), got {channel!r}")
     if upsilon is None and y11 is None:
         raise DimensionError("distributed synthesis: with Upsilon variable, Y11 must be fixed (loop 2)")
     nz = blocks[0].n_z
@@ -149,8 +234,13 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
         raise DimensionError("distributed synthesis: every agent needs the same spatial size n_z = n_w")
     if len(blocks) != edges.n:
         raise DimensionError(f"distributed synthesis: {len(blocks)} agents but a {edges.n}-node topology")
+    if cover is not None and upsilon is None and split != "young":
+        raise OptionError("distributed synthesis: the per-node form of cG (synthetic='cliques') needs "
+                          "split='young'")
     N = len(blocks)
     Ufix = None if upsilon is None else np.kron(np.asarray(upsilon, float), np.eye(nz))
+    templates = agent_templates(blocks, nz)
+    eps = float(epsilon)
 
     def formulate(prob):
         Xs, Y12s, Y22s, Y11s = [], [], [], []
@@ -160,53 +250,61 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
             Y22s.append(prob.symmetric(nz, f"Y22_{i}"))
             Y11s.append(prob.symmetric(nz, f"Y11_{i}") if y11 is None
                         else AffineMatrix(np.asarray(y11[i], float).reshape(nz, nz), None, prob))
-        Ts = [prob.symmetric(nz, f"T{i}") for i in range(N)] if (Ufix is None and split == "young") else []
+        Ts = ([prob.symmetric(nz, f"T{i}") for i in range(N)]
+              if (Ufix is None and split == "young" and cover is None) else [])
         if Ufix is None:
             v = prob.full(edges.n_edges, 1, "v")
             vidx = prob.variables["v"].indices
+        names = declare_exchange(prob, cover, channel) if cover is not None else (None, None)
         g = prob.scalar("g")
+        gidx = prob.variables["g"].indices
         # ---- agents: (4.24) second inequality and X_i > 0, each its own small LMI
         for i, b in enumerate(blocks):
+            index = {"X": prob.variables[f"X{i}"].indices, "Y12": prob.variables[f"Y12_{i}"].indices,
+                     "Y22": prob.variables[f"Y22_{i}"].indices, "g": gidx}
+            if y11 is None:
+                index["Y11"] = prob.variables[f"Y11_{i}"].indices
+            const, coef = _place(prob, templates[i], index, None if y11 is None else y11[i])
+            _append_lmi(prob, const, coef, "<=", margin, f"agent {i + 1}")
             X = Xs[i]
-            m1, nw = b.n_w1, b.n_w
-            Yi = sym_bmat([[Y11s[i], Y12s[i]], [None, Y22s[i]]])
-            T1 = sym_bmat([[he(X @ b.A), X @ b.B1, X @ b.B],
-                           [None, -g * np.eye(m1), np.zeros((m1, nw))],
-                           [None, None, np.zeros((nw, nw))]])
-            P, Nm = b.performance_rows(), b.spatial_rows()
-            prob.add_lmi(T1 + P.T @ P + Nm.T @ Yi @ Nm, "<=", margin=margin, name=f"agent {i + 1}")
-            prob.add_lmi(X, ">=", margin=margin, name=f"X{i} > 0")
-        Y12h, Y22h = _blkdiag(Y12s), _blkdiag(Y22s)
+            _append_lmi(prob, X.const, X.coef, ">=", margin, f"X{i} > 0")
         bmis = []
         if Ufix is not None:
-            Y11h = _blkdiag(Y11s)
-            M = -(Y22h + he(Y12h.T @ Ufix) + Ufix.T @ Y11h @ Ufix)
-            prob.add_lmi(M.symmetric_part(), "<=", name="synthetic agent")
-            if channel == "theorem":
-                prob.add_lmi(Ufix.T @ Ufix - g * np.eye(N * nz), "<=", name="synthetic agent channel")
+            if cover is not None:
+                add_fixed_cliques(prob, cover, np.asarray(upsilon, float), y11, channel, names)
+            else:
+                Y12h, Y22h, Y11h = _blkdiag(Y12s), _blkdiag(Y22s), _blkdiag(Y11s)
+                M = -(Y22h + he(Y12h.T @ Ufix) + Ufix.T @ Y11h @ Ufix)
+                prob.add_lmi(M.symmetric_part(), "<=", name="synthetic agent")
+                if channel == "theorem":
+                    prob.add_lmi(Ufix.T @ Ufix - g * np.eye(N * nz), "<=", name="synthetic agent channel")
             proximal = ()
         else:
-            U = AffineMatrix(np.zeros((N * nz, N * nz)), edges.selector(nz, vidx, prob.num_vars), prob)
-            from scipy.linalg import block_diag
-
-            S = -block_diag(*[np.asarray(y, float).reshape(nz, nz) for y in y11])  # cZ22 = -Y11^, fixed
-            if split == "young":
-                eps = float(epsilon)
+            if split == "young" and cover is None:
                 for i in range(N):  # T_i >= Y12_i' Y12_i / eps
                     prob.add_lmi(sym_bmat([[Ts[i], Y12s[i].T], [None, eps * np.eye(nz)]]), ">=",
                                  name=f"epigraph {i + 1}")
-                convex, concave = split_quadratic(U, S + eps * np.eye(N * nz))
-                concave = concave + [math.sqrt(eps) * U + (1.0 / math.sqrt(eps)) * Y12h]
-                bmis.append(Bmi(None, None, _blkdiag(Ts) - Y22h, "synthetic agent", bmi_margin, convex=convex,
-                                concave=concave))
+            if cover is not None:
+                bmis = clique_bmis(prob, cover, edges, "v", y11, eps, channel, names, bmi_margin, node_bmis)
             else:
-                convex, concave = split_quadratic(U, S)
-                bmis.append(Bmi(-1.0 * Y12h, U, -1.0 * Y22h, "synthetic agent", bmi_margin, convex=convex,
-                                concave=concave))
-            if channel == "theorem":
-                n = N * nz
-                prob.add_lmi(sym_bmat([[g * np.eye(n), U.T], [None, np.eye(n)]]), ">=",
-                             name="synthetic agent channel")
+                U = AffineMatrix(np.zeros((N * nz, N * nz)), edges.selector(nz, vidx, prob.num_vars), prob)
+                Y12h, Y22h = _blkdiag(Y12s), _blkdiag(Y22s)
+                from scipy.linalg import block_diag
+
+                S = -block_diag(*[np.asarray(y, float).reshape(nz, nz) for y in y11])  # cZ22 = -Y11^, fixed
+                if split == "young":
+                    convex, concave = split_quadratic(U, S + eps * np.eye(N * nz))
+                    concave = concave + [math.sqrt(eps) * U + (1.0 / math.sqrt(eps)) * Y12h]
+                    bmis.append(Bmi(None, None, _blkdiag(Ts) - Y22h, "synthetic agent", bmi_margin,
+                                    convex=convex, concave=concave))
+                else:
+                    convex, concave = split_quadratic(U, S)
+                    bmis.append(Bmi(-1.0 * Y12h, U, -1.0 * Y22h, "synthetic agent", bmi_margin, convex=convex,
+                                    concave=concave))
+                if channel == "theorem":
+                    n = N * nz
+                    prob.add_lmi(sym_bmat([[g * np.eye(n), U.T], [None, np.eye(n)]]), ">=",
+                                 name="synthetic agent channel")
             prob.add_linear(v, ">=", 0.0, name="weights >= 0")
             if edges.row_sums is not None:
                 R = np.zeros((N, edges.n_edges))
