@@ -185,3 +185,73 @@ def test_parametric_data_are_copies():
     A0 = P.A0
     A0[0, 2] = 7.0
     np.testing.assert_allclose(P.at(0.0), [[0, 0, 1], [0, 0, 1], [1, 0, 0]])
+
+
+# ---------------------------------------------------------------- edge lists and sparse random graphs
+def test_parametric_from_edges_frees_only_listed_edges():
+    from drake_coop.graphs import ParametricAdjacency
+
+    edges = [(0, 1), (2, 1), (1, 2), (3, 0)]
+    P = ParametricAdjacency.from_edges(edges, 4, lower=0.0, upper=2.0)
+    assert P.n_params == 4
+    mask = np.zeros((4, 4), bool)
+    for j, i in edges:
+        mask[i, j] = True
+    np.testing.assert_array_equal(P.topology(), mask)
+    A = P.at([0.5, 1.0, 1.5, 2.0])
+    assert A[1, 0] == 0.5 and A[1, 2] == 1.0 and A[2, 1] == 1.5 and A[0, 3] == 2.0
+    np.testing.assert_allclose(P.theta_of(A), [0.5, 1.0, 1.5, 2.0])
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(st.integers(3, 7), st.integers(0, 2**31 - 1))
+def test_row_sum_preserving_parametrization(N, seed):
+    from drake_coop.graphs import ParametricAdjacency, random_in_degree
+
+    G = random_in_degree(N, 3, seed, weight_range=(0.1, 1.0))
+    U = G.adjacency
+    rs = U.sum(axis=1)
+    edges = [(int(j), int(i)) for i, j in np.argwhere(U > 0)]
+    P = ParametricAdjacency.from_edges(edges, N, keep_row_sums=True, row_sums=rs)
+    assert P.n_params == len(edges) - int(np.count_nonzero(rs))
+    th = P.theta_of(U)  # the start is in the parametrization
+    np.testing.assert_allclose(P.at(th), U, atol=1e-12)
+    rng = np.random.default_rng(seed)
+    for T in P.terms:  # every direction keeps every row sum
+        np.testing.assert_allclose(T.sum(axis=1), 0.0, atol=0)
+    th2 = th * rng.uniform(0.0, 1.0, th.size)  # shrinking the free weights stays feasible
+    np.testing.assert_allclose(P.at(th2).sum(axis=1), rs, atol=1e-12)
+    assert np.all(P.at(th2)[~P.topology()] == 0)
+
+
+def test_from_edges_bad_input_is_named():
+    from drake_coop.errors import OptionError
+    from drake_coop.graphs import ParametricAdjacency
+
+    with pytest.raises(GraphError, match="self loop"):
+        ParametricAdjacency.from_edges([(1, 1)], 3)
+    with pytest.raises(GraphError, match="given twice"):
+        ParametricAdjacency.from_edges([(0, 1), (0, 1)], 3)
+    with pytest.raises(DimensionError, match="not a node"):
+        ParametricAdjacency.from_edges([(0, 5)], 3)
+    with pytest.raises(OptionError, match="keep_row_sums"):
+        ParametricAdjacency.from_edges([(0, 1)], 3, row_sums=[1, 1, 1])
+    with pytest.raises(DimensionError, match="lower <= upper"):
+        ParametricAdjacency.from_edges([(0, 1)], 3, lower=1.0, upper=0.5)
+    P = ParametricAdjacency.from_edges([(0, 1)], 3)
+    with pytest.raises(GraphError, match="no theta"):
+        P.theta_of([[0, 1, 0], [0, 0, 0], [0, 0, 0]])
+
+
+def test_random_in_degree_bounds_and_seed():
+    from drake_coop.graphs import random_in_degree
+
+    G = random_in_degree(30, 3, 7, weight_range=(0.1, 1.0))
+    deg = G.topology().sum(axis=1)
+    assert deg.min() >= 1 and deg.max() <= 3
+    assert G == random_in_degree(30, 3, 7, weight_range=(0.1, 1.0))
+    assert random_in_degree(4, 9, 0).topology().sum(axis=1).max() <= 3  # capped at N - 1
+    with pytest.raises(GraphError, match="min_in_degree"):
+        random_in_degree(5, 1, 0, min_in_degree=2)
+    with pytest.raises(DimensionError, match="seed_or_rng"):
+        random_in_degree(5, 2, None)

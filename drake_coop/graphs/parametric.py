@@ -9,8 +9,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, EnvelopeError
+from drake_coop.errors import DimensionError, EnvelopeError, OptionError
 from drake_coop.graphs.graph import Graph, GraphError, as_adjacency
+from drake_coop.graphs.topologies import from_edges as graph_from_edges
 
 __all__ = ["ParametricAdjacency"]
 
@@ -77,6 +78,103 @@ class ParametricAdjacency:
         self._A0, self._terms, self._lo, self._hi, self._names = A0, tuple(T), lo, hi, names
         for M in (A0, *T, lo, hi):
             M.setflags(write=False)
+
+    # --------------------------------------------------------- constructors
+    @classmethod
+    def from_edges(cls, edges, N: int, *, lower: float = 0.0, upper: float = 1.0, keep_row_sums: bool = False,
+                   row_sums=None) -> "ParametricAdjacency":
+        """Free weights on the listed edges only; every other entry is zero for every theta.
+
+        Parameters
+        ----------
+        edges : sequence of (int, int)
+            ``(j, i)``: the edge from node ``j`` to node ``i`` (its weight is ``A[i, j]``), 0-based,
+            as in :func:`drake_coop.graphs.from_edges`.
+        N : int
+            Number of nodes.
+        lower, upper : float
+            Bounds of every free weight (``0 <= lower <= upper``).
+        keep_row_sums : bool
+            Row-sum-preserving: in every row with ``d`` in-edges, ``d - 1`` weights are free and the
+            row's last edge carries ``row_sums[i]`` minus their sum, so ``A(theta)`` keeps its row sums
+            for every theta (the last weight's sign is a polytope condition, ``sum <= row_sums[i]``,
+            which the edge-weight syntheses impose as "weights >= 0"). A row with one in-edge is fixed.
+        row_sums : sequence of float, optional
+            With ``keep_row_sums``: the sum of each row (default 1 for every row with an in-edge).
+
+        Raises
+        ------
+        DimensionError, GraphError
+            On a malformed edge list (named), a self loop, a repeated edge or bad bounds.
+        OptionError
+            ``row_sums`` given without ``keep_row_sums``.
+
+        Examples
+        --------
+        >>> P = ParametricAdjacency.from_edges([(0, 1), (2, 1), (1, 2)], 3, keep_row_sums=True)
+        >>> P.n_params, P.at([0.25]).sum(axis=1).tolist()
+        (1, [0.0, 1.0, 1.0])
+        """
+        G = graph_from_edges(N, [tuple(e)[:2] for e in edges])  # validates indices, self loops, repeats
+        N = G.n
+        lo, hi = float(lower), float(upper)
+        if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0 or lo > hi:
+            raise DimensionError(f"ParametricAdjacency.from_edges: bounds must satisfy 0 <= lower <= upper, "
+                                 f"got [{lower}, {upper}]")
+        order = [(int(tuple(e)[1]), int(tuple(e)[0])) for e in edges]  # (row i, column j)
+        A0 = np.zeros((N, N))
+        terms, names = [], []
+        if not keep_row_sums:
+            if row_sums is not None:
+                raise OptionError("ParametricAdjacency.from_edges: row_sums needs keep_row_sums=True")
+            for i, j in order:
+                T = np.zeros((N, N))
+                T[i, j] = 1.0
+                terms.append(T)
+                names.append(f"a{i}_{j}")
+            return cls(A0, terms, [lo] * len(terms), [hi] * len(terms), names=names)
+        rs = np.ones(N) if row_sums is None else np.asarray(row_sums, float).ravel()
+        if rs.size != N or not np.all(np.isfinite(rs)) or np.any(rs < 0):
+            raise DimensionError(f"ParametricAdjacency.from_edges: row_sums must be {N} finite values >= 0")
+        lows, highs = [], []
+        for i in range(N):
+            js = [j for r, j in order if r == i]
+            if not js:
+                continue
+            ref = js[-1]
+            A0[i, ref] = rs[i]
+            for j in js[:-1]:
+                T = np.zeros((N, N))
+                T[i, j], T[i, ref] = 1.0, -1.0
+                terms.append(T)
+                names.append(f"a{i}_{j}")
+                lows.append(min(lo, rs[i]))
+                highs.append(min(hi, rs[i]))
+        return cls(A0, terms, lows, highs, names=names)
+
+    def theta_of(self, adjacency) -> np.ndarray:
+        """The parameters with ``A(theta) = adjacency`` (exactly, to 1e-9), e.g. a start for a synthesis.
+
+        Raises
+        ------
+        GraphError
+            If no theta reproduces ``adjacency`` (an entry outside the parametrization, a changed row sum).
+        """
+        A = as_adjacency(adjacency)
+        if A.shape != self._A0.shape:
+            raise DimensionError(f"ParametricAdjacency.theta_of: adjacency must be {self._A0.shape}, got {A.shape}")
+        if not self._terms:
+            th = np.zeros(0)
+        else:
+            M = np.column_stack([T.ravel() for T in self._terms])
+            th = np.linalg.lstsq(M, (A - self._A0).ravel(), rcond=None)[0]
+        fit = self._A0 + sum((t * T for t, T in zip(th, self._terms)), np.zeros_like(self._A0))
+        err = float(np.max(np.abs(fit - A), initial=0.0))
+        if err > 1e-9 * max(1.0, float(np.abs(A).max(initial=0.0))):
+            i, j = np.unravel_index(int(np.argmax(np.abs(fit - A))), A.shape)
+            raise GraphError(f"ParametricAdjacency.theta_of: no theta gives this adjacency (entry [{i}, {j}] "
+                             f"is {A[i, j]:g}, the closest A(theta) has {fit[i, j]:g})")
+        return th
 
     # ----------------------------------------------------------------- data
     @property

@@ -13,7 +13,7 @@ import numpy as np
 from drake_coop.errors import DimensionError
 from drake_coop.graphs.graph import Graph, GraphError
 
-__all__ = ["directed_path", "directed_cycle", "complete", "from_edges", "random_graph"]
+__all__ = ["directed_path", "directed_cycle", "complete", "from_edges", "random_graph", "random_in_degree"]
 
 
 def _n_nodes(N, what) -> int:
@@ -154,3 +154,50 @@ def random_graph(N: int, p: float, seed_or_rng, weight_range=(0.0, 1.0)) -> Grap
     A = np.where(mask, W, 0.0)
     np.fill_diagonal(A, 0.0)
     return Graph(A, name=f"random ({N}, p={p:g})")
+
+
+def random_in_degree(N: int, max_in_degree: int, seed_or_rng, weight_range=(0.0, 1.0),
+                     min_in_degree: int = 1) -> Graph:
+    """Sparse random digraph: every node receives from ``d`` distinct other nodes, ``d`` uniform in
+    ``min_in_degree .. max_in_degree`` (capped at ``N - 1``), weights uniform in ``weight_range``.
+
+    Parameters
+    ----------
+    N : int
+    max_in_degree, min_in_degree : int
+        ``0 <= min_in_degree <= max_in_degree``.
+    seed_or_rng : int or numpy.random.Generator
+        Required: the only source of randomness.
+    weight_range : (float, float)
+        ``0 < low <= high`` is needed for every drawn edge to exist; ``low = 0`` may drop edges.
+
+    Examples
+    --------
+    >>> G = random_in_degree(10, 3, seed_or_rng=0, weight_range=(0.1, 1.0))
+    >>> bool((G.topology().sum(axis=1) <= 3).all() and (G.topology().sum(axis=1) >= 1).all())
+    True
+    """
+    N = _n_nodes(N, "random_in_degree")
+    for nm, d in (("max_in_degree", max_in_degree), ("min_in_degree", min_in_degree)):
+        if isinstance(d, bool) or not isinstance(d, numbers.Integral) or int(d) < 0:
+            raise DimensionError(f"random_in_degree: {nm} must be an integer >= 0, got {d!r}")
+    hi_d, lo_d = min(int(max_in_degree), N - 1), min(int(min_in_degree), N - 1)
+    if lo_d > hi_d:
+        raise GraphError(f"random_in_degree: min_in_degree {min_in_degree} > max_in_degree {max_in_degree}")
+    if isinstance(seed_or_rng, np.random.Generator):
+        rng = seed_or_rng
+    elif isinstance(seed_or_rng, numbers.Integral) and not isinstance(seed_or_rng, bool):
+        rng = np.random.default_rng(int(seed_or_rng))
+    else:
+        raise DimensionError(f"random_in_degree: seed_or_rng must be an int seed or a numpy.random.Generator, "
+                             f"got {type(seed_or_rng).__name__}")
+    lo, hi = (float(x) for x in weight_range)
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0 or lo > hi:
+        raise GraphError(f"random_in_degree: weight_range must satisfy 0 <= low <= high, got {weight_range!r}")
+    A = np.zeros((N, N))
+    for i in range(N):
+        d = int(rng.integers(lo_d, hi_d + 1))
+        others = np.array([j for j in range(N) if j != i])
+        js = rng.choice(others, size=d, replace=False) if d else np.zeros(0, int)
+        A[i, js] = rng.uniform(lo, hi, d)
+    return Graph(A, name=f"random in-degree <= {max_in_degree} ({N})")
