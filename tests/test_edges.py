@@ -86,7 +86,10 @@ def robust():
     param = chapter3_adjacency()
     coop = CooperativeSystem(agents, param.at([0.3]))
     unc = Uncertainty(("d", "v"), [NormBound(), ZamesFalb()])
-    return coop, unc, synthesize_robust(coop, param, [0.3], unc, rounds=3, max_iter=6)
+    with pytest.warns(RuntimeWarning, match="round budget of 3"):  # 3 rounds do not reach rounds_tol
+        res = synthesize_robust(coop, param, [0.3], unc, rounds=3, max_iter=6)
+    assert not res.converged and "round budget" in res.stopped
+    return coop, unc, res
 
 
 def test_robust_gamma_at_least_nominal_and_certified(robust):
@@ -119,3 +122,72 @@ def test_fixed_lambda_gamma_bounds_the_optimized_one(robust):
     fixed = robust_gamma_fixed_lambda(coop, res.adjacency, unc, lam)
     free = robust_performance(coop.with_adjacency(res.adjacency), unc, ("w1", "z1")).gamma
     assert fixed >= free * (1 - 1e-5)
+
+
+# ------------------------------------------------------------------ issue 16 item 8, issue 18 items 3, 7, 10
+def _integrator_cycle(N=4):
+    """Agents dx = -x + w + w1, z = z1 = x on a unit directed cycle: the consensus mode sits at ~1e-16."""
+    from drake_coop.graphs import directed_cycle
+    from drake_coop.linear import StateSpace
+
+    G = [StateSpace([[-1.0]], [[1.0, 1.0]], [[1.0], [1.0]], np.zeros((2, 2)), inputs={"w1": 1, "w": 1},
+                    outputs={"z1": 1, "z": 1}) for _ in range(N)]
+    A = directed_cycle(N).adjacency
+    return CooperativeSystem(G, A), A
+
+
+def test_marginal_start_raises_a_named_error():
+    from drake_coop.edges import synthesize_distributed, synthesize_robust
+    from drake_coop.iqc import NormBound, Uncertainty
+
+    coop, A = _integrator_cycle()
+    param = ParametricAdjacency.from_edges([(int(j), int(i)) for i, j in np.argwhere(A > 0)], 4)
+    th = param.theta_of(A)
+    with pytest.raises(StabilityError, match="marginally stable"):
+        synthesize_nominal(coop, param, th)
+    with pytest.raises(StabilityError, match="marginally stable"):
+        synthesize_distributed(coop)
+    with pytest.raises(StabilityError, match="marginally stable"):
+        synthesize_robust(coop, param, th, Uncertainty(("d", "v"), [NormBound()]))
+
+
+def test_nominal_row_sums_kept_and_gamma_certified():
+    """Algorithm 1 over free weights on a sparse digraph with keep_row_sums, and over the row-sum-
+    preserving parametrization: row sums stay, the reported gamma is backed off and verified."""
+    from drake_coop.edges.nominal import bounded_real_schur, lumped_blocks
+    from drake_coop.graphs import random_in_degree
+
+    N = 4
+    U = random_in_degree(N, 2, 3, weight_range=(0.2, 1.0)).adjacency
+    U = U / U.sum(axis=1, keepdims=True)
+    edges = [(int(j), int(i)) for i, j in np.argwhere(U > 0)]
+    coop = CooperativeSystem([chapter4_agent() for _ in range(N)], U)
+    for param, keep in ((ParametricAdjacency.from_edges(edges, N), True),
+                        (ParametricAdjacency.from_edges(edges, N, keep_row_sums=True), False)):
+        res = synthesize_nominal(coop, param, param.theta_of(U), keep_row_sums=keep, max_iter=8)
+        np.testing.assert_allclose(res.adjacency.sum(axis=1), 1.0, atol=1e-7)
+        assert np.all(res.adjacency[U == 0] == 0)
+        assert res.gamma >= res.gamma_solver and res.backoff > 0
+        assert res.gamma >= res.true_norm and res.gamma_initial >= res.true_norm_initial
+        M = bounded_real_schur(lumped_blocks(coop), res.adjacency, res.X, res.gamma)
+        assert np.linalg.eigvalsh(0.5 * (M + M.T))[-1] < 0 or res.stopped
+
+
+def test_robust_budget_stop_and_dead_channel():
+    """A leader without in-edges carries no edge uncertainty: its channel is dropped (no lambda runs
+    off); a time budget ends the run with converged False, the reason, and a warning."""
+    from drake_coop.edges import synthesize_robust
+    from drake_coop.iqc import NormBound, Uncertainty
+    from drake_coop.network import add_uncertainty_channel
+    from drake_coop.plants import chapter3_agents
+
+    agents = [add_uncertainty_channel(G, Bd=0.2 * G.B[:, G.input_slice("w")]) for G in chapter3_agents()]
+    param = ParametricAdjacency.from_edges([(0, 1), (1, 2), (0, 2)], 3, keep_row_sums=True)
+    coop = CooperativeSystem(agents, param.at([0.5]))
+    with pytest.warns(RuntimeWarning, match="time budget"):
+        res = synthesize_robust(coop, param, [0.5], Uncertainty(("d", "v"), [NormBound()]), rounds=5,
+                                max_iter=2, time_budget_s=1e-9)
+    assert not res.converged and "time budget" in res.stopped and len(res.rounds) == 1
+    assert res.dropped_channels == [1]
+    assert len(res.lambdas) == 2 and max(res.lambdas.values()) < 1e3
+    np.testing.assert_allclose(res.adjacency.sum(axis=1), [0.0, 1.0, 1.0], atol=1e-9)

@@ -193,3 +193,110 @@ def test_disturbance_pulses_must_fit_in_the_run():
         simulate_disturbances(_system(6, chapter4_initial_adjacency()), Disturbances(t_final=6.0))
     with pytest.raises(ScenarioError, match="disturbances.gap"):
         scenario_from_dict({"study": "edges-distributed", "disturbances": {"gap": 0.1}})
+
+
+# ------------------------------------------------------------------ sparse graphs: cG per node (issue 20 item 4)
+def _sparse_coop(N, seed, k=3):
+    from drake_coop.graphs import random_in_degree
+
+    U = random_in_degree(N, k, seed, weight_range=(0.1, 1.0)).adjacency
+    U = U / U.sum(axis=1, keepdims=True)
+    return CooperativeSystem([chapter4_agent() for _ in range(N)], U), U
+
+
+def test_clique_certificate_exact_on_the_path_and_sound_on_random_graphs():
+    from drake_coop.graphs import directed_path
+
+    U = directed_path(8, 0.7).adjacency
+    coop = CooperativeSystem([chapter4_agent() for _ in range(8)], U)
+    b = cooperative_blocks(coop)
+    full, cl = certify_distributed(b, U, synthetic="full"), certify_distributed(b, U, synthetic="cliques")
+    assert cl.gamma == pytest.approx(full.gamma, rel=1e-5)  # tridiagonal pattern: chordal, exact
+    true = hinf_norm(coop.performance_map())
+    for seed in (0, 1):
+        coop, U = _sparse_coop(10, seed)
+        b = cooperative_blocks(coop)
+        full, cl = certify_distributed(b, U, synthetic="full"), certify_distributed(b, U, synthetic="cliques")
+        thm = certify_distributed(b, U, synthetic="cliques", channel="theorem")
+        true = hinf_norm(coop.performance_map())
+        assert cl.verify() and thm.verify()
+        assert cl.gamma >= true and thm.gamma >= max(true, np.linalg.norm(U, 2))
+        assert full.gamma * (1 - 1e-6) <= cl.gamma <= 1.01 * full.gamma  # an inner approximation, close
+
+
+def test_cover_choice_and_bad_options():
+    from drake_coop.edges.distributed_cliques import choose_cover
+    from drake_coop.edges.distributed_lmi import EdgeSet
+    from drake_coop.errors import OptionError
+
+    dense = EdgeSet.from_adjacency(chapter4_initial_adjacency())
+    assert choose_cover(dense, 1) is None
+    _, U = _sparse_coop(24, 0)
+    cov = choose_cover(EdgeSet.from_adjacency(U), 1)
+    assert cov is not None and max(cov.sizes) <= 4
+    with pytest.raises(OptionError, match="synthetic must be one of"):
+        choose_cover(dense, 1, "sparse")
+    with pytest.raises(OptionError, match="objective must be one of"):
+        synthesize_distributed(six_agents(), objective="best")
+
+
+def test_node_linearization_is_an_inner_approximation_exact_at_the_iterate():
+    """The directly written node LMIs against the node BMIs: L + P'P >= BMI(x) everywhere, = at x_t."""
+    from drake_coop.edges.distributed_cliques import CliqueCover
+    from drake_coop.edges.distributed_lmi import EdgeSet, formulation
+    from drake_coop.edges.distributed_sparse import add_linearized_nodes
+    from drake_coop.lmi import LmiProblem
+
+    coop, U = _sparse_coop(6, 2)
+    b = cooperative_blocks(coop)
+    edges = EdgeSet.from_adjacency(U)
+    cover = CliqueCover.of(edges, 1)
+    rng = np.random.default_rng(0)
+    y11 = [np.atleast_2d(rng.normal()) for _ in range(6)]
+    p1, p2 = LmiProblem("bmi"), LmiProblem("lin")
+    f1 = formulation(b, edges, y11=y11, cover=cover, epsilon=0.7)(p1)
+    formulation(b, edges, y11=y11, cover=cover, epsilon=0.7, node_bmis=False)(p2)
+    assert p1.num_vars == p2.num_vars
+    xt = rng.normal(size=p1.num_vars)
+    n0 = len(p2.lmis)
+    add_linearized_nodes(p2, cover, edges, y11, 0.7, xt, "R")
+    nodes = p2.lmis[n0:]
+    assert len(nodes) == len(f1.bmis) == 6
+    for x, exact in ((xt, True), (rng.normal(size=p1.num_vars), False)):
+        for bmi, c in zip(f1.bmis, nodes):
+            F = -c.G.value(x)  # sense "<=": G = -F
+            k = bmi.Z.shape[0]
+            S = F[:k, :k] + F[k:, :k].T @ F[k:, :k]
+            gap = np.linalg.eigvalsh(0.5 * (S + S.T) - bmi.value(x))
+            scale = 1.0 + np.abs(S).max()
+            assert gap[0] >= -1e-9 * scale
+            if exact:
+                assert np.abs(gap).max() <= 1e-9 * scale
+
+
+def test_sparse_synthesis_stays_in_the_set_and_is_sound():
+    """Algorithm 4 with cG per node: every iterate a valid adjacency (weights >= 0, row sums kept, zeros
+    stay zero), every iterate checked against (4.24), bounds >= the true norms."""
+    coop, U = _sparse_coop(12, 4)
+    res = synthesize_distributed(coop, synthetic="cliques", max_loop1=2, max_loop2=6)
+    assert res.synthetic == "cliques" and res.n_sdps >= 3 and res.build_s > 0 and res.solve_s > 0
+    for it in res.iterations:
+        if it["phase"] != "loop 2":
+            A = np.asarray(it["upsilon"])
+            assert np.all(A >= 0) and np.all(A[U == 0] == 0)
+            np.testing.assert_allclose(A.sum(axis=1), 1.0, atol=1e-9)
+    assert res.all_feasible() and res.monotone(rel=1e-6)
+    assert res.sound_bound_final >= res.true_norm_final and res.bound_final >= res.true_norm_final
+    assert res.sound_bound_initial >= res.true_norm_initial
+    assert res.sound_bound_final <= res.sound_bound_initial
+
+
+def test_projection_into_the_weight_set():
+    from drake_coop.edges.distributed_lmi import EdgeSet
+
+    U = np.array([[0, 0.5, 0.5], [1.0, 0, 0], [0.3, 0.7, 0]])
+    es = EdgeSet.from_adjacency(U)
+    v = es.weights(U) + np.array([1e-3, -1e-3, 0.0, -1e-10, 1e-10])
+    P = es.matrix(v, clip=True)
+    assert np.all(P >= 0)
+    np.testing.assert_allclose(P.sum(axis=1), U.sum(axis=1), atol=1e-12)

@@ -34,13 +34,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, OptionError, StabilityError
+from drake_coop.errors import CertificateError, DimensionError, OptionError
 from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
 from drake_coop.edges.distributed_certify import (DistributedCertificate, certify_distributed,
                                                   rates_from_values)
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
 from drake_coop.edges.distributed_model import agent_margin, cooperative_blocks, synthetic_matrix
 from drake_coop.edges.distributed_sparse import sparse_sequential
+from drake_coop.edges.nominal import require_stable
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.lmi import LmiProblem, SolveOptions, sequential_lmi
 from drake_coop.parallel import as_executor
@@ -102,7 +103,8 @@ class DistributedSynthesis:
 
 
 def _check_iterate(blocks, edges, values, y11, channel, executor, tol) -> dict:
-    """The iterate against the original (4.24): agents' max eig, cG's max eig (relative)."""
+    """The iterate against the original (4.24): agents' max eig, cG's max eig (both relative to their
+    data's scale). Informational for loop-2 iterates (loop 1 re-certifies strictly)."""
     N = len(blocks)
     rates = rates_from_values(values, N, y11)
     Xs = [np.atleast_2d(values[f"X{i}"]) for i in range(N)]
@@ -116,7 +118,9 @@ def _check_iterate(blocks, edges, values, y11, channel, executor, tol) -> dict:
     x_min = min(x for _, x in ag)
     ch = float(np.linalg.norm(U, 2) ** 2 - g) if channel == "theorem" else -math.inf
     cg_ok = cg_eig <= tol * scale and ch <= tol * max(1.0, g)
-    ok = ag_eig <= tol and x_min >= -tol and cg_ok
+    # the agents' blocks relative to their data's scale (the level, storages and rates)
+    ag_scale = max([1.0, g] + [float(np.abs(X).max()) for X in Xs] + [float(np.abs(r.matrix).max()) for r in rates])
+    ok = ag_eig <= tol * ag_scale and x_min >= -tol * ag_scale and cg_ok
     return {"agents_max_eig": ag_eig, "x_min_eig": x_min, "synthetic_max_eig": cg_eig,
             "channel_max_eig": ch if math.isfinite(ch) else None, "feasible": bool(ok),
             "synthetic_ok": bool(cg_ok)}
@@ -188,9 +192,7 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
     ex, owned = as_executor(executor)
     try:
         H0 = coop.with_adjacency(U0).performance_map()
-        if not H0.is_stable():
-            raise StabilityError(f"synthesize_distributed: the lumped system at Upsilon0 is not stable "
-                                 f"(max Re pole {np.max(H0.poles().real):.3g})")
+        require_stable(H0, "synthesize_distributed", "Upsilon0")
         blocks = cooperative_blocks(coop, ex)
         edges = EdgeSet.from_adjacency(U0, topology, keep_row_sums)
         mask = edges.mask()

@@ -66,9 +66,9 @@ def node_terms(prob, cover: CliqueCover, edges, c: int, y11, eps: float) -> tupl
     Dp = np.sqrt(w[w > tiny])[:, None] * V[:, w > tiny].T
     Dm = np.sqrt(-w[w < -tiny])[:, None] * V[:, w < -tiny].T
     se = math.sqrt(eps)
-    convex = ([[(i, Dp @ B) for i, B in u]] if Dp.size else []) + [[(i, B / se) for i, B in ye]]
-    concave = ([[(i, Dm @ B) for i, B in u]] if Dm.size else []) + [[(i, se * B) for i, B in u]
-                                                                    + [(i, B / se) for i, B in ye]]
+    convex = ([[(i, Dp @ B) for i, B in u]] if Dp.size and u else []) + [[(i, B / se) for i, B in ye]]
+    concave = ([[(i, Dm @ B) for i, B in u]] if Dm.size and u else []) + [[(i, se * B) for i, B in u]
+                                                                          + [(i, B / se) for i, B in ye]]
     Z = []
     iu, ju = np.triu_indices(nz)
     for t, (p, q) in enumerate(zip(iu, ju)):
