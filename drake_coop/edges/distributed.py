@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, OptionError
+from drake_coop.errors import CertificateError, OptionError
 from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
 from drake_coop.edges.distributed_certify import (DistributedCertificate, certify_distributed,
                                                   rates_from_values)
@@ -43,7 +43,7 @@ from drake_coop.edges.distributed_model import agent_margin, cooperative_blocks,
 from drake_coop.edges.distributed_sparse import sparse_sequential
 from drake_coop.edges.nominal import require_stable
 from drake_coop.linear.norms import hinf_norm
-from drake_coop.lmi import LmiProblem, SolveOptions, sequential_lmi
+from drake_coop.lmi import SolveOptions, sequential_lmi
 from drake_coop.parallel import as_executor
 
 __all__ = ["DistributedSynthesis", "synthesize_distributed"]

@@ -136,7 +136,6 @@ class LmiData:
 
     def add(self, index: int, M: np.ndarray, offset: int = 0):
         """``x_index * M`` placed at rows/cols ``offset ...`` (M square)."""
-        k = M.shape[0]
         r, c = np.nonzero(M)
         if r.size:
             self.rows.append((r + offset) * self.n + (c + offset))

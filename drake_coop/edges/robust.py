@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, StabilityError
+from drake_coop.errors import DimensionError
 from drake_coop.graphs.parametric import ParametricAdjacency
 from drake_coop.iqc.analysis import extended_system, robust_performance
 from drake_coop.iqc.uncertainty import Uncertainty

@@ -29,6 +29,15 @@ def _weight(weight, what) -> float:
     return w
 
 
+def _rng(seed_or_rng, what) -> np.random.Generator:
+    if isinstance(seed_or_rng, np.random.Generator):
+        return seed_or_rng
+    if isinstance(seed_or_rng, numbers.Integral) and not isinstance(seed_or_rng, bool):
+        return np.random.default_rng(int(seed_or_rng))
+    raise DimensionError(f"{what}: seed_or_rng must be an int seed or a numpy.random.Generator, "
+                         f"got {type(seed_or_rng).__name__}")
+
+
 def directed_path(N: int, weight: float = 1.0) -> Graph:
     """Directed path ``0 -> 1 -> ... -> N-1`` (``a[k+1, k] = weight``), ``N - 1`` edges.
 
@@ -134,15 +143,7 @@ def random_graph(N: int, p: float, seed_or_rng, weight_range=(0.0, 1.0)) -> Grap
     p = float(p)
     if not 0.0 <= p <= 1.0:
         raise GraphError(f"random_graph: edge probability p must be in [0, 1], got {p}")
-    if isinstance(seed_or_rng, np.random.Generator):
-        rng = seed_or_rng
-    elif isinstance(seed_or_rng, numbers.Integral) and not isinstance(seed_or_rng, bool):
-        rng = np.random.default_rng(int(seed_or_rng))
-    else:
-        raise DimensionError(
-            f"random_graph: seed_or_rng must be an int seed or a numpy.random.Generator, "
-            f"got {type(seed_or_rng).__name__}"
-        )
+    rng = _rng(seed_or_rng, "random_graph")
     try:
         lo, hi = (float(x) for x in weight_range)
     except (TypeError, ValueError):
@@ -184,13 +185,7 @@ def random_in_degree(N: int, max_in_degree: int, seed_or_rng, weight_range=(0.0,
     hi_d, lo_d = min(int(max_in_degree), N - 1), min(int(min_in_degree), N - 1)
     if lo_d > hi_d:
         raise GraphError(f"random_in_degree: min_in_degree {min_in_degree} > max_in_degree {max_in_degree}")
-    if isinstance(seed_or_rng, np.random.Generator):
-        rng = seed_or_rng
-    elif isinstance(seed_or_rng, numbers.Integral) and not isinstance(seed_or_rng, bool):
-        rng = np.random.default_rng(int(seed_or_rng))
-    else:
-        raise DimensionError(f"random_in_degree: seed_or_rng must be an int seed or a numpy.random.Generator, "
-                             f"got {type(seed_or_rng).__name__}")
+    rng = _rng(seed_or_rng, "random_in_degree")
     lo, hi = (float(x) for x in weight_range)
     if not (np.isfinite(lo) and np.isfinite(hi)) or lo < 0 or lo > hi:
         raise GraphError(f"random_in_degree: weight_range must satisfy 0 <= low <= high, got {weight_range!r}")
