@@ -27,7 +27,7 @@ from drake_coop.edges.distributed_cliques import CliqueCover, LmiData, append_lm
 from drake_coop.errors import InfeasibleError
 from drake_coop.lmi import Iterate, LmiProblem, SequentialResult, SolveOptions
 
-__all__ = ["node_terms", "sparse_sequential", "decision_vector"]
+__all__ = ["node_terms", "add_linearized_nodes", "sparse_sequential", "decision_vector"]
 
 
 def decision_vector(prob, values: dict) -> np.ndarray:
