@@ -91,6 +91,13 @@ class OsqpSettings:
         What a change of sparsity pattern does.
     time_limit : float
         Seconds per solve (OSQP's default: none).
+    polish_retries : int
+        When polishing fails, continue ADMM from its last iterate with the tolerances times
+        ``retry_factor`` and polish again, up to this many times. A warm-started solve meets the
+        tolerance sooner, from an iterate whose guess of the active set can be wrong; polishing
+        then fails and the ADMM point is returned, as inaccurate as the tolerance allows.
+    retry_factor : float
+        Tolerance factor of each retry, in (0, 1).
     """
 
     eps_abs: float = 1e-3
@@ -108,11 +115,16 @@ class OsqpSettings:
     hessian_pattern: HessianPattern = "dense"
     on_pattern_change: PatternPolicy = "raise"
     time_limit: float = 1e10
+    polish_retries: int = 0
+    retry_factor: float = 0.1
 
     def __post_init__(self):
         for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):
             if getattr(self, name) not in get_args(kind):
                 raise OptionError(f"OsqpSettings.{name} = {getattr(self, name)!r}: expected one of {get_args(kind)}")
+        if not (0 < self.retry_factor < 1 and self.polish_retries >= 0):
+            raise OptionError(f"OsqpSettings: retry_factor must be in (0, 1) and polish_retries >= 0, got "
+                              f"{self.retry_factor}, {self.polish_retries}")
         if not (self.eps_abs >= 0 and self.eps_rel >= 0 and self.max_iter >= 1):
             raise OptionError(f"OsqpSettings: eps_abs, eps_rel must be >= 0 and max_iter >= 1, got "
                               f"{self.eps_abs}, {self.eps_rel}, {self.max_iter}")
@@ -147,6 +159,9 @@ class OsqpResult:
         The program's cost at ``x``, constant terms included.
     polished : bool
         Polishing succeeded.
+    polish_status : int
+        OSQP's polishing status: 1 succeeded, 0 not performed (e.g. no active constraint), < 0
+        failed.
     solve_s, setup_s, update_s : float
         Wall time of OSQP's solve (polishing included), of a (re)build in this call (0 if none) and
         of reading the bindings and updating the workspace.
@@ -161,6 +176,7 @@ class OsqpResult:
     iterations: int
     objective: float
     polished: bool
+    polish_status: int
     solve_s: float
     setup_s: float
     update_s: float
@@ -276,8 +292,7 @@ class OsqpWorkspace:
                 self._update(values)
         self._warm_start(x0, y0)
         t2 = time.perf_counter()
-        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
-            res = self._solver.solve(raise_error=False)
+        res, iterations, retries = self._run()
         solve_s = time.perf_counter() - t2
         info = res.info
         s = self.variable_scale
@@ -286,8 +301,26 @@ class OsqpWorkspace:
         if ok:
             self._x, self._y = x.copy(), y.copy()
         objective = float(info.obj_val) + self._data.constant if ok else float("nan")
-        return OsqpResult(x, y, str(info.status), bool(ok), int(info.iter), objective, info.status_polish == 1,
-                          solve_s, setup_s, t2 - t0 - setup_s, rebuilt, self.prog)
+        return OsqpResult(x, y, str(info.status), bool(ok), iterations, objective, info.status_polish == 1,
+                          int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s, rebuilt, self.prog)
+
+    def _run(self):
+        """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
+        (``settings.polish_retries``); ``(result, total iterations, retries)``."""
+        st = self.settings
+        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
+            res = self._solver.solve(raise_error=False)
+            iterations, k = int(res.info.iter), 0
+            while st.polishing and res.info.status_polish < 0 and k < st.polish_retries:
+                k += 1
+                f = st.retry_factor ** k
+                self._solver.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
+                self._solver.warm_start(x=np.array(res.x), y=np.array(res.y))
+                res = self._solver.solve(raise_error=False)
+                iterations += int(res.info.iter)
+            if k:
+                self._solver.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+        return res, iterations, k
 
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's

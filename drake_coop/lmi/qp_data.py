@@ -100,12 +100,13 @@ class QpData:
             self._p_w.append(np.where((a != c) & (v[a] == v[c]), 2.0, 1.0))
         self.P_pattern, self._p_dest = _pattern(rows, cols, n, n)
         # A: the constraints' stored sparse entries, then one row per variable bounded by a box
-        rows, cols, self._a_key = [], [], []
+        rows, cols, self._a_key, self._a_flat = [], [], [], []
         r0 = 0
         for b in self._cons:
             v, S = idx(b), b.evaluator().get_sparse_A()
             self._a_key.append(_csc_key(S))
             S = S.tocoo()
+            self._a_flat.append((S.shape, S.row.astype(np.int64) * S.shape[1] + S.col))
             rows.append(r0 + S.row)
             cols.append(v[S.col])
             r0 += S.shape[0]
@@ -118,6 +119,28 @@ class QpData:
         self.A_pattern, self._a_dest = _pattern(rows, cols, self.m, n)
         self._a_box = self._a_dest.pop()                      # the boxes' entries: constant 1
         self._var_idx = [[idx(b) for b in group] for group in (self._quad, self._lin)]
+        # fast paths of read(): plain indexing where no index repeats, constraint matrices read
+        # dense where that is small (pybind's scipy conversion costs more than the copy then)
+        self._unique = [[np.unique(v).size == v.size for v in g] for g in self._var_idx]
+        self._p_plain = [bool(np.unique(d).size == d.size and np.all(w == 1.0)) for d, w in zip(self._p_dest, self._p_w)]
+        self._box_plain = [np.unique(r).size == r.size for r in self._box_rows]
+        self._a_dense = [self._dense_reader(S, d) for S, d in zip(self._a_flat, self._a_dest)]
+        # one dense constraint (the usual condensed MPC): A's values in one gather from a buffer
+        # holding its dense matrix and a 1 for the boxes' entries
+        self._one = None
+        if len(self._cons) == 1 and self._a_dense[0] is not None:
+            shape, flat = self._a_dense[0]
+            gidx = np.full(self.A_pattern.nnz, shape[0] * shape[1], np.int64)
+            gidx[self._a_dest[0]] = flat
+            self._one = (np.ones(shape[0] * shape[1] + 1), gidx, self._a_box.size)
+
+    @staticmethod
+    def _dense_reader(shape_flat, dest):
+        """``(shape, flat indices)`` for reading a constraint's matrix dense (a copy cheaper than
+        pybind's scipy conversion when the matrix is small), or None."""
+        shape, flat = shape_flat
+        small = shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096
+        return (shape, flat) if small and np.unique(dest).size == dest.size else None
 
     @staticmethod
     def structure_counts(prog) -> tuple:
@@ -130,39 +153,79 @@ class QpData:
         Raises
         ------
         DimensionError
-            A linear constraint's stored pattern (or its number of rows) differs from the one read
-            at construction.
+            A linear constraint's matrix left its pattern: a nonzero outside it, another number of
+            rows, or (read sparse) another stored pattern. An entry no longer stored is read as an
+            explicit zero where the matrix is read dense (exact; a new :class:`QpData` drops it).
         """
         P = np.zeros(self.P_pattern.nnz)
         q, const = np.zeros(self.n), 0.0
-        for b, v, src, w, dest in zip(self._quad, self._var_idx[0], self._p_src, self._p_w, self._p_dest):
+        for b, v, u, src, w, dest, plain in zip(self._quad, self._var_idx[0], self._unique[0], self._p_src,
+                                                 self._p_w, self._p_dest, self._p_plain):
             e = b.evaluator()
-            P += np.bincount(dest, w * e.Q().ravel()[src], minlength=P.size)
-            np.add.at(q, v, e.b())
+            if plain:
+                P[dest] += e.Q().ravel()[src]
+            else:
+                P += np.bincount(dest, w * e.Q().ravel()[src], minlength=P.size)
+            _add(q, v, u, e.b())
             const += e.c()
-        for b, v in zip(self._lin, self._var_idx[1]):
+        for b, v, u in zip(self._lin, self._var_idx[1], self._unique[1]):
             e = b.evaluator()
-            np.add.at(q, v, e.a())
+            _add(q, v, u, e.a())
             const += e.b()
+        lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
+        if self._one is not None:
+            A = self._read_one(lo, hi)
+        else:
+            A = self._read_all(lo, hi)
+        for b, rows, plain in zip(self._boxes, self._box_rows, self._box_plain):
+            e = b.evaluator()
+            if plain:
+                lo[rows] = np.maximum(lo[rows], e.lower_bound())
+                hi[rows] = np.minimum(hi[rows], e.upper_bound())
+            else:
+                np.maximum.at(lo, rows, e.lower_bound())
+                np.minimum.at(hi, rows, e.upper_bound())
+        return QpValues(P, q, const, A, lo, hi)
+
+    def _read_one(self, lo, hi) -> np.ndarray:
+        buf, gidx, n_box = self._one
+        e = self._cons[0].evaluator()
+        D = e.GetDenseA()
+        if D.shape != self._a_dense[0][0]:
+            self._pattern_changed(0, e)
+        buf[:-1] = D.ravel()
+        A = buf[gidx]
+        if np.count_nonzero(A) - n_box != np.count_nonzero(D):
+            self._pattern_changed(0, e)
+        lo[:D.shape[0]], hi[:D.shape[0]] = e.lower_bound(), e.upper_bound()
+        return A
+
+    def _read_all(self, lo, hi) -> np.ndarray:
         A = np.zeros(self.A_pattern.nnz)
         A[self._a_box] = 1.0
-        lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
         r0 = 0
-        for k, (b, dest) in enumerate(zip(self._cons, self._a_dest)):
+        for k, (b, dest, dense) in enumerate(zip(self._cons, self._a_dest, self._a_dense)):
             e = b.evaluator()
-            S = e.get_sparse_A()
-            if _csc_key(S) != self._a_key[k]:
-                raise DimensionError(f"QpData: the sparsity pattern of linear constraint {k} "
-                                     f"({e.get_description() or type(e).__name__}) changed since it was read")
-            A += np.bincount(dest, S.data, minlength=A.size)
-            r1 = r0 + S.shape[0]
+            if dense is not None:
+                D = e.GetDenseA()
+                vals = D.ravel()[dense[1]]
+                if D.shape != dense[0] or np.count_nonzero(vals) != np.count_nonzero(D):
+                    self._pattern_changed(k, e)
+                A[dest] += vals
+            else:
+                S = e.get_sparse_A()
+                if _csc_key(S) != self._a_key[k]:
+                    self._pattern_changed(k, e)
+                A += np.bincount(dest, S.data, minlength=A.size)
+            r1 = r0 + self._a_key[k][0][0]
             lo[r0:r1], hi[r0:r1] = e.lower_bound(), e.upper_bound()
             r0 = r1
-        for b, rows in zip(self._boxes, self._box_rows):
-            e = b.evaluator()
-            np.maximum.at(lo, rows, e.lower_bound())
-            np.minimum.at(hi, rows, e.upper_bound())
-        return QpValues(P, q, const, A, lo, hi)
+        return A
+
+    @staticmethod
+    def _pattern_changed(k, e):
+        raise DimensionError(f"QpData: the sparsity pattern of linear constraint {k} "
+                             f"({e.get_description() or type(e).__name__}) changed since it was read")
 
     def hessian_outside_pattern(self) -> bool:
         """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``)."""
@@ -173,6 +236,13 @@ class QpData:
             if np.any(np.triu(Q).ravel()[~inside] != 0):
                 return True
         return False
+
+
+def _add(q, v, unique: bool, values) -> None:
+    if unique:
+        q[v] += values
+    else:
+        np.add.at(q, v, values)
 
 
 def _csc_key(S) -> tuple:
