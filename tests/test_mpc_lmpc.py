@@ -211,7 +211,7 @@ def test_without_dock_the_approach_rows_carry_no_stored_entries():
     every other row is the one of the direct construction; the solution is the one obtained with
     the full structural pattern (explicit zeros) passed instead."""
     x, rover = (np.array(v, float) for v in _DOCKING_STATES[0])
-    mpc = LinearMpc(P, LmpcOptions())
+    mpc = LinearMpc(P, LmpcOptions(qp_backend="drake"))                 # what Drake passes to OSQP
     ref = target_horizon(rover, -0.2, mpc.options.dt, mpc.M)
     u_c = P.hover_input() + np.array([0.4, 0.01, -0.02, 0.003])
     sol = mpc.solve(x, u_c, ref, warm_start=False)

@@ -22,10 +22,15 @@ above the touchdown height) and a descent-rate limit ``v_down <= v_td + h / tau`
 can only come down over the deck and touches it at no more than ``v_td``.
 
 The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at
-hover; exact). The MathematicalProgram is built in ``__init__``, with one quadratic cost, one
-bounding box and one linear constraint, each over ``[z; s]`` (Drake converts every Binding again
-on each Solve); :meth:`LinearMpc.solve` only calls ``UpdateCoefficients`` / ``set_bounds`` and
-re-solves with the shifted previous solution as OSQP's (primal) warm start.
+hover; exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on
+``z``, updated every step; the slacks' constant one), one bounding box and one linear constraint
+over ``[z; s]``; :meth:`LinearMpc.solve` only calls ``UpdateCoefficients`` / ``set_bounds`` and
+re-solves it. By default (``qp_backend="workspace"``) through an
+:class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up once, its data updated in
+place, warm-started from the shifted previous plan and the previous dual solution, rebuilt
+explicitly when the docking point appears or disappears (the constraint pattern changes); with
+``qp_backend="drake"`` through Drake's ``OsqpSolver``, which sets OSQP up anew on every Solve and
+takes the shifted plan as a primal warm start.
 
 Per step (all exact, tested against the direct construction from :meth:`LinearMpc.linearize` and
 :func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form
@@ -46,126 +51,20 @@ setup, redone by Drake on every Solve, 0.44 ms).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.errors import DimensionError
 from drake_coop.mpc.condensed import prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
-from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY, state_subset_tasks
+from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
+from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
+from drake_coop.mpc.soft_constraints import soft_constraint_rows
+from drake_coop.mpc.task_priority import state_subset_tasks
 from drake_coop.plants.quadrotor import (N_U, N_X, QuadrotorParams, quadrotor_dynamics, quadrotor_jacobians,
                                          quadrotor_jacobians_closed_form, quadrotor_linearization)
 
-__all__ = ["LmpcOptions", "LmpcSolution", "LinearMpc", "hover_dare", "make_qp_solver"]
-
-
-@dataclass(frozen=True)
-class LmpcOptions:
-    """LMPC parameters (Table 5.1a: M = 14, Q = 3 I, R = 3 I, Q_s from the DARE).
-
-    Attributes
-    ----------
-    horizon, dt : int, float
-        Prediction horizon ``M`` and sample time [s] (the dissertation gives no LMPC sample time).
-    q, r : float
-        ``Q = q I``, ``R = r I``.
-    priority : dict
-        Priority map on the state subsets p, v, e, w.
-    a_ij : float
-        Edge weight from the neighbour (leader) to this agent.
-    tilt_max_deg, speed_xy_max, speed_z_max : float
-        Soft state bounds: roll/pitch, horizontal and vertical speed [m/s].
-    cone_slope, cone_margin, descent_tau, touchdown_speed : float
-        The approach constraint ``kappa``, ``h_0`` [m], ``tau`` [s], ``v_td`` [m/s].
-    slack_weight : float
-        ``rho`` of the soft constraints.
-    solver : {"osqp", "clarabel"}
-    eps : float
-        OSQP absolute and relative tolerance (of the normalized, rescaled QP; polishing then gives
-        the active-set solution).
-    """
-
-    horizon: int = 14
-    dt: float = 0.04
-    q: float = 3.0
-    r: float = 3.0
-    priority: dict = field(default_factory=lambda: dict(DISSERTATION_PRIORITY))
-    a_ij: float = 1.0
-    tilt_max_deg: float = 25.0
-    speed_xy_max: float = 4.0
-    speed_z_max: float = 3.0
-    cone_slope: float = 1.0
-    cone_margin: float = 0.1
-    descent_tau: float = 1.0
-    touchdown_speed: float = 0.25
-    slack_weight: float = 1e4
-    solver: str = "osqp"
-    eps: float = 1e-3
-
-
-@dataclass(frozen=True)
-class LmpcSolution:
-    """One LMPC step: the input to apply, the plan and solver statistics.
-
-    ``X`` (M + 1, 12), the states predicted by (5.11)-(5.12) under the plan ``U``, is computed
-    when first read (the controller does not need it)."""
-
-    u: np.ndarray
-    U: np.ndarray
-    success: bool
-    slack: np.ndarray
-    solve_ms: float
-    step_ms: float
-    iterations: int
-    cost: float
-    _prediction: tuple = field(default=(), repr=False, compare=False)
-
-    @property
-    def X(self) -> np.ndarray:
-        X = self.__dict__.get("_X")
-        if X is None:
-            x0, Hs, dz = self._prediction                 # X = x + Gd + H z (x0 = x + Gd)
-            X = x0 + Hs @ dz
-            object.__setattr__(self, "_X", X)
-        return X
-
-
-def make_qp_solver(name: str, eps: float = 1e-3):
-    """``(solver, SolverOptions)`` for ``"osqp"`` or ``"clarabel"``.
-
-    OSQP: tolerance ``eps`` (absolute and relative), rho adapted every 25 iterations (measured:
-    half the iterations of OSQP's time-based default on the condensed docking QP), polishing on
-    (on recorded docking QPs it brings the applied input to within 1e-3 of Clarabel's
-    interior-point solution for +0.15 ms; without it the worst first-input error was 0.18), no
-    iterative refinement of the polished solution (its regularization is 1e-6; the applied inputs
-    were unchanged, 0.03 ms less) and 3 Ruiz scaling passes instead of 10 (the variables are
-    already rescaled; on 450 perturbed docking QPs, two seeds: run time median 1.47 / 1.90 ms
-    against 1.64 / 2.12 ms, iterations p90 100 / 90 against 150 / 145, setup 0.44 against 0.53
-    ms, and as close to Clarabel). The termination test is evaluated every 15 iterations instead
-    of every 5: each test (residuals, i.e. products with ``P``, ``A`` and ``A^T``) costs about one
-    iteration, and these QPs stop at 75 or 90 iterations either way (the same iterates and
-    tolerance, so the returned point meets the same criterion; on the 343 recorded LMPC calls of
-    both docking runs the applied inputs moved by at most 9e-5, the solver time fell 0.09-0.15 ms;
-    on three sets of perturbed states as close to Clarabel as before; every 10 or 20 took 20-60 %
-    more iterations). OSQP's iteration counts are very sensitive to these options (5 or 6 passes,
-    rho 0.15 or alpha 1.8 took 3-7 times the iterations): re-measure before changing them.
-    """
-    from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
-
-    opts = SolverOptions()
-    if name == "osqp":
-        solver = OsqpSolver()
-        for k, v in (("eps_abs", eps), ("eps_rel", eps), ("max_iter", 10000), ("adaptive_rho_interval", 25),
-                     ("check_termination", 15), ("polishing", 1), ("polish_refine_iter", 0), ("scaling", 3)):
-            opts.SetOption(OsqpSolver.id(), k, v)
-    elif name == "clarabel":
-        solver = ClarabelSolver()
-    else:
-        raise SolverUnavailableError(f"QP solver {name!r}: expected 'osqp' or 'clarabel'")
-    if not solver.available():
-        raise SolverUnavailableError(f"QP solver {name!r} is not available in this pydrake")
-    return solver, opts
+__all__ = ["LinearMpc", "hover_dare"]
 
 
 def hover_dare(params: QuadrotorParams, dt: float, Q, R):
@@ -203,8 +102,6 @@ class LinearMpc:
 
         self.params = QuadrotorParams() if params is None else params
         self.options = o = LmpcOptions() if options is None else options
-        if int(o.horizon) != o.horizon or o.horizon < 2 or not o.dt > 0:
-            raise DimensionError(f"LMPC: horizon must be an integer >= 2 and dt > 0, got {o.horizon}, {o.dt}")
         M, n, m = int(o.horizon), N_X, N_U
         self.M = M
         Qx, Ru = o.q * np.eye(n), o.r * np.eye(m)
@@ -218,27 +115,12 @@ class LinearMpc:
         self._Qbig = scipy.linalg.block_diag(np.zeros((n, n)), *([Qx] * (M - 1)), np.zeros((n, n)))
         self._WQ = self._Wbig + self._Qbig
         self._Rbig = np.kron(np.eye(M), Ru)
-        # soft constraint rows of every step 1..M on the predicted state x: [C; -C] x - s_0 <= [ub; -lb]
-        # (tilt, horizontal and vertical speed) and the approach rows C_app x - s_1 <= c_app + K d
-        # (d: touchdown point of that step); stored per step as 15 rows C_all x - s <= c + K d
-        tilt = np.deg2rad(o.tilt_max_deg)
-        idx = [6, 7, 3, 4, 5]
-        lim = np.array([tilt, tilt, o.speed_xy_max, o.speed_xy_max, o.speed_z_max])
-        C = np.eye(n)[idx]
-        self._C_box, self._b_box = np.vstack([C, -C]), np.concatenate([lim, lim])
-        k, tau = o.cone_slope, o.descent_tau
-        Ca, Ka = np.zeros((5, n)), np.zeros((5, 3))
-        for r, (j, sgn) in enumerate(((0, 1), (0, -1), (1, 1), (1, -1))):
-            Ca[r, j], Ca[r, 2] = sgn * k, 1.0           # +-k (p_j - d_j) - (d_z - p_z) <= h0
-            Ka[r, j], Ka[r, 2] = sgn * k, 1.0
-        Ca[4, 5], Ca[4, 2] = 1.0, 1.0 / tau             # v_z - (d_z - p_z)/tau <= v_td
-        Ka[4, 2] = 1.0 / tau
-        self._C_app = Ca
-        n_box, n_app = self._C_box.shape[0], Ca.shape[0]
-        self._n_box, self._n_app = n_box, n_app
-        self._C_all = np.vstack([self._C_box, Ca])
-        self._c_all = np.concatenate([self._b_box, np.full(4, o.cone_margin), [o.touchdown_speed]])
-        self._K_app = Ka
+        # soft constraint rows of every step 1..M on the predicted state x, 15 per step:
+        # C_all x - s <= c_all + [0; K_app d] (d: touchdown point of that step)
+        rows = soft_constraint_rows(o)
+        self._C_box, self._b_box, self._K_app = rows.C_box, rows.b_box, rows.K_app
+        self._n_box, self._n_app = rows.n_box, rows.n_app
+        self._C_all, self._c_all = rows.C_all, rows.c_all
 
         # Two exact rescalings of the QP, both from the hover Hessian (computed once):
         # * the objective is divided by its largest diagonal entry, so that OSQP's absolute
@@ -263,20 +145,27 @@ class LinearMpc:
         self._dU = prog.NewContinuousVariables(M * m, "z")
         self._s = prog.NewContinuousVariables(2, "s")
         self._vars = np.concatenate([self._dU, self._s])
-        nz = M * m + 2
+        nz, Mm = M * m + 2, M * m
         rho = o.slack_weight / self._scale
-        self._Qc = np.eye(nz)
-        self._Qc[M * m:, M * m:] *= 2 * rho
-        self._bc = np.zeros(nz)
-        self._bc[M * m:] = rho
-        self._cost = prog.AddQuadraticCost(self._Qc, self._bc, self._vars, is_convex=True)
+        # the input cost over z (updated every step; dense) and the slacks' constant cost
+        # rho (s + s^T s) in their own binding, so that the Hessian's pattern is exact
+        self._Qc = np.eye(Mm)
+        self._bc = np.zeros(Mm)
+        self._cost = prog.AddQuadraticCost(self._Qc, self._bc, self._dU, is_convex=True)
+        self._slack_cost = prog.AddQuadraticCost(2 * rho * np.eye(2), np.full(2, rho), self._s, is_convex=True)
         self._lb = np.zeros(nz)
-        self._ub = np.concatenate([np.zeros(M * m), np.full(2, np.inf)])
+        self._ub = np.concatenate([np.zeros(Mm), np.full(2, np.inf)])
         self._box = prog.AddBoundingBoxConstraint(self._lb, self._ub, self._vars)
         self._lin_lb = np.full(self._keep.size, -np.inf)
         self._lin = prog.AddLinearConstraint(self._A_csc, self._lin_lb, np.zeros(self._keep.size), self._vars)
         self.prog = prog
-        self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
+        self._workspace, self._ws_dock = None, True         # the workspace's pattern: with dock rows
+        if o.solver == "osqp" and o.qp_backend == "workspace":
+            from drake_coop.lmi.osqp_workspace import OsqpWorkspace
+
+            self._workspace = OsqpWorkspace(prog, osqp_settings(o.eps))
+        else:
+            self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
         self._u_min, self._u_max = self.params.input_bounds()
         self._zmin, self._zmax = self._u_min / self._dm, self._u_max / self._dm
         self._U_prev = None
@@ -293,7 +182,7 @@ class LinearMpc:
         self._PM_c = self.P_M * c
         self._W_g, self._Q_g, self._PM_g = -2.0 * c * W, 2.0 * c * Qx, -2.0 * c * self.P_M
         self._RD_c = 2.0 * o.r * self._D ** 2 * c
-        self._diag = slice(0, Mm * (Mm + 3), Mm + 3)           # diagonal of the z block in Q (flat)
+        self._diag = slice(0, Mm * Mm, Mm + 1)                 # diagonal of the z cost's Q (flat)
         # Z[t] = A^t [B dm, d] (t = 0..M-1); Zr (n, 2M, m) holds the B part in reversed time,
         # Zr[:, j] = A^(M-1-j) B dm, followed by M zero blocks, so that the block Toeplitz H
         # (block (r, l) = A^(r-1-l) B dm, zero for l >= r) is a strided view of it whose rows are
@@ -416,12 +305,12 @@ class LinearMpc:
         for c in self._chunks[1:]:
             Hess += Hf[c].T @ WQf[c]
         Qc = self._Qc
-        np.add(Hess, Hess.T, out=Qc[:Mm, :Mm])
+        np.add(Hess, Hess.T, out=Qc)
         Qc.flat[self._diag] += self._RD_c
         e0 = x_ref[1:] - x - Gd[1:]
         wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
         wr[M - 1] = self._PM_g @ e0[M - 1]
-        np.matmul(wr.ravel(), Hf, out=self._bc[:Mm])
+        np.matmul(wr.ravel(), Hf, out=self._bc)
         self._cost.evaluator().UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
         X0 = x + Gd[1:]
@@ -438,6 +327,9 @@ class LinearMpc:
         b = b.ravel()
         np.take(self._Abuf.ravel(), take, out=A_csc.data)
         self._lin.evaluator().UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
+        if self._workspace is not None and self._ws_dock != (dock is not None):
+            self._workspace.rebuild()                       # on the other pattern (explicitly)
+            self._ws_dock = dock is not None
         lb, ub, uz = self._lb, self._ub, u_c / self._dm
         lb[:Mm].reshape(M, m)[:] = self._zmin - uz
         ub[:Mm].reshape(M, m)[:] = self._zmax - uz
@@ -451,11 +343,9 @@ class LinearMpc:
             g[:M - 1] = self._U_prev[1:] / self._dm - uz
             g[M - 1] = g[M - 2]
         t1 = time.perf_counter()
-        result = self._solver.Solve(self.prog, guess, self._solver_options)
+        ok, sol, iters, cost = self._solve_qp(guess, warm_start)
         solve_ms = 1e3 * (time.perf_counter() - t1)
-        ok = bool(result.is_success())
         if ok:
-            sol = result.GetSolution()
             dU = (self._D * sol[:Mm]).reshape(M, m)
             s = sol[Mm:]
             U = np.minimum(np.maximum(u_c + dU, self._u_min), self._u_max)
@@ -464,15 +354,27 @@ class LinearMpc:
                  else np.tile(u_c, (M, 1)))
             s = np.full(2, np.nan)
         self._U_prev = U
+        cost = cost * self._scale if ok else float("nan")
+        prediction = (x + Gd, Hs, ((U - u_c) / self._dm).ravel())
+        return LmpcSolution(U[0].copy(), U, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost, prediction)
+
+    def _solve_qp(self, guess, warm_start: bool):
+        """``(success, [z; s], iterations, scaled cost)`` from the workspace or Drake's solver."""
+        if self._workspace is not None:
+            if not warm_start:                              # from zero, primal and dual
+                guess = np.zeros(self.prog.num_vars())
+                r = self._workspace.solve(x0=guess, y0=np.zeros(self._workspace.num_rows))
+            else:
+                r = self._workspace.solve(x0=guess)
+            return r.success, r.x, r.iterations, r.objective
+        result = self._solver.Solve(self.prog, guess, self._solver_options)
         iters = 0
-        if o.solver == "osqp":
+        if self.options.solver == "osqp":
             try:
                 iters = int(result.get_solver_details().iter)
             except (RuntimeError, AttributeError):
                 iters = 0
-        cost = float(result.get_optimal_cost()) * self._scale if ok else float("nan")
-        prediction = (x + Gd, Hs, ((U - u_c) / self._dm).ravel())
-        return LmpcSolution(U[0].copy(), U, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost, prediction)
+        return bool(result.is_success()), result.GetSolution(), iters, float(result.get_optimal_cost())
 
     def reset(self) -> None:
         """Forget the warm start."""

@@ -41,10 +41,21 @@ __all__ = [
     "QuadrotorParams", "quadrotor_dynamics", "quadrotor_jacobians", "quadrotor_jacobians_closed_form",
     "quadrotor_linearization", "rotation_zyx",
     "euler_rate_matrix", "euler_from_rotation", "quadrotor_state_from_plant", "plant_pose_from_state",
-    "rotor_mixer", "R_NED_FROM_WORLD", "N_X", "N_U",
+    "rotor_mixer", "R_NED_FROM_WORLD", "N_X", "N_U", "POSITION", "VELOCITY", "ATTITUDE", "BODY_RATES",
+    "HORIZONTAL", "DOWN", "V_HORIZONTAL", "V_DOWN", "ROLL", "PITCH", "YAW", "TILT", "STATE_GROUPS", "THRUST", "TORQUE",
 ]
 
 N_X, N_U = 12, 4
+#: The state layout of (5.1), ``x = [p, v, eta, omega]`` (NED): named groups and entries.
+POSITION, VELOCITY, ATTITUDE, BODY_RATES = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+HORIZONTAL, DOWN = slice(0, 2), 2                  # p_N, p_E and p_D (down: negative is up)
+V_HORIZONTAL, V_DOWN = slice(3, 5), 5
+ROLL, PITCH, YAW = 6, 7, 8                         # eta = (phi, theta, psi)
+TILT = slice(6, 8)                                 # roll and pitch
+#: The state subsets of the task priorities (5.13): position, velocity, Euler angles, body rates.
+STATE_GROUPS = {"p": POSITION, "v": VELOCITY, "e": ATTITUDE, "w": BODY_RATES}
+#: The input layout ``u = [f, tau]``.
+THRUST, TORQUE = 0, slice(1, 4)
 #: R_x(pi): NED coordinates from Drake's z-up world coordinates (x forward, y left, z up).
 R_NED_FROM_WORLD = np.diag([1.0, -1.0, -1.0])
 
@@ -145,7 +156,7 @@ def quadrotor_dynamics(x, u, params: QuadrotorParams | None = None) -> np.ndarra
     p = QuadrotorParams() if params is None else params
     x, u = np.asarray(x), np.asarray(u)
     _check(x, u)
-    v, eta, w = x[3:6], x[6:9], x[9:12]
+    v, eta, w = x[VELOCITY], x[ATTITUDE], x[BODY_RATES]
     C = rotation_zyx(eta)
     acc = -(u[0] / p.mass) * C[:, 2]
     acc = acc + np.array([0.0, 0.0, p.gravity])
@@ -205,18 +216,19 @@ def quadrotor_linearization(x, u, params: QuadrotorParams | None = None):
                   (float(u[3]) - (J1 - J0) * w0 * w1) / J2])
     A = np.zeros((N_X, N_X))
     B = np.zeros((N_X, N_U))
-    A[0, 3] = A[1, 4] = A[2, 5] = 1.0
-    A[3:6, 6] = (k * (-cp * st * sf + sp * cf), k * (-sp * st * sf - cp * cf), k * (-ct * sf))
-    A[3:6, 7] = (k * cp * ct * cf, k * sp * ct * cf, k * (-st * cf))
-    A[3:6, 8] = (k * (-sp * st * cf + cp * sf), k * (cp * st * cf + sp * sf), 0.0)
-    B[3:6, 0] = (-c2[0] / mass, -c2[1] / mass, -c2[2] / mass)
-    A[6:9, 9:12] = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf * ict, cf * ict))
-    A[6:9, 6] = ((cf * w1 - sf * w2) * tt, -sf * w1 - cf * w2, (cf * w1 - sf * w2) * ict)
-    A[6:9, 7] = ((sf * w1 + cf * w2) * ict * ict, 0.0, (sf * w1 + cf * w2) * st * ict * ict)
-    A[9, 10], A[9, 11] = -(J2 - J1) * w2 / J0, -(J2 - J1) * w1 / J0
-    A[10, 9], A[10, 11] = -(J0 - J2) * w2 / J1, -(J0 - J2) * w0 / J1
-    A[11, 9], A[11, 10] = -(J1 - J0) * w1 / J2, -(J1 - J0) * w0 / J2
-    B[9, 1], B[10, 2], B[11, 3] = 1.0 / J0, 1.0 / J1, 1.0 / J2
+    A[POSITION, VELOCITY] = np.eye(3)
+    A[VELOCITY, ROLL] = (k * (-cp * st * sf + sp * cf), k * (-sp * st * sf - cp * cf), k * (-ct * sf))
+    A[VELOCITY, PITCH] = (k * cp * ct * cf, k * sp * ct * cf, k * (-st * cf))
+    A[VELOCITY, YAW] = (k * (-sp * st * cf + cp * sf), k * (cp * st * cf + sp * sf), 0.0)
+    B[VELOCITY, THRUST] = (-c2[0] / mass, -c2[1] / mass, -c2[2] / mass)
+    A[ATTITUDE, BODY_RATES] = ((1.0, sf * tt, cf * tt), (0.0, cf, -sf), (0.0, sf * ict, cf * ict))
+    A[ATTITUDE, ROLL] = ((cf * w1 - sf * w2) * tt, -sf * w1 - cf * w2, (cf * w1 - sf * w2) * ict)
+    A[ATTITUDE, PITCH] = ((sf * w1 + cf * w2) * ict * ict, 0.0, (sf * w1 + cf * w2) * st * ict * ict)
+    Aw = A[BODY_RATES, BODY_RATES]                       # a view: d omega_dot / d omega
+    Aw[0, 1], Aw[0, 2] = -(J2 - J1) * w2 / J0, -(J2 - J1) * w1 / J0
+    Aw[1, 0], Aw[1, 2] = -(J0 - J2) * w2 / J1, -(J0 - J2) * w0 / J1
+    Aw[2, 0], Aw[2, 1] = -(J1 - J0) * w1 / J2, -(J1 - J0) * w0 / J2
+    B[BODY_RATES, TORQUE] = np.diag([1.0 / J0, 1.0 / J1, 1.0 / J2])
     return f, A, B
 
 
@@ -239,7 +251,7 @@ def quadrotor_state_from_plant(q, v) -> np.ndarray:
     S = R_NED_FROM_WORLD
     C = S @ R_WB @ S                                  # FRD body in NED
     omega_frd = S @ (R_WB.T @ v[:3])                  # body rates, FRD
-    return np.concatenate([S @ q[4:7], S @ v[3:6], euler_from_rotation(C), omega_frd])
+    return np.concatenate([S @ q[4:7], S @ v[3:6], euler_from_rotation(C), omega_frd])  # POSITION .. BODY_RATES
 
 
 def plant_pose_from_state(x):
@@ -248,8 +260,8 @@ def plant_pose_from_state(x):
     if x.shape != (N_X,):
         raise DimensionError(f"quadrotor state: expected shape ({N_X},), got {x.shape}")
     S = R_NED_FROM_WORLD
-    R_WB = S @ rotation_zyx(x[6:9]) @ S
-    return R_WB, S @ x[0:3], R_WB @ (S @ x[9:12]), S @ x[3:6]
+    R_WB = S @ rotation_zyx(x[ATTITUDE]) @ S
+    return R_WB, S @ x[POSITION], R_WB @ (S @ x[BODY_RATES]), S @ x[VELOCITY]
 
 
 def rotor_mixer(params: QuadrotorParams | None = None) -> np.ndarray:

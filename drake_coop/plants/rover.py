@@ -28,9 +28,14 @@ import numpy as np
 from drake_coop.errors import DimensionError
 
 __all__ = ["RoverParams", "rover_dynamics", "rover_jacobians", "rover_state_from_plant",
-           "rover_generalized_forces", "N_XR", "N_UR"]
+           "rover_generalized_forces", "N_XR", "N_UR", "ROVER_POSITION", "ROVER_HEADING", "ROVER_SPEED",
+           "ROVER_YAW_RATE", "ROVER_JOINTS"]
 
 N_XR, N_UR = 5, 2
+#: The state layout of (5.2), ``x_r = [p_x, p_y, Psi, v_x, w_z]``.
+ROVER_POSITION, ROVER_HEADING, ROVER_SPEED, ROVER_YAW_RATE = slice(0, 2), 2, 3, 4
+#: The rover's joints in the MultibodyPlant model (x, y, yaw; z-up world).
+ROVER_JOINTS = ("rover_x", "rover_y", "rover_yaw")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,73 @@
+"""The LMPC's QP solvers and their settings: Drake's OSQP / Clarabel, or a persistent OSQP workspace.
+
+Examples
+--------
+>>> s = osqp_settings(1e-3)
+>>> s.polishing, s.check_termination, s.polish_retries
+(True, 5, 2)
+"""
+
+from __future__ import annotations
+
+from drake_coop.errors import SolverUnavailableError
+from drake_coop.mpc.lmpc_options import QpSolverName, check_choice
+
+__all__ = ["make_qp_solver", "osqp_settings"]
+
+
+def make_qp_solver(name: QpSolverName, eps: float = 1e-3):
+    """``(solver, SolverOptions)`` for ``"osqp"`` or ``"clarabel"`` through Drake.
+
+    OSQP: tolerance ``eps`` (absolute and relative), rho adapted every 25 iterations (measured:
+    half the iterations of OSQP's time-based default on the condensed docking QP), polishing on
+    (on recorded docking QPs it brings the applied input to within 1e-3 of Clarabel's
+    interior-point solution for +0.15 ms; without it the worst first-input error was 0.18), no
+    iterative refinement of the polished solution (its regularization is 1e-6; the applied inputs
+    were unchanged, 0.03 ms less) and 3 Ruiz scaling passes instead of 10 (the variables are
+    already rescaled; on 450 perturbed docking QPs, two seeds: run time median 1.47 / 1.90 ms
+    against 1.64 / 2.12 ms, iterations p90 100 / 90 against 150 / 145, setup 0.44 against 0.53
+    ms, and as close to Clarabel). The termination test is evaluated every 15 iterations instead
+    of every 5: each test (residuals, i.e. products with ``P``, ``A`` and ``A^T``) costs about one
+    iteration, and these QPs stop at 75 or 90 iterations either way (the same iterates and
+    tolerance, so the returned point meets the same criterion; on the 343 recorded LMPC calls of
+    both docking runs the applied inputs moved by at most 9e-5, the solver time fell 0.09-0.15 ms;
+    on three sets of perturbed states as close to Clarabel as before; every 10 or 20 took 20-60 %
+    more iterations). OSQP's iteration counts are very sensitive to these options (5 or 6 passes,
+    rho 0.15 or alpha 1.8 took 3-7 times the iterations): re-measure before changing them.
+    """
+    from pydrake.solvers import ClarabelSolver, OsqpSolver, SolverOptions
+
+    check_choice("make_qp_solver", "name", name, QpSolverName)
+    opts = SolverOptions()
+    if name == "osqp":
+        solver = OsqpSolver()
+        for k, v in (("eps_abs", eps), ("eps_rel", eps), ("max_iter", 10000), ("adaptive_rho_interval", 25),
+                     ("check_termination", 15), ("polishing", 1), ("polish_refine_iter", 0), ("scaling", 3)):
+            opts.SetOption(OsqpSolver.id(), k, v)
+    else:
+        solver = ClarabelSolver()
+    if not solver.available():
+        raise SolverUnavailableError(f"QP solver {name!r} is not available in this pydrake")
+    return solver, opts
+
+
+def osqp_settings(eps: float = 1e-3):
+    """The LMPC's settings of its :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`.
+
+    Those of :func:`make_qp_solver` (tolerance ``eps``, rho adapted every 25 iterations,
+    polishing without refinement, 3 scaling passes), except two that the warm start changes:
+
+    * the termination test every 5 iterations instead of 15: warm-started primal and dual, these
+      QPs meet the tolerance after 5-10 iterations (median of the 343 recorded LMPC calls of both
+      docking runs; 75-90 from Drake's set-up every step), so the test interval is the iteration
+      count;
+    * ``polish_retries = 2``: a warm-started solve meets the tolerance from an iterate whose guess
+      of the active set can be wrong; polishing then fails (3-6 of those 343 calls), and the ADMM
+      point alone was up to 0.058 (N, N m) from Clarabel's solution. Continuing ADMM at a tenth of
+      the tolerance and polishing again made every call polish, and the applied inputs as close
+      to Clarabel's as the Drake path's (at most 1.7e-3).
+    """
+    from drake_coop.lmi.osqp_workspace import OsqpSettings
+
+    return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=5,
+                        polishing=True, polish_refine_iter=0, scaling=3, polish_retries=2)
