@@ -1,24 +1,30 @@
 """Benchmark of the chapter-5 docking controllers and closed-loop simulation.
 
-1. LMPC step (AutoDiff linearization + condensed QP + OSQP) on recorded closed-loop states:
-   the program updated in place with the shifted previous solution as warm start (what the
-   controller does), the same without warm start, a new ``LinearMpc`` every step (program, hover
-   DARE and weights rebuilt: what "not built once" costs) and Clarabel instead of OSQP.
-2. NMPC trigger (SNOPT) warm-started from the shifted previous solution against cold starts,
-   and IPOPT (SPRAL) cold.
-3. Both studies in MultibodyPlant (no Meshcat): docking outcome, per-step times, real-time factor.
-4. The approach constraint switched off (bounds made inactive) on both studies and on two low
-   starts behind the rover: touchdown speed and horizontal offset at first deck contact.
+1. ``paths``: both docking cases simulated with the Drake path ("before": LMPC through Drake's
+   ``OsqpSolver``, set up every step; NMPC with one 12-row dynamics constraint per step), every
+   LMPC and NMPC call recorded, then replayed ``--repeats`` times, interleaved call by call,
+   through the before and the after path (LMPC through the persistent OSQP workspace; NMPC with
+   one constraint per state group). Per path: step and solver medians, the Python share of the
+   step (the step minus the time inside OSQP, resp. Drake's Solve), OSQP iterations, the
+   workspace's own breakdown (reading the program, OSQP's update, OSQP's solve), and the applied
+   inputs against each other and against Clarabel's interior-point solution of the same QPs.
+2. ``closed_loop``: both cases simulated in MultibodyPlant with each path: docking outcome and
+   per-step times of the run itself.
+3. ``variants``: LMPC on recorded states in further ways (no warm start, a new ``LinearMpc``
+   every step, Clarabel) and the NMPC warm / cold / IPOPT.
+4. ``ablation``: the approach constraint switched off (bounds made inactive) on both studies and
+   on two low starts behind the rover: touchdown speed and horizontal offset at first deck contact.
 
-Targets (issue 6): median LMPC step < 2 ms, median NMPC step < 20 ms, final position error < 5 cm.
+Targets (issue 20): median LMPC step <= 1.0 ms, median NMPC step <= 10 ms; both cases dock.
 Timings are wall-clock on whatever else the machine runs; the load average is recorded.
 
-    python benchmarks/docking.py --out benchmarks/results/docking.json
+    python benchmarks/docking.py --out benchmarks/results/docking.json --parts paths closed_loop
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -27,32 +33,154 @@ import time
 
 import numpy as np
 
-from drake_coop.mpc import LinearMpc, LmpcOptions, target_horizon
-from drake_coop.mpc.docking_metrics import percentiles_ms
-from drake_coop.mpc.nmpc import NmpcOptions, NonlinearMpc
-from drake_coop.mpc.reference import align_yaw
-from drake_coop.plants.quadrotor import QuadrotorParams
+from drake_coop.mpc import (LinearMpc, LmpcOptions, NmpcOptions, NonlinearMpc, align_yaw, docking_metrics,
+                            percentiles_ms, relative_states, target_horizon)
+from drake_coop.mpc.docking_metrics import CONTACT_FORCE, CONTACT_TIME
+from drake_coop.plants import QuadrotorParams
+from drake_coop.plants.quadrotor import HORIZONTAL, YAW
 from drake_coop.report import to_jsonable
 from drake_coop.report.atomic import atomic_write_text
 from drake_coop.scenario import default_scenario
-from drake_coop.studies.dock import simulate_docking
-from drake_coop.mpc.docking_metrics import docking_metrics  # noqa: E402
+from drake_coop.studies.dock import DockInitial, simulate_docking
+
+STUDIES = ("dock_proximity", "dock_long_range")
+BEFORE = {"qp_backend": "drake", "dynamics_constraints": "per_step"}
+AFTER = {"qp_backend": "workspace", "dynamics_constraints": "per_group"}
+PARTS = ("paths", "closed_loop", "variants", "ablation")
 
 
-def _closed_loop(study):
+def _scenario(study, path=AFTER, **lmpc):
     sc = default_scenario(study)
-    sc = dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, meshcat=False))
-    sim = simulate_docking(sc)
+    return dataclasses.replace(sc, simulation=dataclasses.replace(sc.simulation, meshcat=False),
+                               lmpc=dataclasses.replace(sc.lmpc, qp_backend=path["qp_backend"], **lmpc))
+
+
+@contextlib.contextmanager
+def _recording(path):
+    """Record every LinearMpc / NonlinearMpc call made inside (and run the NMPC in ``path``'s
+    dynamics formulation)."""
+    calls = {"lmpc": [], "nmpc": []}
+    lmpc_solve, nmpc_solve, nmpc_init = LinearMpc.solve, NonlinearMpc.solve, NonlinearMpc.__init__
+
+    def lmpc(self, x, u_c, x_ref, dock=None, warm_start=True):
+        calls["lmpc"].append((np.array(x), np.array(u_c), np.array(x_ref), None if dock is None else np.array(dock)))
+        return lmpc_solve(self, x, u_c, x_ref, dock=dock, warm_start=warm_start)
+
+    def nmpc(self, x, u_c, x_ref, warm_start=True):
+        calls["nmpc"].append((np.array(x), np.array(u_c), np.array(x_ref)))
+        return nmpc_solve(self, x, u_c, x_ref, warm_start=warm_start)
+
+    def init(self, params=None, options=None):
+        options = NmpcOptions() if options is None else options
+        nmpc_init(self, params, dataclasses.replace(options, dynamics_constraints=path["dynamics_constraints"]))
+
+    LinearMpc.solve, NonlinearMpc.solve, NonlinearMpc.__init__ = lmpc, nmpc, init
+    try:
+        yield calls
+    finally:
+        LinearMpc.solve, NonlinearMpc.solve, NonlinearMpc.__init__ = lmpc_solve, nmpc_solve, nmpc_init
+
+
+def _simulate(study, path):
+    with _recording(path) as calls:
+        sim = simulate_docking(_scenario(study, path))
     qp, ctl = sim["quadrotor"], sim["controller"]
     m = docking_metrics(sim["t"], sim["xq"], sim["xr"], sim["contact"], sim["dock_z"], qp.mass)
-    return sim, {"docked": m["docked"], "time_to_dock_s": m["time_to_dock_s"],
-                 "final_position_error_m": m["final_position_error_m"],
-                 "touchdown_relative_speed_mps": m["touchdown_relative_speed_mps"], "penetration_m": m["penetration_m"],
-                 "max_tilt_deg": m["max_tilt_deg"], "lmpc_step_ms": percentiles_ms(ctl.log["lmpc_ms"]),
-                 "lmpc_solver_ms": percentiles_ms(ctl.log["lmpc_solve_ms"]),
-                 "lmpc_osqp_iterations_median": float(np.median(ctl.log["lmpc_iterations"])),
-                 "nmpc_step_ms": percentiles_ms(ctl.log["nmpc_ms"]), "real_time_factor": sim["sim_time_s"] / sim["wall_s"],
-                 "simulated_s": sim["sim_time_s"], "wall_s": sim["wall_s"], "switch_time_s": ctl.log["switch_time"]}
+    summary = {"docked": m["docked"], "time_to_dock_s": m["time_to_dock_s"],
+               "final_position_error_m": m["final_position_error_m"],
+               "touchdown_relative_speed_mps": m["touchdown_relative_speed_mps"], "penetration_m": m["penetration_m"],
+               "max_tilt_deg": m["max_tilt_deg"], "lmpc_step_ms": percentiles_ms(ctl.log["lmpc_ms"]),
+               "lmpc_solver_ms": percentiles_ms(ctl.log["lmpc_solve_ms"]),
+               "lmpc_osqp_iterations_median": float(np.median(ctl.log["lmpc_iterations"])),
+               "nmpc_step_ms": percentiles_ms(ctl.log["nmpc_ms"]),
+               "real_time_factor": sim["sim_time_s"] / sim["wall_s"], "simulated_s": sim["sim_time_s"],
+               "wall_s": sim["wall_s"], "switch_time_s": ctl.log["switch_time"]}
+    return sim, summary, calls
+
+
+class _WorkspaceLog:
+    """Keeps the OsqpResult of every workspace solve of one LinearMpc."""
+
+    def __init__(self, mpc):
+        self.results, ws = [], mpc._workspace
+        solve = ws.solve
+
+        def logged(*a, **k):
+            r = solve(*a, **k)
+            self.results.append(r)
+            return r
+
+        ws.solve = logged
+
+
+def _lmpc_paths(calls, repeats):
+    qp = QuadrotorParams()
+    exact = LinearMpc(qp, LmpcOptions(solver="clarabel"))
+    u_exact = np.array([exact.solve(x, u, r, dock=d, warm_start=False).u for x, u, r, d in calls])
+    rows = {name: {"step": [], "solve": [], "iters": [], "u": []} for name in ("before", "after")}
+    ws_parts = {"read_and_update_ms": [], "osqp_update_ms": [], "osqp_solve_ms": [], "python_ms": []}
+    for rep in range(repeats):
+        mpcs = {"before": LinearMpc(qp, LmpcOptions(qp_backend="drake")), "after": LinearMpc(qp, LmpcOptions())}
+        log = _WorkspaceLog(mpcs["after"])
+        for i, (x, u, r, d) in enumerate(calls):
+            for name in (("before", "after") if i % 2 else ("after", "before")):
+                s = mpcs[name].solve(x, u, r, dock=d)
+                row = rows[name]
+                row["step"].append(s.step_ms), row["solve"].append(s.solve_ms), row["iters"].append(s.iterations)
+                if rep == 0:
+                    row["u"].append(s.u)
+                if name == "after":
+                    w = log.results[-1]
+                    ws_parts["read_and_update_ms"].append(1e3 * (w.update_s - w.osqp_update_s))
+                    ws_parts["osqp_update_ms"].append(1e3 * w.osqp_update_s)
+                    ws_parts["osqp_solve_ms"].append(1e3 * w.solve_s)
+                    ws_parts["python_ms"].append(s.step_ms - 1e3 * (w.osqp_update_s + w.solve_s))
+    n = len(calls)
+    out = {"calls": n, "repeats": repeats}
+    for name, row in rows.items():
+        step, solve = np.array(row["step"]), np.array(row["solve"])
+        u = np.array(row["u"])
+        out[name] = {"step_ms": percentiles_ms(step), "solver_call_ms": percentiles_ms(solve),
+                     "step_median_ms_per_repeat": [float(np.median(step[k * n:(k + 1) * n])) for k in range(repeats)],
+                     "python_outside_solver_call_ms_median": float(np.median(step - solve)),
+                     "osqp_iterations": {"median": float(np.median(row["iters"])), "mean": float(np.mean(row["iters"])),
+                                         "p95": float(np.percentile(row["iters"], 95))},
+                     "applied_input_error_vs_clarabel": {"max": float(np.abs(u - u_exact).max()),
+                                                         "p99": float(np.percentile(np.abs(u - u_exact).max(axis=1), 99))}}
+    out["after"]["workspace_breakdown_ms_median"] = {k: float(np.median(v)) for k, v in ws_parts.items()}
+    ub, ua = np.array(rows["before"]["u"]), np.array(rows["after"]["u"])
+    out["applied_input_after_minus_before"] = {"max_per_channel": np.abs(ua - ub).max(axis=0),
+                                               "max": float(np.abs(ua - ub).max()),
+                                               "median_of_step_max": float(np.median(np.abs(ua - ub).max(axis=1)))}
+    out["step_median_ratio_after_over_before"] = out["after"]["step_ms"]["median"] / out["before"]["step_ms"]["median"]
+    return out
+
+
+def _nmpc_paths(calls, repeats):
+    if not calls:
+        return {"calls": 0}
+    qp = QuadrotorParams()
+    rows = {name: {"step": [], "solve": [], "X": [], "ok": 0} for name in ("before", "after")}
+    for rep in range(repeats):
+        nms = {name: NonlinearMpc(qp, NmpcOptions(dynamics_constraints=p["dynamics_constraints"]))
+               for name, p in (("before", BEFORE), ("after", AFTER))}
+        for i, c in enumerate(calls):
+            for name in (("before", "after") if i % 2 else ("after", "before")):
+                s = nms[name].solve(*c)
+                row = rows[name]
+                row["step"].append(s.step_ms), row["solve"].append(s.solve_ms)
+                row["ok"] += s.success
+                if rep == 0:
+                    row["X"].append(s.X)
+    out = {"calls": len(calls), "repeats": repeats}
+    for name, row in rows.items():
+        step, solve = np.array(row["step"]), np.array(row["solve"])
+        out[name] = {"step_ms": percentiles_ms(step), "solver_ms": percentiles_ms(solve),
+                     "python_outside_solver_ms_median": float(np.median(step - solve)), "successes": row["ok"]}
+    out["trajectory_after_minus_before_max"] = float(max(np.abs(a - b).max()
+                                                         for a, b in zip(rows["after"]["X"], rows["before"]["X"])))
+    out["step_median_ratio_after_over_before"] = out["after"]["step_ms"]["median"] / out["before"]["step_ms"]["median"]
+    return out
 
 
 def _lmpc_variants(sim, n_steps):
@@ -61,10 +189,12 @@ def _lmpc_variants(sim, n_steps):
     dock_z = sim["dock_z"]
     idx = np.linspace(0, len(sim["t"]) - 1, n_steps).astype(int)
     out = {}
-    for name, solver, warm, rebuild in (("in_place_osqp_warm", "osqp", True, False), ("in_place_osqp_cold", "osqp", False, False),
-                                        ("new_LinearMpc_every_step_osqp", "osqp", False, True),
-                                        ("in_place_clarabel", "clarabel", False, False)):
-        opts = LmpcOptions(solver=solver)
+    for name, opts, warm, rebuild in (
+            ("in_place_workspace_warm", LmpcOptions(), True, False),
+            ("in_place_drake_osqp_warm", LmpcOptions(qp_backend="drake"), True, False),
+            ("in_place_drake_osqp_cold", LmpcOptions(qp_backend="drake"), False, False),
+            ("new_LinearMpc_every_step_drake_osqp", LmpcOptions(qp_backend="drake"), False, True),
+            ("in_place_clarabel", LmpcOptions(solver="clarabel"), False, False)):
         mpc = LinearMpc(qp, opts)
         times, u = [], qp.hover_input()
         for i in idx:
@@ -72,7 +202,7 @@ def _lmpc_variants(sim, n_steps):
             t0 = time.perf_counter()
             if rebuild:
                 mpc = LinearMpc(qp, opts)
-            ref = align_yaw(target_horizon(xr, dock_z + 0.03, opts.dt, opts.horizon), x[8])
+            ref = align_yaw(target_horizon(xr, dock_z + 0.03, opts.dt, opts.horizon), x[YAW])
             sol = mpc.solve(x, u, ref, dock=target_horizon(xr, dock_z, opts.dt, opts.horizon)[:, :3], warm_start=warm)
             times.append(1e3 * (time.perf_counter() - t0))
             u = sol.u
@@ -102,49 +232,59 @@ OFF = {"cone_margin": 1e3, "touchdown_speed": 1e3, "descent_tau": 1e6}
 
 
 def _approach_ablation():
-    from drake_coop.mpc.docking_metrics import relative_states
-    from drake_coop.studies.dock import DockInitial
-
     starts = {"dock_proximity": None, "dock_long_range": None,
               "low_behind": (-1.2, 0.0, -0.45), "low_behind_left": (-0.8, 0.6, -0.35)}
     out = {}
     for name, start in starts.items():
         for label, kw in (("with", {}), ("without", OFF)):
-            sc = default_scenario("dock_proximity" if start is not None else name)
-            sim_cfg = dataclasses.replace(sc.simulation, meshcat=False, time_limit=8.0 if start else sc.simulation.time_limit)
-            sc = dataclasses.replace(sc, lmpc=dataclasses.replace(sc.lmpc, **kw), simulation=sim_cfg)
+            sc = _scenario("dock_proximity" if start is not None else name, **kw)
             if start is not None:
-                sc = dataclasses.replace(sc, initial=DockInitial(tuple(start) + (0.0,) * 9, (0.0, 0.0, 0.0, 0.5, 0.0)))
+                sc = dataclasses.replace(sc, initial=DockInitial(tuple(start) + (0.0,) * 9, (0.0, 0.0, 0.0, 0.5, 0.0)),
+                                         simulation=dataclasses.replace(sc.simulation, time_limit=8.0))
             sim = simulate_docking(sc)
             m = docking_metrics(sim["t"], sim["xq"], sim["xr"], sim["contact"], sim["dock_z"], sim["quadrotor"].mass)
             rel, _ = relative_states(sim["xq"], sim["xr"], sim["dock_z"])
             c = sim["contact"]
-            first = np.nonzero(c[:, 2] > 0)[0]
-            k = max(int(np.searchsorted(sim["t"], c[first[0], 0], side="right")) - 1, 0) if first.size else -1
+            first = np.nonzero(c[:, CONTACT_FORCE] > 0)[0]
+            k = max(int(np.searchsorted(sim["t"], c[first[0], CONTACT_TIME], side="right")) - 1, 0) if first.size else -1
             out[f"{name}/{label}"] = {"docked": m["docked"], "time_to_dock_s": m["time_to_dock_s"],
                                       "touchdown_relative_speed_mps": m["touchdown_relative_speed_mps"],
-                                      "offset_at_first_contact_m": float(np.hypot(*rel[k, :2])) if first.size else None,
-                                      "penetration_m": m["penetration_m"]}
+                                      "offset_at_first_contact_m": float(np.hypot(*rel[k, HORIZONTAL])) if first.size
+                                      else None, "penetration_m": m["penetration_m"]}
     return out
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="benchmarks/results/docking.json")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    p.add_argument("--repeats", type=int, default=3, help="replays of the recorded calls (part 'paths')")
     p.add_argument("--lmpc-steps", type=int, default=150)
     p.add_argument("--nmpc-triggers", type=int, default=25)
     args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error(f"--repeats must be >= 1, got {args.repeats}")
     doc = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                       "load_average_start": os.getloadavg()}}
-    for study in ("dock_proximity", "dock_long_range"):
-        sim, summary = _closed_loop(study)
-        doc[study] = summary
-        if study == "dock_proximity":
-            doc["lmpc_variants_ms"] = _lmpc_variants(sim, args.lmpc_steps)
-    doc["nmpc_variants_ms"] = _nmpc_variants(args.nmpc_triggers)
-    doc["approach_constraint_ablation"] = _approach_ablation()
+                       "load_average_start": os.getloadavg()}, "before": BEFORE, "after": AFTER}
+    for study in STUDIES:
+        entry = doc.setdefault(study, {})
+        if "paths" in args.parts or "variants" in args.parts:
+            sim, entry["closed_loop_before"], calls = _simulate(study, BEFORE)
+            if "paths" in args.parts:
+                entry["lmpc_paths"] = _lmpc_paths(calls["lmpc"], args.repeats)
+                entry["nmpc_paths"] = _nmpc_paths(calls["nmpc"], args.repeats)
+            if "variants" in args.parts and study == "dock_proximity":
+                doc["lmpc_variants_ms"] = _lmpc_variants(sim, args.lmpc_steps)
+        if "closed_loop" in args.parts:
+            entry["closed_loop_after"] = _simulate(study, AFTER)[1]
+            if "closed_loop_before" not in entry:
+                entry["closed_loop_before"] = _simulate(study, BEFORE)[1]
+    if "variants" in args.parts:
+        doc["nmpc_variants_ms"] = _nmpc_variants(args.nmpc_triggers)
+    if "ablation" in args.parts:
+        doc["approach_constraint_ablation"] = _approach_ablation()
     doc["machine"]["load_average_end"] = os.getloadavg()
-    doc["targets"] = {"lmpc_median_ms": 2.0, "nmpc_median_ms": 20.0, "final_position_error_m": 0.05}
+    doc["targets"] = {"lmpc_median_ms": 1.0, "nmpc_median_ms": 10.0, "final_position_error_m": 0.05}
     text = json.dumps(to_jsonable(doc), indent=2)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     atomic_write_text(args.out, text + "\n")

@@ -7,47 +7,55 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from drake_coop.plants.quadrotor import QuadrotorParams
+from drake_coop.mpc.docking_metrics import CONTACT_FORCE, CONTACT_TIME
+from drake_coop.plants.quadrotor import HORIZONTAL, N_U, QuadrotorParams
+from drake_coop.plants.rover import ROVER_SPEED, ROVER_YAW_RATE
 from drake_coop.scenario import default_scenario
 from drake_coop.studies.dock import build_controller, run_dock
-from drake_coop.systems.docking import DockingConfig, MakeDockingDiagram, set_initial_state
+from drake_coop.systems import DockingConfig, DockingDiagram, MakeDockingDiagram, set_initial_state
 
 
 def _diagram(study="dock_proximity"):
     scenario = default_scenario(study)
     ctl = build_controller(scenario)
-    diagram, h = MakeDockingDiagram(DockingConfig(controller=ctl))
-    return scenario, ctl, diagram, h
+    h = MakeDockingDiagram(DockingConfig(controller=ctl))
+    return scenario, ctl, h
 
 
 def test_ports_state_conversion_and_rover_speed_loop():
-    scenario, ctl, diagram, h = _diagram()
-    lm = h["lmpc"]
-    assert [lm.get_input_port(k).get_name() for k in range(3)] == ["x_i", "x_j", "x_nmpc"]
-    assert lm.GetOutputPort("u").size() == 4 and h["nmpc"] is None
-    sim = Simulator(diagram)
+    scenario, ctl, h = _diagram()
+    assert isinstance(h, DockingDiagram)
+    lm = h.lmpc
+    assert [lm.get_input_port(k).get_name() for k in range(lm.num_input_ports())] == ["x_i", "x_j", "x_nmpc"]
+    assert lm.GetOutputPort("u").size() == N_U and h.nmpc is None
+    sim = Simulator(h.diagram)
     ctx = sim.get_mutable_context()
-    plant = h["plant"]
+    plant = h.plant
     xq0 = np.array([0.5, -0.3, -2.0, 0.1, 0.0, -0.2, 0.05, -0.02, 0.3, 0.0, 0.0, 0.0])
     xr0 = np.array([1.0, 2.0, 0.2, 0.3, 0.0])
     set_initial_state(plant, plant.GetMyMutableContextFromRoot(ctx), xq0, xr0)
     # the NED conversions feeding the controller reproduce the initial states
-    x_i = lm.get_input_port(0).Eval(lm.GetMyContextFromRoot(ctx))
-    x_j = lm.get_input_port(1).Eval(lm.GetMyContextFromRoot(ctx))
+    x_i = lm.GetInputPort("x_i").Eval(lm.GetMyContextFromRoot(ctx))
+    x_j = lm.GetInputPort("x_j").Eval(lm.GetMyContextFromRoot(ctx))
     np.testing.assert_allclose(x_i, xq0, atol=1e-12)
     np.testing.assert_allclose(x_j, xr0, atol=1e-12)
     sim.AdvanceTo(1.0)                                       # rover speed loop pulls 0.3 -> 0.5 m/s
-    x_j = lm.get_input_port(1).Eval(lm.GetMyContextFromRoot(sim.get_context()))
-    assert abs(x_j[3] - 0.5) < 0.05 and abs(x_j[4]) < 1e-3
-    u = h["loggers"]["u"].FindLog(sim.get_context()).data()
+    x_j = lm.GetInputPort("x_j").Eval(lm.GetMyContextFromRoot(sim.get_context()))
+    assert abs(x_j[ROVER_SPEED] - 0.5) < 0.05 and abs(x_j[ROVER_YAW_RATE]) < 1e-3
+    # the handles' NED states of the log start at the initial states
+    t, xq, xr = h.ned_states(sim.get_context())
+    assert t[0] == 0.0 and xq.shape == (t.size, 12) and xr.shape == (t.size, 5)
+    np.testing.assert_allclose(xq[0], xq0, atol=1e-12)
+    np.testing.assert_allclose(xr[0], xr0, atol=1e-12)
+    u = h.loggers.u.FindLog(sim.get_context()).data()
     lo, hi = QuadrotorParams().input_bounds()
     assert np.all(u >= lo[:, None] - 1e-9) and np.all(u <= hi[:, None] + 1e-9)
 
 
 def test_long_range_diagram_has_the_nmpc_planner():
-    scenario, ctl, diagram, h = _diagram("dock_long_range")
-    assert h["nmpc"] is not None and h["nmpc"].get_output_port().get_name() == "x_nmpc"
-    assert h["lmpc"].get_input_port(2).size() == h["nmpc"].get_output_port().size()
+    scenario, ctl, h = _diagram("dock_long_range")
+    assert h.nmpc is not None and h.nmpc.get_output_port().get_name() == "x_nmpc"
+    assert h.lmpc.GetInputPort("x_nmpc").size() == h.nmpc.GetOutputPort("x_nmpc").size()
 
 
 KEYS = ("docked", "time_to_dock_s", "final_position_error_m", "touchdown_relative_speed_mps", "max_tilt_deg",
@@ -93,23 +101,28 @@ def test_approach_constraint_brings_a_low_start_down_over_the_deck_centre():
         sim = simulate_docking(sc)
         rel, _ = relative_states(sim["xq"], sim["xr"], sim["dock_z"])
         c = sim["contact"]
-        first = np.nonzero(c[:, 2] > 0)[0]
+        first = np.nonzero(c[:, CONTACT_FORCE] > 0)[0]
         assert first.size, label
-        k = max(int(np.searchsorted(sim["t"], c[first[0], 0], side="right")) - 1, 0)
-        offsets[label] = float(np.hypot(*rel[k, :2]))
+        k = max(int(np.searchsorted(sim["t"], c[first[0], CONTACT_TIME], side="right")) - 1, 0)
+        offsets[label] = float(np.hypot(*rel[k, HORIZONTAL]))
     # the pyramid admits |offset| <= (h + h_0) / kappa, i.e. h_0 / kappa at touchdown (h = 0)
     lc = default_scenario("dock_proximity").lmpc
     admitted = lc.cone_margin / lc.cone_slope
     assert offsets["with"] <= admitted + 0.005 < offsets["without"]
 
 
-def test_unknown_agent_is_refused():
+def test_unknown_agent_and_bad_options_are_refused():
     from pydrake.multibody.plant import MultibodyPlant
 
-    from drake_coop.errors import GroupError
+    from drake_coop.errors import OptionError
+    from drake_coop.mpc import LmpcOptions, NmpcOptions
     from drake_coop.systems.docking import PlantStateToNed
 
     plant = MultibodyPlant(0.0)
     plant.Finalize()
-    with pytest.raises(GroupError):
+    with pytest.raises(OptionError, match="agent"):
         PlantStateToNed(plant, "boat")
+    with pytest.raises(OptionError, match="qp_backend"):
+        LmpcOptions(qp_backend="cvxpy")
+    with pytest.raises(OptionError, match="solver"):
+        NmpcOptions(solver="knitro")

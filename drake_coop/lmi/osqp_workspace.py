@@ -163,8 +163,10 @@ class OsqpResult:
         OSQP's polishing status: 1 succeeded, 0 not performed (e.g. no active constraint), < 0
         failed.
     solve_s, setup_s, update_s : float
-        Wall time of OSQP's solve (polishing included), of a (re)build in this call (0 if none) and
-        of reading the bindings and updating the workspace.
+        Wall time of OSQP's solve (polishing and retries included), of a (re)build in this call (0
+        if none) and of reading the bindings and updating the workspace.
+    osqp_update_s : float
+        The part of ``update_s`` inside OSQP (its update calls: rescaling and refactorization).
     rebuilt : bool
         The workspace was rebuilt in this call (a pattern change under ``"rebuild"``).
     """
@@ -180,6 +182,7 @@ class OsqpResult:
     solve_s: float
     setup_s: float
     update_s: float
+    osqp_update_s: float
     rebuilt: bool
     _prog: object = None
 
@@ -250,6 +253,7 @@ class OsqpWorkspace:
         s = self.variable_scale
         self._p_fac = s[qp.P_pattern.indices] * np.repeat(s, np.diff(qp.P_pattern.indptr))
         self._a_fac = np.repeat(s, np.diff(qp.A_pattern.indptr))
+        self._unit = bool(np.all(s == 1.0))
         self._data = d = qp.read()
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
@@ -278,7 +282,7 @@ class OsqpWorkspace:
             Dual warm start (default: the previous dual solution).
         """
         t0 = time.perf_counter()
-        rebuilt, setup_s = False, 0.0
+        rebuilt, setup_s, self._osqp_update_s = False, 0.0, 0.0
         if QpData.structure_counts(self.prog) != self._qp.counts:
             if self.settings.on_pattern_change == "raise":
                 raise DimensionError("OsqpWorkspace: costs, constraints or variables were added to the program "
@@ -302,7 +306,8 @@ class OsqpWorkspace:
             self._x, self._y = x.copy(), y.copy()
         objective = float(info.obj_val) + self._data.constant if ok else float("nan")
         return OsqpResult(x, y, str(info.status), bool(ok), iterations, objective, info.status_polish == 1,
-                          int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s, rebuilt, self.prog)
+                          int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s,
+                          self._osqp_update_s, rebuilt, self.prog)
 
     def _run(self):
         """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
@@ -338,17 +343,19 @@ class OsqpWorkspace:
 
     def _update(self, d) -> None:
         """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern)."""
-        d0, s, kw = self._data, self.variable_scale, {}
+        d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
         if not np.array_equal(d.q, d0.q):
-            kw["q"] = d.q * s
+            kw["q"] = d.q if unit else d.q * s
         if not (np.array_equal(d.l, d0.l) and np.array_equal(d.u, d0.u)):
             kw["l"], kw["u"] = d.l, d.u
         if not np.array_equal(d.P, d0.P):
-            kw["Px"] = d.P * self._p_fac
+            kw["Px"] = d.P if unit else d.P * self._p_fac
         if not np.array_equal(d.A, d0.A):
-            kw["Ax"] = d.A * self._a_fac
+            kw["Ax"] = d.A if unit else d.A * self._a_fac
         if kw:
+            t0 = time.perf_counter()
             self._solver.update(**kw)
+            self._osqp_update_s = time.perf_counter() - t0
         self._data = d
 
     def _warm_start(self, x0, y0) -> None:

@@ -23,16 +23,24 @@ import math
 import numpy as np
 
 from drake_coop.errors import DimensionError
+from drake_coop.plants.quadrotor import DOWN, HORIZONTAL, N_X, PITCH, POSITION, ROLL, VELOCITY
+from drake_coop.plants.rover import N_XR, ROVER_HEADING, ROVER_POSITION, ROVER_SPEED
 
-__all__ = ["relative_states", "docking_metrics", "percentiles_ms"]
+__all__ = ["relative_states", "docking_metrics", "percentiles_ms", "CONTACT_TIME", "CONTACT_DEPTH", "CONTACT_FORCE",
+           "CONTACT_GROUND_DEPTH"]
+
+#: Columns of a contact sample: time, deepest quadrotor-deck penetration, quadrotor-deck normal
+#: force, deepest quadrotor-ground penetration.
+CONTACT_TIME, CONTACT_DEPTH, CONTACT_FORCE, CONTACT_GROUND_DEPTH = 0, 1, 2, 3
 
 
 def relative_states(xq, xr, dock_z: float):
     """Relative position ``p_q - p_dock`` (N, 3) and velocity ``v_q - v_r`` (N, 3), NED."""
     xq, xr = np.asarray(xq, float), np.asarray(xr, float)
-    p_dock = np.column_stack([xr[:, 0], xr[:, 1], np.full(len(xr), dock_z)])
-    v_r = np.column_stack([np.cos(xr[:, 2]) * xr[:, 3], np.sin(xr[:, 2]) * xr[:, 3], np.zeros(len(xr))])
-    return xq[:, 0:3] - p_dock, xq[:, 3:6] - v_r
+    p_dock = np.column_stack([xr[:, ROVER_POSITION], np.full(len(xr), dock_z)])
+    psi, v = xr[:, ROVER_HEADING], xr[:, ROVER_SPEED]
+    v_r = np.column_stack([np.cos(psi) * v, np.sin(psi) * v, np.zeros(len(xr))])
+    return xq[:, POSITION] - p_dock, xq[:, VELOCITY] - v_r
 
 
 def percentiles_ms(samples) -> dict:
@@ -73,16 +81,16 @@ def docking_metrics(t, xq, xr, contact, dock_z: float, mass: float, gravity: flo
     """
     t = np.asarray(t, float)
     xq, xr, c = np.asarray(xq, float), np.asarray(xr, float), np.asarray(contact, float)
-    if xq.shape != (t.size, 12) or xr.shape != (t.size, 5) or c.ndim != 2 or c.shape[1] != 4:
+    if xq.shape != (t.size, N_X) or xr.shape != (t.size, N_XR) or c.ndim != 2 or c.shape[1] != 4:
         raise DimensionError(f"docking_metrics: expected t (N,), xq (N, 12), xr (N, 5), contact (K, 4); "
                              f"got {t.shape}, {xq.shape}, {xr.shape}, {c.shape}")
     rel_p, rel_v = relative_states(xq, xr, dock_z)
-    tilt = np.degrees(np.arccos(np.clip(np.cos(xq[:, 6]) * np.cos(xq[:, 7]), -1.0, 1.0)))
+    tilt = np.degrees(np.arccos(np.clip(np.cos(xq[:, ROLL]) * np.cos(xq[:, PITCH]), -1.0, 1.0)))
     # contact force at the log times (latest contact sample at or before each log time)
-    k = np.clip(np.searchsorted(c[:, 0], t, side="right") - 1, 0, len(c) - 1) if len(c) else None
-    force = c[k, 2] if len(c) else np.zeros(t.size)
+    k = np.clip(np.searchsorted(c[:, CONTACT_TIME], t, side="right") - 1, 0, len(c) - 1) if len(c) else None
+    force = c[k, CONTACT_FORCE] if len(c) else np.zeros(t.size)
     ok = (force >= weight_fraction * mass * gravity) & (np.linalg.norm(rel_v, axis=1) <= speed_tol) \
-        & (np.hypot(rel_p[:, 0], rel_p[:, 1]) <= radius_tol)
+        & (np.hypot(*rel_p[:, HORIZONTAL].T) <= radius_tol)
     time_to_dock = math.nan
     n_dwell = max(1, int(round(dwell / max(np.median(np.diff(t)), 1e-9)))) if t.size > 1 else 1
     run = 0
@@ -91,9 +99,9 @@ def docking_metrics(t, xq, xr, contact, dock_z: float, mass: float, gravity: flo
         if run >= n_dwell:
             time_to_dock = float(t[i - n_dwell + 1])
             break
-    first = np.nonzero(c[:, 2] > 0)[0] if len(c) else np.array([], int)
+    first = np.nonzero(c[:, CONTACT_FORCE] > 0)[0] if len(c) else np.array([], int)
     if first.size:
-        t_td = float(c[first[0], 0])
+        t_td = float(c[first[0], CONTACT_TIME])
         j = max(int(np.searchsorted(t, t_td, side="right")) - 1, 0)
         v_td = rel_v[j]
     else:
@@ -106,8 +114,8 @@ def docking_metrics(t, xq, xr, contact, dock_z: float, mass: float, gravity: flo
         "final_relative_speed_mps": float(np.linalg.norm(rel_v[-1])),
         "touchdown_time_s": t_td,
         "touchdown_relative_speed_mps": float(np.linalg.norm(v_td)),
-        "touchdown_vertical_speed_mps": float(v_td[2]),
+        "touchdown_vertical_speed_mps": float(v_td[DOWN]),
         "max_tilt_deg": float(tilt.max()) if tilt.size else math.nan,
-        "penetration_m": float(c[:, 1].max()) if len(c) else 0.0,
-        "ground_contact": bool(len(c) and c[:, 3].max() > 0),
+        "penetration_m": float(c[:, CONTACT_DEPTH].max()) if len(c) else 0.0,
+        "ground_contact": bool(len(c) and c[:, CONTACT_GROUND_DEPTH].max() > 0),
     }

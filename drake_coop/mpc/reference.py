@@ -18,6 +18,8 @@ import math
 import numpy as np
 
 from drake_coop.errors import DimensionError
+from drake_coop.plants.quadrotor import DOWN, HORIZONTAL, N_X, POSITION, V_HORIZONTAL, VELOCITY, YAW, YAW_RATE
+from drake_coop.plants.rover import N_XR, ROVER_HEADING, ROVER_POSITION, ROVER_SPEED, ROVER_YAW_RATE
 
 __all__ = ["rover_target_state", "rover_horizon", "target_horizon", "segments_reference", "wrap_angle",
            "align_yaw"]
@@ -35,11 +37,14 @@ def rover_target_state(x_r, dock_z: float) -> np.ndarray:
     inertial velocity, level attitude with the rover's heading, and its yaw rate.
     """
     x_r = np.asarray(x_r, float)
-    if x_r.shape != (5,):
-        raise DimensionError(f"rover state: expected shape (5,), got {x_r.shape}")
-    px, py, psi, vx, wz = x_r
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([px, py, dock_z, c * vx, s * vx, 0.0, 0.0, 0.0, psi, 0.0, 0.0, wz])
+    if x_r.shape != (N_XR,):
+        raise DimensionError(f"rover state: expected shape ({N_XR},), got {x_r.shape}")
+    psi, vx = x_r[ROVER_HEADING], x_r[ROVER_SPEED]
+    x = np.zeros(N_X)
+    x[HORIZONTAL], x[DOWN] = x_r[ROVER_POSITION], dock_z
+    x[V_HORIZONTAL] = (math.cos(psi) * vx, math.sin(psi) * vx)
+    x[YAW], x[YAW_RATE] = psi, x_r[ROVER_YAW_RATE]
+    return x
 
 
 def rover_horizon(x_r, dt: float, M: int) -> np.ndarray:
@@ -48,7 +53,10 @@ def rover_horizon(x_r, dt: float, M: int) -> np.ndarray:
     x = np.asarray(x_r, float).copy()
     out = [x.copy()]
     for _ in range(int(M)):
-        x = x + dt * np.array([math.cos(x[2]) * x[3], math.sin(x[2]) * x[3], x[4], 0.0, 0.0])
+        step = np.zeros(N_XR)
+        psi, v = x[ROVER_HEADING], x[ROVER_SPEED]
+        step[ROVER_POSITION], step[ROVER_HEADING] = (math.cos(psi) * v, math.sin(psi) * v), x[ROVER_YAW_RATE]
+        x = x + dt * step
         out.append(x.copy())
     return np.array(out)
 
@@ -63,7 +71,7 @@ def segments_reference(times, states, query) -> np.ndarray:
 
     Piecewise-linear interpolation of every state component between the points ``(times,
     states)``; beyond the last point the position continues along the last point's velocity
-    (entries 3-5) and the other components are held; before the first point it is held.
+    (``VELOCITY``) and the other components are held; before the first point it is held.
 
     Parameters
     ----------
@@ -79,12 +87,12 @@ def segments_reference(times, states, query) -> np.ndarray:
         raise DimensionError(f"segments_reference: {t.size} times for states of shape {X.shape}")
     out = np.column_stack([np.interp(q, t, X[:, k]) for k in range(X.shape[1])])
     late = q > t[-1]
-    if np.any(late) and X.shape[1] >= 6:
-        out[late, 0:3] = X[-1, 0:3] + np.outer(q[late] - t[-1], X[-1, 3:6])
+    if np.any(late) and X.shape[1] == N_X:
+        out[late, POSITION] = X[-1, POSITION] + np.outer(q[late] - t[-1], X[-1, VELOCITY])
     return out
 
 
-def align_yaw(reference, yaw: float, index: int = 8) -> np.ndarray:
+def align_yaw(reference, yaw: float, index: int = YAW) -> np.ndarray:
     """Copy of ``reference`` whose yaw entries are shifted by multiples of 2 pi to lie within pi of
     ``yaw`` (so that ``x_ref - x`` is the short way round)."""
     ref = np.array(reference, float, copy=True)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.mpc.reference import align_yaw, rover_target_state, segments_reference, target_horizon
+from drake_coop.plants.quadrotor import DOWN, HORIZONTAL, N_U, POSITION, YAW
 
 __all__ = ["SelectorOptions", "Selector", "DockingController"]
 
@@ -64,7 +65,7 @@ class Selector:
     def distance(self, x_i, x_j) -> float:
         """``||p_j - p_i||`` between the follower and its docking point over the rover."""
         target = rover_target_state(x_j, self.options.dock_z)
-        return float(np.linalg.norm(target[:3] - np.asarray(x_i, float)[:3]))
+        return float(np.linalg.norm(target[POSITION] - np.asarray(x_i, float)[POSITION]))
 
     def update(self, x_i, x_j) -> str:
         """``"nmpc"`` or ``"lmpc"`` for the current states."""
@@ -113,7 +114,7 @@ class DockingController:
         state first), or None when the selector is not in the NMPC branch."""
         if self.nmpc is None or self.landed or self.selector.update(x, x_r) != "nmpc":
             return None
-        ref = align_yaw(target_horizon(x_r, self.options.dock_z, self.nmpc.options.dt, self.nmpc.M), x[8])
+        ref = align_yaw(target_horizon(x_r, self.options.dock_z, self.nmpc.options.dt, self.nmpc.M), x[YAW])
         sol = self.nmpc.solve(x, self.u_prev, ref)
         self.log["nmpc_t"].append(float(t))
         self.log["nmpc_ms"].append(sol.step_ms)
@@ -134,12 +135,13 @@ class DockingController:
         x, x_r = np.asarray(x, float), np.asarray(x_r, float)
         o, lm = self.options, self.lmpc
         if self.landed:
-            return np.zeros(4)
-        rel = x[:3] - rover_target_state(x_r, o.dock_z)[:3]
-        if self.selector.proximity and rel[2] >= -o.touchdown_height and np.hypot(rel[0], rel[1]) <= o.touchdown_radius:
+            return np.zeros(N_U)
+        rel = x[POSITION] - rover_target_state(x_r, o.dock_z)[POSITION]
+        if (self.selector.proximity and rel[DOWN] >= -o.touchdown_height
+                and np.hypot(*rel[HORIZONTAL]) <= o.touchdown_radius):
             self.landed = True
             self.log["landed_time"] = float(t)
-            return np.zeros(4)
+            return np.zeros(N_U)
         mode = self.selector.update(x, x_r)
         if mode == "lmpc" and self.log["switch_time"] is None and o.use_nmpc:
             self.log["switch_time"] = float(t)
@@ -149,8 +151,8 @@ class DockingController:
             dock = None
         else:
             ref = target_horizon(x_r, o.dock_z + o.aim_depth, dt, M)
-            dock = target_horizon(x_r, o.dock_z, dt, M)[:, :3] if mode == "lmpc" else None
-        sol = lm.solve(x, self.u_prev, align_yaw(ref, x[8]), dock=dock)
+            dock = target_horizon(x_r, o.dock_z, dt, M)[:, POSITION] if mode == "lmpc" else None
+        sol = lm.solve(x, self.u_prev, align_yaw(ref, x[YAW]), dock=dock)
         self.log["lmpc_t"].append(float(t))
         self.log["lmpc_ms"].append(sol.step_ms)
         self.log["lmpc_solve_ms"].append(sol.solve_ms)

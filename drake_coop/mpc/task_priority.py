@@ -35,12 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.errors import DimensionError
+from drake_coop.plants.quadrotor import N_X, STATE_GROUPS
 
 __all__ = ["NullSpaceRecursion", "null_space_recursion", "relative_task_matrix", "Task", "TaskSet",
            "TaskCost", "state_subset_tasks", "QUADROTOR_SUBSETS", "DISSERTATION_PRIORITY"]
 
 #: State subsets of the quadrotor (5.1): position, velocity, Euler angles, body rates.
-QUADROTOR_SUBSETS = {"p": (0, 1, 2), "v": (3, 4, 5), "e": (6, 7, 8), "w": (9, 10, 11)}
+QUADROTOR_SUBSETS = {name: tuple(range(N_X)[group]) for name, group in STATE_GROUPS.items()}
 #: The priority map {P_p, P_v, P_e, P_w} = {2, 3, 1, 4} of section 5.3.
 DISSERTATION_PRIORITY = {"p": 2, "v": 3, "e": 1, "w": 4}
 

@@ -42,7 +42,7 @@ __all__ = [
     "quadrotor_linearization", "rotation_zyx",
     "euler_rate_matrix", "euler_from_rotation", "quadrotor_state_from_plant", "plant_pose_from_state",
     "rotor_mixer", "R_NED_FROM_WORLD", "N_X", "N_U", "POSITION", "VELOCITY", "ATTITUDE", "BODY_RATES",
-    "HORIZONTAL", "DOWN", "V_HORIZONTAL", "V_DOWN", "ROLL", "PITCH", "YAW", "TILT", "STATE_GROUPS", "THRUST", "TORQUE",
+    "HORIZONTAL", "DOWN", "V_HORIZONTAL", "V_DOWN", "ROLL", "PITCH", "YAW", "TILT", "YAW_RATE", "STATE_GROUPS", "THRUST", "TORQUE",
 ]
 
 N_X, N_U = 12, 4
@@ -52,6 +52,7 @@ HORIZONTAL, DOWN = slice(0, 2), 2                  # p_N, p_E and p_D (down: neg
 V_HORIZONTAL, V_DOWN = slice(3, 5), 5
 ROLL, PITCH, YAW = 6, 7, 8                         # eta = (phi, theta, psi)
 TILT = slice(6, 8)                                 # roll and pitch
+YAW_RATE = 11                                      # omega_z (body z, down)
 #: The state subsets of the task priorities (5.13): position, velocity, Euler angles, body rates.
 STATE_GROUPS = {"p": POSITION, "v": VELOCITY, "e": ATTITUDE, "w": BODY_RATES}
 #: The input layout ``u = [f, tau]``.

@@ -65,6 +65,7 @@ class DockLmpc:
     descent_tau: float = 1.0
     touchdown_speed: float = 0.25
     solver: Literal["osqp", "clarabel"] = "osqp"
+    qp_backend: Literal["workspace", "drake"] = "workspace"
 
     def __post_init__(self):
         _require(self.horizon >= 2, "horizon", f"must be >= 2, got {self.horizon}")
@@ -176,7 +177,8 @@ def build_controller(scenario, quadrotor=None, rover=None):
     lc, nc, pr = scenario.lmpc, scenario.nmpc, scenario.priority.as_dict()
     lmpc = LinearMpc(qp, LmpcOptions(horizon=lc.horizon, dt=lc.dt, q=lc.q, r=lc.r, priority=pr,
                                      tilt_max_deg=lc.tilt_max_deg, cone_slope=lc.cone_slope, cone_margin=lc.cone_margin,
-                                     descent_tau=lc.descent_tau, touchdown_speed=lc.touchdown_speed, solver=lc.solver))
+                                     descent_tau=lc.descent_tau, touchdown_speed=lc.touchdown_speed, solver=lc.solver,
+                                     qp_backend=lc.qp_backend))
     nmpc = None
     if nc.enabled:
         nmpc = NonlinearMpc(qp, NmpcOptions(horizon=nc.horizon, control_horizon=nc.control_horizon, t_f=nc.t_f,
@@ -192,22 +194,20 @@ def simulate_docking(scenario, meshcat=None) -> dict:
     """
     from pydrake.systems.analysis import Simulator
 
-    from drake_coop.plants.quadrotor import QuadrotorParams, quadrotor_state_from_plant
-    from drake_coop.plants.rover import RoverParams, rover_state_from_plant
-    from drake_coop.systems.docking import DockingConfig, MakeDockingDiagram, set_initial_state
+    from drake_coop.plants import QuadrotorParams, RoverParams
+    from drake_coop.systems import DockingConfig, MakeDockingDiagram, set_initial_state
 
     qp, rp, sim_cfg = QuadrotorParams(), RoverParams(), scenario.simulation
     t0 = time.perf_counter()
     ctl = build_controller(scenario, qp, rp)
-    diagram, h = MakeDockingDiagram(DockingConfig(controller=ctl, time_step=sim_cfg.time_step, quadrotor=qp, rover=rp,
-                                                  rover_command=(sim_cfg.rover_speed, sim_cfg.rover_yaw_rate),
-                                                  meshcat=meshcat))
-    plant = h["plant"]
-    simulator = Simulator(diagram)
+    h = MakeDockingDiagram(DockingConfig(controller=ctl, time_step=sim_cfg.time_step, quadrotor=qp, rover=rp,
+                                         rover_command=(sim_cfg.rover_speed, sim_cfg.rover_yaw_rate), meshcat=meshcat))
+    plant = h.plant
+    simulator = Simulator(h.diagram)
     ctx = simulator.get_mutable_context()
     set_initial_state(plant, plant.GetMyMutableContextFromRoot(ctx), scenario.initial.quadrotor, scenario.initial.rover)
-    if h["visualizer"] is not None:
-        h["visualizer"].StartRecording(False)
+    if h.visualizer is not None:
+        h.visualizer.StartRecording(False)
     simulator.Initialize()
     build_s = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -219,28 +219,22 @@ def simulate_docking(scenario, meshcat=None) -> dict:
         if landed is not None and t >= landed + sim_cfg.settle_time:
             break
     wall = time.perf_counter() - t1
-    if h["visualizer"] is not None:
-        h["visualizer"].StopRecording()
-        h["visualizer"].PublishRecording()
-    log = h["loggers"]["state"].FindLog(simulator.get_context())
-    times, data = np.asarray(log.sample_times()), np.asarray(log.data())
-    nq = plant.num_positions()
-    body = plant.GetBodyByName("base_link", plant.GetModelInstanceByName("quadrotor"))
-    iq, iv = body.floating_positions_start(), nq + body.floating_velocities_start_in_v()
-    jr = [plant.GetJointByName(n) for n in ("rover_x", "rover_y", "rover_yaw")]
-    jq, jv = [j.position_start() for j in jr], [nq + j.velocity_start() for j in jr]
-    xq = np.array([quadrotor_state_from_plant(s[iq:iq + 7], s[iv:iv + 6]) for s in data.T])
-    xr = np.array([rover_state_from_plant(s[jq], s[jv]) for s in data.T])
-    ulog = h["loggers"]["u"].FindLog(simulator.get_context())
-    mlog = h["loggers"]["mode"].FindLog(simulator.get_context())
+    if h.visualizer is not None:
+        h.visualizer.StopRecording()
+        h.visualizer.PublishRecording()
+    times, xq, xr = h.ned_states(simulator.get_context())
+    ulog = h.loggers.u.FindLog(simulator.get_context())
+    mlog = h.loggers.mode.FindLog(simulator.get_context())
     return {"t": times, "xq": xq, "xr": xr, "u_t": np.asarray(ulog.sample_times()), "u": np.asarray(ulog.data()).T,
-            "mode": np.asarray(mlog.data()).ravel(), "contact": np.array(h["monitor"].samples).reshape(-1, 4),
+            "mode": np.asarray(mlog.data()).ravel(), "contact": np.array(h.monitor.samples).reshape(-1, 4),
             "controller": ctl, "quadrotor": qp, "rover": rp, "sim_time_s": float(t), "wall_s": wall,
             "build_s": build_s, "dock_z": -(rp.deck_height + qp.skid_height)}
 
 
 def docking_figures(sim, res, scenario) -> dict:
     """Figures like Figs. 5.2-5.9: states, inputs, 3-D trajectory, position error, solve times."""
+    from drake_coop.plants.quadrotor import ATTITUDE, BODY_RATES, DOWN, POSITION, THRUST, TORQUE, VELOCITY, YAW
+    from drake_coop.plants.rover import ROVER_POSITION
     from drake_coop.report import new_figure
 
     t, xq, xr, ctl = sim["t"], sim["xq"], sim["xr"], sim["controller"]
@@ -253,12 +247,13 @@ def docking_figures(sim, res, scenario) -> dict:
                 ax.axvline(tv, color=color, ls=":", lw=1, label=label)
 
     fig = new_figure(10, 7)
-    labels = (("p [m]", "xyz", 1.0), ("v [m/s]", ("v_x", "v_y", "v_z"), 1.0),
-              ("Euler angles [deg]", ("phi", "theta", "psi"), 180 / np.pi), ("omega [rad/s]", ("p", "q", "r"), 1.0))
-    for k, (ylabel, names, scale) in enumerate(labels):
+    labels = ((POSITION, "p [m]", "xyz", 1.0), (VELOCITY, "v [m/s]", ("v_x", "v_y", "v_z"), 1.0),
+              (ATTITUDE, "Euler angles [deg]", ("phi", "theta", "psi"), 180 / np.pi),
+              (BODY_RATES, "omega [rad/s]", ("p", "q", "r"), 1.0))
+    for k, (group, ylabel, names, scale) in enumerate(labels):
         ax = fig.add_subplot(2, 2, k + 1)
-        for j in range(3):
-            ax.plot(t, scale * xq[:, 3 * k + j], label=names[j])
+        for j, values in enumerate(xq[:, group].T):
+            ax.plot(t, scale * values, label=names[j])
         marks(ax)
         ax.set_xlabel("t [s]"), ax.set_ylabel(ylabel), ax.grid(alpha=0.3), ax.legend(fontsize=7)
     fig.suptitle(f"{scenario.name}: quadrotor states (NED, cf. Figs. 5.2 / 5.6)")
@@ -266,22 +261,24 @@ def docking_figures(sim, res, scenario) -> dict:
 
     fig = new_figure(10, 4)
     ax = fig.add_subplot(1, 2, 1)
-    ax.step(sim["u_t"], sim["u"][:, 0], where="post", color="tab:red")
+    ax.step(sim["u_t"], sim["u"][:, THRUST], where="post", color="tab:red")
     ax.set_xlabel("t [s]"), ax.set_ylabel("f_q [N]"), ax.grid(alpha=0.3)
     ax2 = fig.add_subplot(1, 2, 2)
-    for j, name in enumerate(("t_x", "t_y", "t_z")):
-        ax2.step(sim["u_t"], sim["u"][:, 1 + j], where="post", label=name)
+    for name, values in zip(("t_x", "t_y", "t_z"), sim["u"][:, TORQUE].T):
+        ax2.step(sim["u_t"], values, where="post", label=name)
     ax2.set_xlabel("t [s]"), ax2.set_ylabel("t_q [N m]"), ax2.grid(alpha=0.3), ax2.legend(fontsize=7)
     fig.suptitle("inputs (cf. Figs. 5.3 / 5.7)")
     figs["inputs"] = fig
 
     fig = new_figure(7, 6)
     ax = fig.add_subplot(111, projection="3d")
-    ax.plot(xq[:, 0], xq[:, 1], -xq[:, 2], color="tab:blue", label="quadrotor")
-    ax.plot(xr[:, 0], xr[:, 1], 0 * xr[:, 0], color="tab:green", label="rover")
+    north, east, down = xq[:, POSITION].T
+    ax.plot(north, east, -down, color="tab:blue", label="quadrotor")
+    ax.plot(*xr[:, ROVER_POSITION].T, np.zeros(len(xr)), color="tab:green", label="rover")
     step = max(1, len(t) // 25)
-    ax.quiver(xq[::step, 0], xq[::step, 1], -xq[::step, 2], np.cos(xq[::step, 8]), np.sin(xq[::step, 8]),
-              0 * xq[::step, 8], length=0.5, color="tab:red", label="heading u_1")
+    yaw = xq[::step, YAW]
+    ax.quiver(north[::step], east[::step], -xq[::step, DOWN], np.cos(yaw), np.sin(yaw), 0 * yaw, length=0.5,
+              color="tab:red", label="heading u_1")
     ax.set_xlabel("x (north) [m]"), ax.set_ylabel("y (east) [m]"), ax.set_zlabel("altitude [m]")
     ax.legend(fontsize=7)
     ax.set_title("trajectory and heading (cf. Figs. 5.4 / 5.5)")
@@ -319,6 +316,7 @@ def docking_figures(sim, res, scenario) -> dict:
 def run_dock(scenario, out_dir="results/dock", source: str = ""):
     """Run a dock study and write its results folder; returns the results document (a dict)."""
     from drake_coop.mpc.docking_metrics import docking_metrics, percentiles_ms
+    from drake_coop.plants.quadrotor import THRUST, TILT, TORQUE, V_DOWN, V_HORIZONTAL
     from drake_coop.report import write_results
 
     meshcat, meshcat_note = None, ""
@@ -339,23 +337,23 @@ def run_dock(scenario, out_dir="results/dock", source: str = ""):
     lo, hi = qp.input_bounds()
     u = sim["u"]
     violations = {"input_bounds": int(np.sum((u < lo - 1e-6) | (u > hi + 1e-6))),
-                  "tilt_over_bound_samples": int(np.sum(np.degrees(np.abs(sim["xq"][:, 6:8])).max(axis=1)
+                  "tilt_over_bound_samples": int(np.sum(np.degrees(np.abs(sim["xq"][:, TILT])).max(axis=1)
                                                         > scenario.lmpc.tilt_max_deg + 1e-6)),
-                  "speed_over_bound_samples": int(np.sum((np.abs(sim["xq"][:, 5]) > ctl.lmpc.options.speed_z_max + 1e-6)
-                                                         | (np.abs(sim["xq"][:, 3:5]).max(axis=1)
+                  "speed_over_bound_samples": int(np.sum((np.abs(sim["xq"][:, V_DOWN]) > ctl.lmpc.options.speed_z_max + 1e-6)
+                                                         | (np.abs(sim["xq"][:, V_HORIZONTAL]).max(axis=1)
                                                             > ctl.lmpc.options.speed_xy_max + 1e-6))),
                   "ground_contact": m["ground_contact"], "lmpc_failures": ctl.log["lmpc_failures"],
                   "nmpc_failures": ctl.log["nmpc_failures"], "max_soft_constraint_slack": ctl.log["slack_max"]}
-    ut, low = sim["u_t"], u[:, 0] < 0.01 * qp.mass * qp.gravity
+    ut, low = sim["u_t"], u[:, THRUST] < 0.01 * qp.mass * qp.gravity
     free_fall = 0.0                                     # first stretch of zero thrust, if it starts at once
     start = int(np.argmax(low)) if low.any() else -1
     if start >= 0 and ut[start] <= 0.1:
         rest = np.nonzero(~low[start:])[0]
         free_fall = float(ut[start + rest[0]] - ut[start]) if rest.size else float(ut[-1] - ut[start])
     comparison = {"initial_free_fall_s": free_fall, "dissertation_free_fall_s": scenario.reference.free_fall_s,
-                  "max_thrust_N": float(u[:, 0].max()), "dissertation_max_thrust_N": scenario.reference.thrust_max_N,
-                  "torque_min_Nm": u[:, 1:].min(axis=0), "torque_max_Nm": u[:, 1:].max(axis=0),
-                  "max_descent_speed_mps": float(sim["xq"][:, 5].max()),
+                  "max_thrust_N": float(u[:, THRUST].max()), "dissertation_max_thrust_N": scenario.reference.thrust_max_N,
+                  "torque_min_Nm": u[:, TORQUE].min(axis=0), "torque_max_Nm": u[:, TORQUE].max(axis=0),
+                  "max_descent_speed_mps": float(sim["xq"][:, V_DOWN].max()),
                   "switch_time_s": ctl.log["switch_time"],
                   "dissertation_switch_time_s": scenario.reference.transition_time_s if scenario.nmpc.enabled else None}
     out = Path(out_dir)

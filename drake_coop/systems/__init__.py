@@ -8,7 +8,7 @@ scenario files and no code.
 from drake_coop.systems.agent import AgentSystem, AgentSystem_, StateSpaceController
 from drake_coop.systems.cooperative import MakeCooperativeDiagram
 from drake_coop.systems.gains import SwitchedGain
-from drake_coop.systems.docking import MakeDockingDiagram
+from drake_coop.systems.docking import DockingConfig, DockingDiagram, MakeDockingDiagram, set_initial_state
 from drake_coop.systems.interconnect import AdjacencyInterconnect, AdjacencyInterconnect_, delay_periods
 from drake_coop.systems.iqc import (IqcFilter, IqcFilter_, IqcIntegral, IqcIntegral_, MakeDeadZone, MakeSaturation,
                                     attach_iqc_monitor)
@@ -19,7 +19,8 @@ from drake_coop.systems.simulate import linearize_ports, simulate_step
 __all__ = [
     "AgentSystem", "AgentSystem_", "StateSpaceController", "LpvAgentSystem",
     "AdjacencyInterconnect", "AdjacencyInterconnect_", "delay_periods",
-    "MakeCooperativeDiagram", "linearize_ports", "simulate_step", "SwitchedGain", "MakeDockingDiagram",
+    "MakeCooperativeDiagram", "linearize_ports", "simulate_step", "SwitchedGain", "MakeDockingDiagram", "DockingConfig",
+    "DockingDiagram", "set_initial_state",
     "IqcFilter", "IqcFilter_", "IqcIntegral", "IqcIntegral_", "attach_iqc_monitor", "MakeDeadZone", "MakeSaturation",
     "MakeNestedFlightDiagram", "simulate_nested_flight",
 ]

@@ -15,7 +15,8 @@ The Diagram holds a MultibodyPlant (discrete, SAP, point contact) with the quadr
 * optionally a Meshcat visualizer (recorded; bind Meshcat to localhost).
 
 The MPC objects (warm starts, the programs updated in place) live in the Python systems, so one
-Diagram is simulated by one Simulator at a time.
+Diagram is simulated by one Simulator at a time. The LeafSystems are in
+:mod:`drake_coop.systems.docking_systems` (re-exported here).
 """
 
 from __future__ import annotations
@@ -25,13 +26,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drake_coop.plants.quadrotor import N_X, QuadrotorParams, quadrotor_state_from_plant, rotor_mixer
-from drake_coop.plants.rover import RoverParams, rover_generalized_forces, rover_state_from_plant
+from drake_coop.errors import DimensionError
+from drake_coop.plants.quadrotor import N_X, QuadrotorParams, rotor_mixer
+from drake_coop.plants.rover import N_XR, ROVER_JOINTS, RoverParams
+from drake_coop.systems.docking_systems import (MODE_CODES, Agent, ContactMonitor, LmpcController, NmpcPlanner,
+                                                PlantStateToNed, RoverSpeedController, RoverTraction)
 
-__all__ = ["DockingConfig", "PlantStateToNed", "NmpcPlanner", "LmpcController", "RoverSpeedController",
-           "RoverTraction", "ContactMonitor", "MakeDockingDiagram", "models_package_xml", "set_initial_state"]
+__all__ = ["DockingConfig", "DockingDiagram", "DockingLoggers", "PlantStateToNed", "NmpcPlanner", "LmpcController",
+           "RoverSpeedController", "RoverTraction", "ContactMonitor", "MakeDockingDiagram", "models_package_xml",
+           "set_initial_state", "Agent", "MODE_CODES"]
 
 
 def models_package_xml() -> Path:
@@ -72,172 +76,64 @@ class DockingConfig:
     meshcat: object = None
 
 
-class PlantStateToNed(LeafSystem):
-    """The plant state -> the NED state of the quadrotor (5.1) (``agent="quadrotor"``, 12) or the
-    rover (5.2) (``agent="rover"``, 5). Evaluated only when a controller samples it."""
+@dataclass(frozen=True)
+class DockingLoggers:
+    """The Diagram's vector logs: the plant ``state`` (every ``log_period``), the quadrotor input
+    ``u`` and the controller ``mode`` (every LMPC step), the rover's traction ``u_r``."""
 
-    def __init__(self, plant, agent: str):
-        super().__init__()
-        nq = plant.num_positions()
-        self._agent = agent
-        if agent == "quadrotor":
-            body = plant.GetBodyByName("base_link", plant.GetModelInstanceByName("quadrotor"))
-            self._iq, self._iv = body.floating_positions_start(), nq + body.floating_velocities_start_in_v()
-            size = N_X
-        elif agent == "rover":
-            j = [plant.GetJointByName(n) for n in ("rover_x", "rover_y", "rover_yaw")]
-            self._jq = [jj.position_start() for jj in j]
-            self._jv = [nq + jj.velocity_start() for jj in j]
-            size = 5
-        else:
-            from drake_coop.errors import GroupError
-
-            raise GroupError(f"PlantStateToNed: agent must be 'quadrotor' or 'rover', got {agent!r}")
-        self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-        self.DeclareVectorOutputPort(f"x_{agent}", size, self._calc)
-
-    def _calc(self, context, output):
-        s = self.get_input_port(0).Eval(context)
-        if self._agent == "quadrotor":
-            output.SetFromVector(quadrotor_state_from_plant(s[self._iq:self._iq + 7], s[self._iv:self._iv + 6]))
-        else:
-            output.SetFromVector(rover_state_from_plant(s[self._jq], s[self._jv]))
+    state: object
+    u: object
+    mode: object
+    u_r: object
 
 
-class NmpcPlanner(LeafSystem):
-    """NMPC trigger every ``M_u dt_nmpc``: output ``x_nmpc`` = ``[valid, t_0..t_Mu, x_0..x_Mu]``."""
+@dataclass(frozen=True)
+class DockingDiagram:
+    """What :func:`MakeDockingDiagram` returns: the Diagram and handles to its parts.
 
-    def __init__(self, controller):
-        super().__init__()
-        self.controller = controller
-        nm = controller.nmpc
-        self._Mu = nm.Mu
-        self._size = 1 + (self._Mu + 1) * (1 + N_X)
-        self.DeclareVectorInputPort("x_i", N_X)
-        self.DeclareVectorInputPort("x_j", 5)
-        state = self.DeclareDiscreteState(self._size)
-        self.DeclareStateOutputPort("x_nmpc", state)
-        self.DeclarePeriodicDiscreteUpdateEvent(nm.Mu * nm.options.dt, 0.0, self._update)
+    Attributes
+    ----------
+    diagram : pydrake.systems.framework.Diagram
+    plant : pydrake.multibody.plant.MultibodyPlant
+    lmpc : LmpcController
+    nmpc : NmpcPlanner or None
+        None in the LMPC-only case.
+    monitor : ContactMonitor
+    loggers : DockingLoggers
+    visualizer : pydrake.geometry.MeshcatVisualizer or None
+    quadrotor_model : pydrake.multibody.tree.ModelInstanceIndex
+    build_s : float
+        Seconds spent building.
+    """
 
-    def _update(self, context, discrete_state):
-        x, xr = self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)
-        plan = self.controller.nmpc_update(context.get_time(), x, xr)
-        if plan is not None:
-            discrete_state.set_value(np.concatenate([[1.0], plan[0], plan[1].ravel()]))
+    diagram: object
+    plant: object
+    lmpc: LmpcController
+    nmpc: NmpcPlanner | None
+    monitor: ContactMonitor
+    loggers: DockingLoggers
+    visualizer: object
+    quadrotor_model: object
+    build_s: float
 
-    def unpack(self, value):
-        """``(times, states)`` from an ``x_nmpc`` vector, or None when not valid."""
-        v = np.asarray(value)
-        if v[0] < 0.5:
-            return None
-        k = self._Mu + 1
-        return v[1:1 + k], v[1 + k:].reshape(k, N_X)
-
-
-class LmpcController(LeafSystem):
-    """The follower's LMPC with the selector and touchdown: output ``u = [f, tau]`` (held)."""
-
-    def __init__(self, controller, planner: NmpcPlanner | None = None):
-        super().__init__()
-        self.controller, self._planner = controller, planner
-        self.DeclareVectorInputPort("x_i", N_X)
-        self.DeclareVectorInputPort("x_j", 5)
-        self.DeclareVectorInputPort("x_nmpc", planner._size if planner is not None else 1)
-        state = self.DeclareDiscreteState(BasicVector(controller.lmpc.params.hover_input()))
-        self.DeclareStateOutputPort("u", state)
-        mode = self.DeclareDiscreteState(1)              # 0 nmpc branch, 1 lmpc branch, 2 landed
-        self.DeclareStateOutputPort("mode", mode)
-        self.DeclarePeriodicDiscreteUpdateEvent(controller.lmpc.options.dt, 0.0, self._update)
-
-    def _update(self, context, discrete_state):
-        x, xr = self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)
-        plan = None
-        if self._planner is not None:
-            plan = self._planner.unpack(self.get_input_port(2).Eval(context))
-        u = self.controller.lmpc_update(context.get_time(), x, xr, plan=plan)
-        discrete_state.get_mutable_vector(0).SetFromVector(u)
-        code = {"nmpc": 0.0, "lmpc": 1.0, "landed": 2.0}[self.controller.mode]
-        discrete_state.get_mutable_vector(1).SetFromVector([code])
-
-
-class RoverSpeedController(LeafSystem):
-    """The rover's own motion loop: command ``[v, w]`` -> traction ``[f_r1, f_r2]`` (periodic)."""
-
-    def __init__(self, params: RoverParams, k_v: float, k_w: float, period: float):
-        super().__init__()
-        self._p, self._kv, self._kw = params, k_v, k_w
-        self.DeclareVectorInputPort("x_r", 5)
-        self.DeclareVectorInputPort("command", 2)
-        state = self.DeclareDiscreteState(2)
-        self.DeclareStateOutputPort("u_r", state)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-
-    def _update(self, context, discrete_state):
-        x, cmd = self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)
-        p = self._p
-        f = p.mass * self._kv * (cmd[0] - x[3])
-        tau = p.inertia_z * self._kw * (cmd[1] - x[4])          # about down: b (f2 - f1)
-        d = tau / p.half_track
-        u = np.clip([(f - d) / 2, (f + d) / 2], -p.force_max, p.force_max)
-        discrete_state.get_mutable_vector(0).SetFromVector(u)
-
-
-class RoverTraction(LeafSystem):
-    """Traction forces and tyre side grip -> the rover's joint actuation ``[F_x, F_y, tau_z]``."""
-
-    def __init__(self, plant, params: RoverParams):
-        super().__init__()
-        nq = plant.num_positions()
-        j = [plant.GetJointByName(n) for n in ("rover_x", "rover_y", "rover_yaw")]
-        self._jq = [jj.position_start() for jj in j]
-        self._jv = [nq + jj.velocity_start() for jj in j]
-        self._p = params
-        self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-        self.DeclareVectorInputPort("u_r", 2)
-        self.DeclareVectorOutputPort("actuation", 3, self._calc)
-
-    def _calc(self, context, output):
-        s = self.get_input_port(0).Eval(context)
-        output.SetFromVector(rover_generalized_forces(s[self._jq], s[self._jv], self.get_input_port(1).Eval(context),
-                                                      self._p))
-
-
-class ContactMonitor(LeafSystem):
-    """Records, every plant step, the deepest quadrotor-rover penetration and the contact force."""
-
-    def __init__(self, plant, period: float):
-        super().__init__()
-        quad = plant.GetModelInstanceByName("quadrotor")
-        rover = plant.GetModelInstanceByName("rover")
-        self._quad = {int(b) for b in plant.GetBodyIndices(quad)}
-        self._rover = {int(b) for b in plant.GetBodyIndices(rover)}
-        self.DeclareAbstractInputPort("contact_results", plant.get_contact_results_output_port().Allocate())
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
-        self.samples = []                                   # (t, depth_deck, force_z_deck, depth_ground)
-
-    def _publish(self, context):
-        res = self.get_input_port(0).Eval(context)
-        depth, fz, ground = 0.0, 0.0, 0.0
-        for k in range(res.num_point_pair_contacts()):
-            info = res.point_pair_contact_info(k)
-            a, b = int(info.bodyA_index()), int(info.bodyB_index())
-            if (a in self._quad and b in self._rover) or (b in self._quad and a in self._rover):
-                depth = max(depth, info.point_pair().depth)
-                fz += abs(info.contact_force()[2])
-            elif a in self._quad or b in self._quad:
-                ground = max(ground, info.point_pair().depth)
-        self.samples.append((context.get_time(), depth, fz, ground))
+    def ned_states(self, root_context):
+        """``(t, x_q, x_r)``: the logged plant states as the NED states of (5.1) and (5.2)."""
+        log = self.loggers.state.FindLog(root_context)
+        data = np.asarray(log.data())
+        to_q = PlantStateToNed.converter(self.plant, "quadrotor")
+        to_r = PlantStateToNed.converter(self.plant, "rover")
+        return (np.asarray(log.sample_times()), np.array([to_q(s) for s in data.T]).reshape(-1, N_X),
+                np.array([to_r(s) for s in data.T]).reshape(-1, N_XR))
 
 
 def MakeDockingDiagram(config: DockingConfig):
     """Build the docking Diagram: plant + contact, controllers, rover loop, loggers, Meshcat.
 
+    Every connection is made by port name (or a named accessor of a Drake system).
+
     Returns
     -------
-    diagram : pydrake.systems.framework.Diagram
-    handles : dict
-        ``plant``, ``lmpc`` / ``nmpc`` (LeafSystems), ``monitor``, ``loggers`` (``state``,
-        ``u``, ``mode``, ``u_r``), ``visualizer`` (or None) and ``build_s``.
+    DockingDiagram
     """
     from pydrake.geometry import Box, HalfSpace, MeshcatVisualizer, MeshcatVisualizerParams, Role
     from pydrake.math import RigidTransform
@@ -278,21 +174,21 @@ def MakeDockingDiagram(config: DockingConfig):
     x_q = builder.AddSystem(PlantStateToNed(plant, "quadrotor"))
     x_r = builder.AddSystem(PlantStateToNed(plant, "rover"))
     for s in (x_q, x_r):
-        builder.Connect(state_port, s.get_input_port(0))
+        builder.Connect(state_port, s.GetInputPort("plant_state"))
 
     ctl = config.controller
     planner = None
     if ctl.nmpc is not None and ctl.options.use_nmpc:
         planner = builder.AddSystem(NmpcPlanner(ctl))
-        builder.Connect(x_q.get_output_port(), planner.get_input_port(0))
-        builder.Connect(x_r.get_output_port(), planner.get_input_port(1))
+        builder.Connect(x_q.GetOutputPort("x_quadrotor"), planner.GetInputPort("x_i"))
+        builder.Connect(x_r.GetOutputPort("x_rover"), planner.GetInputPort("x_j"))
     lmpc = builder.AddSystem(LmpcController(ctl, planner))
-    builder.Connect(x_q.get_output_port(), lmpc.get_input_port(0))
-    builder.Connect(x_r.get_output_port(), lmpc.get_input_port(1))
+    builder.Connect(x_q.GetOutputPort("x_quadrotor"), lmpc.GetInputPort("x_i"))
+    builder.Connect(x_r.GetOutputPort("x_rover"), lmpc.GetInputPort("x_j"))
     if planner is not None:
-        builder.Connect(planner.get_output_port(), lmpc.get_input_port(2))
+        builder.Connect(planner.GetOutputPort("x_nmpc"), lmpc.GetInputPort("x_nmpc"))
     else:
-        builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(), lmpc.get_input_port(2))
+        builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(), lmpc.GetInputPort("x_nmpc"))
     builder.Connect(lmpc.GetOutputPort("u"), mixer.get_input_port())
 
     # the rover's own motion command and speed loop
@@ -300,26 +196,26 @@ def MakeDockingDiagram(config: DockingConfig):
     speed = builder.AddSystem(RoverSpeedController(config.rover, config.rover_speed_gain, config.rover_yaw_gain,
                                                    config.rover_period))
     traction = builder.AddSystem(RoverTraction(plant, config.rover))
-    builder.Connect(x_r.get_output_port(), speed.get_input_port(0))
-    builder.Connect(cmd.get_output_port(), speed.get_input_port(1))
-    builder.Connect(state_port, traction.get_input_port(0))
-    builder.Connect(speed.get_output_port(), traction.get_input_port(1))
-    builder.Connect(traction.get_output_port(), plant.get_actuation_input_port(plant.GetModelInstanceByName("rover")))
+    builder.Connect(x_r.GetOutputPort("x_rover"), speed.GetInputPort("x_r"))
+    builder.Connect(cmd.get_output_port(), speed.GetInputPort("command"))
+    builder.Connect(state_port, traction.GetInputPort("plant_state"))
+    builder.Connect(speed.GetOutputPort("u_r"), traction.GetInputPort("u_r"))
+    builder.Connect(traction.GetOutputPort("actuation"),
+                    plant.get_actuation_input_port(plant.GetModelInstanceByName("rover")))
 
     monitor = builder.AddSystem(ContactMonitor(plant, config.time_step))
-    builder.Connect(plant.get_contact_results_output_port(), monitor.get_input_port(0))
-    loggers = {"state": LogVectorOutput(state_port, builder, config.log_period),
-               "u": LogVectorOutput(lmpc.GetOutputPort("u"), builder, ctl.lmpc.options.dt),
-               "mode": LogVectorOutput(lmpc.GetOutputPort("mode"), builder, ctl.lmpc.options.dt),
-               "u_r": LogVectorOutput(speed.get_output_port(), builder, config.log_period)}
+    builder.Connect(plant.get_contact_results_output_port(), monitor.GetInputPort("contact_results"))
+    loggers = DockingLoggers(LogVectorOutput(state_port, builder, config.log_period),
+                             LogVectorOutput(lmpc.GetOutputPort("u"), builder, ctl.lmpc.options.dt),
+                             LogVectorOutput(lmpc.GetOutputPort("mode"), builder, ctl.lmpc.options.dt),
+                             LogVectorOutput(speed.GetOutputPort("u_r"), builder, config.log_period))
     vis = None
     if config.meshcat is not None:
         vis = MeshcatVisualizer.AddToBuilder(builder, scene_graph, config.meshcat,
                                              MeshcatVisualizerParams(role=Role.kIllustration, publish_period=1 / 30))
     diagram = builder.Build()
     diagram.set_name("docking")
-    return diagram, {"plant": plant, "lmpc": lmpc, "nmpc": planner, "monitor": monitor, "loggers": loggers,
-                     "visualizer": vis, "quadrotor_model": quad, "build_s": time.perf_counter() - t0}
+    return DockingDiagram(diagram, plant, lmpc, planner, monitor, loggers, vis, quad, time.perf_counter() - t0)
 
 
 def set_initial_state(plant, plant_context, x_q, x_r) -> None:
@@ -330,16 +226,15 @@ def set_initial_state(plant, plant_context, x_q, x_r) -> None:
     from drake_coop.plants.quadrotor import plant_pose_from_state
 
     x_q, x_r = np.asarray(x_q, float), np.asarray(x_r, float)
-    if x_q.shape != (N_X,) or x_r.shape != (5,):
-        from drake_coop.errors import DimensionError
-
-        raise DimensionError(f"initial state: expected quadrotor (12,) and rover (5,), got {x_q.shape}, {x_r.shape}")
+    if x_q.shape != (N_X,) or x_r.shape != (N_XR,):
+        raise DimensionError(f"initial state: expected quadrotor ({N_X},) and rover ({N_XR},), got {x_q.shape}, "
+                             f"{x_r.shape}")
     R, p, w, v = plant_pose_from_state(x_q)
     body = plant.GetBodyByName("base_link", plant.GetModelInstanceByName("quadrotor"))
     plant.SetFreeBodyPose(plant_context, body, RigidTransform(RotationMatrix(R), p))
     plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity(w, v))
-    jx, jy, jyaw = (plant.GetJointByName(n) for n in ("rover_x", "rover_y", "rover_yaw"))
-    px, py, psi, vx, wz = x_r
+    jx, jy, jyaw = (plant.GetJointByName(n) for n in ROVER_JOINTS)
+    px, py, psi, vx, wz = x_r                          # (5.2): [p_x, p_y, Psi, v_x, w_z]
     jx.set_translation(plant_context, px)
     jy.set_translation(plant_context, -py)
     jyaw.set_angle(plant_context, -psi)

@@ -4,13 +4,15 @@ The pieces are assembled by hand through the public API (the studies ``drake-coo
 proximity`` / ``long-range`` do the same from a YAML scenario and write a full report):
 
 1. ``drake_coop.mpc.LinearMpc`` - the condensed LMPC (5.8)-(5.12) with task priorities
-   {P_p, P_v, P_e, P_w} = {2, 3, 1, 4} and the approach constraint, built once;
-2. ``drake_coop.mpc.nmpc.NonlinearMpc`` - the NMPC trajectory generator (5.6) (``--case
+   {P_p, P_v, P_e, P_w} = {2, 3, 1, 4} and the approach constraint, built once and solved by a
+   persistent OSQP workspace;
+2. ``drake_coop.mpc.NonlinearMpc`` - the NMPC trajectory generator (5.6) (``--case
    long-range`` only);
-3. ``drake_coop.mpc.selector.DockingController`` - the selector of Fig. 5.1 and touchdown;
-4. ``drake_coop.systems.docking.MakeDockingDiagram`` - MultibodyPlant (quadrotor, rover, ground,
-   contact), the controllers as LeafSystems, the rover's speed loop;
-5. ``drake_coop.mpc.docking_metrics.docking_metrics`` - docking judged from the physics.
+3. ``drake_coop.mpc.DockingController`` - the selector of Fig. 5.1 and touchdown;
+4. ``drake_coop.systems.MakeDockingDiagram`` - MultibodyPlant (quadrotor, rover, ground,
+   contact), the controllers as LeafSystems, the rover's speed loop; it returns a
+   ``DockingDiagram`` of handles (plant, controllers, loggers, the NED states of the log);
+5. ``drake_coop.mpc.docking_metrics`` - docking judged from the physics.
 
 Run ``python examples/docking/main.py --out results/docking_example`` (case 1 of (5.27), a few
 seconds) or add ``--case long-range`` for (5.28) and ``--meshcat`` for an HTML recording.
@@ -41,14 +43,11 @@ def main(argv=None) -> dict:
 
     from pydrake.systems.analysis import Simulator
 
-    from drake_coop.mpc import LinearMpc, LmpcOptions
-    from drake_coop.mpc.docking_metrics import docking_metrics, percentiles_ms, relative_states
-    from drake_coop.mpc.nmpc import NmpcOptions, NonlinearMpc
-    from drake_coop.mpc.selector import DockingController, SelectorOptions
-    from drake_coop.plants.quadrotor import QuadrotorParams, quadrotor_state_from_plant
-    from drake_coop.plants.rover import RoverParams, rover_state_from_plant
+    from drake_coop.mpc import (DockingController, LinearMpc, LmpcOptions, NmpcOptions, NonlinearMpc, SelectorOptions,
+                                docking_metrics, percentiles_ms, relative_states)
+    from drake_coop.plants import QuadrotorParams, RoverParams
     from drake_coop.report import atomic_write_bytes, new_figure
-    from drake_coop.systems.docking import DockingConfig, MakeDockingDiagram, set_initial_state
+    from drake_coop.systems import DockingConfig, MakeDockingDiagram, set_initial_state
 
     qp, rp = QuadrotorParams(), RoverParams()
     long_range = args.case == "long-range"
@@ -64,13 +63,12 @@ def main(argv=None) -> dict:
         params = MeshcatParams()
         params.host = "localhost"
         meshcat = Meshcat(params)
-    diagram, h = MakeDockingDiagram(DockingConfig(controller=ctl, rover_command=(0.5, 0.0), meshcat=meshcat))
-    plant = h["plant"]
-    simulator = Simulator(diagram)
+    h = MakeDockingDiagram(DockingConfig(controller=ctl, rover_command=(0.5, 0.0), meshcat=meshcat))
+    simulator = Simulator(h.diagram)
     x_q0, x_r0 = CASES[args.case]
-    set_initial_state(plant, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), x_q0, x_r0)
-    if h["visualizer"] is not None:
-        h["visualizer"].StartRecording(False)
+    set_initial_state(h.plant, h.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), x_q0, x_r0)
+    if h.visualizer is not None:
+        h.visualizer.StartRecording(False)
     t, t0 = 0.0, time.perf_counter()
     while t < args.time_limit:
         t = min(t + 0.5, args.time_limit)
@@ -79,23 +77,15 @@ def main(argv=None) -> dict:
             break
     wall = time.perf_counter() - t0
 
-    log = h["loggers"]["state"].FindLog(simulator.get_context())
-    data, times = log.data(), log.sample_times()
-    body = plant.GetBodyByName("base_link")
-    nq = plant.num_positions()
-    iq, iv = body.floating_positions_start(), nq + body.floating_velocities_start_in_v()
-    jr = [plant.GetJointByName(n) for n in ("rover_x", "rover_y", "rover_yaw")]
-    xq = np.array([quadrotor_state_from_plant(s[iq:iq + 7], s[iv:iv + 6]) for s in data.T])
-    xr = np.array([rover_state_from_plant(s[[j.position_start() for j in jr]],
-                                          s[[nq + j.velocity_start() for j in jr]]) for s in data.T])
-    m = docking_metrics(times, xq, xr, np.array(h["monitor"].samples), dock_z, qp.mass)
+    times, xq, xr = h.ned_states(simulator.get_context())
+    m = docking_metrics(times, xq, xr, np.array(h.monitor.samples), dock_z, qp.mass)
     rel, _ = relative_states(xq, xr, dock_z)
 
     out = Path(args.out)
     fig = new_figure(6.4, 4.0)
     ax = fig.add_subplot(111)
-    for j, name in enumerate("xyz"):
-        ax.plot(times, rel[:, j], label=f"{name}_q - {name}_dock (NED)")
+    for name, values in zip("xyz", rel.T):
+        ax.plot(times, values, label=f"{name}_q - {name}_dock (NED)")
     ax.set_xlabel("t [s]"), ax.set_ylabel("position error [m]"), ax.grid(True, alpha=0.3), ax.legend()
     ax.set_title(f"{args.case}: docked = {m['docked']}, t_dock = {m['time_to_dock_s']:.2f} s")
     import io
@@ -104,8 +94,8 @@ def main(argv=None) -> dict:
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     png = atomic_write_bytes(out / "docking_error.png", buf.getvalue())
     if meshcat is not None:
-        h["visualizer"].StopRecording()
-        h["visualizer"].PublishRecording()
+        h.visualizer.StopRecording()
+        h.visualizer.PublishRecording()
         (out / "meshcat_recording.html").write_text(meshcat.StaticHtml(), encoding="utf-8")
     lm = percentiles_ms(ctl.log["lmpc_ms"])
     nm = percentiles_ms(ctl.log["nmpc_ms"])
