@@ -93,7 +93,8 @@ class OsqpSettings:
         Seconds per solve (OSQP's default: none).
     polish_retries : int
         When polishing fails, continue ADMM from its last iterate with the tolerances times
-        ``retry_factor`` and polish again, up to this many times. A warm-started solve meets the
+        ``retry_factor`` and polish again, up to this many times (not when the residuals already
+        meet the tighter tolerance: polishing then fails only because the ADMM point is as good). A warm-started solve meets the
         tolerance sooner, from an iterate whose guess of the active set can be wrong; polishing
         then fails and the ADMM point is returned, as inaccurate as the tolerance allows.
     retry_factor : float
@@ -257,7 +258,7 @@ class OsqpWorkspace:
         self._data = d = qp.read()
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
-        self._solver = self._osqp.OSQP()
+        self._solver = self._osqp.OSQP(algebra="builtin")   # QDLDL on the CPU (no probing for others)
         self._solver.setup(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
@@ -317,8 +318,10 @@ class OsqpWorkspace:
             res = self._solver.solve(raise_error=False)
             iterations, k = int(res.info.iter), 0
             while st.polishing and res.info.status_polish < 0 and k < st.polish_retries:
+                f = st.retry_factor ** (k + 1)
+                if max(res.info.prim_res, res.info.dual_res) <= st.eps_abs * f:
+                    break                               # as accurate as a retry would stop at
                 k += 1
-                f = st.retry_factor ** k
                 self._solver.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
                 self._solver.warm_start(x=np.array(res.x), y=np.array(res.y))
                 res = self._solver.solve(raise_error=False)
