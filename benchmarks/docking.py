@@ -8,6 +8,9 @@
    step (the step minus the time inside OSQP, resp. Drake's Solve), OSQP iterations, the
    workspace's own breakdown (reading the program, OSQP's update, OSQP's solve), and the applied
    inputs against each other and against Clarabel's interior-point solution of the same QPs.
+   Every time is reported as wall clock and as the thread's CPU time (``time.thread_time``): on a
+   loaded machine the wall clock includes the time spent waiting for a core, the CPU time does
+   not (it is the wall time the step would take on an idle core, caches aside).
 2. ``closed_loop``: both cases simulated in MultibodyPlant with each path: docking outcome and
    per-step times of the run itself.
 3. ``variants``: LMPC on recorded states in further ways (no warm start, a new ``LinearMpc``
@@ -98,61 +101,101 @@ def _simulate(study, path):
     return sim, summary, calls
 
 
-class _WorkspaceLog:
-    """Keeps the OsqpResult of every workspace solve of one LinearMpc."""
+@contextlib.contextmanager
+def _cpu_clocks():
+    """Thread CPU time spent in OSQP's update and solve calls (the Python ``osqp`` interface),
+    accumulated in the yielded dict: wall-clock times on a loaded machine include the time the
+    process waits for a core, CPU times do not."""
+    import osqp
 
-    def __init__(self, mpc):
-        self.results, ws = [], mpc._workspace
-        solve = ws.solve
+    acc = {"update": 0.0, "solve": 0.0}
+    update, solve = osqp.OSQP.update, osqp.OSQP.solve
 
-        def logged(*a, **k):
-            r = solve(*a, **k)
-            self.results.append(r)
-            return r
+    def timed(name, f):
+        def call(self, *a, **k):
+            t0 = time.thread_time()
+            try:
+                return f(self, *a, **k)
+            finally:
+                acc[name] += time.thread_time() - t0
+        return call
 
-        ws.solve = logged
+    osqp.OSQP.update, osqp.OSQP.solve = timed("update", update), timed("solve", solve)
+    try:
+        yield acc
+    finally:
+        osqp.OSQP.update, osqp.OSQP.solve = update, solve
+
+
+def _timed_solver(mpc, acc):
+    """Accumulate the thread CPU time of ``mpc``'s QP solve (Drake's Solve or the workspace)."""
+    solve_qp = mpc._solve_qp
+
+    def call(*a, **k):
+        t0 = time.thread_time()
+        try:
+            return solve_qp(*a, **k)
+        finally:
+            acc["qp"] += time.thread_time() - t0
+
+    mpc._solve_qp = call
 
 
 def _lmpc_paths(calls, repeats):
+    """Replay the recorded LMPC calls through both paths, interleaved; wall and CPU times."""
     qp = QuadrotorParams()
     exact = LinearMpc(qp, LmpcOptions(solver="clarabel"))
     u_exact = np.array([exact.solve(x, u, r, dock=d, warm_start=False).u for x, u, r, d in calls])
-    rows = {name: {"step": [], "solve": [], "iters": [], "u": []} for name in ("before", "after")}
-    ws_parts = {"read_and_update_ms": [], "osqp_update_ms": [], "osqp_solve_ms": [], "python_ms": []}
-    for rep in range(repeats):
-        mpcs = {"before": LinearMpc(qp, LmpcOptions(qp_backend="drake")), "after": LinearMpc(qp, LmpcOptions())}
-        log = _WorkspaceLog(mpcs["after"])
-        for i, (x, u, r, d) in enumerate(calls):
-            for name in (("before", "after") if i % 2 else ("after", "before")):
-                s = mpcs[name].solve(x, u, r, dock=d)
-                row = rows[name]
-                row["step"].append(s.step_ms), row["solve"].append(s.solve_ms), row["iters"].append(s.iterations)
-                if rep == 0:
-                    row["u"].append(s.u)
-                if name == "after":
-                    w = log.results[-1]
-                    ws_parts["read_and_update_ms"].append(1e3 * (w.update_s - w.osqp_update_s))
-                    ws_parts["osqp_update_ms"].append(1e3 * w.osqp_update_s)
-                    ws_parts["osqp_solve_ms"].append(1e3 * w.solve_s)
-                    ws_parts["python_ms"].append(s.step_ms - 1e3 * (w.osqp_update_s + w.solve_s))
+    keys = ("step", "solve", "iters", "u", "cpu_step", "cpu_qp", "cpu_osqp_update", "cpu_osqp_solve")
+    rows = {name: {k: [] for k in keys} for name in ("before", "after")}
+    with _cpu_clocks() as osqp_acc:
+        for rep in range(repeats):
+            mpcs = {"before": LinearMpc(qp, LmpcOptions(qp_backend="drake")), "after": LinearMpc(qp, LmpcOptions())}
+            accs = {name: {"qp": 0.0} for name in mpcs}
+            for name, m in mpcs.items():
+                _timed_solver(m, accs[name])
+            for i, (x, u, r, d) in enumerate(calls):
+                for name in (("before", "after") if i % 2 else ("after", "before")):
+                    row, acc = rows[name], accs[name]
+                    qp0, up0, so0 = acc["qp"], osqp_acc["update"], osqp_acc["solve"]
+                    c0 = time.thread_time()
+                    s = mpcs[name].solve(x, u, r, dock=d)
+                    row["cpu_step"].append(1e3 * (time.thread_time() - c0))
+                    row["cpu_qp"].append(1e3 * (acc["qp"] - qp0))
+                    row["cpu_osqp_update"].append(1e3 * (osqp_acc["update"] - up0))
+                    row["cpu_osqp_solve"].append(1e3 * (osqp_acc["solve"] - so0))
+                    row["step"].append(s.step_ms), row["solve"].append(s.solve_ms), row["iters"].append(s.iterations)
+                    if rep == 0:
+                        row["u"].append(s.u)
     n = len(calls)
     out = {"calls": n, "repeats": repeats}
     for name, row in rows.items():
-        step, solve = np.array(row["step"]), np.array(row["solve"])
+        step, solve, cpu = np.array(row["step"]), np.array(row["solve"]), np.array(row["cpu_step"])
+        compiled = np.array(row["cpu_qp"]) if name == "before" else \
+            np.array(row["cpu_osqp_update"]) + np.array(row["cpu_osqp_solve"])
         u = np.array(row["u"])
         out[name] = {"step_ms": percentiles_ms(step), "solver_call_ms": percentiles_ms(solve),
                      "step_median_ms_per_repeat": [float(np.median(step[k * n:(k + 1) * n])) for k in range(repeats)],
-                     "python_outside_solver_call_ms_median": float(np.median(step - solve)),
+                     "cpu_step_ms": percentiles_ms(cpu),
+                     "cpu_step_median_ms_per_repeat": [float(np.median(cpu[k * n:(k + 1) * n])) for k in range(repeats)],
+                     "cpu_solver_call_ms_median": float(np.median(row["cpu_qp"])),
+                     "cpu_python_share_ms_median": float(np.median(cpu - compiled)),
                      "osqp_iterations": {"median": float(np.median(row["iters"])), "mean": float(np.mean(row["iters"])),
                                          "p95": float(np.percentile(row["iters"], 95))},
                      "applied_input_error_vs_clarabel": {"max": float(np.abs(u - u_exact).max()),
                                                          "p99": float(np.percentile(np.abs(u - u_exact).max(axis=1), 99))}}
-    out["after"]["workspace_breakdown_ms_median"] = {k: float(np.median(v)) for k, v in ws_parts.items()}
+        if name == "after":
+            out[name]["cpu_breakdown_ms_median"] = {
+                "osqp_update": float(np.median(row["cpu_osqp_update"])),
+                "osqp_solve": float(np.median(row["cpu_osqp_solve"])),
+                "workspace_reading_program": float(np.median(np.array(row["cpu_qp"]) - compiled)),
+                "lmpc_outside_workspace": float(np.median(cpu - np.array(row["cpu_qp"])))}
     ub, ua = np.array(rows["before"]["u"]), np.array(rows["after"]["u"])
     out["applied_input_after_minus_before"] = {"max_per_channel": np.abs(ua - ub).max(axis=0),
                                                "max": float(np.abs(ua - ub).max()),
                                                "median_of_step_max": float(np.median(np.abs(ua - ub).max(axis=1)))}
-    out["step_median_ratio_after_over_before"] = out["after"]["step_ms"]["median"] / out["before"]["step_ms"]["median"]
+    for kind in ("step_ms", "cpu_step_ms"):
+        out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
     return out
 
 
@@ -160,14 +203,16 @@ def _nmpc_paths(calls, repeats):
     if not calls:
         return {"calls": 0}
     qp = QuadrotorParams()
-    rows = {name: {"step": [], "solve": [], "X": [], "ok": 0} for name in ("before", "after")}
+    rows = {name: {"step": [], "solve": [], "cpu": [], "X": [], "ok": 0} for name in ("before", "after")}
     for rep in range(repeats):
         nms = {name: NonlinearMpc(qp, NmpcOptions(dynamics_constraints=p["dynamics_constraints"]))
                for name, p in (("before", BEFORE), ("after", AFTER))}
         for i, c in enumerate(calls):
             for name in (("before", "after") if i % 2 else ("after", "before")):
+                c0 = time.thread_time()
                 s = nms[name].solve(*c)
                 row = rows[name]
+                row["cpu"].append(1e3 * (time.thread_time() - c0))
                 row["step"].append(s.step_ms), row["solve"].append(s.solve_ms)
                 row["ok"] += s.success
                 if rep == 0:
@@ -176,10 +221,12 @@ def _nmpc_paths(calls, repeats):
     for name, row in rows.items():
         step, solve = np.array(row["step"]), np.array(row["solve"])
         out[name] = {"step_ms": percentiles_ms(step), "solver_ms": percentiles_ms(solve),
+                     "cpu_step_ms": percentiles_ms(row["cpu"]),
                      "python_outside_solver_ms_median": float(np.median(step - solve)), "successes": row["ok"]}
     out["trajectory_after_minus_before_max"] = float(max(np.abs(a - b).max()
                                                          for a, b in zip(rows["after"]["X"], rows["before"]["X"])))
-    out["step_median_ratio_after_over_before"] = out["after"]["step_ms"]["median"] / out["before"]["step_ms"]["median"]
+    for kind in ("step_ms", "cpu_step_ms"):
+        out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
     return out
 
 

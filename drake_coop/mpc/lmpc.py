@@ -324,16 +324,12 @@ class LinearMpc:
             self._Az[:, self._n_box:] = 0.0
             b = self._b_nodock - X0 @ self._C_all.T
             A_csc, take = self._A_csc_nodock, self._A_take_nodock
-        b, lin = b.ravel(), self._lin.evaluator()
-        if self._workspace is not None and self._ws_dock == (dock is not None):
-            # the workspace reads this matrix dense on its pattern: pass it dense (no conversions)
-            lin.UpdateCoefficients(self._Abuf.reshape(-1, Mm + 2)[self._keep], self._lin_lb, b[self._keep])
-        else:
-            np.take(self._Abuf.ravel(), take, out=A_csc.data)
-            lin.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
-            if self._workspace is not None:                 # the other pattern: rebuilt explicitly
-                self._workspace.rebuild()
-                self._ws_dock = dock is not None
+        b = b.ravel()
+        np.take(self._Abuf.ravel(), take, out=A_csc.data)
+        self._lin.evaluator().UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
+        if self._workspace is not None and self._ws_dock != (dock is not None):
+            self._workspace.rebuild()                       # on the other pattern (explicitly)
+            self._ws_dock = dock is not None
         lb, ub, uz = self._lb, self._ub, u_c / self._dm
         lb[:Mm].reshape(M, m)[:] = self._zmin - uz
         ub[:Mm].reshape(M, m)[:] = self._zmax - uz
