@@ -7,7 +7,7 @@ from drake_coop.errors import DimensionError
 from drake_coop.mpc import LinearMpc, LmpcOptions, target_horizon
 from drake_coop.mpc.nmpc import NmpcOptions, NonlinearMpc
 from drake_coop.mpc.selector import DockingController, Selector, SelectorOptions
-from drake_coop.plants.quadrotor import QuadrotorParams, quadrotor_dynamics
+from drake_coop.plants.quadrotor import POSITION, TILT, QuadrotorParams, quadrotor_dynamics
 
 P = QuadrotorParams()
 
@@ -31,9 +31,9 @@ def test_nmpc_trajectory_obeys_euler_dynamics_bounds_and_moves_towards_the_targe
     np.testing.assert_allclose(sol.U[nmpc.Mu:], np.tile(sol.U[nmpc.Mu - 1], (nmpc.M - nmpc.Mu, 1)))  # control horizon
     lo, hi = P.input_bounds()
     assert np.all(sol.U >= lo - 1e-6) and np.all(sol.U <= hi + 1e-6)
-    assert np.all(np.abs(sol.X[1:, 6:8]) <= np.deg2rad(25) + 1e-6)
-    d0 = np.linalg.norm(ref[0, :3] - x[:3])
-    assert np.linalg.norm(ref[-1, :3] - sol.X[-1, :3]) < d0
+    assert np.all(np.abs(sol.X[1:, TILT]) <= np.deg2rad(25) + 1e-6)
+    d0 = np.linalg.norm(ref[0, POSITION] - x[POSITION])
+    assert np.linalg.norm(ref[-1, POSITION] - sol.X[-1, POSITION]) < d0
     times, states = sol.control_horizon_part(nmpc.Mu)
     np.testing.assert_allclose(times, dt * np.arange(1, 4))
     # warm-started re-solve from the state M_u steps on
@@ -47,7 +47,7 @@ def test_selector_switches_at_e_d_and_latches():
     sel = Selector(SelectorOptions(e_d=2.0, dock_z=-0.23))
     rover = np.array([0.0, 0.0, 0.0, 0.5, 0.0])
     far, near = np.zeros(12), np.zeros(12)
-    far[:3], near[:3] = [3.0, 0.0, -0.23], [1.5, 0.0, -0.23]
+    far[POSITION], near[POSITION] = [3.0, 0.0, -0.23], [1.5, 0.0, -0.23]
     assert sel.distance(far, rover) == pytest.approx(3.0)
     assert sel.update(far, rover) == "nmpc"
     assert sel.update(near, rover) == "lmpc"
@@ -65,8 +65,22 @@ def test_controller_cuts_motors_on_touchdown_and_follows_the_nmpc_plan(nmpc):
     u = ctl.lmpc_update(0.0, x, rover)
     assert u.shape == (4,) and ctl.log["lmpc_failures"] == 0
     x_on = np.zeros(12)
-    x_on[:3] = [5.0, 5.0, -0.23]
+    x_on[POSITION] = [5.0, 5.0, -0.23]
     ctl.selector.proximity = True
     np.testing.assert_array_equal(ctl.lmpc_update(1.0, x_on, rover), np.zeros(4))
     assert ctl.mode == "landed" and ctl.log["landed_time"] == 1.0
     assert ctl.nmpc_update(1.2, x_on, rover) is None
+
+
+def test_split_dynamics_constraints_give_the_per_step_trajectory(nmpc):
+    """One constraint per state group and step (position rows linear) is the same NLP as one
+    12-row constraint per step: the same trajectory within SNOPT's tolerance."""
+    x = np.zeros(12)
+    x[POSITION] = [0.0, 0.0, -10.0]
+    ref = target_horizon(np.array([3.0, 2.0, 0.0, 0.5, 0.0]), -0.23, nmpc.options.dt, nmpc.M)
+    per_step = NonlinearMpc(P, NmpcOptions(dynamics_constraints="per_step"))
+    a = nmpc.solve(x, P.hover_input(), ref, warm_start=False)
+    b = per_step.solve(x, P.hover_input(), ref, warm_start=False)
+    assert a.success and b.success
+    assert len(nmpc.prog.GetAllConstraints()) > len(per_step.prog.GetAllConstraints())
+    np.testing.assert_allclose(a.X, b.X, atol=1e-3)

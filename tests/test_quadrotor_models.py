@@ -169,3 +169,24 @@ def test_closed_form_linearization_equals_dynamics_and_autodiff(seed):
     np.testing.assert_allclose(f, quadrotor_dynamics(x, u, P), rtol=1e-14, atol=1e-13)
     np.testing.assert_allclose(Ac, A, rtol=0, atol=1e-12)
     np.testing.assert_allclose(Bc, B, rtol=0, atol=1e-12)
+
+
+def test_named_state_layout_is_the_one_of_5_1():
+    """The named groups of plants.quadrotor / plants.rover against the layout written out above."""
+    from drake_coop.plants import quadrotor as q
+    from drake_coop.plants import rover as r
+
+    idx = np.arange(12)
+    assert idx[q.POSITION].tolist() == [0, 1, 2] and idx[q.VELOCITY].tolist() == [3, 4, 5]
+    assert idx[q.ATTITUDE].tolist() == [6, 7, 8] and idx[q.BODY_RATES].tolist() == [9, 10, 11]
+    assert (q.ROLL, q.PITCH, q.YAW, q.YAW_RATE, q.DOWN, q.V_DOWN) == (6, 7, 8, 11, 2, 5)
+    assert idx[q.TILT].tolist() == [6, 7] and idx[q.HORIZONTAL].tolist() == [0, 1]
+    assert idx[q.V_HORIZONTAL].tolist() == [3, 4]
+    assert (q.THRUST, np.arange(4)[q.TORQUE].tolist()) == (0, [1, 2, 3])
+    x = np.zeros(12)
+    x[q.VELOCITY] = [1.0, -2.0, 0.5]
+    np.testing.assert_allclose(quadrotor_dynamics(x, P.hover_input(), P)[q.POSITION], x[q.VELOCITY])
+    xr = np.array([1.0, 2.0, 0.3, 0.5, 0.1])
+    f = rover_dynamics(xr, np.zeros(2))
+    np.testing.assert_allclose(f[r.ROVER_POSITION], 0.5 * np.array([math.cos(0.3), math.sin(0.3)]))
+    assert f[r.ROVER_HEADING] == xr[r.ROVER_YAW_RATE] and xr[r.ROVER_SPEED] == 0.5
