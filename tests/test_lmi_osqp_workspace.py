@@ -116,10 +116,16 @@ def test_warm_start_reduces_iterations():
     assert iters[True][0].sum() < 0.7 * iters[False][0].sum()
     # an explicit primal-dual start at the solution converges at the first termination test
     prog, x, h = _random_qp(3, n=30, m_in=20)
-    ws = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1}))
+    one = OsqpSettings(**{**settings.__dict__, "check_termination": 1})
+    ws = OsqpWorkspace(prog, one)
     first = ws.solve()
-    again = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1})).solve(first.x, first.y)
+    again = OsqpWorkspace(prog, one).solve(first.x, first.y)
     assert again.iterations < max(3, first.iterations // 5)
+    assert ws.solve().iterations < max(3, first.iterations // 5)      # its own previous solution
+    ws.reset_warm_start()                               # from zero again (rho keeps its adaptation)
+    cold = ws.solve()
+    assert cold.iterations > 2 * again.iterations
+    np.testing.assert_allclose(cold.x, first.x, atol=1e-4)
 
 
 def test_variable_scale_and_a_binding_with_a_repeated_variable():

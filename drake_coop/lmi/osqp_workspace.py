@@ -267,6 +267,10 @@ class OsqpWorkspace:
             self._y = None
         return time.perf_counter() - t0
 
+    def reset_warm_start(self) -> None:
+        """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
+        self._x, self._y = np.zeros(self._qp.n), np.zeros(self._qp.m)
+
     @property
     def num_rows(self) -> int:
         """Rows of OSQP's ``A`` (linear constraints, then bounded variables)."""
