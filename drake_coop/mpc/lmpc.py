@@ -45,7 +45,12 @@ do not depend on ``Delta u_0`` after one Euler step) are bounds on their slack i
 ``X`` of the solution is computed when read. Measured on the recorded proximity-docking states
 (same process, interleaved, machine loaded by two other jobs): step median 2.0 ms against 2.6 ms
 before (Python outside the solver 0.31 against 0.72 ms; Drake + OSQP ~1.6 ms, of which OSQP's
-setup, redone by Drake on every Solve, 0.44 ms).
+setup, redone by Drake on every Solve, 0.44 ms). With the persistent workspace
+(``benchmarks/docking.py --parts paths``: the 148 + 195 recorded LMPC calls of both docking runs
+replayed three times through both paths, interleaved, on a 2-core machine at load 9-12): OSQP
+iterations median 10 / 5 instead of 75 / 90, thread CPU time per step 0.55-0.69 of the Drake
+path's, the applied inputs within 1.1e-3 of the Drake path's and as close to Clarabel's solution
+(at most 1.7e-3).
 """
 
 from __future__ import annotations
@@ -377,5 +382,7 @@ class LinearMpc:
         return bool(result.is_success()), result.GetSolution(), iters, float(result.get_optimal_cost())
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start (the previous plan, and the workspace's primal and dual)."""
         self._U_prev = None
+        if self._workspace is not None:
+            self._workspace.reset_warm_start()
