@@ -94,9 +94,10 @@ class OsqpSettings:
     polish_retries : int
         When polishing fails, continue ADMM from its last iterate with the tolerances times
         ``retry_factor`` and polish again, up to this many times (not when the residuals already
-        meet the tighter tolerance: polishing then fails only because the ADMM point is as good). A warm-started solve meets the
-        tolerance sooner, from an iterate whose guess of the active set can be wrong; polishing
-        then fails and the ADMM point is returned, as inaccurate as the tolerance allows.
+        meet the tighter tolerance: polishing then fails only because the ADMM point is as
+        good). A warm-started solve meets the tolerance sooner, from an iterate whose guess of the
+        active set can be wrong; polishing then fails and the ADMM point is returned, as
+        inaccurate as the tolerance allows.
     retry_factor : float
         Tolerance factor of each retry, in (0, 1).
     """
