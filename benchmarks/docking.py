@@ -40,7 +40,7 @@ from drake_coop.mpc import (LinearMpc, LmpcOptions, NmpcOptions, NonlinearMpc, a
                             percentiles_ms, relative_states, target_horizon)
 from drake_coop.mpc.docking_metrics import CONTACT_FORCE, CONTACT_TIME
 from drake_coop.plants import QuadrotorParams
-from drake_coop.plants.quadrotor import HORIZONTAL, YAW
+from drake_coop.plants.quadrotor import HORIZONTAL, POSITION, YAW
 from drake_coop.report import to_jsonable
 from drake_coop.report.atomic import atomic_write_text
 from drake_coop.scenario import default_scenario
@@ -250,7 +250,8 @@ def _lmpc_variants(sim, n_steps):
             if rebuild:
                 mpc = LinearMpc(qp, opts)
             ref = align_yaw(target_horizon(xr, dock_z + 0.03, opts.dt, opts.horizon), x[YAW])
-            sol = mpc.solve(x, u, ref, dock=target_horizon(xr, dock_z, opts.dt, opts.horizon)[:, :3], warm_start=warm)
+            sol = mpc.solve(x, u, ref, dock=target_horizon(xr, dock_z, opts.dt, opts.horizon)[:, POSITION],
+                            warm_start=warm)
             times.append(1e3 * (time.perf_counter() - t0))
             u = sol.u
         out[name] = percentiles_ms(times)

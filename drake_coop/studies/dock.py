@@ -339,9 +339,9 @@ def run_dock(scenario, out_dir="results/dock", source: str = ""):
     violations = {"input_bounds": int(np.sum((u < lo - 1e-6) | (u > hi + 1e-6))),
                   "tilt_over_bound_samples": int(np.sum(np.degrees(np.abs(sim["xq"][:, TILT])).max(axis=1)
                                                         > scenario.lmpc.tilt_max_deg + 1e-6)),
-                  "speed_over_bound_samples": int(np.sum((np.abs(sim["xq"][:, V_DOWN]) > ctl.lmpc.options.speed_z_max + 1e-6)
-                                                         | (np.abs(sim["xq"][:, V_HORIZONTAL]).max(axis=1)
-                                                            > ctl.lmpc.options.speed_xy_max + 1e-6))),
+                  "speed_over_bound_samples": int(np.sum(
+                      (np.abs(sim["xq"][:, V_DOWN]) > ctl.lmpc.options.speed_z_max + 1e-6)
+                      | (np.abs(sim["xq"][:, V_HORIZONTAL]).max(axis=1) > ctl.lmpc.options.speed_xy_max + 1e-6))),
                   "ground_contact": m["ground_contact"], "lmpc_failures": ctl.log["lmpc_failures"],
                   "nmpc_failures": ctl.log["nmpc_failures"], "max_soft_constraint_slack": ctl.log["slack_max"]}
     ut, low = sim["u_t"], u[:, THRUST] < 0.01 * qp.mass * qp.gravity
@@ -351,7 +351,8 @@ def run_dock(scenario, out_dir="results/dock", source: str = ""):
         rest = np.nonzero(~low[start:])[0]
         free_fall = float(ut[start + rest[0]] - ut[start]) if rest.size else float(ut[-1] - ut[start])
     comparison = {"initial_free_fall_s": free_fall, "dissertation_free_fall_s": scenario.reference.free_fall_s,
-                  "max_thrust_N": float(u[:, THRUST].max()), "dissertation_max_thrust_N": scenario.reference.thrust_max_N,
+                  "max_thrust_N": float(u[:, THRUST].max()),
+                  "dissertation_max_thrust_N": scenario.reference.thrust_max_N,
                   "torque_min_Nm": u[:, TORQUE].min(axis=0), "torque_max_Nm": u[:, TORQUE].max(axis=0),
                   "max_descent_speed_mps": float(sim["xq"][:, V_DOWN].max()),
                   "switch_time_s": ctl.log["switch_time"],

@@ -178,7 +178,7 @@ class ContactMonitor(LeafSystem):
             a, b = int(info.bodyA_index()), int(info.bodyB_index())
             if (a in self._quad and b in self._rover) or (b in self._quad and a in self._rover):
                 depth = max(depth, info.point_pair().depth)
-                fz += abs(info.contact_force()[2])
+                fz += abs(info.contact_force()[2])          # z of Drake's z-up world: the normal force
             elif a in self._quad or b in self._quad:
                 ground = max(ground, info.point_pair().depth)
         self.samples.append((context.get_time(), depth, fz, ground))
