@@ -194,6 +194,12 @@ class OsqpResult:
         return self.x[self._prog.FindDecisionVariableIndices(v.ravel())].reshape(v.shape)
 
 
+def _same(a, b) -> bool:
+    """Bitwise equal arrays of the same size (a memory comparison that stops at the first
+    difference; a -0.0 for a 0.0 counts as a change, which only costs an update)."""
+    return a.tobytes() == b.tobytes()
+
+
 class _Silent:
     """A stdout that drops what OSQP prints regardless of ``verbose``."""
 
@@ -352,13 +358,13 @@ class OsqpWorkspace:
     def _update(self, d) -> None:
         """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern)."""
         d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
-        if not np.array_equal(d.q, d0.q):
+        if not _same(d.q, d0.q):
             kw["q"] = d.q if unit else d.q * s
-        if not (np.array_equal(d.l, d0.l) and np.array_equal(d.u, d0.u)):
+        if not (_same(d.l, d0.l) and _same(d.u, d0.u)):
             kw["l"], kw["u"] = d.l, d.u
-        if not np.array_equal(d.P, d0.P):
+        if not _same(d.P, d0.P):
             kw["Px"] = d.P if unit else d.P * self._p_fac
-        if not np.array_equal(d.A, d0.A):
+        if not _same(d.A, d0.A):
             kw["Ax"] = d.A if unit else d.A * self._a_fac
         if kw:
             t0 = time.perf_counter()

@@ -124,6 +124,8 @@ class QpData:
         # dense where that is small (pybind's scipy conversion costs more than the copy then)
         self._unique = [[_distinct(v) for v in g] for g in self._var_idx]
         self._p_plain = [_distinct(d) and bool(np.all(w == 1.0)) for d, w in zip(self._p_dest, self._p_w)]
+        # every cost writes its own entries of P: assign instead of accumulating
+        self._p_disjoint = _distinct(np.concatenate(self._p_dest)) if self._p_dest else True
         self._box_plain = [_distinct(r) for r in self._box_rows]
         self._a_dense = [self._dense_reader(S, d) for S, d in zip(self._a_flat, self._a_dest)]
         # one dense constraint (the usual condensed MPC): A's values in one gather from a buffer
@@ -163,7 +165,9 @@ class QpData:
         for b, v, u, src, w, dest, plain in zip(self._quad, self._var_idx[0], self._unique[0], self._p_src,
                                                  self._p_w, self._p_dest, self._p_plain):
             e = b.evaluator()
-            if plain:
+            if plain and self._p_disjoint:
+                P[dest] = e.Q().ravel(order="F")[src]
+            elif plain:
                 P[dest] += e.Q().ravel(order="F")[src]
             else:
                 P += np.bincount(dest, w * e.Q().ravel(order="F")[src], minlength=P.size)
