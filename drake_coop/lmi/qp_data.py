@@ -83,6 +83,9 @@ class QpData:
         self._lin = list(prog.linear_costs())
         self._cons = list(prog.linear_constraints()) + list(prog.linear_equality_constraints())
         self._boxes = list(prog.bounding_box_constraints())
+        # the evaluators, held once (UpdateCoefficients / set_bounds change these same objects)
+        self._quad_e, self._lin_e, self._cons_e, self._boxes_e = (
+            [b.evaluator() for b in g] for g in (self._quad, self._lin, self._cons, self._boxes))
         self.counts = self.structure_counts(prog)
         idx = lambda b: np.asarray(prog.FindDecisionVariableIndices(b.variables()), int)
         # P: each quadratic cost's upper-triangle entries (local a <= c) -> global (min, max);
@@ -162,9 +165,8 @@ class QpData:
         """
         P = np.zeros(self._nnz[0])
         q, const = np.zeros(self.n), 0.0
-        for b, v, u, src, w, dest, plain in zip(self._quad, self._var_idx[0], self._unique[0], self._p_src,
+        for e, v, u, src, w, dest, plain in zip(self._quad_e, self._var_idx[0], self._unique[0], self._p_src,
                                                  self._p_w, self._p_dest, self._p_plain):
-            e = b.evaluator()
             if plain and self._p_disjoint:
                 P[dest] = e.Q().ravel(order="F")[src]
             elif plain:
@@ -173,8 +175,7 @@ class QpData:
                 P += np.bincount(dest, w * e.Q().ravel(order="F")[src], minlength=P.size)
             _add(q, v, u, e.b())
             const += e.c()
-        for b, v, u in zip(self._lin, self._var_idx[1], self._unique[1]):
-            e = b.evaluator()
+        for e, v, u in zip(self._lin_e, self._var_idx[1], self._unique[1]):
             _add(q, v, u, e.a())
             const += e.b()
         lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
@@ -182,8 +183,7 @@ class QpData:
             A = self._read_one(lo, hi)
         else:
             A = self._read_all(lo, hi)
-        for b, rows, plain in zip(self._boxes, self._box_rows, self._box_plain):
-            e = b.evaluator()
+        for e, rows, plain in zip(self._boxes_e, self._box_rows, self._box_plain):
             if plain:
                 lo[rows] = np.maximum(lo[rows], e.lower_bound())
                 hi[rows] = np.minimum(hi[rows], e.upper_bound())
@@ -194,7 +194,7 @@ class QpData:
 
     def _read_one(self, lo, hi) -> np.ndarray:
         buf, gidx, n_box = self._one
-        e = self._cons[0].evaluator()
+        e = self._cons_e[0]
         D = e.GetDenseA()
         if D.shape != self._a_dense[0][0]:
             self._pattern_changed(0, e)
@@ -209,8 +209,7 @@ class QpData:
         A = np.zeros(self._nnz[1])
         A[self._a_box] = 1.0
         r0 = 0
-        for k, (b, dest, dense) in enumerate(zip(self._cons, self._a_dest, self._a_dense)):
-            e = b.evaluator()
+        for k, (e, dest, dense) in enumerate(zip(self._cons_e, self._a_dest, self._a_dense)):
             if dense is not None:
                 D = e.GetDenseA()
                 vals = D.ravel(order="F")[dense[1]]
