@@ -164,6 +164,7 @@ class LinearMpc:
         self._lin_lb = np.full(self._keep.size, -np.inf)
         self._lin = prog.AddLinearConstraint(self._A_csc, self._lin_lb, np.zeros(self._keep.size), self._vars)
         self.prog = prog
+        self._cost_e, self._lin_e, self._box_e = (b.evaluator() for b in (self._cost, self._lin, self._box))
         self._workspace, self._ws_dock = None, True         # the workspace's pattern: with dock rows
         if o.solver == "osqp" and o.qp_backend == "workspace":
             from drake_coop.lmi.osqp_workspace import OsqpWorkspace
@@ -316,7 +317,7 @@ class LinearMpc:
         wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
         wr[M - 1] = self._PM_g @ e0[M - 1]
         np.matmul(wr.ravel(), Hf, out=self._bc)
-        self._cost.evaluator().UpdateCoefficients(Qc, self._bc, 0.0, True)
+        self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
         X0 = x + Gd[1:]
         if dock is not None:
@@ -331,7 +332,7 @@ class LinearMpc:
             A_csc, take = self._A_csc_nodock, self._A_take_nodock
         b = b.ravel()
         np.take(self._Abuf.ravel(), take, out=A_csc.data)
-        self._lin.evaluator().UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
+        self._lin_e.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
         if self._workspace is not None and self._ws_dock != (dock is not None):
             self._workspace.rebuild()                       # on the other pattern (explicitly)
             self._ws_dock = dock is not None
@@ -340,7 +341,7 @@ class LinearMpc:
         ub[:Mm].reshape(M, m)[:] = self._zmax - uz
         for j, rows in enumerate(self._const_rows):
             lb[Mm + j] = max(0.0, -float(b[rows].min())) if rows.size else 0.0
-        self._box.evaluator().set_bounds(lb, ub)
+        self._box_e.set_bounds(lb, ub)
         guess = None
         if warm_start and self._U_prev is not None:
             guess = np.zeros(Mm + 2)
