@@ -19,10 +19,13 @@ row per variable that a bounding box bounds (the tightest bounds of all boxes on
 Sparsity: the pattern of ``A`` is the stored pattern of each constraint's sparse matrix (Drake
 keeps explicit zeros); Drake stores a quadratic cost's Hessian dense, so by default every entry of
 its upper triangle is in ``P``'s pattern (``hessian_pattern="nonzero"`` keeps only the nonzeros
-at set-up). A later change of pattern (a new entry, a dropped one, another number of rows) is
-refused with a :class:`~drake_coop.errors.DimensionError` (``on_pattern_change="raise"``), or
-rebuilds the workspace, reported in the result (``"rebuild"``); :meth:`OsqpWorkspace.rebuild`
-does it explicitly. Anything but a convex QP (other costs or constraints, integer variables, a
+at set-up). A later change of pattern -- a nonzero outside it, another number of rows, and for a
+constraint read sparse also a dropped entry -- is refused with a
+:class:`~drake_coop.errors.DimensionError` (``on_pattern_change="raise"``), or rebuilds the
+workspace, reported in the result (``"rebuild"``); :meth:`OsqpWorkspace.rebuild` does it
+explicitly. (A small constraint matrix is read dense, a copy cheaper than pybind's conversion to
+scipy; an entry it no longer stores is then passed as an explicit zero: exact, and a rebuild drops
+it.) Anything but a convex QP (other costs or constraints, integer variables, a
 non-convex Hessian) is refused with an :class:`~drake_coop.errors.OptionError` naming it.
 
 Examples
