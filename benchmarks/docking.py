@@ -8,6 +8,8 @@
    step (the step minus the time inside OSQP, resp. Drake's Solve), OSQP iterations, the
    workspace's own breakdown (reading the program, OSQP's update, OSQP's solve), and the applied
    inputs against each other and against Clarabel's interior-point solution of the same QPs.
+   The calls are also replayed path by path (``blockwise``: all calls through one path, then the
+   other), as a controller runs them, without the other path's data in the caches in between.
    Every time is reported as wall clock and as the thread's CPU time (``time.thread_time``): on a
    loaded machine the wall clock includes the time spent waiting for a core, the CPU time does
    not (it is the wall time the step would take on an idle core, caches aside).
@@ -196,6 +198,26 @@ def _lmpc_paths(calls, repeats):
                                                "median_of_step_max": float(np.median(np.abs(ua - ub).max(axis=1)))}
     for kind in ("step_ms", "cpu_step_ms"):
         out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
+    out["blockwise"] = _blockwise(calls, repeats)
+    return out
+
+
+def _blockwise(calls, repeats):
+    """The same calls replayed path by path (all calls through one path, then the other, per
+    repeat): as a controller runs, without the other path's data in the caches between steps."""
+    qp = QuadrotorParams()
+    wall, cpu = {"before": [], "after": []}, {"before": [], "after": []}
+    for rep in range(repeats):
+        for name, opts in (("before", LmpcOptions(qp_backend="drake")), ("after", LmpcOptions())):
+            mpc = LinearMpc(qp, opts)
+            for x, u, r, d in calls:
+                c0 = time.thread_time()
+                s = mpc.solve(x, u, r, dock=d)
+                cpu[name].append(1e3 * (time.thread_time() - c0))
+                wall[name].append(s.step_ms)
+    out = {name: {"step_ms": percentiles_ms(wall[name]), "cpu_step_ms": percentiles_ms(cpu[name])} for name in wall}
+    out["cpu_step_ms_median_ratio_after_over_before"] = (out["after"]["cpu_step_ms"]["median"]
+                                                         / out["before"]["cpu_step_ms"]["median"])
     return out
 
 
