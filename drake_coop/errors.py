@@ -17,6 +17,7 @@ __all__ = [
     "NotWellPosedError",
     "EnvelopeError",
     "GraphError",
+    "OptionError",
 ]
 
 
@@ -25,7 +26,8 @@ class DrakeCoopError(Exception):
 
 
 class DimensionError(DrakeCoopError, ValueError):
-    """A matrix or signal has the wrong size; the message names it with expected and actual sizes."""
+    """A matrix or signal has the wrong size, or is not a finite real matrix; the message names it
+    with expected and actual sizes (or the offending entries)."""
 
 
 class GroupError(DrakeCoopError, KeyError):
@@ -70,3 +72,8 @@ class CertificateError(DrakeCoopError, RuntimeError):
 
 class GraphError(DrakeCoopError, ValueError):
     """A graph or adjacency matrix is invalid (negative weight, self loop, repeated edge ...)."""
+
+
+class OptionError(DrakeCoopError, ValueError):
+    """An option string or value not among the allowed ones (an unknown method, backend, executor,
+    a tolerance <= 0 or not finite); names the option, the value given and the allowed values."""

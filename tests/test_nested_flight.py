@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from drake_coop.errors import DimensionError, EnvelopeError, GroupError
+from drake_coop.errors import DimensionError, EnvelopeError, GroupError, OptionError
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.plants.f16 import f16_short_period
 from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_plant
@@ -183,7 +183,7 @@ def test_bad_inputs_raise(case):
         make(A, Ks, [K[0], K[1].rename(inputs={"y": "meas"}), K[2]])
     with pytest.raises(GroupError, match="lumped cooperative controller K"):
         make(A, Ks, K[0], method="lumped")
-    with pytest.raises(DimensionError, match="method"):
+    with pytest.raises(OptionError, match="method"):
         make(A, Ks, K, method="central")
     with pytest.raises(DimensionError, match="row 2"):
         make(5 * A, Ks, K)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.biped.dynamics import AslbDynamics
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 
 __all__ = ["adjacency", "laplacian", "laplacian_kron", "node_stack", "AgentTerms", "agent_terms",
            "partition", "assemble_lumped", "AGENT_OF_LEG", "LEG_OF_AGENT"]
@@ -123,7 +123,7 @@ def agent_terms(dyn: AslbDynamics, agent: int, q: dict, x) -> AgentTerms:
         The agent state (6 or 9).
     """
     if agent not in (1, 2, 3):
-        raise ValueError(f"agent must be 1, 2 or 3, got {agent!r}")
+        raise OptionError(f"agent must be 1, 2 or 3, got {agent!r}")
     t = dyn.terms(agent, q, x)
     n = 6 if agent == 1 else 9
     S = np.zeros((n, n - 6))

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 
 __all__ = ["ContactQP", "ContactPlan", "lipm_matrices"]
 
@@ -112,7 +112,7 @@ class ContactQP:
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
             raise ValueError(f"ContactQP: need n_p >= 2, n_n >= 2, 1 <= n_min <= n_n; got {n_p}, {n_n}, {n_min}")
         if second_term not in ("position", "velocity"):
-            raise ValueError(f"ContactQP: second_term must be 'position' or 'velocity', got {second_term!r}")
+            raise OptionError(f"ContactQP: second_term must be 'position' or 'velocity', got {second_term!r}")
         self.dt, self.n_max, self.n_p, self.n_min = dt, n_n, n_p, n_min
         n_n = n_n if n_future is None else int(n_future)
         if n_n < 2:

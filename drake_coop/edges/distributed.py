@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, StabilityError
+from drake_coop.errors import CertificateError, OptionError, StabilityError
 from drake_coop.edges.distributed_certify import (DistributedCertificate, certify_distributed,
                                                   rates_from_values)
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
@@ -165,7 +165,7 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
     """
     t0 = time.perf_counter()
     if objective not in ("sound", "theorem"):
-        raise DimensionError(f"synthesize_distributed: objective must be 'sound' or 'theorem', got {objective!r}")
+        raise OptionError(f"synthesize_distributed: objective must be 'sound' or 'theorem', got {objective!r}")
     U0 = np.asarray(coop.adjacency if upsilon0 is None else upsilon0, float)
     ex, owned = as_executor(executor)
     try:

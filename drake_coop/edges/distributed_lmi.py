@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from drake_coop.errors import DimensionError, GraphError
+from drake_coop.errors import DimensionError, GraphError, OptionError
 from drake_coop.lmi import AffineMatrix, Bmi, Formulation, bmat, he, split_quadratic, sym_bmat
 
 __all__ = ["EdgeSet", "formulation", "DEFAULT_MARGIN"]
@@ -139,9 +139,9 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
         The scale ``eps`` of the "young" split (fixed during one loop-2 run).
     """
     if split not in ("young", "engine"):
-        raise DimensionError(f"distributed synthesis: split must be 'young' or 'engine', got {split!r}")
+        raise OptionError(f"distributed synthesis: split must be 'young' or 'engine', got {split!r}")
     if channel not in ("sound", "theorem"):
-        raise DimensionError(f"distributed synthesis: channel must be 'sound' or 'theorem', got {channel!r}")
+        raise OptionError(f"distributed synthesis: channel must be 'sound' or 'theorem', got {channel!r}")
     if upsilon is None and y11 is None:
         raise DimensionError("distributed synthesis: with Upsilon variable, Y11 must be fixed (loop 2)")
     nz = blocks[0].n_z

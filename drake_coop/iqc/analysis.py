@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, StabilityError
+from drake_coop.errors import CertificateError, DimensionError, OptionError, StabilityError
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, bisect, he, sym_bmat
@@ -338,7 +338,7 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         else:
             out = bisect(feasible, 0.0, 1.0, rel_tol=rel_tol, expand=int(math.log2(gamma_max)) + 1)
     else:
-        raise DimensionError(f"robust_performance: search must be 'auto', 'kyp', 'margin', 'secant' or 'bisection', "
+        raise OptionError(f"robust_performance: search must be 'auto', 'kyp', 'margin', 'secant' or 'bisection', "
                              f"got {search!r}")
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, _named(ext_s, lam), cert, True, stats["build"], stats["solve"],

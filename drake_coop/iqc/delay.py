@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.iqc.multiplier import Multiplier
 from drake_coop.linear.statespace import StateSpace
 
@@ -102,7 +102,7 @@ class ConstantDelay(Multiplier):
         if not math.isfinite(T) or T <= 0.0:
             raise DimensionError(f"{owner}: max_delay must be finite and > 0, got {T}")
         if order not in _COVERS or isinstance(order, bool):
-            raise DimensionError(f"{owner}: order must be 1 or 2, got {order!r}")
+            raise OptionError(f"{owner}: order must be 1 or 2, got {order!r}")
         num, den = (c.copy() for c in _COVERS[order])
         if _gain is not None:
             num *= float(_gain) / num[0]

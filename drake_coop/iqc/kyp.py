@@ -42,7 +42,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 from drake_coop.iqc.analysis import LAMBDA_MIN, ExtendedSystem, RobustCertificate, _clip_lambdas, _lmi_matrix
 from drake_coop.lmi import LmiProblem
 from drake_coop.lmi.affine import AffineMatrix
@@ -181,7 +181,7 @@ def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = 
                 if at.requires_positive:
                     obj = obj - (1.0 / c) * lk
         else:
-            raise DimensionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
+            raise OptionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
         prob.minimize(obj)
     try:
         res = prob.solve(options)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.lmi.affine import AffineMatrix, bmat
 
 __all__ = ["LmiProblem", "Variable", "LmiConstraint", "ProgramData"]
@@ -161,7 +161,7 @@ class LmiProblem:
         if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
             raise DimensionError(f"LMI {name!r} is not symmetric")
         if sense not in ("<=", ">="):
-            raise DimensionError(f"LMI {name!r}: sense must be '<=' or '>=', got {sense!r}")
+            raise OptionError(f"LMI {name!r}: sense must be '<=' or '>=', got {sense!r}")
         G = F.symmetric_part()
         G = -G if sense == "<=" else G
         if margin:
@@ -181,7 +181,7 @@ class LmiProblem:
         elif sense == "==":
             self.equalities.append((name, e))
         else:
-            raise DimensionError(f"linear constraint {name!r}: sense must be <=, >= or ==")
+            raise OptionError(f"linear constraint {name!r}: sense must be <=, >= or ==")
 
     def minimize(self, expr):
         e = AffineMatrix.lift(expr, self)

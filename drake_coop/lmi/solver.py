@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, SolverUnavailableError
+from drake_coop.errors import CertificateError, InfeasibleError, OptionError, SolverUnavailableError
 
 __all__ = ["SolveOptions", "SolveStatus", "LmiResult", "Certificate", "solve", "available_backends",
            "BACKENDS"]
@@ -63,7 +63,7 @@ class SolveOptions:
 
     def __post_init__(self):
         if self.backend != "auto" and self.backend not in BACKENDS:
-            raise DimensionError(f"SolveOptions.backend must be 'auto' or one of {BACKENDS}, got {self.backend!r}")
+            raise OptionError(f"SolveOptions.backend must be 'auto' or one of {BACKENDS}, got {self.backend!r}")
 
     def drake_options(self, solver_id):
         """The same settings as pydrake SolverOptions for a Drake solver (the one conversion)."""

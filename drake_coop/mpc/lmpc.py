@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.errors import DimensionError, OptionError, SolverUnavailableError
 from drake_coop.mpc.condensed import prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY, state_subset_tasks
@@ -162,7 +162,7 @@ def make_qp_solver(name: str, eps: float = 1e-3):
     elif name == "clarabel":
         solver = ClarabelSolver()
     else:
-        raise SolverUnavailableError(f"QP solver {name!r}: expected 'osqp' or 'clarabel'")
+        raise OptionError(f"QP solver {name!r}: expected 'osqp' or 'clarabel'")
     if not solver.available():
         raise SolverUnavailableError(f"QP solver {name!r} is not available in this pydrake")
     return solver, opts

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.errors import DimensionError, OptionError, SolverUnavailableError
 from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY, state_subset_tasks
 from drake_coop.plants.quadrotor import N_U, N_X, QuadrotorParams, quadrotor_dynamics
 
@@ -156,7 +156,7 @@ class NonlinearMpc:
             opts.SetOption(IpoptSolver.id(), "max_iter", int(o.max_iterations))
             opts.SetOption(IpoptSolver.id(), "linear_solver", "spral")
         else:
-            raise SolverUnavailableError(f"NMPC solver {o.solver!r}: expected 'snopt' or 'ipopt'")
+            raise OptionError(f"NMPC solver {o.solver!r}: expected 'snopt' or 'ipopt'")
         if not self._solver.available():
             raise SolverUnavailableError(f"NMPC solver {o.solver!r} is not available in this pydrake")
         self._options = opts

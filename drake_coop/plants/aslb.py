@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 
 __all__ = ["AslbParameters", "LEGS", "LEG_SIGN", "JOINTS", "aslb_urdf", "aslb_model_dir",
            "aslb_urdf_path", "write_aslb_urdf", "DISSERTATION_FEET"]
@@ -124,7 +124,7 @@ class AslbParameters:
 
 def _leg(leg: str) -> str:
     if leg not in LEGS:
-        raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
+        raise OptionError(f"leg must be one of {LEGS}, got {leg!r}")
     return leg
 
 

@@ -81,7 +81,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError
+from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError, OptionError
 from drake_coop.graphs.graph import as_adjacency
 from drake_coop.iqc import ConstantDelay, NormBound, SlowlyVarying, Uncertainty
 from drake_coop.iqc.analysis import RobustPerformance, _named, _storage_psd, extended_system
@@ -132,7 +132,7 @@ class CooperativeDesign:
 
     def __post_init__(self):
         if self.tracking not in ("target", "leader"):
-            raise DimensionError(f"CooperativeDesign: tracking must be 'target' or 'leader', got {self.tracking!r}")
+            raise OptionError(f"CooperativeDesign: tracking must be 'target' or 'leader', got {self.tracking!r}")
         if self.handoff is not None and not (0 < self.handoff < 1):
             raise DimensionError(f"CooperativeDesign: handoff must be None or in (0, 1), got {self.handoff}")
         if self.synthesis_reduction is not None and not (0 <= self.synthesis_reduction < 1):
@@ -405,7 +405,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                 out = bisect(feasible, lo, first, rel_tol=rel_tol, expand=expand)
             cert = out.witness
         else:
-            raise DimensionError(f"mixed_robust_performance: search must be 'margin', 'secant' or 'bisection', "
+            raise OptionError(f"mixed_robust_performance: search must be 'margin', 'secant' or 'bisection', "
                                  f"got {search!r}")
     except InfeasibleError:
         return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0, history)

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg as sla
 
-from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
+from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, OptionError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
@@ -346,7 +346,7 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     if backoff < 0 or not math.isfinite(backoff):
         raise DimensionError(f"hinf_synthesis: backoff must be a finite number >= 0, got {backoff}")
     if method not in ("auto", "lmi", "riccati"):
-        raise ValueError(f"hinf_synthesis: method must be 'auto', 'lmi' or 'riccati', got {method!r}")
+        raise OptionError(f"hinf_synthesis: method must be 'auto', 'lmi' or 'riccati', got {method!r}")
     t0 = time.perf_counter()
     p0 = plant_parts(G, u, y)
     d = balance_states([(G.A, G.B, G.C)]) if balance and G.n_states else np.ones(G.n_states)

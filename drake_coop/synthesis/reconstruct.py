@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
+from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, OptionError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, hinf_bound, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate, RateCertificate
@@ -362,7 +362,7 @@ def controller_from_lyapunov(p, Xc: np.ndarray, options: SolveOptions | None = N
     "PrimalInfeasible" for it on ill-conditioned storages of the F-16 scaled plants).
     """
     if method not in ("projection", "explicit", "sdp"):
-        raise ValueError(f"controller_from_lyapunov: method must be 'projection', 'explicit' or 'sdp', got {method!r}")
+        raise OptionError(f"controller_from_lyapunov: method must be 'projection', 'explicit' or 'sdp', got {method!r}")
     if rate_terms:
         prob, nk, _ = _controller_lmi(p, Xc, rate_terms=rate_terms)
         try:

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, EnvelopeError, GroupError
+from drake_coop.errors import DimensionError, EnvelopeError, GroupError, OptionError
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.statespace import StateSpace
 
@@ -161,7 +161,7 @@ def _check(adjacency, inner, cooperative, method, delays, period, dead_zone, N_h
         raise DimensionError(f"nested flight: adjacency needs weights >= 0 and row sums <= 1 (the leader gets "
                              f"1 - s_i); row {i + 1} sums to {s[i]:.6g}")
     if method not in METHODS:
-        raise DimensionError(f"nested flight: method must be one of {METHODS}, got {method!r}")
+        raise OptionError(f"nested flight: method must be one of {METHODS}, got {method!r}")
     inner = list(inner) if isinstance(inner, (list, tuple)) else [inner] * N
     if len(inner) != N:
         raise DimensionError(f"nested flight: {len(inner)} inner controllers for N = {N} agents (adjacency)")
