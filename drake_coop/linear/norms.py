@@ -8,6 +8,10 @@ level, which raises the lower bound quadratically fast. The returned value is al
 singular value at an actual frequency (so never above the true norm); the loop stops when the
 Hamiltonian at ``(1 + 2 tol)`` times it has no imaginary-axis eigenvalue, which certifies the
 upper end.
+
+A pole on the imaginary axis makes the norm infinite. Poles are computed, so "on the axis" means
+within ``MARGINAL_RTOL * max(1, ||A||)`` of it (the consensus mode of a directed cycle with unit
+weights comes out at about +-1e-16): such a system gets ``inf``, like an unstable one.
 """
 
 from __future__ import annotations
@@ -18,9 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from drake_coop.errors import OptionError
 from drake_coop.linear.statespace import StateSpace
 
-__all__ = ["hinf_norm", "hinf_peak", "HinfNorm", "h2_norm", "sigma_max"]
+__all__ = ["hinf_norm", "hinf_peak", "HinfNorm", "h2_norm", "sigma_max", "MARGINAL_RTOL", "marginal_threshold"]
+
+#: A pole with real part above ``-MARGINAL_RTOL * max(1, ||A||_1)`` is taken as on the imaginary axis.
+MARGINAL_RTOL = 1e3 * np.finfo(float).eps
 
 
 @dataclass(frozen=True)
@@ -42,7 +50,23 @@ def sigma_max(sys: StateSpace, omega) -> np.ndarray:
 def _sv(sys, w):
     if math.isinf(w):
         return float(np.linalg.norm(sys.D, 2)) if sys.D.size else 0.0
-    return float(np.linalg.norm(sys.evaluate(1j * w), 2))
+    try:
+        return float(np.linalg.norm(sys.evaluate(1j * w), 2))
+    except np.linalg.LinAlgError:  # j w is a pole (to working precision)
+        return math.inf
+
+
+def _check_options(tol, max_iter, what="hinf_norm"):
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not math.isfinite(tol) \
+            or not 0 < tol < 1:
+        raise OptionError(f"{what}: tol must be a number in (0, 1), got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise OptionError(f"{what}: max_iter must be an integer >= 1, got {max_iter!r}")
+
+
+def marginal_threshold(A: np.ndarray) -> float:
+    """The real part above which a computed pole of ``A`` counts as on the imaginary axis."""
+    return MARGINAL_RTOL * max(1.0, float(np.linalg.norm(A, 1)) if A.size else 1.0)
 
 
 def _imag_crossings(sys: StateSpace, gamma: float, tol_re: float) -> np.ndarray:
@@ -69,7 +93,20 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
     ----------
     sys : StateSpace
     tol : float
-        Relative accuracy: the certified interval is [value, value * (1 + 2 tol)].
+        Relative accuracy, in (0, 1): the certified interval is [value, value * (1 + 2 tol)].
+    max_iter : int
+        Most level-set iterations (>= 1).
+
+    Returns
+    -------
+    HinfNorm
+        ``inf`` with the frequency of the pole for an unstable system, or one with a pole on the
+        imaginary axis (within :func:`marginal_threshold`).
+
+    Raises
+    ------
+    OptionError
+        ``tol`` not in (0, 1) or not a number, ``max_iter`` < 1.
 
     Examples
     --------
@@ -78,13 +115,14 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
     >>> round(hinf_norm(G), 8)
     1.0
     """
+    _check_options(tol, max_iter, "hinf_peak")
     if sys.n_inputs == 0 or sys.n_outputs == 0:
         return HinfNorm(0.0, 0.0, 0, 0.0)
     if sys.n_states == 0:
         v = _sv(sys, math.inf)
         return HinfNorm(v, math.inf, 0, v)
     poles = sys.poles()
-    if np.any(poles.real >= 0):
+    if np.any(poles.real >= -marginal_threshold(sys.A)):
         return HinfNorm(math.inf, float(np.abs(poles[np.argmax(poles.real)].imag)), 0, math.inf)
     # initial lower bound: D, DC gain, and the pole frequencies (Bruinsma-Steinbuch start)
     cands = [math.inf, 0.0]
@@ -102,6 +140,8 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
     vals = [_sv(sys, w) for w in cands]
     k = int(np.argmax(vals))
     lb, w_peak = vals[k], cands[k]
+    if not math.isfinite(lb):  # a candidate frequency sits on a pole
+        return HinfNorm(math.inf, float(w_peak), 0, math.inf)
     it = 0
     ub = math.inf
     while it < max_iter:
@@ -136,7 +176,9 @@ def hinf_peak(sys: StateSpace, tol: float = 1e-10, max_iter: int = 100) -> HinfN
 
 
 def hinf_norm(sys: StateSpace, tol: float = 1e-10) -> float:
-    """H-infinity norm (Hamiltonian method); ``math.inf`` when the system is unstable."""
+    """H-infinity norm (Hamiltonian method); ``math.inf`` when the system is unstable or has a
+    pole on the imaginary axis (:func:`hinf_peak`); an OptionError for ``tol`` not in (0, 1)."""
+    _check_options(tol, 1, "hinf_norm")
     return hinf_peak(sys, tol=tol).value
 
 
@@ -144,7 +186,7 @@ def h2_norm(sys: StateSpace) -> float:
     """H2 norm ``sqrt(trace(C P C'))`` with P the controllability Gramian; inf when unstable or D != 0."""
     if sys.n_states == 0:
         return 0.0 if not np.any(sys.D) else math.inf
-    if not sys.is_stable():
+    if np.any(sys.poles().real >= -marginal_threshold(sys.A)):
         return math.inf
     if np.any(sys.D):
         return math.inf

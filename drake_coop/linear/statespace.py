@@ -104,6 +104,16 @@ class StateSpace:
 
     def __init__(self, A, B, C, D=None, *, inputs=None, outputs=None, states=None, name=""):
         owner = f"system {name!r}: " if name else ""
+        for label, M in (("A", A), ("B", B), ("C", C), ("D", D)):  # real numbers only: no str, complex, object
+            if M is None:
+                continue
+            try:
+                kind = np.asarray(M).dtype.kind
+            except ValueError:  # ragged nested lists
+                raise DimensionError(f"{owner}{label} must be a rectangular matrix of real numbers") from None
+            if kind not in "biuf":
+                raise DimensionError(f"{owner}{label} must be a matrix of real numbers, got "
+                                     f"{'complex' if kind == 'c' else 'text' if kind in 'US' else 'objects'} entries")
         A = np.zeros((0, 0)) if A is None else np.asarray(A, dtype=float)
         if A.size == 0:
             A = np.zeros((0, 0))
@@ -114,6 +124,10 @@ class StateSpace:
         B = np.asarray(B, dtype=float)
         C = np.asarray(C, dtype=float)
         if n == 0:
+            for label, M, axis in (("B", B, 0), ("C", C, 1)):  # a B or C given for no states is a mistake
+                if M.ndim == 2 and M.shape[axis] != 0:
+                    raise DimensionError(f"{owner}{label} must have {'0 rows' if axis == 0 else '0 columns'} "
+                                         f"(the system has no states), got shape {M.shape}")
             m = int(B.shape[1]) if B.ndim == 2 else (np.asarray(D).shape[1] if D is not None else 0)
             p = int(C.shape[0]) if C.ndim == 2 else (np.asarray(D).shape[0] if D is not None else 0)
             B = np.zeros((0, m))
@@ -123,6 +137,10 @@ class StateSpace:
             C = _as_matrix("C", C, cols=n, owner=owner)
         m, p = B.shape[1], C.shape[0]
         D = np.zeros((p, m)) if D is None else _as_matrix("D", D, rows=p, cols=m, owner=owner)
+        for label, M in (("A", A), ("B", B), ("C", C), ("D", D)):  # products of entries above 1e100 overflow
+            if M.size and float(np.max(np.abs(M))) > 1e100:
+                raise DimensionError(f"{owner}{label} has entries of size {float(np.max(np.abs(M))):.3g}, above "
+                                     "1e100, where products overflow; rescale the system's signals or states")
         self.A, self.B, self.C, self.D = A, B, C, D
         self.name = str(name)
         self.inputs = _groups(inputs, m, "input", DEFAULT_INPUT, owner)
