@@ -7,9 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from drake_coop.errors import DrakeCoopError, SolverUnavailableError
-from drake_coop.parallel import (DaskExecutor, Executor, ExecutorError, ExecutorUnavailableError, InlineExecutor,
-                                 ProcessExecutor, as_executor, from_spec, get_executor)
+from drake_coop.errors import DrakeCoopError, OptionError, SolverUnavailableError
+from drake_coop.parallel import (DaskExecutor, Executor, ExecutorError, ExecutorSpec, ExecutorUnavailableError,
+                                 InlineExecutor, ProcessExecutor, WorkerLostError, as_executor, check_spec, from_spec,
+                                 get_executor)
 
 HAVE_DASK = importlib.util.find_spec("dask") is not None and importlib.util.find_spec("distributed") is not None
 
@@ -103,7 +104,8 @@ def test_specs():
     assert isinstance(made, ProcessExecutor) and owned
     assert get_executor().kind == "inline"
     assert get_executor("process", workers=2).workers == 2
-    for bad in ("gpu", "process:0", "process:x", "inline:-1", 3):
+    for bad in ("gpu", "process:0", "process:x", "inline:-1", 3, "process:100000", "dask:-1", "tcp://host",
+                "udp://h:1", "tcp://h:0", "inline:2"):
         with pytest.raises(ExecutorError):
             from_spec(bad)
     with pytest.raises(ExecutorError):
@@ -113,6 +115,18 @@ def test_specs():
     with pytest.raises(ExecutorError):
         ProcessExecutor(workers=0)
     assert issubclass(ExecutorError, DrakeCoopError) and issubclass(ExecutorError, ValueError)
+    assert issubclass(ExecutorError, OptionError)
+
+
+def test_check_spec_forms():
+    assert check_spec("inline") == ExecutorSpec("inline")
+    assert check_spec("process") == ExecutorSpec("process", None)
+    assert check_spec("DASK:2") == ExecutorSpec("dask", 2)
+    assert check_spec("tcp://10.0.0.1:8786") == ExecutorSpec("dask", None, "tcp://10.0.0.1:8786")
+    with pytest.raises(ExecutorError, match="empty"):
+        check_spec(" ")
+    with pytest.raises(ExecutorError, match="unknown kind 'threads'.*process:N"):
+        check_spec("threads")
 
 
 def test_unpicklable_function_is_refused(executors):
@@ -148,17 +162,77 @@ def _thread_env(_):
 
 def test_process_workers_share_the_cores(monkeypatch):
     """Spawned workers get cores // workers threads in their libraries' pools; a user's setting stays."""
-    from drake_coop import parallel
+    from drake_coop.parallel import process
 
-    monkeypatch.setattr(parallel, "_SET_BY_US", set())
-    for v in parallel.THREAD_VARIABLES:
+    monkeypatch.setattr(process, "_SET_BY_US", set())
+    for v in process.THREAD_VARIABLES:
         monkeypatch.delenv(v, raising=False)
     monkeypatch.setenv("MKL_NUM_THREADS", "7")
-    monkeypatch.setattr(parallel, "_default_workers", lambda: 4)
-    ex = parallel.ProcessExecutor(workers=2)
+    monkeypatch.setattr(process, "default_workers", lambda: 4)
+    ex = process.ProcessExecutor(workers=2)
     try:
         env = ex.map(_thread_env, [0])[0]
     finally:
         ex.close()
     assert env["OPENBLAS_NUM_THREADS"] == "2" and env["OMP_NUM_THREADS"] == "2" and env["RAYON_NUM_THREADS"] == "2"
     assert env["MKL_NUM_THREADS"] == "7"
+
+
+# ------------------------------------------------------------------------------- dead workers
+def _kill_once(item):
+    """Item ``(x, marker)``: the first worker to run an item with a marker path kills itself
+    (SIGKILL, as the kernel's OOM killer would), the rerun computes ``_poly(x)``; ``(x, None)``
+    computes at once (after a short sleep, so that several items are in flight)."""
+    import os
+    import signal
+    import time
+
+    x, marker = item
+    if marker is not None:
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            pass
+        else:
+            os.close(fd)
+            os.kill(os.getpid(), signal.SIGKILL)
+    time.sleep(0.05)
+    return _poly(x)
+
+
+def _kill_always(item):
+    import os
+    import signal
+
+    x, die = item
+    if die:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _poly(x)
+
+
+DEAD_KINDS = ["process", pytest.param("dask", marks=pytest.mark.skipif(not HAVE_DASK, reason="no dask.distributed"))]
+
+
+@pytest.mark.parametrize("kind", DEAD_KINDS)
+def test_a_killed_worker_does_not_change_the_result(executors, kind, tmp_path):
+    items = [(x, str(tmp_path / "killed") if x == 5 else None) for x in range(12)]
+    seen = []
+    got = executors[kind].map(_kill_once, items, on_result=lambda k, v: seen.append(k))
+    assert (tmp_path / "killed").exists()  # a worker did die in the middle of the map
+    assert got == InlineExecutor().map(_poly, [x for x, _ in items])  # exactly the undisturbed result
+    assert sorted(seen) == list(range(12))
+    assert executors[kind].map(_poly, [1, 2]) == [_poly(1), _poly(2)]  # and the executor still works
+
+
+@pytest.mark.parametrize("kind", DEAD_KINDS)
+def test_an_item_that_kills_every_worker_is_named(executors, kind):
+    with pytest.raises(WorkerLostError, match="item 2: the worker process running it died") as info:
+        executors[kind].map(_kill_always, [(0, False), (1, False), (2, True), (3, False)])
+    assert info.value.task_index == 2
+    assert executors[kind].map(_poly, [3]) == [_poly(3)]
+
+
+def test_on_result_sees_every_item_inline():
+    seen = {}
+    assert InlineExecutor().map(_poly, [1, 2], on_result=seen.__setitem__) == [_poly(1), _poly(2)]
+    assert seen == {0: _poly(1), 1: _poly(2)}
