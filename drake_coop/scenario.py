@@ -13,7 +13,10 @@ Which dataclass a file belongs to (its ``study:`` key) is decided by the study r
 Supported field types: ``int``, ``float`` (an integer is accepted), ``bool``, ``str``,
 ``list[float]``, ``list[int]``, ``tuple[...]``, ``Optional[...]``, ``Literal[...]`` and nested
 dataclasses. Numbers such as ``1e-6`` are accepted for float fields (PyYAML reads them as strings) and
-a key given twice in one mapping is an error.
+a key given twice in one mapping is an error. Two generic rules hold for every field: a float must be
+finite (``.nan``, ``.inf`` are refused) unless the field says otherwise (``metadata=NONFINITE``), and
+an integer must fit int64. Sizes that set the run time (grid points, samples, runs, simulated time)
+are bounded in each dataclass with :func:`require_size`.
 
 Examples
 --------
@@ -39,6 +42,7 @@ drake_coop.errors.ScenarioError: grid.yaml: key 'sweep.points': must be >= 3, go
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import types
 import typing
@@ -49,8 +53,15 @@ import yaml
 
 from drake_coop.errors import ScenarioError
 
-__all__ = ["ScenarioValueError", "require", "read_yaml", "from_mapping", "load_dataclass", "scenario_to_dict",
-           "override_fields"]
+__all__ = ["ScenarioValueError", "require", "require_size", "read_yaml", "from_mapping", "load_dataclass",
+           "scenario_to_dict", "override_fields", "NONFINITE", "MAX_INT"]
+
+#: ``field(metadata=NONFINITE)``: a float field (or list / tuple of floats) that may hold NaN and
+#: +-infinity; every other float must be finite (the loader refuses ``.nan`` / ``.inf`` by key).
+NONFINITE = {"nonfinite": True}
+#: Integers beyond int64 are refused by the loader (numpy would overflow on them).
+MAX_INT = 2**63 - 1
+
 
 class ScenarioValueError(ScenarioError):
     """A value of the right type but outside its allowed range; ``key`` is relative to its dataclass."""
@@ -66,6 +77,23 @@ def require(ok: bool, key: str, message: str) -> None:
     ``key`` (relative to the dataclass) unless ``ok``; the loader adds the file and key path."""
     if not ok:
         raise ScenarioValueError(key, message)
+
+
+def require_size(value, key: str, limit: int, what: str = "items", seconds_each: float | None = None) -> None:
+    """In ``__post_init__``: refuse a size (grid points, samples, runs, simulated steps) above
+    ``limit``; with ``seconds_each`` (a rough cost of one item on a 2-core machine) the message
+    gives the estimated run time of the size asked for.
+
+    >>> require_size(5000, "points", 1000, "grid points", seconds_each=20.0)
+    Traceback (most recent call last):
+    ...
+    drake_coop.scenario.ScenarioValueError: key 'points': 5000 grid points is above the limit of 1000 (about 27.8 h at ~20 s each)
+    """
+    if value > limit:
+        t = value * (seconds_each or 0.0)
+        extra = "" if seconds_each is None else (f" (about {t / 3600:.3g} h" if t >= 3600 else f" (about {t / 60:.3g} min") \
+            + f" at ~{seconds_each:g} s each)"
+        raise ScenarioValueError(key, f"{value:g} {what} is above the limit of {limit:g}{extra}")
 
 
 # ----------------------------------------------------------------------------- YAML reading
@@ -138,7 +166,8 @@ def read_yaml(path) -> Any:
     FileNotFoundError
         The file does not exist.
     ScenarioError
-        Not a UTF-8 text file, a directory, malformed YAML, a key given twice in one mapping, or
+        Not a UTF-8 text file, a directory, unreadable (a name too long, a symlink loop, no
+        permission), malformed YAML, a key given twice in one mapping, or
         more than ``MAX_EXPANDED_NODES`` nodes once aliases are expanded.
     """
     path = Path(path)
@@ -150,6 +179,8 @@ def read_yaml(path) -> Any:
         raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    except OSError as exc:  # a name too long, a symlink loop, no permission ...
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") from None
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
         _reject_duplicate_keys(root)
@@ -188,7 +219,7 @@ def _got(value) -> str:
 _SCALARS = {bool: (bool,), int: (int,), float: (int, float), str: (str,)}  # bool is never an int here
 
 
-def _convert(value, tp, key: str, source: str):
+def _convert(value, tp, key: str, source: str, finite: bool = True):
     def bad():
         return ScenarioError(f"{source}: key {key!r}: expected {_type_name(tp)}, got {_got(value)}")
 
@@ -204,7 +235,7 @@ def _convert(value, tp, key: str, source: str):
         errors = []
         for a in options:
             try:
-                return _convert(value, a, key, source)
+                return _convert(value, a, key, source, finite)
             except ScenarioError as exc:
                 errors.append(exc)
         inner = options[0] if len(options) == 1 else None
@@ -217,27 +248,33 @@ def _convert(value, tp, key: str, source: str):
             return value
         raise bad()
     if tp is float and isinstance(value, str) and _FLOAT.match(value.strip()):
-        return float(value.replace("_", ""))
+        value = float(value.replace("_", ""))
     if tp in _SCALARS:
         if isinstance(value, _SCALARS[tp]) and (tp is bool or not isinstance(value, bool)):
-            return float(value) if tp is float else value
+            if tp is float:
+                value = float(value)
+                if finite and not math.isfinite(value):
+                    raise ScenarioError(f"{source}: key {key!r}: must be a finite number, got {value}")
+            elif tp is int and not -MAX_INT <= value <= MAX_INT:
+                raise ScenarioError(f"{source}: key {key!r}: {value} is out of range (|value| <= 2**63 - 1)")
+            return value
         raise bad()
     if origin is list or tp is list:
         if not isinstance(value, list):
             raise bad()
         item = args[0] if args else Any
-        return [_convert(v, item, f"{key}[{i}]", source) for i, v in enumerate(value)]
+        return [_convert(v, item, f"{key}[{i}]", source, finite) for i, v in enumerate(value)]
     if origin is tuple or tp is tuple:
         if not isinstance(value, (list, tuple)):
             raise bad()
         if not args:
             return tuple(value)
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{key}[{i}]", source) for i, v in enumerate(value))
+            return tuple(_convert(v, args[0], f"{key}[{i}]", source, finite) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ScenarioError(f"{source}: key {key!r}: expected {_type_name(tp)} "
                                 f"({len(args)} items), got {len(value)} items")
-        return tuple(_convert(v, a, f"{key}[{i}]", source) for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(_convert(v, a, f"{key}[{i}]", source, finite) for i, (v, a) in enumerate(zip(value, args)))
     raise TypeError(f"scenario field {key!r}: unsupported annotation {tp!r}")
 
 
@@ -255,7 +292,8 @@ def _build(cls, data, prefix: str, source: str):
     kwargs = {}
     for name, f in fields.items():
         if name in data:
-            kwargs[name] = _convert(data[name], hints[name], path(name), source)
+            kwargs[name] = _convert(data[name], hints[name], path(name), source,
+                                    finite=not f.metadata.get("nonfinite", False))
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ScenarioError(f"{source}: key {path(name)!r}: missing required key "
                                 f"(expected {_type_name(hints[name])})")
@@ -263,8 +301,6 @@ def _build(cls, data, prefix: str, source: str):
         return cls(**kwargs)
     except ScenarioValueError as exc:
         raise ScenarioError(f"{source}: key {path(exc.key)!r}: {exc.reason}") from None
-
-
 
 
 def from_mapping(cls, data, source: str = "<dict>", prefix: str = ""):
@@ -316,7 +352,6 @@ def scenario_to_dict(scenario) -> dict:
     return plain(dataclasses.asdict(scenario))
 
 
-
 def override_fields(scenario, overrides: dict, source: str = "command line"):
     """A copy of the dataclass ``scenario`` with top-level fields replaced by command-line text.
 
@@ -359,6 +394,7 @@ def override_fields(scenario, overrides: dict, source: str = "command line"):
         return from_mapping(cls, data, source=source)
     except ScenarioError as exc:
         msg = str(exc)
-        for key in overrides:
-            msg = msg.replace(f"key {key!r}", f"--{key.replace('_', '-')}")
+        for key in overrides:  # "key 'rows[1]'" -> "--rows[1]"
+            msg = re.sub(rf"key '{re.escape(key)}((?:\[\d+\])*)'", lambda m, k=key: f"--{k.replace('_', '-')}{m[1]}",
+                         msg)
         raise ScenarioError(msg) from None

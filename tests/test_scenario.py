@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
@@ -171,3 +172,59 @@ def test_generic_errors(unit_study, data, key, expected):
         scenario_from_dict({"study": "unit-test", **data}, source="f.yaml")
     msg = str(info.value)
     assert msg.startswith("f.yaml: ") and f"'{key}'" in msg and expected in msg
+
+
+def test_executor_is_a_checked_scenario_key_and_option():
+    from drake_coop.studies.registry import override_scenario
+
+    for study in ("edges-envelope", "edges-distributed", "nested-table24"):
+        s = override_scenario(default_scenario(study), {"executor": "dask:2"})
+        assert s.executor == "dask:2"
+        with pytest.raises(ScenarioError, match="--executor.*unknown kind 'gpu'"):
+            override_scenario(default_scenario(study), {"executor": "gpu"})
+    with pytest.raises(ScenarioError, match="'executor'.*worker count"):
+        scenario_from_dict({"study": "edges-envelope", "executor": "process:0"}, source="f.yaml")
+
+
+def test_workers_is_a_deprecated_alias_of_executor():
+    with pytest.warns(DeprecationWarning, match="executor: process:2"):
+        s = scenario_from_dict({"study": "nested-table24", "workers": 2})
+    assert s.executor == "process:2"
+    assert scenario_from_dict({"study": "nested-table24"}).executor == "inline"
+    with pytest.raises(ScenarioError, match="'workers'.*contradicts"):
+        scenario_from_dict({"study": "nested-table24", "workers": 2, "executor": "dask:2"})
+    with pytest.warns(DeprecationWarning):  # its own dict form loads again (executor process:2, workers 2)
+        assert scenario_from_dict(scenario_to_dict(s)) == s
+
+
+@pytest.mark.parametrize("text, key", [
+    ("tol: .nan", "tol"), ("proximal: -.inf", "proximal"), ("flight_condition: {h_ft: .inf}", "flight_condition.h_ft"),
+    ("a0: 1e400", "a0"),
+])
+def test_floats_must_be_finite(tmp_path, text, key):
+    msg = _error(tmp_path, f"study: edges-nominal\n{text}\n")
+    assert f"'{key}'" in msg
+
+
+def test_a_nonfinite_field_is_allowed_where_the_dataclass_says_so(unit_study):
+    from drake_coop.scenario import NONFINITE, from_mapping
+
+    @dataclass(frozen=True)
+    class Limits:
+        upper: float = field(default=math.inf, metadata=NONFINITE)
+        lower: float = 0.0
+
+    assert from_mapping(Limits, {"upper": math.inf}).upper == math.inf
+    with pytest.raises(ScenarioError, match="'lower': must be a finite number"):
+        from_mapping(Limits, {"lower": -math.inf})
+
+
+def test_sizes_are_bounded_with_an_estimate():
+    with pytest.raises(ScenarioError, match=r"'h_ft': 1200 grid points .* above the limit of 400 \(about 10 h"):
+        scenario_from_dict({"study": "edges-envelope", "h_ft": [5000.0 + k for k in range(400)],
+                            "mach": [0.5, 0.6, 0.7]})
+
+
+def test_run_time_checks_are_made_at_load_time_with_the_key_path():
+    with pytest.raises(ScenarioError, match=r"'disturbances.t_final'.*agent 6"):
+        scenario_from_dict({"study": "edges-distributed", "disturbances": {"t_final": 5.0}}, source="d.yaml")

@@ -5,9 +5,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drake_coop.scenario import require
+from drake_coop.scenario import ScenarioValueError, require
 
-__all__ = ["FlightCondition"]
+__all__ = ["FlightCondition", "ALTITUDE_RANGE_FT", "MACH_RANGE", "require_executor"]
+
+#: Flight conditions a chapter-3 study accepts. The F-16 fits of (2.52) hold for h in [5000, 25000]
+#: ft and M in [0.4, 0.8]; chapter 3 evaluates them outside (h = 1000 ft, M = 0.35), so the studies
+#: extrapolate, but only to subsonic flight below the F-16's ceiling.
+ALTITUDE_RANGE_FT = (0.0, 50000.0)
+MACH_RANGE = (0.0, 1.0)  # open at 0
+
+
+def require_executor(spec, key: str = "executor") -> None:
+    """In ``__post_init__``: the field ``key`` is an executor specification that
+    :func:`drake_coop.parallel.check_spec` accepts (``inline``, ``process:N``, ``dask:N``,
+    ``tcp://host:port``); a ScenarioValueError naming the key otherwise."""
+    from drake_coop.parallel import ExecutorError, check_spec
+
+    try:
+        check_spec(spec)
+    except ExecutorError as exc:
+        raise ScenarioValueError(key, str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -17,14 +35,17 @@ class FlightCondition:
     Attributes
     ----------
     h_ft : float
-        Altitude in feet.
+        Altitude in feet, in :data:`ALTITUDE_RANGE_FT`.
     mach : float
-        Mach number.
+        Mach number, in :data:`MACH_RANGE` (open at 0).
     """
 
     h_ft: float = 1000.0
     mach: float = 0.35
 
     def __post_init__(self):
-        require(math.isfinite(self.h_ft) and self.h_ft >= 0, "h_ft", f"must be finite and >= 0, got {self.h_ft}")
-        require(math.isfinite(self.mach) and self.mach > 0, "mach", f"must be finite and > 0, got {self.mach}")
+        lo, hi = ALTITUDE_RANGE_FT
+        require(math.isfinite(self.h_ft) and lo <= self.h_ft <= hi, "h_ft",
+                f"must be in [{lo:g}, {hi:g}] ft, got {self.h_ft}")
+        lo, hi = MACH_RANGE
+        require(math.isfinite(self.mach) and lo < self.mach <= hi, "mach", f"must be in ({lo:g}, {hi:g}], got {self.mach}")

@@ -166,9 +166,9 @@ def load_scenario(path) -> Any:
     ScenarioError
         Malformed YAML, unknown study, unknown / missing key, wrong type or value out of range.
     """
-    path = Path(path)
-    if not str(path).strip():
+    if not str(path).strip():  # before Path(), which reads "" as "."
         raise ScenarioError("scenario file: an empty path; give a YAML file")
+    path = Path(path)
     return scenario_from_dict(read_yaml(path), source=str(path))
 
 

@@ -58,6 +58,17 @@ class WalkPlanner:
                  f"must be null or >= 0, got {self.capture_margin}")
         require(self.attitude_tau is None or self.attitude_tau > 0, "attitude_tau",
                  f"must be null or > 0, got {self.attitude_tau}")
+        # upper bounds: sizes that set the run time, weights and the commanded velocity
+        require(self.dt <= 1.0, "dt", f"must be <= 1 s, got {self.dt}")
+        require(self.n_n <= 200 and self.n_p <= 200, "n_n", f"n_n and n_p must be <= 200, got {self.n_n}, {self.n_p}")
+        require(self.steps <= 200, "steps", f"must be <= 200 steps, got {self.steps}")
+        require(self.n_future is None or self.n_future <= 200, "n_future", f"must be null or <= 200, got {self.n_future}")
+        require(self.mu <= 10, "mu", f"must be in (0, 10], got {self.mu}")
+        for name in ("q_s", "q_p", "q_0", "q_f", "q_t", "q_u", "q_w"):
+            q = getattr(self, name)
+            require(0 <= q <= 1e8, name, f"a cost weight must be in [0, 1e8], got {q}")
+        require(all(abs(u) <= 2.0 for u in self.u_ref), "u_ref", f"commanded velocities must be within 2 m/s, got "
+                f"{list(self.u_ref)}")
 
 
 @dataclass(frozen=True)
@@ -94,6 +105,10 @@ class WalkPhysics:
         require(self.control_dt > 0, "control_dt", f"must be > 0, got {self.control_dt}")
         require(self.swing_clearance >= 0 and self.touchdown_depth >= 0, "swing_clearance",
                  f"must be >= 0, got {self.swing_clearance}, {self.touchdown_depth}")
+        require(self.time_step <= 0.01, "time_step", f"must be in (0, 0.01] s, got {self.time_step}")
+        require(self.control_dt <= 1.0, "control_dt", f"must be in (0, 1] s, got {self.control_dt}")
+        require(self.kp <= 1e6 and self.kd <= 1e6, "kp", f"gains must be <= 1e6, got {self.kp}, {self.kd}")
+        require(self.steps is None or self.steps <= 400, "steps", f"must be null or <= 400, got {self.steps}")
 
 
 @register_study("walk", runner="drake_coop.studies.walk:run_walk", default_file="aslb_walk.yaml",
@@ -111,6 +126,10 @@ class WalkScenario:
     physics: WalkPhysics = field(default_factory=WalkPhysics)
     compare_other_horizon: bool = True
     reference_velocity_mps: float = 0.28
+
+    def __post_init__(self):
+        require(abs(self.reference_velocity_mps) <= 2.0, "reference_velocity_mps",
+                f"must be within 2 m/s, got {self.reference_velocity_mps}")
 
 
 def _settings(pl: WalkPlanner):

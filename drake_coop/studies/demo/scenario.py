@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
-from drake_coop.scenario import require
+from drake_coop.scenario import require, require_size
 from drake_coop.studies.common import FlightCondition
 from drake_coop.studies.registry import register_study
 
@@ -40,7 +40,8 @@ class Sweep:
         require(0.0 <= self.a_max <= 1.0, "a_max", f"must be in [0, 1], got {self.a_max}")
         require(self.a_min < self.a_max, "a_max", f"must be > a_min = {self.a_min}, got {self.a_max}")
         require(self.points >= 3, "points", f"must be >= 3, got {self.points}")
-        require(self.xatol > 0, "xatol", f"must be > 0, got {self.xatol}")
+        require_size(self.points, "points", 10_001, "grid points")
+        require(0 < self.xatol < 1, "xatol", f"must be in (0, 1), got {self.xatol}")
 
 
 @dataclass(frozen=True)
@@ -71,11 +72,14 @@ class Simulation:
     accuracy: float = 1e-8
 
     def __post_init__(self):
-        require(math.isfinite(self.t_final) and self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
+        require(math.isfinite(self.t_final) and 0 < self.t_final <= 1000, "t_final",
+                f"must be in (0, 1000] s, got {self.t_final}")
         require(self.step_agent >= 1, "step_agent", f"must be >= 1, got {self.step_agent}")
-        require(math.isfinite(self.amplitude), "amplitude", f"must be finite, got {self.amplitude}")
+        require(math.isfinite(self.amplitude) and abs(self.amplitude) <= 1e6, "amplitude",
+                f"must be finite, at most 1e6 in size, got {self.amplitude}")
         require(self.a is None or 0.0 <= self.a <= 1.0, "a", f"must be null or in [0, 1], got {self.a}")
         require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require_size(self.samples, "samples", 100_001, "logged samples")
         require(0 < self.accuracy < 1, "accuracy", f"must be in (0, 1), got {self.accuracy}")
 
 

@@ -10,12 +10,17 @@ import math
 from dataclasses import dataclass, field
 from typing import List, Literal
 
-from drake_coop.scenario import require
-from drake_coop.studies.common import FlightCondition
+from drake_coop.scenario import ScenarioValueError, require, require_size
+from drake_coop.studies.common import MACH_RANGE, ALTITUDE_RANGE_FT, FlightCondition, require_executor
 from drake_coop.studies.registry import register_study
 
 __all__ = ["EdgesNominalScenario", "EdgesRobustScenario", "EdgesEnvelopeScenario", "EdgesDistributedScenario",
-           "Uncertain", "TimeDomain", "Disturbances"]
+           "Uncertain", "TimeDomain", "Disturbances", "MAX_SIMULATED_S", "MAX_SAMPLES"]
+
+#: Longest simulated time [s] and most logged samples of the Drake runs (the dissertation's runs
+#: are 10-20 s with a few thousand samples).
+MAX_SIMULATED_S = 1000.0
+MAX_SAMPLES = 100_001
 
 
 @dataclass(frozen=True)
@@ -39,7 +44,7 @@ class Uncertain:
         bad = [m for m in self.multipliers if m not in known]
         require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
         require(len(self.multipliers) > 0, "multipliers", "give at least one")
-        require(math.isfinite(self.d_gain) and self.d_gain > 0, "d_gain", f"must be > 0, got {self.d_gain}")
+        require(math.isfinite(self.d_gain) and 0 < self.d_gain <= 1e6, "d_gain", f"must be in (0, 1e6], got {self.d_gain}")
 
 
 @dataclass(frozen=True)
@@ -65,10 +70,12 @@ class TimeDomain:
     samples: int = 401
 
     def __post_init__(self):
-        require(self.t_final > 0, "t_final", f"must be > 0, got {self.t_final}")
-        require(self.step_agent >= 1, "step_agent", f"must be >= 1, got {self.step_agent}")
-        require(self.t_set >= 0 and self.zeta > 0, "zeta", "need t_set >= 0 and zeta > 0")
+        require(0 < self.t_final <= MAX_SIMULATED_S, "t_final", f"must be in (0, {MAX_SIMULATED_S:g}] s, got {self.t_final}")
+        require(1 <= self.step_agent <= 3, "step_agent", f"must be 1, 2 or 3 (three agents), got {self.step_agent}")
+        require(0 <= self.t_set <= self.t_final, "t_set", f"must be in [0, t_final], got {self.t_set}")
+        require(0 < self.zeta <= MAX_SIMULATED_S, "zeta", f"must be in (0, {MAX_SIMULATED_S:g}] s, got {self.zeta}")
         require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require_size(self.samples, "samples", MAX_SAMPLES, "logged samples")
 
 
 @register_study("edges-nominal", runner="drake_coop.studies.edges.chapter3:run_nominal", default_file="edges_nominal.yaml",
@@ -104,8 +111,13 @@ class EdgesNominalScenario:
 
     def __post_init__(self):
         require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
-        require(self.sweep_points >= 3 and self.check_points >= 3, "sweep_points", "need >= 3 points")
-        require(self.max_iter >= 1, "max_iter", "must be >= 1")
+        require(self.sweep_points >= 3, "sweep_points", f"need >= 3 points, got {self.sweep_points}")
+        require(self.check_points >= 3, "check_points", f"need >= 3 points, got {self.check_points}")
+        require_size(self.sweep_points, "sweep_points", 10_001, "grid points")
+        require_size(self.check_points, "check_points", 100_001, "grid points")
+        require(1 <= self.max_iter <= 10_000, "max_iter", f"must be in [1, 10000], got {self.max_iter}")
+        require(0 < self.tol < 1, "tol", f"must be in (0, 1), got {self.tol}")
+        require(0 <= self.proximal <= 1e6, "proximal", f"must be in [0, 1e6], got {self.proximal}")
 
 
 @register_study("edges-robust", runner="drake_coop.studies.edges.chapter3:run_robust", default_file="edges_robust.yaml",
@@ -136,12 +148,21 @@ class EdgesRobustScenario:
 
     def __post_init__(self):
         require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
-        require(self.sweep_points >= 3, "sweep_points", "need >= 3 points")
-        require(self.rounds >= 1 and self.max_iter >= 1, "rounds", "rounds and max_iter must be >= 1")
+        require(self.sweep_points >= 3, "sweep_points", f"need >= 3 points, got {self.sweep_points}")
+        require_size(self.sweep_points, "sweep_points", 1001, "grid points (two IQC analyses each)")
+        require(1 <= self.rounds <= 1000, "rounds", f"must be in [1, 1000], got {self.rounds}")
+        require(1 <= self.max_iter <= 1000, "max_iter", f"must be in [1, 1000], got {self.max_iter}")
+
+
+#: Most grid points of ``edges envelope``, and the rough cost of one (Algorithm 2, 8 rounds, on
+#: one core of the 2-core machine)
+MAX_ENVELOPE_POINTS = 400
+ENVELOPE_POINT_S = 30.0
 
 
 @register_study("edges-envelope", runner="drake_coop.studies.edges.chapter3:run_envelope", default_file="edges_envelope.yaml",
-                summary="robust edge weights over the flight envelope (Fig. 3.10)", command=("edges", "envelope"))
+                summary="robust edge weights over the flight envelope (Fig. 3.10)", command=("edges", "envelope"),
+                options=("executor", "resume"))
 @dataclass(frozen=True)
 class EdgesEnvelopeScenario:
     """The robust synthesis from a0 at every grid point of the flight envelope (3.3.2, Fig. 3.10).
@@ -151,7 +172,12 @@ class EdgesEnvelopeScenario:
     h_ft, mach : list of float
         Altitudes and Mach numbers of the grid.
     executor : str
-        ``inline``, ``process``, ``process:N`` or ``tcp://host:port`` (drake_coop.parallel).
+        Where the grid points run: ``inline``, ``process``, ``process:N``, ``dask:N`` (a private
+        LocalCluster on 127.0.0.1) or ``tcp://host:port`` (:func:`drake_coop.parallel.check_spec`);
+        ``--executor`` on the command line.
+    resume : bool
+        Reuse the points already in the results folder's ``checkpoint.json`` (written after every
+        point) when the scenario's other settings are the same.
     """
 
     study: str = "edges-envelope"
@@ -164,10 +190,24 @@ class EdgesEnvelopeScenario:
     rounds: int = 8
     max_iter: int = 10
     executor: str = "process"
+    resume: bool = True
 
     def __post_init__(self):
-        require(len(self.h_ft) >= 1 and len(self.mach) >= 1, "h_ft", "need at least one grid point")
+        require(len(self.h_ft) >= 1, "h_ft", "need at least one altitude")
+        require(len(self.mach) >= 1, "mach", "need at least one Mach number")
+        lo, hi = ALTITUDE_RANGE_FT
+        out = [h for h in self.h_ft if not lo <= h <= hi]
+        require(not out, "h_ft", f"altitudes must be in [{lo:g}, {hi:g}] ft, got {out}")
+        lo, hi = MACH_RANGE
+        out = [m for m in self.mach if not lo < m <= hi]
+        require(not out, "mach", f"Mach numbers must be in ({lo:g}, {hi:g}], got {out}")
+        require_size(len(self.h_ft) * len(self.mach), "h_ft", MAX_ENVELOPE_POINTS,
+                     f"grid points ({len(self.h_ft)} altitudes x {len(self.mach)} Mach numbers)",
+                     seconds_each=ENVELOPE_POINT_S)
         require(0.0 <= self.a0 <= 1.0, "a0", f"must be in [0, 1], got {self.a0}")
+        require(1 <= self.rounds <= 1000, "rounds", f"must be in [1, 1000], got {self.rounds}")
+        require(1 <= self.max_iter <= 1000, "max_iter", f"must be in [1, 1000], got {self.max_iter}")
+        require_executor(self.executor)
 
 
 @dataclass(frozen=True)
@@ -201,12 +241,19 @@ class Disturbances:
     samples: int = 2001
 
     def __post_init__(self):
-        require(math.isfinite(self.amplitude) and self.amplitude > 0, "amplitude", f"must be > 0, got {self.amplitude}")
+        require(math.isfinite(self.amplitude) and 0 < self.amplitude <= 1e6, "amplitude",
+                f"must be in (0, 1e6], got {self.amplitude}")
         require(self.width > 0, "width", f"must be > 0, got {self.width}")
-        require(self.t_first >= 0 and self.spacing >= 0, "t_first", "need t_first >= 0 and spacing >= 0")
+        require(self.t_first >= 0, "t_first", f"must be >= 0, got {self.t_first}")
+        require(self.spacing >= 0, "spacing", f"must be >= 0, got {self.spacing}")
         require(self.gap >= self.width, "gap", f"must be >= width ({self.width}) so the pulses do not overlap")
         require(self.t_final > self.t_first, "t_final", f"must be > t_first, got {self.t_final}")
+        require(self.t_final <= MAX_SIMULATED_S, "t_final", f"must be <= {MAX_SIMULATED_S:g} s, got {self.t_final}")
         require(self.samples >= 2, "samples", f"must be >= 2, got {self.samples}")
+        require_size(self.samples, "samples", MAX_SAMPLES, "logged samples")
+        # the simulation's step is bounded by width / 20 (the pulses are discontinuous)
+        require_size(math.ceil(20 * self.t_final / self.width), "width", 2_000_000,
+                     "integration steps (t_final / (width / 20))")
 
     def times(self, n_agents: int):
         """``[(T1_i, T2_i)]`` for the agents; a ScenarioValueError if a pulse ends after t_final."""
@@ -218,7 +265,8 @@ class Disturbances:
 
 
 @register_study("edges-distributed", runner="drake_coop.studies.edges.distributed:run_distributed_study",
-                default_file="edges_distributed.yaml", command=("edges", "distributed"), options=("runs", "seed"),
+                default_file="edges_distributed.yaml", command=("edges", "distributed"),
+                options=("runs", "seed", "executor", "resume"),
                 summary="distributed edge-weight synthesis, Algorithm 4 (six agents (4.46), Figs. 4.3, 4.5)")
 @dataclass(frozen=True)
 class EdgesDistributedScenario:
@@ -243,7 +291,11 @@ class EdgesDistributedScenario:
     tol : float
         Relative improvement of gamma per loop-1 pass below which the synthesis stops.
     executor : str
-        Where the runs and the per-agent parts go: ``inline``, ``process:2``, ``tcp://host:8786``.
+        Where the runs and the per-agent parts go: ``inline``, ``process:2``, ``dask:2``,
+        ``tcp://host:8786`` (:func:`drake_coop.parallel.check_spec`); ``--executor``.
+    resume : bool
+        Reuse the ``runs`` already in the results folder's ``checkpoint.json`` (written after every
+        run) when the scenario's other settings are the same.
     disturbances : Disturbances
         The Drake comparison of Fig. 4.5.
     """
@@ -260,10 +312,20 @@ class EdgesDistributedScenario:
     max_loop2: int = 40
     tol: float = 1e-4
     executor: str = "inline"
+    resume: bool = True
     disturbances: Disturbances = field(default_factory=Disturbances)
 
     def __post_init__(self):
         require(self.n_agents >= 2, "n_agents", f"must be >= 2, got {self.n_agents}")
+        require_size(self.n_agents, "n_agents", 100, "agents (one LMI of n_agents^2 edge weights per step)")
         require(self.runs >= 0, "runs", f"must be >= 0, got {self.runs}")
-        require(self.max_loop1 >= 1 and self.max_loop2 >= 1, "max_loop1", "max_loop1 and max_loop2 must be >= 1")
-        require(self.tol > 0, "tol", f"must be > 0, got {self.tol}")
+        require_size(self.runs, "runs", 10_000, "runs")
+        require(0 <= self.seed <= 2**63 - 1, "seed", f"must be >= 0 (and < 2**63), got {self.seed}")
+        require(1 <= self.max_loop1 <= 1000, "max_loop1", f"must be in [1, 1000], got {self.max_loop1}")
+        require(1 <= self.max_loop2 <= 10_000, "max_loop2", f"must be in [1, 10000], got {self.max_loop2}")
+        require(0 < self.tol < 1, "tol", f"must be in (0, 1), got {self.tol}")
+        require_executor(self.executor)
+        try:  # the pulses of every agent end before t_final: checked now, not after the synthesis
+            self.disturbances.times(self.n_agents)
+        except ScenarioValueError as exc:
+            raise ScenarioValueError(f"disturbances.{exc.key}", exc.reason) from None

@@ -7,10 +7,12 @@ The runners live in :mod:`drake_coop.studies.nested.single` and :mod:`drake_coop
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import List, Optional
 
-from drake_coop.scenario import require
+from drake_coop.scenario import require, require_size
+from drake_coop.studies.common import require_executor
 from drake_coop.studies.nested.reference import TABLE_2_4, table_row
 from drake_coop.studies.registry import register_study
 
@@ -47,6 +49,8 @@ class StepTracking:
         require(math.isfinite(self.amplitude), "amplitude", "must be finite")
         require(self.dead_zone >= 0, "dead_zone", f"must be >= 0, got {self.dead_zone}")
         require(self.t_final > 0 and self.samples >= 2, "t_final", "need t_final > 0 and samples >= 2")
+        require(self.t_final <= 1000, "t_final", f"must be <= 1000 s, got {self.t_final}")
+        require_size(self.samples, "samples", 100_001, "logged samples")
 
 
 @register_study("nested-single", runner="drake_coop.studies.nested.single:run_single", default_file="nested_single.yaml",
@@ -117,14 +121,31 @@ class NestedSingleScenario:
         require(len(self.mach) >= 1 and all(m > 0 for m in self.mach), "mach", "need Mach numbers > 0")
         require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
         require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
+        _loop_bounds(self)
+
+
+def _loop_bounds(s) -> None:
+    """Upper bounds shared by both nested scenarios (robust loop and flight condition)."""
+    from drake_coop.plants.f16 import F16_ENVELOPE
+
+    require(s.max_iter <= 100, "max_iter", f"must be <= 100, got {s.max_iter}")
+    require(s.patience <= 100, "patience", f"must be <= 100, got {s.patience}")
+    require(s.rel_tol < 1, "rel_tol", f"must be in (0, 1), got {s.rel_tol}")
+    require(s.backoff < 1, "backoff", f"must be in [0, 1), got {s.backoff}")
+    lo, hi = F16_ENVELOPE["h"]
+    require(lo <= s.h_ft <= hi, "h_ft", f"must be in [{lo:g}, {hi:g}] ft (the F-16 envelope (2.52)), got {s.h_ft}")
+    lo, hi = F16_ENVELOPE["M"]
+    out = [m for m in s.mach if not lo <= m <= hi]
+    require(not out, "mach", f"Mach numbers must be in [{lo:g}, {hi:g}] (the F-16 envelope (2.52)), got {out}")
+    require(len(set(s.mach)) == len(s.mach), "mach", f"a Mach number is given twice: {s.mach}")
 
 
 @register_study("nested-table24", runner="drake_coop.studies.nested.table24:run_table24",
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
-                options=("rows", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents", "simulate_rows",
-                         "t_final"))
+                options=("rows", "executor", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents",
+                         "simulate_rows", "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
     """Table 2.4: the cooperative level of the nested synthesis on DP / DG / DC graphs.
@@ -157,8 +178,11 @@ class NestedTable24Scenario:
         track: in the per-agent plant w is a disturbance to be rejected while the controller sees
         only t, and the H-inf optimum splits the difference (alpha ~ 0.5 in steady state).
     max_iter, patience, rel_tol, backoff : robust loop settings.
+    executor : str
+        Where the distributed syntheses' per-agent problems run: ``inline``, ``process:N``,
+        ``dask:N`` or ``tcp://host:port`` (:func:`drake_coop.parallel.check_spec`); ``--executor``.
     workers : int
-        Distributed syntheses run on ``process:<workers>`` (1: in-process).
+        Deprecated alias: ``workers: N`` (N > 1) means ``executor: process:N``.
     dedupe : bool
         Solve identical agent problems once (agents with equal in-degree are identical here).
     lumped_max_agents : int
@@ -214,6 +238,7 @@ class NestedTable24Scenario:
     patience: int = 2
     rel_tol: float = 1e-3
     backoff: float = 1e-2
+    executor: str = "inline"
     workers: int = 1
     dedupe: bool = True
     lumped_max_agents: int = 3
@@ -247,7 +272,18 @@ class NestedTable24Scenario:
         require(self.rate_bound <= 1.2550, "rate_bound", "phi = 1 with H = 1/(s+1) holds for rate <= 1.255")
         require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
         require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
-        require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
+        require(1 <= self.workers <= 256, "workers", f"must be in [1, 256], got {self.workers}")
+        require_executor(self.executor)
+        if self.workers != 1:  # the deprecated alias
+            alias = f"process:{self.workers}"
+            require(self.executor in ("inline", alias), "workers",
+                    f"workers: {self.workers} (deprecated: executor {alias}) contradicts executor: {self.executor}")
+            warnings.warn(f"nested-table24: workers is deprecated; use executor: {alias}", DeprecationWarning,
+                          stacklevel=3)
+            object.__setattr__(self, "executor", alias)
+        _loop_bounds(self)
+        require_size(self.samples, "samples", 100_001, "logged samples")
+        require(self.t_final <= 1000, "t_final", f"must be <= 1000 s, got {self.t_final}")
         require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
         require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
         bad = [r for r in self.simulate_rows if r not in known]
