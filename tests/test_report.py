@@ -58,8 +58,11 @@ def test_from_jsonable_float_inverts():
                     max_leaves=20))
 def test_dumps_is_always_strict_json(value):
     text = dumps({"v": value})
-    json.loads(text)  # strict JSON: no NaN / Infinity literals
-    assert "NaN" not in text and "Infinity" not in text
+
+    def literal(name):  # json.loads calls this only for the bare literals NaN, Infinity, -Infinity
+        raise AssertionError(f"non-strict JSON literal {name} in {text!r}")
+
+    json.loads(text, parse_constant=literal)  # strings such as "NaN" (a key) are fine
 
 
 def test_write_results_writes_json_png_and_index(tmp_path):
@@ -68,7 +71,10 @@ def test_write_results_writes_json_png_and_index(tmp_path):
                "a_min": np.float64(0.25)}
     folder = write_results(out, results, {"gamma_vs_a": _figure(), "other.png": _figure()},
                            summary={"a_min": 0.25, "n": 3}, title="T <&>", description="d")
-    assert sorted(p.name for p in out.iterdir()) == ["gamma_vs_a.png", "index.html", "other.png", "results.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".drake-coop-manifest.json", "gamma_vs_a.png", "index.html",
+                                                     "other.png", "results.json"]
+    manifest = json.loads((out / ".drake-coop-manifest.json").read_text())
+    assert sorted(manifest["files"]) == ["gamma_vs_a.png", "index.html", "other.png", "results.json"]
     doc = json.loads(folder.results_json.read_text())
     assert doc["sweep"] == {"a": [0.0, 0.5, 1.0], "gamma": [2.0, None, "inf"]}
     assert doc["a_min"] == 0.25 and doc["summary"] == {"a_min": 0.25, "n": 3} and doc["title"] == "T <&>"
@@ -90,7 +96,8 @@ def test_rewrite_replaces_files_and_leaves_no_temporaries(tmp_path):
     write_results(tmp_path, {"x": 1}, {"f": _figure()}, {"x": 1})
     write_results(tmp_path, {"x": 2}, {"f": _figure()}, {"x": 2})
     assert read_results(tmp_path)["x"] == 2
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.png", "index.html", "results.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".drake-coop-manifest.json", "f.png", "index.html",
+                                                          "results.json"]
 
 
 def test_reserved_keys_and_bad_figure_names(tmp_path):
@@ -119,4 +126,40 @@ def test_read_results_errors(tmp_path):
         read_results(tmp_path)
     (tmp_path / "results.json").write_text("{not json")
     with pytest.raises(ValueError, match="not a valid results file"):
+        read_results(tmp_path)
+
+
+def test_rerun_removes_the_old_run_s_files_only(tmp_path):
+    write_results(tmp_path, {"x": 1}, {"a": _figure(), "b": _figure()}, {"x": 1}, extra_files=["rec.html"])
+    (tmp_path / "rec.html").write_text("recording")  # written by the study itself, declared above
+    (tmp_path / "checkpoint.json").write_text("{}")
+    (tmp_path / "mine.png").write_bytes(b"user's")
+    write_results(tmp_path, {"x": 2}, {"b": _figure()}, {"x": 2})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".drake-coop-manifest.json", "b.png", "checkpoint.json",
+                                                          "index.html", "mine.png", "results.json"]
+    assert read_results(tmp_path)["figures"] == ["b.png"]
+
+
+def test_rerun_into_a_folder_without_manifest_uses_its_figures_list(tmp_path):
+    write_results(tmp_path, {"x": 1}, {"old": _figure()}, {"x": 1})
+    (tmp_path / ".drake-coop-manifest.json").unlink()  # as written by an earlier version
+    doc = json.loads((tmp_path / "results.json").read_text())
+    doc["figures"] += ["../outside.png", "notes.txt"]  # never followed out of the folder, only .png
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    (tmp_path / "notes.txt").write_text("kept")
+    write_results(tmp_path, {"x": 2}, {"new": _figure()}, {"x": 2})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".drake-coop-manifest.json", "index.html", "new.png",
+                                                          "notes.txt", "results.json"]
+
+
+def test_extra_files_must_be_plain_names(tmp_path):
+    with pytest.raises(ValueError, match="plain file names"):
+        write_results(tmp_path, {}, extra_files=["../x.html"])
+
+
+@pytest.mark.parametrize("doc, word", [({"summary": [1]}, "summary"), ({"title": 3}, "title"),
+                                       ({"figures": "a.png"}, "figures"), ({"figures": [None]}, "figures")])
+def test_read_results_refuses_a_wrong_shape(tmp_path, doc, word):
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=f"'{word}' must be"):
         read_results(tmp_path)

@@ -1,10 +1,20 @@
-"""Write a results folder: ``results.json``, PNG figures and ``index.html``, each atomically."""
+"""Write a results folder: ``results.json``, PNG figures and ``index.html``, each atomically.
+
+A rerun into the same folder replaces the previous run's files and removes those of its files the
+new run does not write (a figure that is no longer drawn), and nothing else. The rule: every run
+records the names it wrote in ``.drake-coop-manifest.json``; the next run removes exactly the names
+of that list it does not write again, after its own files are in place (an interrupted run leaves
+the old files, and the old manifest still lists them). A folder written before manifests existed is
+cleaned by the ``figures`` list of its ``results.json``. Files the package did not write (notes, a
+checkpoint, anything of the user's) are never removed.
+"""
 
 from __future__ import annotations
 
 import datetime
 import io
 import json
+import os
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,10 +24,12 @@ from drake_coop.report.atomic import atomic_write_bytes, atomic_write_text
 from drake_coop.report.html import format_value, render_index
 from drake_coop.report.jsonable import dumps
 
-__all__ = ["ResultsFolder", "new_figure", "write_results", "read_results", "format_summary"]
+__all__ = ["ResultsFolder", "new_figure", "write_results", "read_results", "format_summary", "MANIFEST_FILE"]
 
 RESULTS_FILE = "results.json"
 INDEX_FILE = "index.html"
+#: the names the last run wrote into a results folder (see the module docstring)
+MANIFEST_FILE = ".drake-coop-manifest.json"
 _RESERVED = ("title", "summary", "meta", "figures")
 
 
@@ -52,14 +64,53 @@ def _png_bytes(fig, dpi) -> bytes:
     return buf.getvalue()
 
 
+def _plain_names(value) -> list:
+    """The plain file names (no folder part, no dot files) of a list read from a manifest."""
+    if not isinstance(value, list):
+        return []
+    return [n for n in value if isinstance(n, str) and n and Path(n).name == n and not n.startswith(".")
+            and n not in (".", "..")]
+
+
+def _previous_files(out: Path) -> list:
+    """The files the previous run wrote into ``out``: its manifest, else its results' figures."""
+    try:
+        doc = json.loads((out / MANIFEST_FILE).read_text(encoding="utf-8"))
+        return _plain_names(doc.get("files") if isinstance(doc, dict) else None)
+    except (OSError, ValueError):
+        pass
+    try:
+        doc = json.loads((out / RESULTS_FILE).read_text(encoding="utf-8"))
+        return [n for n in _plain_names(doc.get("figures") if isinstance(doc, dict) else None) if n.endswith(".png")]
+    except (OSError, ValueError):
+        return []
+
+
+def _remove_stale(out: Path, previous: list, written: set) -> list:
+    removed = []
+    for name in previous:
+        if name in written:
+            continue
+        path = out / name
+        try:
+            if path.is_file() or path.is_symlink():
+                path.unlink()
+                removed.append(name)
+        except OSError:  # pragma: no cover - e.g. a read-only file: keep it, it is listed again below
+            pass
+    return removed
+
+
 def write_results(out_dir, results: Mapping, figures: Mapping | None = None, summary: Mapping | None = None,
-                  title: str = "drake_coop results", description: str = "", dpi: int = 120) -> ResultsFolder:
+                  title: str = "drake_coop results", description: str = "", dpi: int = 120,
+                  extra_files=()) -> ResultsFolder:
     """Write a results folder.
 
     Parameters
     ----------
     out_dir : str or os.PathLike
-        Folder, created if missing; files of the same names are replaced.
+        Folder, created if missing; files of the same names are replaced, and the previous run's
+        files that this run does not write are removed (module docstring); nothing else is.
     results : mapping
         The results, converted by :func:`~drake_coop.report.to_jsonable` (numpy arrays become
         lists, NaN becomes null, infinities the strings "inf" / "-inf"). The keys ``title``,
@@ -72,6 +123,9 @@ def write_results(out_dir, results: Mapping, figures: Mapping | None = None, sum
         For the HTML page.
     dpi : int
         Resolution of the PNG files.
+    extra_files : sequence of str
+        Names of other files the study wrote into the folder this run (a Meshcat recording), so
+        that a later run which does not write them removes them.
 
     Returns
     -------
@@ -107,10 +161,19 @@ def write_results(out_dir, results: Mapping, figures: Mapping | None = None, sum
     text = dumps(doc)  # converted before anything is written: a bad value leaves the folder as it was
     page = render_index(title, summary, [f for f, _ in pngs.values()], files=[RESULTS_FILE],
                         description=description, meta=meta)
+    extra = [str(n) for n in extra_files]
+    if _plain_names(extra) != extra:
+        raise ValueError(f"write_results: extra_files must be plain file names, got {extra}")
     out.mkdir(parents=True, exist_ok=True)
+    previous = _previous_files(out)
     written = {name: atomic_write_bytes(out / fname, data) for name, (fname, data) in pngs.items()}
     results_json = atomic_write_text(out / RESULTS_FILE, text)
     index = atomic_write_text(out / INDEX_FILE, page)
+    names = [f for f, _ in pngs.values()] + [RESULTS_FILE, INDEX_FILE] + extra
+    kept = set(names)
+    removed = set(_remove_stale(out, previous, kept))
+    left = [n for n in previous if n not in kept and n not in removed and (out / n).exists()]  # could not remove
+    atomic_write_text(out / MANIFEST_FILE, json.dumps({"files": names + left}, indent=1) + "\n")
     return ResultsFolder(out, results_json, index, written, summary)
 
 
@@ -122,12 +185,19 @@ def read_results(path) -> dict:
     FileNotFoundError
         No such folder or file.
     ValueError
-        The file is not valid JSON, or not a JSON object.
+        The file is not valid JSON, not a JSON object, or its ``title`` (a string), ``summary`` (an
+        object) or ``figures`` (a list of file names) has another shape.
+    OSError
+        The path cannot be read (a name too long, a symlink loop, no permission).
     """
     p = Path(path)
-    if p.is_dir():
+    try:
+        os.stat(p)  # a symlink loop or a name too long is an OSError naming the path
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no results file: {p}") from None
+    if os.path.isdir(p):
         p = p / RESULTS_FILE
-    if not p.is_file():
+    if not os.path.isfile(p):
         raise FileNotFoundError(f"no results file: {p}")
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
@@ -135,7 +205,19 @@ def read_results(path) -> dict:
         raise ValueError(f"{p}: not a valid results file ({exc})") from None
     if not isinstance(doc, dict):
         raise ValueError(f"{p}: not a valid results file (top level is not a JSON object)")
+    shapes = (("title", str, "a string"), ("summary", dict, "a JSON object"), ("figures", list, "a list of file names"))
+    for key, kind, what in shapes:
+        if key in doc and doc[key] is not None and not isinstance(doc[key], kind):
+            raise ValueError(f"{p}: not a valid results file ('{key}' must be {what}, got {_json_type(doc[key])})")
+    bad = [f for f in doc.get("figures") or [] if not isinstance(f, str)]
+    if bad:
+        raise ValueError(f"{p}: not a valid results file ('figures' must be a list of file names, got {bad[0]!r})")
     return doc
+
+
+def _json_type(value) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(
+        type(value), "a number")
 
 
 def format_summary(doc: Mapping) -> str:
