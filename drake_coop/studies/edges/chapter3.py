@@ -218,6 +218,10 @@ def run_robust(scenario, out_dir="results/edges-robust", source: str = ""):
                          title=f"edges robust: {scenario.name}", description=scenario.description)
 
 
+#: scenario fields the envelope's points do not depend on (outside the checkpoint key)
+_RUN_ONLY_ENVELOPE = ("executor", "resume", "name", "description", "h_ft", "mach")
+
+
 def _envelope_point(args):
     h, M, spec, a0, rounds, max_iter = args
     from drake_coop.edges import synthesize_robust
@@ -237,17 +241,40 @@ def _envelope_point(args):
                 "status": f"{type(exc).__name__}: {exc}"}
 
 
+def _point_tag(job) -> str:
+    return f"h={job[0]!r},M={job[1]!r}"
+
+
 def run_envelope(scenario, out_dir="results/edges-envelope", source: str = ""):
-    """Robust synthesis at every (h, M) of the grid, through drake_coop.parallel (Fig. 3.10)."""
+    """Robust synthesis at every (h, M) of the grid, through drake_coop.parallel (Fig. 3.10).
+
+    Every finished point is written to ``checkpoint.json`` in the results folder (atomically); with
+    ``resume`` a rerun takes the points already there (same uncertainty, a0, rounds and max_iter;
+    the grid may change) and computes the rest.
+    """
     from drake_coop.parallel import from_spec
     from drake_coop.report import new_figure, write_results
+    from drake_coop.report.checkpoint import CHECKPOINT_FILE, checkpoint_key, load_checkpoint, save_checkpoint
 
+    out = Path(out_dir)
     jobs = [(float(h), float(M), scenario.uncertainty, scenario.a0, scenario.rounds, scenario.max_iter)
             for M in scenario.mach for h in scenario.h_ft]
+    ck_path = out / CHECKPOINT_FILE
+    key = checkpoint_key(scenario_to_dict(scenario), drop=_RUN_ONLY_ENVELOPE)
+    done = (load_checkpoint(ck_path, key).get("points") or {}) if scenario.resume else {}
+    resumed = sum(_point_tag(j) in done for j in jobs)
+    todo = [j for j in jobs if _point_tag(j) not in done]
+
+    def record(k, point):
+        done[_point_tag(todo[k])] = point
+        save_checkpoint(ck_path, {"key": key, "points": done})
+
     t0 = time.perf_counter()
-    with from_spec(scenario.executor) as ex:
-        points = ex.map(_envelope_point, jobs)
+    if todo:
+        with from_spec(scenario.executor) as ex:
+            ex.map(_envelope_point, todo, on_result=record)
     wall = time.perf_counter() - t0
+    points = [{k: (math.nan if v is None else v) for k, v in done[_point_tag(j)].items()} for j in jobs]
     H, Mg = len(scenario.h_ft), len(scenario.mach)
     gam = np.array([p["gamma"] for p in points]).reshape(Mg, H)
     aa = np.array([p["a"] for p in points]).reshape(Mg, H)
@@ -263,7 +290,7 @@ def run_envelope(scenario, out_dir="results/edges-envelope", source: str = ""):
     ok = [p for p in points if p["status"] == "ok"]
     results = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
                "points": points, "gamma": gam, "a": aa, "h_ft": scenario.h_ft, "mach": scenario.mach,
-               "wall_s": wall, "executor": scenario.executor,
+               "wall_s": wall, "executor": scenario.executor, "resumed_points": resumed,
                "reference": {"a_range": [0.36, 0.385], "source": "dissertation 3.3.2, Fig. 3.10"}}
     summary = {"grid points": len(points), "solved": len(ok), "wall time [s]": wall,
                "a range": f"{np.nanmin(aa):.4f} .. {np.nanmax(aa):.4f}" if ok else "n/a",

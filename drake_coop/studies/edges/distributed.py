@@ -5,13 +5,15 @@ the three numbers of :mod:`drake_coop.edges.distributed_certify` before and afte
 gamma ``bound``, the distributed certificate of the lumped norm ``sound_bound``, the true lumped
 norm), draws the graph of Fig. 4.3 and the convergence of the iterates, and with ``runs > 0``
 repeats the synthesis from random fully populated row-normalized adjacencies (seeded numpy
-Generator), the runs going through :mod:`drake_coop.parallel`.
+Generator), the runs going through :mod:`drake_coop.parallel` and checkpointed one by one to the
+results folder's ``checkpoint.json`` (a rerun with ``resume`` takes them from there).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -56,6 +58,30 @@ def _run_item(item) -> dict:
             "sound_bound_initial": r.sound_bound_initial, "sound_bound_final": r.sound_bound_final,
             "true_norm_initial": r.true_norm_initial, "true_norm_final": r.true_norm_final,
             "iterations": len(r.iterations), "converged": r.converged}
+
+
+#: scenario fields the random runs do not depend on (outside their checkpoint key); the starts are
+#: a seeded stream, so a larger ``runs`` reuses the runs already done
+_RUN_ONLY = ("runs", "executor", "resume", "name", "description", "disturbances")
+
+
+def _runs(sc, starts, ex, out: Path) -> tuple[list, int]:
+    """The random runs, each checkpointed to ``checkpoint.json`` as it finishes; with ``resume``
+    the runs already there are taken. Returns ``(rows in run order, how many were resumed)``."""
+    from drake_coop.report.checkpoint import CHECKPOINT_FILE, checkpoint_key, load_checkpoint, save_checkpoint
+
+    ck_path = out / CHECKPOINT_FILE
+    key = checkpoint_key(scenario_to_dict(sc), drop=_RUN_ONLY)
+    done = (load_checkpoint(ck_path, key).get("runs") or {}) if sc.resume else {}
+    todo = [k for k in range(len(starts)) if str(k) not in done]
+    params = {k: getattr(sc, k) for k in ("objective", "keep_row_sums", "max_loop1", "max_loop2", "tol")}
+
+    def record(j, row):
+        done[str(todo[j])] = row
+        save_checkpoint(ck_path, {"key": key, "runs": done})
+
+    ex.map(_run_item, [(starts[k], params) for k in todo], on_result=record)
+    return [done[str(k)] for k in range(len(starts))], len(starts) - len(todo)
 
 
 def _runs_summary(rows) -> dict:
@@ -249,9 +275,10 @@ def run_distributed_study(scenario, out_dir="results/edges-distributed", source:
         if sc.keep_row_sums and np.allclose(U0.sum(axis=1), 1.0, atol=1e-3):  # (4.47): to its 4 digits
             results["consensus_lower_bound"] = float(np.abs(_dc_gain(coop)))
         if sc.runs > 0:
-            params = {k: getattr(sc, k) for k in ("objective", "keep_row_sums", "max_loop1", "max_loop2", "tol")}
             starts = [random_row_normalized(rng, sc.n_agents) for _ in range(sc.runs)]
-            results["runs"] = _runs_summary(ex.map(_run_item, [(U, params) for U in starts]))
+            rows, resumed = _runs(sc, starts, ex, Path(out_dir))
+            results["runs"] = _runs_summary(rows)
+            results["runs"]["resumed"] = resumed
     finally:
         if owned:
             ex.close()

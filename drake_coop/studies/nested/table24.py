@@ -168,23 +168,17 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
 def _scenario_key(scenario) -> str:
     d = scenario_to_dict(scenario)
     # run-only and simulation-only fields: changing them reuses the syntheses
-    for k in ("rows", "resume", "workers", "name", "description", "simulate_rows", "t_final", "samples",
+    for k in ("rows", "resume", "workers", "executor", "name", "description", "simulate_rows", "t_final", "samples",
               "mach_trajectory", "dead_zone", "delay_period"):
         d.pop(k, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def _load_checkpoint(path: Path, key: str) -> dict:
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-    if doc.get("key") != key:
-        return {}
-    from drake_coop.report.jsonable import from_jsonable
+    from drake_coop.report.checkpoint import load_checkpoint
 
-    # infinities are stored as "inf" (strict JSON): the entries and the single-agent info get floats back
-    return {k: from_jsonable(v) if k in ("entries", "single") else v for k, v in doc.items()}
+    # a corrupt file is moved aside (and said so on stderr); infinities come back as floats
+    return load_checkpoint(path, key)
 
 
 def _save_checkpoint(path: Path, doc: dict) -> None:
@@ -214,7 +208,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         Ks, single = single_agent_controller(scenario)
         ck["single"] = {"controllers": [system_to_dict(K) for K in Ks], "info": single}
         _save_checkpoint(ck_path, ck)
-    executor, owned = as_executor("inline" if scenario.workers == 1 else f"process:{scenario.workers}")
+    executor, owned = as_executor(scenario.executor)  # workers: N (deprecated) is executor process:N
     raws = {}
     try:
         for row in scenario.rows:
