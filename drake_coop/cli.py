@@ -16,15 +16,19 @@ the subcommands, so ``drake-coop --help`` is fast.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import json
+import os
+import stat
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-from drake_coop.errors import DrakeCoopError
+from drake_coop.errors import DrakeCoopError, ScenarioError
 
-__all__ = ["main", "build_parser", "run_study", "UsageError"]
+__all__ = ["main", "build_parser", "run_study", "prepare_out_dir", "UsageError"]
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 _SOLVERS = ("ClarabelSolver", "CsdpSolver", "ScsSolver", "MosekSolver", "OsqpSolver", "SnoptSolver",
@@ -39,13 +43,18 @@ class UsageError(Exception):
 
 _BAD_INPUT = (UsageError, FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError,
               json.JSONDecodeError)
+#: OSErrors that come from a path the user gave (exit 2); others (a full disk, an I/O error) exit 1
+_PATH_ERRNOS = {errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EACCES, errno.EPERM, errno.ENAMETOOLONG,
+                errno.ELOOP, errno.EEXIST, errno.EROFS, errno.EINVAL}
 
 
 def _is_bad_input(exc: BaseException) -> bool:
     """Bad user input (exit 2): our ValueError / KeyError kinds (ScenarioError, DimensionError,
-    GroupError, EnvelopeError, ...) and unreadable user files."""
+    OptionError, GroupError, EnvelopeError, ...) and unreadable or unwritable user paths."""
     if isinstance(exc, _BAD_INPUT):
         return True
+    if isinstance(exc, OSError):
+        return exc.errno in _PATH_ERRNOS
     return isinstance(exc, DrakeCoopError) and isinstance(exc, (ValueError, KeyError))
 
 
@@ -126,30 +135,102 @@ def run_study(scenario, out_dir, source: str = "") -> object:
 
 
 def _out_dir(args, study: str) -> Path:
-    out = Path(args.out) if args.out else Path("results") / study
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    return out
+    """The results folder: ``--out`` (an empty value is an error) or ``results/<study>``."""
+    if args.out is None:
+        return Path("results") / study
+    if not args.out.strip():
+        raise UsageError("--out: an empty path; give a results folder (without --out: results/<study>)")
+    return Path(args.out)
+
+
+def _stat(path: Path, flag: str):
+    """``os.stat(path)``, None if it does not exist; any other OSError is bad input naming ``flag``."""
+    try:
+        return os.stat(path)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: {exc.strerror or exc}") from None
+
+
+def prepare_out_dir(out: Path) -> list:
+    """Check, before any computation, that ``out`` is a writable folder or can be made one; the
+    missing folders are created (returned, deepest last, so that a failed run can remove them
+    again if it left them empty)."""
+    flag = "--out"
+    st = _stat(out, flag)
+    if st is not None and not stat.S_ISDIR(st.st_mode):
+        raise UsageError(f"{flag} {out}: exists and is not a folder")
+    missing, p = [], out
+    while _stat(p, flag) is None and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    if not stat.S_ISDIR(os.stat(p).st_mode):
+        raise UsageError(f"{flag} {out}: {p} is not a folder")
+    created = []
+    try:
+        for d in reversed(missing):
+            try:
+                os.mkdir(d)
+            except OSError as exc:
+                raise UsageError(f"{flag} {out}: cannot create the folder {d} ({exc.strerror or exc})") from None
+            created.append(d)
+        try:
+            fd, probe = tempfile.mkstemp(dir=out, prefix=".drake-coop-probe-")
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            raise UsageError(f"{flag} {out}: the folder is not writable ({exc.strerror or exc})") from None
+    except UsageError:
+        _remove_if_empty(created)
+        raise
+    return created
+
+
+def _remove_if_empty(created) -> None:
+    for d in reversed(created):
+        try:
+            os.rmdir(d)  # only an empty folder is removed
+        except OSError:
+            break
 
 
 def _run_and_report(scenario, args, source: str) -> int:
     from drake_coop.report import format_summary, read_results
+    from drake_coop.scenario import ScenarioValueError
 
     out = _out_dir(args, scenario.study)
+    created = prepare_out_dir(out)
     print(f"study {scenario.study!r} from {source} -> {out}", flush=True)
     t0 = time.perf_counter()
-    run_study(scenario, out, source=source)
+    try:
+        run_study(scenario, out, source=source)
+    except ScenarioValueError as exc:  # a range check the runner could make only now
+        _remove_if_empty(created)
+        raise ScenarioError(f"{source}: key {exc.key!r}: {exc.reason}") from None
+    except BaseException:
+        _remove_if_empty(created)
+        raise
     elapsed = time.perf_counter() - t0
     print(format_summary(read_results(out)))
     print(f"results: {out / 'results.json'}, report: {out / 'index.html'} ({elapsed:.1f} s)")
     return EXIT_OK
 
 
+def _scenario_option(args):
+    """``--scenario FILE`` or None; an empty value is an error."""
+    if args.scenario is None:
+        return None
+    if not args.scenario.strip():
+        raise UsageError("--scenario: an empty path; give a scenario YAML file (without --scenario: the bundled one)")
+    return args.scenario
+
+
 def cmd_demo(args) -> int:
     """Run the demo study with the bundled (or a given) scenario."""
     from drake_coop.studies.registry import bundled_scenario_path, load_scenario, study_info
 
-    if args.scenario:
+    if _scenario_option(args) is not None:
         scenario, source = load_scenario(args.scenario), args.scenario
         if scenario.study != "demo":
             raise UsageError(f"{args.scenario}: study is {scenario.study!r}, not 'demo'; "
@@ -186,11 +267,18 @@ def cmd_report(args) -> int:
 
 
 # --------------------------------------------------------------------------------- parser
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr (exit code 2), without the usage block."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``drake-coop``."""
     from drake_coop import __version__
 
-    p = argparse.ArgumentParser(prog="drake-coop",
+    p = _Parser(prog="drake-coop",
                                 description="Robust synthesis for cooperative systems, on Drake.")
     p.add_argument("--version", action="version", version=f"drake-coop {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -222,7 +310,7 @@ def cmd_study(args) -> int:
     """Run a registered study from its bundled scenario (or ``--scenario FILE``)."""
     from drake_coop.studies.registry import default_scenario, load_scenario
 
-    if args.scenario:
+    if _scenario_option(args) is not None:
         scenario, source = load_scenario(args.scenario), args.scenario
         if scenario.study != args.study:
             raise UsageError(f"{args.scenario}: study is {scenario.study!r}, not {args.study!r}")
@@ -267,8 +355,7 @@ def _add_study_commands(sub) -> None:
 
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split()) or type(exc).__name__
-    if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)) \
-            and exc.filename is not None and str(exc.filename) not in text:
+    if isinstance(exc, OSError) and exc.filename is not None:
         text = f"{exc.strerror or text}: {exc.filename}"
     return text
 
@@ -285,7 +372,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or EXIT_OK)
-    except (DrakeCoopError, *_BAD_INPUT) as exc:
+    except (DrakeCoopError, OSError, *_BAD_INPUT) as exc:
         # bad input: exit 2; an expected failure of the computation (InfeasibleError,
         # SolverUnavailableError, CertificateError): exit 1; both with one line, no traceback
         print(f"drake-coop {args.command}: error: {_one_line(exc)}", file=sys.stderr)

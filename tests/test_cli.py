@@ -193,3 +193,113 @@ def test_study_option_overrides_are_checked_like_the_scenario_file(capsys):
     assert "--seed" in capsys.readouterr().err
     sc = override_scenario(default_scenario("edges-envelope"), {"mach": "0.5,0.7"})
     assert sc.mach == [0.5, 0.7]
+
+
+ENVELOPE = """\
+study: edges-envelope
+h_ft: [5000.0, 6000.0]
+mach: [0.5, 0.6]
+executor: inline
+"""
+
+
+def _fake_point(args):
+    h, M = args[0], args[1]
+    return {"h_ft": h, "mach": M, "a": 0.3 + M / 10, "gamma": h / 1e4 + M, "time_s": 0.0, "status": "ok"}
+
+
+def test_envelope_checkpoints_every_point_and_resumes(tmp_path, monkeypatch, capsys):
+    """An interrupted envelope keeps its finished points; the rerun computes only the rest and
+    writes what an undisturbed run writes."""
+    from drake_coop.studies.edges import chapter3
+
+    calls = []
+
+    def interrupted(args):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(args[:2])
+        return _fake_point(args)
+
+    scenario = tmp_path / "env.yaml"
+    scenario.write_text(ENVELOPE)
+    monkeypatch.setattr(chapter3, "_envelope_point", interrupted)
+    assert main(["run", str(scenario), "--out", str(tmp_path / "a")]) == 130
+    ck = json.loads((tmp_path / "a" / "checkpoint.json").read_text())
+    assert len(ck["points"]) == 2
+    calls.clear()
+    monkeypatch.setattr(chapter3, "_envelope_point", lambda args: calls.append(args[:2]) or _fake_point(args))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "a")]) == 0
+    assert calls == [(5000.0, 0.6), (6000.0, 0.6)]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "b")]) == 0  # undisturbed
+    a, b = (json.loads((tmp_path / d / "results.json").read_text()) for d in "ab")
+    assert a["points"] == b["points"] and a["gamma"] == b["gamma"] and a["resumed_points"] == 2
+    capsys.readouterr()
+
+
+def test_distributed_runs_checkpoint_and_resume(tmp_path, monkeypatch, capsys):
+    from drake_coop.parallel import InlineExecutor
+    from drake_coop.studies.edges import EdgesDistributedScenario
+    from drake_coop.studies.edges import distributed as study
+
+    seen = []
+
+    def fake(item):
+        U, params = item
+        seen.append(float(U[0, 1]))
+        return {"time_s": 1.0, "first_weight": float(U[0, 1]), **params}
+
+    monkeypatch.setattr(study, "_run_item", fake)
+    rng = np.random.default_rng(0)
+    starts = [study.random_row_normalized(rng, 6) for _ in range(5)]
+    rows3, resumed = study._runs(EdgesDistributedScenario(runs=3), starts[:3], InlineExecutor(), tmp_path)
+    assert resumed == 0 and len(seen) == 3
+    rows5, resumed = study._runs(EdgesDistributedScenario(runs=5), starts, InlineExecutor(), tmp_path)
+    assert resumed == 3 and len(seen) == 5 and rows5[:3] == rows3
+    assert [r["first_weight"] for r in rows5] == [float(U[0, 1]) for U in starts]
+    # other settings: not resumed, said so; a corrupt file: moved aside, said so
+    study._runs(EdgesDistributedScenario(runs=5, tol=1e-3), starts, InlineExecutor(), tmp_path)
+    assert len(seen) == 10 and "other settings" in capsys.readouterr().err
+    (tmp_path / "checkpoint.json").write_text("{\"key\": ")
+    study._runs(EdgesDistributedScenario(runs=5), starts, InlineExecutor(), tmp_path)
+    assert len(seen) == 15 and "corrupt" in capsys.readouterr().err
+    assert any(p.name.startswith("checkpoint.json.corrupt-") for p in tmp_path.iterdir())
+
+
+def test_out_is_checked_before_the_study_starts(tmp_path, monkeypatch, capsys):
+    import drake_coop.cli as cli
+
+    monkeypatch.setattr(cli, "run_study", lambda *a, **k: pytest.fail("the study started"))
+    (tmp_path / "file").write_text("x")
+    assert main(["edges", "nominal", "--out", str(tmp_path / "file" / "sub")]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_a_failed_run_removes_the_folders_it_created(tmp_path, monkeypatch, capsys):
+    import drake_coop.cli as cli
+    from drake_coop.errors import InfeasibleError
+
+    def fail(*args, **kwargs):
+        raise InfeasibleError("no")
+
+    monkeypatch.setattr(cli, "run_study", fail)
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(SMALL)
+    assert main(["run", str(scenario), "--out", str(tmp_path / "new" / "deeper")]) == 1
+    assert not (tmp_path / "new").exists()
+    capsys.readouterr()
+
+
+def test_rerun_into_the_same_folder_leaves_no_old_figure(tmp_path, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(SMALL)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "my_notes.txt").write_text("mine")
+    assert main(["run", str(scenario), "--out", str(out)]) == 0
+    manifest = json.loads((out / ".drake-coop-manifest.json").read_text())["files"]
+    (out / "stale.png").write_bytes(b"old")  # as if the previous run had drawn it
+    (out / ".drake-coop-manifest.json").write_text(json.dumps({"files": manifest + ["stale.png"]}))
+    assert main(["run", str(scenario), "--out", str(out)]) == 0
+    assert not (out / "stale.png").exists() and (out / "my_notes.txt").read_text() == "mine"
+    capsys.readouterr()
