@@ -13,7 +13,6 @@ quadrotor states zero, and ``x_r = (0, 0, 0, 0.5, 0)`` resp. ``(10, 10, 0, 0.5, 
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Literal
 import numpy as np
 
 from drake_coop.scenario import require, require_size, scenario_to_dict
+from drake_coop.studies.common import require_ranges
 from drake_coop.studies.registry import register_study
 
 __all__ = ["DockInitial", "DockPriority", "DockLmpc", "DockNmpc", "DockSimulation", "DockReference",
@@ -38,8 +38,7 @@ class DockInitial:
     def __post_init__(self):
         require(len(self.quadrotor) == 12, "quadrotor", f"needs 12 entries, got {len(self.quadrotor)}")
         require(len(self.rover) == 5, "rover", f"needs 5 entries, got {len(self.rover)}")
-        require(all(abs(x) <= 1e3 for x in self.quadrotor), "quadrotor", "entries must be within 1000 (m, m/s, rad)")
-        require(all(abs(x) <= 1e3 for x in self.rover), "rover", "entries must be within 1000 (m, rad, m/s)")
+        require_ranges(self, quadrotor=(-1e3, 1e3), rover=(-1e3, 1e3))  # m, m/s, rad
 
 
 @dataclass(frozen=True)
@@ -52,9 +51,7 @@ class DockPriority:
     w: int = 4
 
     def __post_init__(self):
-        values = [self.p, self.v, self.e, self.w]
-        require(sorted(values) == [1, 2, 3, 4], "p", f"the priorities p, v, e, w must be 1, 2, 3, 4 in some order, "
-                f"got {values}")
+        require(sorted(self.as_dict().values()) == [1, 2, 3, 4], "p", f"p, v, e, w must be 1-4 in some order: {self}")
 
     def as_dict(self) -> dict:
         return {"p": self.p, "v": self.v, "e": self.e, "w": self.w}
@@ -76,15 +73,8 @@ class DockLmpc:
     solver: Literal["osqp", "clarabel"] = "osqp"
 
     def __post_init__(self):
-        require(2 <= self.horizon <= 200, "horizon", f"must be in [2, 200], got {self.horizon}")
-        require(0 < self.dt <= 1, "dt", f"must be in (0, 1] s, got {self.dt}")
-        require(0 <= self.q <= 1e8, "q", f"a cost weight must be in [0, 1e8], got {self.q}")
-        require(0 <= self.r <= 1e8, "r", f"a cost weight must be in [0, 1e8], got {self.r}")
-        require(0 < self.tilt_max_deg < 90, "tilt_max_deg", f"must be in (0, 90) deg, got {self.tilt_max_deg}")
-        require(self.cone_slope > 0 and self.cone_margin >= 0, "cone_slope",
-                f"need cone_slope > 0 and cone_margin >= 0, got {self.cone_slope}, {self.cone_margin}")
-        require(self.descent_tau > 0 and self.touchdown_speed > 0, "descent_tau",
-                f"need descent_tau > 0 and touchdown_speed > 0, got {self.descent_tau}, {self.touchdown_speed}")
+        require_ranges(self, horizon=(2, 200), dt=(0, 1, "open"), q=(0, 1e8), r=(0, 1e8), tilt_max_deg=(0, 85, "open"),
+                       cone_slope=(0, 1e6, "open"), cone_margin=(0, 1e9), descent_tau=(0, 1e9, "open"), touchdown_speed=(0, 1e9))
 
 
 @dataclass(frozen=True)
@@ -105,10 +95,7 @@ class DockNmpc:
         require(1 <= self.control_horizon <= self.horizon, "control_horizon",
                  f"must be in [1, horizon], got {self.control_horizon}")
         require(self.t_f > 0 and self.e_d > 0, "t_f", f"t_f and e_d must be > 0, got {self.t_f}, {self.e_d}")
-        require(self.horizon <= 100, "horizon", f"must be <= 100, got {self.horizon}")
-        require(self.t_f <= 60, "t_f", f"must be <= 60 s, got {self.t_f}")
-        for name in ("q", "r", "q_s"):
-            require(0 <= getattr(self, name) <= 1e8, name, f"a cost weight must be in [0, 1e8], got {getattr(self, name)}")
+        require_ranges(self, horizon=(1, 100), t_f=(0, 60), q=(0, 1e8), r=(0, 1e8), q_s=(0, 1e8), e_d=(0, 1e3))
 
 
 @dataclass(frozen=True)
@@ -125,17 +112,9 @@ class DockSimulation:
     meshcat: bool = True
 
     def __post_init__(self):
-        require(self.time_limit > 0 and self.time_step > 0, "time_limit", "time_limit and time_step must be > 0")
-        require(self.time_limit <= 600, "time_limit", f"must be <= 600 s simulated, got {self.time_limit}")
-        require(self.time_step <= 0.05, "time_step", f"must be in (0, 0.05] s, got {self.time_step}")
-        require_size(math.ceil(self.time_limit / self.time_step), "time_step", 1_000_000,
-                     "plant steps (time_limit / time_step)")
-        require(abs(self.rover_speed) <= 5, "rover_speed", f"the commanded speed must be within 5 m/s, got "
-                f"{self.rover_speed}")
-        require(abs(self.rover_yaw_rate) <= 5, "rover_yaw_rate", f"the commanded yaw rate must be within 5 rad/s, "
-                f"got {self.rover_yaw_rate}")
-        require(self.settle_time >= 0 and self.dwell >= 0 and self.speed_tol > 0, "settle_time",
-                "need settle_time >= 0, dwell >= 0 and speed_tol > 0")
+        require_ranges(self, time_limit=(0, 600, "open"), time_step=(0, 0.05, "open"), rover_speed=(-5, 5),
+                       rover_yaw_rate=(-5, 5), settle_time=(0, 600), dwell=(0, 600), speed_tol=(0, 10, "open"))
+        require_size(self.time_limit / self.time_step, "time_step", 1e6, "plant steps (time_limit / time_step)")
 
 
 @dataclass(frozen=True)
