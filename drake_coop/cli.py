@@ -7,10 +7,17 @@ Subcommands::
     drake-coop run SCENARIO.yaml [--out DIR]     any study, chosen by the file's `study:` key
     drake-coop report DIR                        summary of an existing results folder
 
-Bad input (a malformed scenario, a missing file, a wrong dimension) ends with exit code 2 and a
-one-line message on stderr, without a traceback; an expected failure of the computation (an
-infeasible LMI, a missing solver) with exit code 1 and one line. Heavy modules (pydrake) are imported only inside
-the subcommands, so ``drake-coop --help`` is fast.
+Bad input (a malformed scenario, a value out of range, an unknown option, an empty, unreadable or
+unwritable path) ends with exit code 2 and one line on stderr naming the file, the key path or the
+option, without a traceback; an expected failure of the computation (an infeasible LMI, a missing
+solver, an unreachable dask scheduler) with exit code 1 and one line; an interrupt with 130.
+
+The results folder (``--out``, default ``results/<study>``) is created and probed for writing before
+the study starts (and removed again if the run fails leaving it empty). A rerun replaces the previous
+run's files and removes those it does not write again, never others (:mod:`drake_coop.report.writer`).
+Per-agent studies take ``--executor SPEC`` (:func:`drake_coop.parallel.check_spec`); long ones
+checkpoint to the folder's ``checkpoint.json`` and resume from it (``--resume``). Heavy modules
+(pydrake) are imported only inside the subcommands, so ``drake-coop --help`` is fast.
 """
 
 from __future__ import annotations
@@ -165,8 +172,6 @@ def prepare_out_dir(out: Path) -> list:
     while _stat(p, flag) is None and p != p.parent:
         missing.append(p)
         p = p.parent
-    if not stat.S_ISDIR(os.stat(p).st_mode):
-        raise UsageError(f"{flag} {out}: {p} is not a folder")
     created = []
     try:
         for d in reversed(missing):
@@ -327,6 +332,14 @@ def cmd_study(args) -> int:
     return _run_and_report(scenario, args, source)
 
 
+_OPTION_HELP = {
+    "executor": "where the per-agent work runs: inline, process:N, dask:N (a private cluster on 127.0.0.1) or "
+                "tcp://host:port (a running dask scheduler)",
+    "resume": "true: reuse the results folder's checkpoint.json (same settings); false: start afresh",
+    "workers": "deprecated: N means --executor process:N",
+}
+
+
 def _add_study_commands(sub) -> None:
     """One subcommand per registered study with a ``command`` path: ``drake-coop dock proximity``."""
     from drake_coop.studies.registry import studies, study_info
@@ -349,7 +362,7 @@ def _add_study_commands(sub) -> None:
         s.add_argument("--scenario", metavar="FILE", help="scenario YAML (default: the bundled one)")
         for opt in info.options:
             s.add_argument(f"--{opt.replace('_', '-')}", dest=f"opt_{opt}", metavar="VALUE",
-                           help=f"override the scenario's {opt!r} (comma-separated for a list)")
+                           help=_OPTION_HELP.get(opt, f"override the scenario's {opt!r} (comma-separated for a list)"))
         s.set_defaults(func=cmd_study, study=name, overrides={o: True for o in info.options})
 
 

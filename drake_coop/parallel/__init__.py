@@ -49,9 +49,10 @@ from drake_coop.parallel.process import MAX_WORKERS, THREAD_VARIABLES, ProcessEx
 
 __all__ = ["map_on", "Executor", "InlineExecutor", "ProcessExecutor", "DaskExecutor", "ExecutorError",
            "ExecutorUnavailableError", "WorkerLostError", "ExecutorSpec", "check_spec", "get_executor", "from_spec",
-           "as_executor", "probe_scheduler", "KINDS", "MAX_WORKERS", "THREAD_VARIABLES"]
+           "as_executor", "probe_scheduler", "KINDS", "ExecutorKind", "MAX_WORKERS", "THREAD_VARIABLES"]
 
 KINDS = ("inline", "process", "dask")
+#: the executor kinds, as a type
 ExecutorKind = Literal["inline", "process", "dask"]
 _FORMS = "inline, process, process:N, dask, dask:N (N in 1..{}) or a scheduler address tcp://host:port"
 
@@ -137,7 +138,8 @@ def check_spec(spec) -> ExecutorSpec:
     return ExecutorSpec(kind, workers, None)
 
 
-def get_executor(kind: str | None = None, workers: int | None = None, scheduler: str | None = None) -> Executor:
+def get_executor(kind: ExecutorKind | None = None, workers: int | None = None, scheduler: str | None = None) \
+        -> Executor:
     """An executor by kind.
 
     Parameters

@@ -36,7 +36,8 @@ class Uncertain:
         spatial signal, the feed-forward channel z1 = E1 w of (3.33)).
     """
 
-    multipliers: List[str] = field(default_factory=lambda: ["norm_bound", "zames_falb"])
+    multipliers: List[Literal["norm_bound", "sector", "zames_falb"]] = field(
+        default_factory=lambda: ["norm_bound", "zames_falb"])
     d_gain: float = 1.0
 
     def __post_init__(self):
