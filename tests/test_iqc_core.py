@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from drake_coop.errors import DimensionError, StabilityError
+from drake_coop.errors import DimensionError, OptionError, StabilityError
 from drake_coop.iqc import (FactorizationError, Uncertainty, combined_factorization, extended_system,
                             factor_response, j_spectral_factor, psi_plus, robust_performance)
 from drake_coop.iqc.norm_bound import NormBound
@@ -198,5 +198,5 @@ def test_scaled_secant_search_matches_bisection_with_fewer_sdps(seed):
     assert sec.certificate.gamma == sec.gamma
     assert sec.gamma == pytest.approx(bis.gamma, rel=3e-4)
     assert len(sec.history) < len(bis.history)
-    with pytest.raises(DimensionError):
+    with pytest.raises(OptionError, match="golden"):
         robust_performance(M, unc, ("w", "z"), scaled=True, search="golden")

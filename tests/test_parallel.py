@@ -236,3 +236,16 @@ def test_on_result_sees_every_item_inline():
     seen = {}
     assert InlineExecutor().map(_poly, [1, 2], on_result=seen.__setitem__) == [_poly(1), _poly(2)]
     assert seen == {0: _poly(1), 1: _poly(2)}
+
+
+class _LegacyExecutor(InlineExecutor):
+    """A subclass written for the older ``_map(fn, items)``."""
+
+    def _map(self, fn, items):
+        return [fn(x) for x in items]
+
+
+def test_a_subclass_with_the_older_map_signature_still_works():
+    seen = []
+    assert _LegacyExecutor().map(_poly, [1, 2], on_result=lambda k, v: seen.append(k)) == [_poly(1), _poly(2)]
+    assert seen == [0, 1]

@@ -3,6 +3,7 @@ items whose worker died (shared by the process-pool and dask executors)."""
 
 from __future__ import annotations
 
+import inspect
 import pickle
 from abc import ABC, abstractmethod
 from typing import Any, Callable, Iterable
@@ -152,9 +153,11 @@ class Executor(ABC):
     workers: int = 1
 
     @abstractmethod
-    def _map(self, fn: Callable, items: list, on_result) -> list:
-        """Run ``fn`` on every item and return the results in order; raise the first failing
-        item's exception tagged by :func:`tag_item`."""
+    def _map(self, fn: Callable, items: list, on_result=None) -> list:
+        """Run ``fn`` on every item and return the results in order, calling ``on_result(k, value)``
+        (if not None) as each finishes; raise the first failing item's exception tagged by
+        :func:`tag_item`. (A subclass may define ``_map(fn, items)``; ``on_result`` is then called
+        for every item once all are done.)"""
 
     def map(self, fn: Callable[[Any], Any], items: Iterable, on_result: Callable[[int, Any], None] | None = None) \
             -> list:
@@ -190,7 +193,13 @@ class Executor(ABC):
         items = list(items)
         if not items:
             return []
-        return self._map(fn, items, on_result)
+        if len(inspect.signature(self._map).parameters) >= 3:
+            return self._map(fn, items, on_result)
+        out = self._map(fn, items)  # a subclass written for _map(fn, items): on_result at the end
+        for k, value in enumerate(out):
+            if on_result is not None:
+                on_result(k, value)
+        return out
 
     def close(self) -> None:
         """Release workers (idempotent)."""
@@ -212,7 +221,7 @@ class InlineExecutor(Executor):
     kind = "inline"
     workers = 1
 
-    def _map(self, fn, items, on_result):
+    def _map(self, fn, items, on_result=None):
         out = []
         for k, item in enumerate(items):
             try:

@@ -114,7 +114,7 @@ class DaskExecutor(Executor):
                     from None
             self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
 
-    def _map(self, fn, items, on_result):
+    def _map(self, fn, items, on_result=None):
         from distributed import wait
 
         check_picklable(fn, "DaskExecutor.map")

@@ -101,7 +101,7 @@ class ProcessExecutor(Executor):
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
         return self._pool
 
-    def _map(self, fn, items, on_result):
+    def _map(self, fn, items, on_result=None):
         check_picklable(fn, "ProcessExecutor.map")
 
         def submit(indices):

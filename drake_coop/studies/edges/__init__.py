@@ -7,7 +7,8 @@ the runners, imported when a study runs, are :mod:`~drake_coop.studies.edges.cha
 (Algorithm 4).
 """
 
-from drake_coop.studies.edges.scenario import (EdgesDistributedScenario, EdgesEnvelopeScenario, EdgesNominalScenario,
-                                              EdgesRobustScenario)
+from drake_coop.studies.edges.scenario import (Disturbances, EdgesDistributedScenario, EdgesEnvelopeScenario,
+                                              EdgesNominalScenario, EdgesRobustScenario, TimeDomain, Uncertain)
 
-__all__ = ["EdgesNominalScenario", "EdgesRobustScenario", "EdgesEnvelopeScenario", "EdgesDistributedScenario"]
+__all__ = ["EdgesNominalScenario", "EdgesRobustScenario", "EdgesEnvelopeScenario", "EdgesDistributedScenario",
+           "Uncertain", "TimeDomain", "Disturbances"]
