@@ -384,7 +384,7 @@ def test_unreachable_scheduler_through_the_cli(place, capsys, timer):
     path.write_text("study: edges-envelope\nh_ft: [5000.0]\nmach: [0.5]\nexecutor: tcp://127.0.0.1:9\n")
     t0 = time.perf_counter()
     code, err = _run_main(["run", str(path), "--out", str(place / "out")], capsys, timer)
-    assert code in (1, 2) and time.perf_counter() - t0 < 10.0
+    assert code == 1 and time.perf_counter() - t0 < 10.0  # the computation's environment, not its input
     assert "connection refused" in _one_line(err)
 
 
@@ -459,7 +459,8 @@ def _floats_of(obj):
         yield obj
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_any_field_value_is_accepted_or_refused_by_name(data):
     from drake_coop.studies.registry import scenario_from_dict
@@ -481,7 +482,45 @@ def test_any_field_value_is_accepted_or_refused_by_name(data):
     assert not bad, f"{study}: {'.'.join(path)} = {value!r} accepted with non-finite floats {bad}"
 
 
-@settings(max_examples=150, deadline=None)
+EDGE_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e12, 10**9, -(10**9), 2**70, -1, 0, "", "x", None,
+               [], {}, [math.nan], [1e12]]
+#: fields that may take a huge value on purpose: a seed, a threshold above the table's sizes, and the
+#: docking constraints' switch-off values (tests/test_docking.py turns the approach cone off with 1e3 .. 1e6)
+HUGE_OK = {("edges-distributed", "seed"), ("nested-table24", "lumped_max_agents")} | {
+    (s, f"lmpc.{f}") for s in ("dock_proximity", "dock_long_range") for f in ("cone_margin", "descent_tau",
+                                                                             "touchdown_speed")}
+
+
+def test_every_field_refuses_non_finite_and_unbounded_values():
+    """Exhaustive over the fields of every study (the hypothesis test below samples): NaN, infinity,
+    text, null, nesting are refused or harmless; a huge size or magnitude only where HUGE_OK says."""
+    from drake_coop.studies.registry import scenario_from_dict
+
+    problems = []
+    for study, path in _study_leaves():
+        for value in EDGE_VALUES:
+            doc = {"study": study}
+            node = doc
+            for k in path[:-1]:
+                node = node.setdefault(k, {})
+            node[path[-1]] = value
+            try:
+                scenario = scenario_from_dict(doc, source="e.yaml")
+            except ScenarioError as exc:
+                assert "\n" not in str(exc) and str(exc).startswith("e.yaml: ")
+                continue
+            field = ".".join(path)
+            if any(not math.isfinite(x) for x in _floats_of(scenario)):
+                problems.append(f"{study} {field} = {value!r}: accepted with a non-finite float")
+            huge = isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) >= 1e9 or \
+                value == [1e12]
+            if huge and (study, field) not in HUGE_OK and not (field.endswith(("name", "description", "source")) or
+                                                              field.startswith("reference.")):
+                problems.append(f"{study} {field} = {value!r}: a huge value accepted")
+    assert not problems, "\n".join(problems)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(text=st.text(max_size=12), option=st.sampled_from(["runs", "seed", "executor"]))
 def test_any_override_text_is_accepted_or_refused_by_name(text, option):
     from drake_coop.studies.registry import default_scenario, override_scenario

@@ -64,6 +64,10 @@ class WalkPlanner:
         require(self.steps <= 200, "steps", f"must be <= 200 steps, got {self.steps}")
         require(self.n_future is None or self.n_future <= 200, "n_future", f"must be null or <= 200, got {self.n_future}")
         require(self.mu <= 10, "mu", f"must be in (0, 10], got {self.mu}")
+        require(self.capture_margin is None or self.capture_margin <= 1, "capture_margin",
+                f"must be null or <= 1 m, got {self.capture_margin}")
+        require(self.attitude_tau is None or self.attitude_tau <= 100, "attitude_tau",
+                f"must be null or <= 100 s, got {self.attitude_tau}")
         for name in ("q_s", "q_p", "q_0", "q_f", "q_t", "q_u", "q_w"):
             q = getattr(self, name)
             require(0 <= q <= 1e8, name, f"a cost weight must be in [0, 1e8], got {q}")
@@ -109,6 +113,9 @@ class WalkPhysics:
         require(self.control_dt <= 1.0, "control_dt", f"must be in (0, 1] s, got {self.control_dt}")
         require(self.kp <= 1e6 and self.kd <= 1e6, "kp", f"gains must be <= 1e6, got {self.kp}, {self.kd}")
         require(self.steps is None or self.steps <= 400, "steps", f"must be null or <= 400, got {self.steps}")
+        require(abs(self.attitude_gain) <= 1e3, "attitude_gain", f"must be within 1e3, got {self.attitude_gain}")
+        require(self.swing_clearance <= 0.5 and self.touchdown_depth <= 0.5, "swing_clearance",
+                f"need swing_clearance and touchdown_depth <= 0.5 m, got {self.swing_clearance}, {self.touchdown_depth}")
 
 
 @register_study("walk", runner="drake_coop.studies.walk:run_walk", default_file="aslb_walk.yaml",

@@ -51,6 +51,9 @@ class StepTracking:
         require(self.t_final > 0 and self.samples >= 2, "t_final", "need t_final > 0 and samples >= 2")
         require(self.t_final <= 1000, "t_final", f"must be <= 1000 s, got {self.t_final}")
         require_size(self.samples, "samples", 100_001, "logged samples")
+        require(0.4 <= self.mach <= 0.8, "mach", f"must be in [0.4, 0.8] (the F-16 envelope (2.52)), got {self.mach}")
+        require(abs(self.amplitude) <= 1 and self.dead_zone <= 1, "amplitude",
+                f"need |amplitude| <= 1 rad and dead_zone <= 1 rad, got {self.amplitude}, {self.dead_zone}")
 
 
 @register_study("nested-single", runner="drake_coop.studies.nested.single:run_single", default_file="nested_single.yaml",
@@ -114,6 +117,9 @@ class NestedSingleScenario:
                  f"must be finite and >= 0, got {self.mach_rate}")
         require(self.storage_degree is not None or self.mach_rate == 0, "mach_rate",
                  "a rate bound needs a polynomial storage (storage_degree)")
+        require(self.storage_degree is None or self.storage_degree <= 6, "storage_degree",
+                f"must be null or <= 6, got {self.storage_degree}")
+        require(self.mach_rate <= 10, "mach_rate", f"must be <= 10 per s, got {self.mach_rate}")
         known = {"norm_bound", "sector", "zames_falb"}
         bad = [m for m in self.multipliers if m not in known]
         require(not bad, "multipliers", f"unknown multipliers {bad}; known are {sorted(known)}")
@@ -286,6 +292,11 @@ class NestedTable24Scenario:
         require(self.t_final <= 1000, "t_final", f"must be <= 1000 s, got {self.t_final}")
         require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
         require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
+        require(self.lumped_check_max_agents <= 4, "lumped_check_max_agents", "must be <= 4: the lumped check has N "
+                f"times the agent's states (~80 s at N = 2, > 10 min at N = 3), got {self.lumped_check_max_agents}")
+        require(self.max_delay <= 10 and self.topology_variation <= 1, "max_delay",
+                f"need max_delay <= 10 s and topology_variation <= 1, got {self.max_delay}, {self.topology_variation}")
+        require(self.dead_zone is None or self.dead_zone <= 1, "dead_zone", f"must be <= 1 rad, got {self.dead_zone}")
         bad = [r for r in self.simulate_rows if r not in known]
         require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
         require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",
@@ -295,7 +306,7 @@ class NestedTable24Scenario:
         require(self.dead_zone is None or (math.isfinite(self.dead_zone) and self.dead_zone >= 0), "dead_zone",
                  f"must be null (linear) or a half width >= 0, got {self.dead_zone}")
         steps = 0.25 / self.delay_period if self.delay_period > 0 else math.nan
-        require(math.isfinite(steps) and abs(steps - round(steps)) < 1e-9, "delay_period",
+        require(math.isfinite(steps) and steps >= 1 and abs(steps - round(steps)) < 1e-9, "delay_period",
                  f"must be > 0 and divide 0.25 s (the delays of (2.56)), got {self.delay_period}")
         tr = self.mach_trajectory
         require(len(tr) >= 1 and all(len(p) == 2 for p in tr), "mach_trajectory",
