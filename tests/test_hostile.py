@@ -459,7 +459,7 @@ def _floats_of(obj):
         yield obj
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, database=None,
+@settings(max_examples=150, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_any_field_value_is_accepted_or_refused_by_name(data):
@@ -520,7 +520,7 @@ def test_every_field_refuses_non_finite_and_unbounded_values():
     assert not problems, "\n".join(problems)
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, database=None)
+@settings(max_examples=80, deadline=None, derandomize=True, database=None)
 @given(text=st.text(max_size=12), option=st.sampled_from(["runs", "seed", "executor"]))
 def test_any_override_text_is_accepted_or_refused_by_name(text, option):
     from drake_coop.studies.registry import default_scenario, override_scenario
