@@ -19,7 +19,7 @@ Examples
 >>> round(r.a_min, 3), round(r.gamma_min, 3)
 (0.482, 0.807)
 >>> sorted(p.name for p in r.folder.out_dir.iterdir())
-['gamma_vs_a.png', 'index.html', 'results.json', 'step_response.png']
+['.drake-coop-manifest.json', 'gamma_vs_a.png', 'index.html', 'results.json', 'step_response.png']
 """
 
 from __future__ import annotations
