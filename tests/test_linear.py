@@ -9,7 +9,8 @@ from scipy.optimize import minimize_scalar
 
 from drake_coop.errors import DimensionError, EnvelopeError, GroupError, NotWellPosedError
 from drake_coop.linear import (GridLPV, Parameter, StateSpace, append, connect, feedback, h2_norm,
-                               hinf_norm, hinf_peak, series, sigma_max, static_gain)
+                               hinf_norm, hinf_peak, junction, merge_groups, series, sigma_max, static_gain,
+                               transfer_function)
 
 
 def random_stable(rng, n, m, p, feedthrough=True, name=""):
@@ -179,6 +180,55 @@ def test_connect_by_names_equals_matrix_lft():
     Acyc = np.array([[0, 0, 0.5], [0.5, 0, 0], [0, 0.5, 0]])
     assert same_response(cyc, S.lft_lower(Acyc, inputs="w", outputs="z"))
     assert "w[1]" not in cyc.inputs and "z[2]" not in cyc.outputs
+
+
+def test_junction_block_diagram_equals_feedback():
+    """A loop drawn by names (plant, controller, summing junction) equals feedback() of the same blocks."""
+    rng = np.random.default_rng(11)
+    P = random_stable(rng, 3, 1, 1).regroup(inputs={"u": 1}, outputs={"y": 1})
+    K = random_stable(rng, 2, 1, 1, feedthrough=False).regroup(inputs={"e": 1}, outputs={"u": 1})
+    J = junction({"e": {"r": 1.0, "y_in": -1.0}, "y_out": {"y_in": 1.0}}, {"r": 1, "y_in": 1})
+    loop = connect(append(P, K, J), [("y", "y_in"), ("u", "u"), ("e", "e")])
+    ref = series(K, P)  # r -> e = r - y -> K -> P -> y, closed by unit negative feedback
+    assert same_response(loop, feedback(ref.regroup(inputs={"r": 1}, outputs={"y_out": 1}), np.eye(1)))
+    # matrix gains and sizes; unknown inputs, empty outputs and disagreeing sizes are refused
+    M = junction({"a": {"x": [[1.0, 2.0]], "y": 3.0}}, {"x": 2, "y": 1})
+    assert M.D.tolist() == [[1.0, 2.0, 3.0]] and dict(M.outputs) == {"a": 1}
+    with pytest.raises(GroupError, match="'q'"):
+        junction({"a": {"q": 1.0}}, {"x": 1})
+    with pytest.raises(GroupError, match="no terms"):
+        junction({"a": {}}, {"x": 1})
+    with pytest.raises(DimensionError, match="shape"):
+        junction({"a": {"x": 1.0, "y": np.ones((2, 2))}}, {"x": 1, "y": 2})
+
+
+def test_merge_groups_selects_and_concatenates():
+    rng = np.random.default_rng(12)
+    G = random_stable(rng, 2, 3, 3).regroup(inputs={"a": 1, "b": 1, "c": 1}, outputs={"p": 1, "q": 1, "r": 1})
+    M = merge_groups(G, outputs={"rq": ["r", "q"]}, inputs={"ca": ["c", "a"]})
+    assert dict(M.inputs) == {"ca": 2} and dict(M.outputs) == {"rq": 2}
+    assert np.array_equal(M.D, G.D[np.ix_([2, 1], [2, 0])]) and np.array_equal(M.A, G.A)
+    S = append(G, G)                       # families expand: "a" is a[1], a[2]
+    F = merge_groups(S, inputs={"a": "a"}, outputs=None)
+    assert dict(F.inputs) == {"a": 2} and list(F.outputs) == list(S.outputs)
+    with pytest.raises(GroupError):
+        merge_groups(G, inputs={"x": ["nope"]})
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 4), proper=st.booleans())
+def test_transfer_function_matches_polynomials(seed, n, proper):
+    rng = np.random.default_rng(seed)
+    den = np.concatenate([[rng.uniform(0.5, 2.0)], rng.standard_normal(n)])
+    num = rng.standard_normal(n + 1 if proper else max(n, 1))
+    G = transfer_function(num, den)
+    s = 1j * np.array([0.1, 1.0, 7.0]) + 0.3
+    assert G.n_states == n
+    assert np.allclose([G.evaluate(x)[0, 0] for x in s], np.polyval(num, s) / np.polyval(den, s), rtol=1e-9)
+    with pytest.raises(DimensionError, match="improper"):
+        transfer_function(np.ones(n + 2), den)
+    with pytest.raises(DimensionError, match="den"):
+        transfer_function([1.0], [0.0, 1.0])
 
 
 def test_drake_roundtrip():

@@ -2,7 +2,9 @@
 
 A :class:`StateSpace` is ``x' = A x + B u, y = C x + D u`` where the input vector ``u`` is the
 concatenation of named *groups* (``w1``, ``w``, ``d``, ``u`` ...) and so is the output vector.
-Interconnections (LFTs, series, feedback, connect) are made by group name, never by index.
+LFTs (:meth:`StateSpace.lft_lower`, :meth:`StateSpace.lft_upper`) are made by group name, never
+by index; the other interconnections (series, feedback, connect by name, static junctions) are in
+:mod:`drake_coop.linear.interconnect`, the group bookkeeping in :mod:`drake_coop.linear.groups`.
 
 Stacked systems (see :func:`append`) keep group names distinct with an index suffix,
 ``"z[3]"``; :meth:`StateSpace.family` lists the members of such a family in order.
@@ -10,69 +12,15 @@ Stacked systems (see :func:`append`) keep group names distinct with an index suf
 
 from __future__ import annotations
 
-import re
-from collections import OrderedDict
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from drake_coop.errors import DimensionError, GroupError, NotWellPosedError
+from drake_coop.linear.groups import DEFAULT_INPUT, DEFAULT_OUTPUT, FAMILY_PATTERN, as_matrix, group_offsets, parse_groups
 
-__all__ = ["StateSpace", "series", "feedback", "append", "connect", "static_gain"]
-
-DEFAULT_INPUT = "u"
-DEFAULT_OUTPUT = "y"
-_FAMILY = re.compile(r"^(?P<base>.+)\[(?P<idx>\d+)\]$")
-
-
-def _as_matrix(name, value, rows=None, cols=None, owner=""):
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    if arr.ndim == 1:
-        arr = arr.reshape(1, -1) if rows == 1 or (cols is not None and cols == arr.size and cols != 1) else arr.reshape(-1, 1)
-    if arr.ndim != 2:
-        raise DimensionError(f"{owner}{name} must be a 2-D matrix, got an array of shape {arr.shape}")
-    if rows is not None and arr.shape[0] != rows:
-        raise DimensionError(f"{owner}{name} must have {rows} rows, got shape {arr.shape}")
-    if cols is not None and arr.shape[1] != cols:
-        raise DimensionError(f"{owner}{name} must have {cols} columns, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise DimensionError(f"{owner}{name} contains non-finite entries")
-    return arr
-
-
-def _groups(spec, total, side, default, owner):
-    if spec is None:
-        return OrderedDict([(default, total)]) if total > 0 else OrderedDict()
-    if isinstance(spec, Mapping):
-        items = list(spec.items())
-    else:
-        items = list(spec)
-    out = OrderedDict()
-    for name, size in items:
-        if not isinstance(name, str) or not name:
-            raise GroupError(f"{owner}{side} group names must be non-empty strings, got {name!r}")
-        if name in out:
-            raise GroupError(f"{owner}{side} group {name!r} appears twice")
-        size = int(size)
-        if size < 0:
-            raise DimensionError(f"{owner}{side} group {name!r} has negative size {size}")
-        out[name] = size
-    if sum(out.values()) != total:
-        raise DimensionError(
-            f"{owner}{side} groups {dict(out)} add up to {sum(out.values())} signals, "
-            f"but the matrices have {total}"
-        )
-    return out
-
-
-def _offsets(groups):
-    offs, k = {}, 0
-    for name, size in groups.items():
-        offs[name] = (k, k + size)
-        k += size
-    return offs
+__all__ = ["StateSpace", "append", "static_gain", "as_system"]
 
 
 class StateSpace:
@@ -107,7 +55,7 @@ class StateSpace:
         A = np.zeros((0, 0)) if A is None else np.asarray(A, dtype=float)
         if A.size == 0:
             A = np.zeros((0, 0))
-        A = _as_matrix("A", A, owner=owner) if A.size else A
+        A = as_matrix("A", A, owner=owner) if A.size else A
         n = A.shape[0]
         if A.shape != (n, n):
             raise DimensionError(f"{owner}A must be square, got shape {A.shape}")
@@ -119,21 +67,21 @@ class StateSpace:
             B = np.zeros((0, m))
             C = np.zeros((p, 0))
         else:
-            B = _as_matrix("B", B, rows=n, owner=owner)
-            C = _as_matrix("C", C, cols=n, owner=owner)
+            B = as_matrix("B", B, rows=n, owner=owner)
+            C = as_matrix("C", C, cols=n, owner=owner)
         m, p = B.shape[1], C.shape[0]
-        D = np.zeros((p, m)) if D is None else _as_matrix("D", D, rows=p, cols=m, owner=owner)
+        D = np.zeros((p, m)) if D is None else as_matrix("D", D, rows=p, cols=m, owner=owner)
         self.A, self.B, self.C, self.D = A, B, C, D
         self.name = str(name)
-        self.inputs = _groups(inputs, m, "input", DEFAULT_INPUT, owner)
-        self.outputs = _groups(outputs, p, "output", DEFAULT_OUTPUT, owner)
+        self.inputs = parse_groups(inputs, m, "input", DEFAULT_INPUT, owner)
+        self.outputs = parse_groups(outputs, p, "output", DEFAULT_OUTPUT, owner)
         if states is not None:
             states = [str(s) for s in states]
             if len(states) != n:
                 raise DimensionError(f"{owner}{len(states)} state names given for {n} states")
         self.states = states
-        self._in_off = _offsets(self.inputs)
-        self._out_off = _offsets(self.outputs)
+        self._in_off = group_offsets(self.inputs)
+        self._out_off = group_offsets(self.outputs)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -194,7 +142,7 @@ class StateSpace:
         groups = self.inputs if side == "input" else self.outputs
         found = []
         for nm in groups:
-            mt = _FAMILY.match(nm)
+            mt = FAMILY_PATTERN.match(nm)
             if mt and mt.group("base") == base:
                 found.append((int(mt.group("idx")), nm))
         return [nm for _, nm in sorted(found)]
@@ -344,7 +292,9 @@ def static_gain(K, inputs=None, outputs=None, name="") -> StateSpace:
                       inputs=inputs, outputs=outputs, name=name)
 
 
-def _as_system(K, rows, cols, what) -> StateSpace:
+def as_system(K, rows: int, cols: int, what: str) -> StateSpace:
+    """``K`` itself if it is a StateSpace, else the static gain of the ``rows x cols`` matrix ``K``
+    (a scalar for 1 x 1); ``what`` names the caller in the DimensionError of a wrong shape."""
     if isinstance(K, StateSpace):
         return K
     K = np.asarray(K, dtype=float)
@@ -360,7 +310,7 @@ def _lft(G: StateSpace, K, inputs, outputs, upper: bool) -> StateSpace:
     in_names = G._resolve(inputs, "input")
     out_names = G._resolve(outputs, "output")
     ui, yi = G.input_index(in_names), G.output_index(out_names)
-    K = _as_system(K, ui.size, yi.size, what)
+    K = as_system(K, ui.size, yi.size, what)
     if K.n_inputs != yi.size or K.n_outputs != ui.size:
         raise DimensionError(
             f"{what}: the loop system maps {K.n_inputs} -> {K.n_outputs} signals, but the "
@@ -379,85 +329,23 @@ def _lft(G: StateSpace, K, inputs, outputs, upper: bool) -> StateSpace:
         raise NotWellPosedError(f"{what}: I - D_K D22 is singular; the loop over {in_names}/{out_names} is not well posed")
     Minv = np.linalg.inv(M) if nu else np.zeros((0, 0))
     # u = Minv (Ck xk + Dk C2 x + Dk D21 w);  y = C2 x + D21 w + D22 u
-    Ux = Minv @ Dk @ C2
-    Uk = Minv @ Ck
-    Uw = Minv @ Dk @ D21
-    Yx = C2 + D22 @ Ux
-    Yk = D22 @ Uk
-    Yw = D21 + D22 @ Uw
-    Axx = A + B2 @ Ux
-    Axk = B2 @ Uk
-    Akx = Bk @ Yx
-    Akk = Ak + Bk @ Yk
-    Bx = B1 + B2 @ Uw
-    Bkk = Bk @ Yw
-    Cx = C1 + D12 @ Ux
-    Ck_ = D12 @ Uk
+    Ux, Uk, Uw = Minv @ Dk @ C2, Minv @ Ck, Minv @ Dk @ D21
+    Yx, Yk, Yw = C2 + D22 @ Ux, D22 @ Uk, D21 + D22 @ Uw
+    Axx, Axk, Akx, Akk = A + B2 @ Ux, B2 @ Uk, Bk @ Yx, Ak + Bk @ Yk
+    Bx, Bkk, Cx, Ck_ = B1 + B2 @ Uw, Bk @ Yw, C1 + D12 @ Ux, D12 @ Uk
     Dcl = D11 + D12 @ Uw
-    if upper:
+    parts = [(G, "G"), (K, "K")]
+    if upper:  # states [x_K; x_G]
         Acl = np.block([[Akk, Akx], [Axk, Axx]])
-        Bcl = np.vstack([Bkk, Bx])
-        Ccl = np.hstack([Ck_, Cx])
-        states = (K.states or [f"{K.name or 'K'}.x{i}" for i in range(K.n_states)]) + \
-                 (G.states or [f"{G.name or 'G'}.x{i}" for i in range(G.n_states)]) if (G.states or K.states) else None
+        Bcl, Ccl, parts = np.vstack([Bkk, Bx]), np.hstack([Ck_, Cx]), parts[::-1]
     else:
         Acl = np.block([[Axx, Axk], [Akx, Akk]])
-        Bcl = np.vstack([Bx, Bkk])
-        Ccl = np.hstack([Cx, Ck_])
-        states = (G.states or [f"{G.name or 'G'}.x{i}" for i in range(G.n_states)]) + \
-                 (K.states or [f"{K.name or 'K'}.x{i}" for i in range(K.n_states)]) if (G.states or K.states) else None
+        Bcl, Ccl = np.vstack([Bx, Bkk]), np.hstack([Cx, Ck_])
+    states = ([x for S, d in parts for x in (S.states or [f"{S.name or d}.x{i}" for i in range(S.n_states)])]
+              if (G.states or K.states) else None)
     in_keep = [(n, s) for n, s in G.inputs.items() if n not in in_names]
     out_keep = [(n, s) for n, s in G.outputs.items() if n not in out_names]
     return StateSpace(Acl, Bcl, Ccl, Dcl, inputs=in_keep, outputs=out_keep, states=states, name=G.name)
-
-
-def series(first: StateSpace, second: StateSpace) -> StateSpace:
-    """``second * first``: every output of ``first`` feeds the inputs of ``second`` in order.
-    The result has ``first``'s input groups and ``second``'s output groups; states ``[x1; x2]``.
-    """
-    if first.n_outputs != second.n_inputs:
-        raise DimensionError(
-            f"series: {first.name or 'first'} has {first.n_outputs} outputs, "
-            f"{second.name or 'second'} has {second.n_inputs} inputs"
-        )
-    A = np.block([[first.A, np.zeros((first.n_states, second.n_states))],
-                  [second.B @ first.C, second.A]])
-    B = np.vstack([first.B, second.B @ first.D])
-    C = np.hstack([second.D @ first.C, second.C])
-    D = second.D @ first.D
-    return StateSpace(A, B, C, D, inputs=first.inputs, outputs=second.outputs,
-                      name=second.name or first.name)
-
-
-def feedback(G: StateSpace, K, sign: float = -1.0) -> StateSpace:
-    """Closed loop of ``u = r + sign * K y`` around G (negative feedback by default).
-    The result maps G's input groups (now the reference r) to G's output groups.
-    """
-    K = _as_system(K, G.n_inputs, G.n_outputs, "feedback")
-    if K.n_inputs != G.n_outputs or K.n_outputs != G.n_inputs:
-        raise DimensionError(f"feedback: K must map {G.n_outputs} -> {G.n_inputs}, got {K.n_inputs} -> {K.n_outputs}")
-    n, nk = G.n_states, K.n_states
-    M = np.eye(G.n_inputs) - sign * K.D @ G.D
-    if G.n_inputs and np.linalg.cond(M) > 1e12:
-        raise NotWellPosedError("feedback: I - sign*D_K D_G is singular")
-    Mi = np.linalg.inv(M)
-    # u = Mi (r + sign*(K.C xk + K.D C x))
-    Ux, Uk, Ur = sign * Mi @ K.D @ G.C, sign * Mi @ K.C, Mi
-    Yx, Yk, Yr = G.C + G.D @ Ux, G.D @ Uk, G.D @ Ur
-    A = np.block([[G.A + G.B @ Ux, G.B @ Uk], [K.B @ Yx, K.A + K.B @ Yk]])
-    B = np.vstack([G.B @ Ur, K.B @ Yr])
-    C = np.hstack([Yx, Yk])
-    return StateSpace(A, B, C, Yr, inputs=G.inputs, outputs=G.outputs, name=G.name)
-
-
-def _blockdiag(blocks) -> np.ndarray:
-    """Block diagonal of 2-D arrays, empty blocks (0 rows or columns) included."""
-    out = np.zeros((sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)))
-    r = c = 0
-    for b in blocks:
-        out[r:r + b.shape[0], c:c + b.shape[1]] = b
-        r, c = r + b.shape[0], c + b.shape[1]
-    return out
 
 
 def append(*systems: StateSpace, index: Sequence[int] | None = None, name: str = "") -> StateSpace:
@@ -492,47 +380,13 @@ def append(*systems: StateSpace, index: Sequence[int] | None = None, name: str =
             raise GroupError(f"append: {side} group names clash after indexing: {seen}")
         return out
 
-    A = _blockdiag([s.A for s in systems])
-    B = _blockdiag([s.B for s in systems])
-    C = _blockdiag([s.C for s in systems])
-    D = _blockdiag([s.D for s in systems])
+    A = block_diag(*[s.A for s in systems])
+    B = block_diag(*[s.B for s in systems])
+    C = block_diag(*[s.C for s in systems])
+    D = block_diag(*[s.D for s in systems])
     states = None
     if any(s.states for s in systems):
         states = []
         for k, s in zip(index, systems):
             states += [f"{st}[{k}]" for st in (s.states or [f"x{i}" for i in range(s.n_states)])]
     return StateSpace(A, B, C, D, inputs=names("input"), outputs=names("output"), states=states, name=name)
-
-
-def connect(G: StateSpace, pairs: Sequence[tuple[str, str]], gains: Mapping | None = None) -> StateSpace:
-    """Close static loops by name: each ``(output_group, input_group)`` pair feeds that output
-    into that input (``u_in = gain * y_out``, gain identity unless given in ``gains`` keyed by
-    the pair). The connected input groups disappear; the connected outputs too.
-
-    Example: ``connect(S, [("z[1]", "w[2]"), ("z[2]", "w[1]")])``.
-    """
-    pairs = list(pairs)
-    gains = dict(gains or {})
-    out_names = [o for o, _ in pairs]
-    in_names = [i for _, i in pairs]
-    if len(set(in_names)) != len(in_names):
-        raise GroupError(f"connect: an input group is driven twice in {pairs}")
-    uniq_out = list(dict.fromkeys(out_names))
-    yi_sizes = {o: G.output_size(o) for o in uniq_out}
-    ui_sizes = {i: G.input_size(i) for i in in_names}
-    K = np.zeros((sum(ui_sizes.values()), sum(yi_sizes.values())))
-    row = 0
-    col_off = {}
-    c = 0
-    for o in uniq_out:
-        col_off[o] = c
-        c += yi_sizes[o]
-    for o, i in pairs:
-        g = np.asarray(gains.get((o, i), np.eye(ui_sizes[i], yi_sizes[o])), dtype=float)
-        if g.ndim == 0:
-            g = g * np.eye(ui_sizes[i], yi_sizes[o])
-        if g.shape != (ui_sizes[i], yi_sizes[o]):
-            raise DimensionError(f"connect: gain for {(o, i)} must be {ui_sizes[i]}x{yi_sizes[o]}, got {g.shape}")
-        K[row:row + ui_sizes[i], col_off[o]:col_off[o] + yi_sizes[o]] = g
-        row += ui_sizes[i]
-    return G.lft_lower(K, inputs=in_names, outputs=uniq_out)

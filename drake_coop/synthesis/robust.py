@@ -41,7 +41,8 @@ from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_facto
 from drake_coop.iqc.scaled import synthesis_multipliers
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.reduction import balanced_truncation
-from drake_coop.linear.statespace import StateSpace, append, connect
+from drake_coop.linear.interconnect import connect
+from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.lmi import SolveOptions
 from drake_coop.synthesis.hinf import hinf_synthesis
 from drake_coop.synthesis.lpv import lpv_synthesis
