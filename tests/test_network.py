@@ -216,3 +216,56 @@ def test_extended_agents_in_cooperative_system():
     Vd = H["v", "d"].D
     Zd = 0.5 * np.eye(3)  # z[j] = ... + 0.5 d[j] in every agent, and there is no spatial feedthrough
     np.testing.assert_allclose(Vd, A @ Zd, atol=1e-12)
+
+
+def _closed_at(S, K, s, w_in="w", z_out="z"):
+    """Independent reference at one frequency: ``[e; w_ext] -> [o; z]`` of ``w = K z + w_ext``."""
+    Gs = S.evaluate(s)
+    ui, yi = S.input_index(w_in), S.output_index(z_out)
+    ei, oi = np.setdiff1d(np.arange(S.n_inputs), ui), np.setdiff1d(np.arange(S.n_outputs), yi)
+    G11, G12, G21, G22 = Gs[np.ix_(oi, ei)], Gs[np.ix_(oi, ui)], Gs[np.ix_(yi, ei)], Gs[np.ix_(yi, ui)]
+    L = np.linalg.inv(np.eye(len(yi)) - G22 @ K)           # z = L (G21 e + G22 w_ext)
+    Z = np.hstack([L @ G21, L @ G22])
+    W = K @ Z + np.hstack([np.zeros((len(ui), len(ei))), np.eye(len(ui))])   # w = K z + w_ext
+    O = np.hstack([G11, np.zeros((len(oi), len(ui)))]) + G12 @ W
+    return np.vstack([O, Z]), ei, oi
+
+
+@pytest.mark.parametrize("feedthrough", [False, True])
+def test_lumped_keeps_chosen_groups(feedthrough):
+    rng = np.random.default_rng(21)
+    agents = [_agent(rng, 2, 2, 1, extra=1, spatial_feedthrough=feedthrough) for _ in range(3)]
+    A = np.array([[0, 0.4, 0.0], [0.3, 0, 0.5], [0.2, 0, 0]])
+    sys = CooperativeSystem(agents, A)
+    H = sys.lumped(keep=("w1", "z1", "z", "w"))
+    assert list(H.inputs) == ["w1[1]", "w[1]", "w1[2]", "w[2]", "w1[3]", "w[3]"]
+    assert list(H.outputs) == ["z1[1]", "z[1]", "z1[2]", "z[2]", "z1[3]", "z[3]"]
+    S = sys.stacked()
+    for s in (0.4j, 2.0 + 1.0j):
+        ref, _, _ = _closed_at(S, sys.interconnection(), s)
+        names_e = [n for n in S.inputs if not n.startswith("w[")]
+        names_o = [n for n in S.outputs if not n.startswith("z[")]
+        # reorder the reference rows / columns by name: [e; w_ext] and [o; z]
+        cols = names_e + [f"w[{i}]" for i in (1, 2, 3)]
+        rows = names_o + [f"z[{i}]" for i in (1, 2, 3)]
+        for r, rg in enumerate(rows):
+            for c, cg in enumerate(cols):
+                if rg.split("[")[0] not in ("z1", "z") or cg.split("[")[0] not in ("w1", "w"):
+                    continue
+                got = H.subsystem(outputs=rg, inputs=cg).evaluate(s)
+                want = ref[np.ix_(_span(rows, r, S, "out"), _span(cols, c, S, "in"))]
+                np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+    # the default keeps every non-spatial group, as keep=None does
+    full = sys.lumped(keep=("w1", "z1", "u", "y"))
+    assert list(full.inputs) == list(sys.lumped().inputs) and np.allclose(full.D, sys.lumped().D)
+    only_z = sys.lumped(keep="z")
+    assert list(only_z.outputs) == ["z[1]", "z[2]", "z[3]"] and only_z.n_inputs == 0
+    with pytest.raises(GroupError, match="'q'"):
+        sys.lumped(keep=("z", "q"))
+
+
+def _span(names, k, S, side):
+    """Rows / columns of group ``names[k]`` in the stacked reference order ``[non-spatial; spatial]``."""
+    size = (S.outputs if side == "out" else S.inputs)
+    off = sum(size[n] for n in names[:k])
+    return np.arange(off, off + size[names[k]])

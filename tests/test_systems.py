@@ -302,6 +302,49 @@ def test_linearize_equals_lumped(seed, N, n_z):
         assert_same_system(linearize_ports(MakeCooperativeDiagram(net)), net.lumped())
 
 
+
+def test_cooperative_exports_chosen_groups_as_the_lumped_model_keeps_them():
+    """export=("w1", "z1", "z", "w"): the spatial output as a port (it still feeds the neighbours),
+    the spatial input as an additive port; Linearize equals CooperativeSystem.lumped(keep=...)."""
+    rng = np.random.default_rng(9)
+    agents = [random_agent(rng, 2, 2), random_agent(rng, 1, 2), random_agent(rng, 2, 2)]
+    A = np.array([[0.0, 0.6, 0.0], [0.4, 0.0, 0.7], [0.0, 0.5, 0.0]])
+    net = network.CooperativeSystem(agents, A)
+    keep = ("w1", "z1", "z", "w")
+    d = MakeCooperativeDiagram(agents, A, export=keep)
+    assert [n for n, _ in port_names(d, "input")] == ["w1[1]", "w[1]", "w1[2]", "w[2]", "w1[3]", "w[3]"]
+    assert [n for n, _ in port_names(d, "output")] == ["z1[1]", "z[1]", "z1[2]", "z[2]", "z1[3]", "z[3]"]
+    assert_same_system(linearize_ports(d), net.lumped(keep=keep))
+    only = MakeCooperativeDiagram(agents, A, export=("z",))
+    assert only.num_input_ports() == 0 and [n for n, _ in port_names(only, "output")] == ["z[1]", "z[2]", "z[3]"]
+    with pytest.raises(GroupError, match="'q'"):
+        MakeCooperativeDiagram(agents, A, export=("z", "q"))
+
+
+def test_cooperative_export_with_controllers():
+    rng = np.random.default_rng(4)
+    agents, Ks = [], []
+    for _ in range(2):
+        g = random_agent(rng, 2, 1)
+        agents.append(StateSpace(g.A, np.hstack([g.B, rng.standard_normal((2, 1))]),
+                                 np.vstack([g.C, rng.standard_normal((1, 2))]), np.zeros((3, 3)),
+                                 inputs={"w1": 1, "w": 1, "u": 1}, outputs={"z1": 1, "z": 1, "y": 1}))
+        Ks.append(StateSpace([[-2.0]], [[1.0]], [[rng.standard_normal()]], [[0.3]]))
+    A = np.array([[0.0, 0.7], [1.2, 0.0]])
+    d = MakeCooperativeDiagram(agents, A, controllers=Ks, export=("w1", "z", "y"))
+    assert [n for n, _ in port_names(d, "output")] == ["z[1]", "y[1]", "z[2]", "y[2]"]   # y read by K and exported
+    closed = []
+    for g, K in zip(agents, Ks):   # keep y beside the loop: duplicate it before closing
+        iy = g.output_index("y")
+        g2 = StateSpace(g.A, g.B, np.vstack([g.C, g.C[iy]]), np.vstack([g.D, g.D[iy]]), inputs=dict(g.inputs),
+                        outputs=list(g.outputs.items()) + [("y_out", 1)])
+        closed.append(g2.lft_lower(K, inputs="u", outputs="y").rename(outputs={"y_out": "y"}))
+    ref = network.CooperativeSystem(closed, A).lumped(keep=("w1", "z", "y"))
+    assert_same_system(linearize_ports(d), ref)
+    with pytest.raises(GroupError, match="driven by controller 1"):
+        MakeCooperativeDiagram(agents, A, controllers=Ks, export=("u",))
+
+
 # ---------------------------------------------------------------------------- simulation
 def test_step_response_matches_lumped_solution():
     agents = _two_agents()

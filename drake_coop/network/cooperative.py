@@ -15,6 +15,7 @@ from scipy.linalg import block_diag
 
 from drake_coop.errors import DimensionError, GroupError, NotWellPosedError
 from drake_coop.graphs.graph import Graph, as_adjacency, kron_expand
+from drake_coop.linear.groups import FAMILY_PATTERN
 from drake_coop.linear.statespace import StateSpace, append
 
 __all__ = ["CooperativeSystem"]
@@ -152,20 +153,76 @@ class CooperativeSystem:
         """``kron(A, I_nz)``, the static map ``w = (A kron I) z`` (2.15)."""
         return kron_expand(self._A, self.n_z)
 
-    def lumped(self) -> StateSpace:
+    def lumped(self, keep: Sequence[str] | None = None) -> StateSpace:
         """The lumped system ``H = F_L(S, A kron I)`` of (3.8)/(4.6).
 
-        All groups other than the spatial ones are kept (``w1[i]``, ``z1[i]``, ``d[i]``, ...) in
-        the order of :meth:`stacked`; states are ordered agent 1, agent 2, ...
+        Parameters
+        ----------
+        keep : sequence of str, optional
+            The agents' groups (names without the index) the lumped system keeps, e.g.
+            ``("w1", "z1", "z")``; None (default): every group but the spatial ones. The spatial
+            output ``z`` may be kept (``z[i]``, the signal agent i sends its neighbours), and the
+            spatial input ``w`` too, as an additive input: ``w_i = sum_j a_ij z_j + w[i]``.
+
+        Returns
+        -------
+        StateSpace
+            Groups ``g[i]`` in the order of :meth:`stacked` (agent-major, each agent's groups in
+            its own order, a kept spatial group in its place); states agent 1, agent 2, ...
 
         Raises
         ------
+        GroupError
+            A kept name that is no group of any agent.
         NotWellPosedError
             If ``I - (A kron I) D_zw`` is singular (only possible when agents have spatial
             feedthrough ``D_zw != 0``).
+
+        Examples
+        --------
+        >>> from drake_coop.linear import StateSpace
+        >>> G = StateSpace([[-1.0]], [[1.0, 1.0]], [[1.0], [1.0]],
+        ...                inputs={"w1": 1, "w": 1}, outputs={"z1": 1, "z": 1})
+        >>> H = CooperativeSystem([G, G], [[0, 0.5], [0.5, 0]]).lumped(keep=("w1", "z"))
+        >>> list(H.inputs), list(H.outputs)
+        (['w1[1]', 'w1[2]'], ['z[1]', 'z[2]'])
         """
-        return self.stacked().lft_lower(self.interconnection(), inputs=self.spatial[0],
-                                        outputs=self.spatial[1])
+        w, z = self.spatial
+        S = self.stacked()
+        if keep is None:
+            return S.lft_lower(self.interconnection(), inputs=w, outputs=z)
+        keep = [keep] if isinstance(keep, str) else [str(g) for g in keep]
+        known = {g for G in self.agents for g in list(G.inputs) + list(G.outputs)}
+        unknown = [g for g in keep if g not in known]
+        if unknown:
+            raise GroupError(f"CooperativeSystem.lumped: no agent has the groups {unknown} to keep; the agents' "
+                             f"groups are {sorted(known)}")
+        kept = "{}~kept[{}]"  # the duplicate of a kept spatial group, renamed back after the loop is closed
+
+        def duplicated(groups, index, name_of):
+            cols, out, back = [], [], {}
+            for g, n in groups.items():
+                cols.append(index(g))
+                out.append((g, n))
+                m = FAMILY_PATTERN.match(g)
+                if m and m.group("base") == name_of and name_of in keep:
+                    tmp = kept.format(name_of, m.group("idx"))
+                    cols.append(index(g))
+                    out.append((tmp, n))
+                    back[tmp] = g
+            return np.concatenate(cols).astype(int), out, back
+
+        ii, outs, back_out = duplicated(S.outputs, S.output_index, z)
+        jj, ins, back_in = duplicated(S.inputs, S.input_index, w)
+        S2 = StateSpace(S.A, S.B[:, jj], S.C[ii], S.D[np.ix_(ii, jj)], inputs=ins, outputs=outs, states=S.states,
+                        name=S.name)
+        L = S2.lft_lower(self.interconnection(), inputs=w, outputs=z).rename(inputs=back_in, outputs=back_out)
+
+        def chosen(groups):
+            return [g for g in groups if (FAMILY_PATTERN.match(g).group("base") if FAMILY_PATTERN.match(g) else g)
+                    in keep]
+
+        return L.subsystem(outputs=chosen(L.outputs), inputs=chosen(L.inputs))
 
     def performance_map(self) -> StateSpace:
         """The lumped map from every agent's performance input to every performance output."""

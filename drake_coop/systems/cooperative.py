@@ -15,13 +15,17 @@ Ordering guarantees (what ``Linearize`` and the lumped model rely on):
   input groups; exported output ports likewise (without the spatial group, and without ``"y"``
   when a controller reads it). This is the group order of
   ``append(*agents).lft_lower(np.kron(A, np.eye(n_z)), inputs="w", outputs="z")`` and of
-  ``CooperativeSystem(agents, A).lumped()``.
+  ``CooperativeSystem(agents, A).lumped()``;
+* with ``export``: the same order restricted to the chosen groups, a chosen spatial group in its
+  place among the agent's groups, as ``CooperativeSystem(agents, A).lumped(keep=export)`` orders
+  them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder
 
 from drake_coop.errors import DimensionError, GroupError, NotWellPosedError
 from drake_coop.linear.lpv import GridLPV
@@ -84,7 +88,7 @@ def _unpack(agents, adjacency, spatial):
 
 
 def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z"), controllers=None,
-                           delays=None, period=0.001, name="cooperative"):
+                           delays=None, period=0.001, export=None, name="cooperative"):
     """Build the Drake Diagram of a cooperative system.
 
     Parameters
@@ -110,6 +114,13 @@ def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z
         Per-edge transport delays in seconds, see :class:`AdjacencyInterconnect`.
     period : float
         Update period of the delay lines (used only with ``delays``).
+    export : sequence of str, optional
+        The groups (names without the index) exported as ports ``"<group>[i]"``, of the agents and
+        the controllers; None (default): every group not wired inside. The spatial output ``z``
+        (also sent to the neighbours) may be chosen, and so may a measurement ``y`` a controller
+        reads; the spatial input ``w`` too, as an additive input: an ``Adder`` gives agent i
+        ``sum_j a_ij z_j`` (after its delay) plus the port ``"w[i]"``. An input a controller
+        drives (``u``) cannot be exported.
     name : str
         Name of the Diagram.
 
@@ -138,6 +149,13 @@ def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z
     """
     agents, A, (w_name, z_name) = _unpack(agents, adjacency, spatial)
     N = len(agents)
+    if export is not None:
+        export = {export} if isinstance(export, str) else {str(g) for g in export}
+        known = {g for a in agents for g in list(_model(a).inputs) + list(_model(a).outputs)} | \
+            {g for K in (controllers or []) if isinstance(K, StateSpace) for g in list(K.inputs) + list(K.outputs)}
+        if export - known:
+            raise GroupError(f"MakeCooperativeDiagram: no agent or controller has the groups {sorted(export - known)} "
+                             f"to export; their groups are {sorted(known)}")
     first = _model(agents[0])
     if n_z is None:
         if w_name not in first.inputs:
@@ -152,7 +170,7 @@ def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z
     builder = DiagramBuilder()
     exported_in, exported_out = set(), set()
 
-    def export(port, group, i, side):
+    def export_port(port, group, i, side):
         label = f"{group}[{i}]"
         names = exported_in if side == "input" else exported_out
         if label in names:
@@ -190,9 +208,17 @@ def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z
             builder.Connect(ksys.GetOutputPort(k_out), sys.GetInputPort("u"))
         systems.append((sys, ksys, k_in, k_out, G, K))
     builder.AddSystem(interconnect)
+    spatial_inputs = {}
     for i, (sys, *_rest) in enumerate(systems, 1):
         builder.Connect(sys.GetOutputPort(z_name), interconnect.GetInputPort(f"z[{i}]"))
-        builder.Connect(interconnect.GetOutputPort(f"w[{i}]"), sys.GetInputPort(w_name))
+        if export is not None and w_name in export:  # w_i = received + the exported input
+            add = builder.AddSystem(Adder(2, n_z))
+            add.set_name(f"spatial input[{i}]")
+            builder.Connect(interconnect.GetOutputPort(f"w[{i}]"), add.get_input_port(0))
+            builder.Connect(add.get_output_port(), sys.GetInputPort(w_name))
+            spatial_inputs[i] = add.get_input_port(1)
+        else:
+            builder.Connect(interconnect.GetOutputPort(f"w[{i}]"), sys.GetInputPort(w_name))
 
     for side in ("input", "output"):
         for i, (sys, ksys, k_in, k_out, G, K) in enumerate(systems, 1):
@@ -207,10 +233,20 @@ def MakeCooperativeDiagram(agents, adjacency=None, *, n_z=None, spatial=("w", "z
                 kgroups = [g for g in K.outputs if g != k_out] if ksys is not None else []
                 get = "GetOutputPort"
             for g in groups:
-                if g not in wired:
-                    export(getattr(sys, get)(g), g, i, side)
+                if export is None:
+                    if g not in wired:
+                        export_port(getattr(sys, get)(g), g, i, side)
+                elif g in export:
+                    if side == "input" and g == w_name:
+                        export_port(spatial_inputs[i], g, i, side)
+                    elif side == "input" and g in wired:
+                        raise GroupError(f"MakeCooperativeDiagram: agent {i}'s input {g!r} is driven by controller "
+                                         f"{i}; it cannot be exported")
+                    else:
+                        export_port(getattr(sys, get)(g), g, i, side)
             for g in kgroups:
-                export(getattr(ksys, get)(g), g, i, side)
+                if export is None or g in export:
+                    export_port(getattr(ksys, get)(g), g, i, side)
     try:
         diagram = builder.Build()
     except RuntimeError as err:
