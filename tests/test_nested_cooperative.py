@@ -11,15 +11,20 @@ import math
 import numpy as np
 import pytest
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, GroupError
 from drake_coop.linear import hinf_norm
 from drake_coop.linear.statespace import StateSpace
+from drake_coop.plants import f16_cooperative as f16c
 from drake_coop.synthesis import coop_certificates as cc
 from drake_coop.synthesis import cooperative as co
+from drake_coop.synthesis.coop_plants import cooperative_system, g_group, g_hat
+from drake_coop.synthesis.mixed import FAST
 
 logging.getLogger("drake").setLevel(logging.WARNING)
 
-DESIGN = co.CooperativeDesign(max_iter=3, patience=1, analysis_tol=2e-3)
+DESIGN = f16c.F16CooperativeDesign()
+LOOP = co.CooperativeLoop(max_iter=3, patience=1, analysis_tol=2e-3)
+UNC = f16c.edge_uncertainty(DESIGN)
 
 
 def _inner():
@@ -30,20 +35,20 @@ def _inner():
 
 @pytest.fixture(scope="module")
 def path2():
-    A = co.edge_weights([[0, 0], [1, 0]], DESIGN.edge_weight)
-    agents = [co.cooperative_agent(_inner(), A[i].sum(), DESIGN) for i in range(2)]
+    A = f16c.edge_weights([[0, 0], [1, 0]], DESIGN.edge_weight)
+    agents = [f16c.cooperative_agent(_inner(), A[i].sum(), DESIGN) for i in range(2)]
     return A, agents
 
 
 @pytest.fixture(scope="module")
 def distributed(path2):
     A, agents = path2
-    return co.distributed_synthesis([agents], A, [0.6], DESIGN)
+    return co.distributed_synthesis(agents, A, UNC, loop=LOOP)
 
 
 def test_cooperative_agent_signals():
     T = _inner()
-    G = co.cooperative_agent(T, 0.25, DESIGN)
+    G = f16c.cooperative_agent(T, 0.25, DESIGN)
     # the target t = (1 - s) r0 + received; at DC with u = 0 the loop tracks it: alpha = t
     H = G.subsystem(outputs=["z", "y"], inputs=["w", "w1"])
     dc = H.dcgain()
@@ -52,17 +57,17 @@ def test_cooperative_agent_signals():
     V = G.subsystem(outputs="v", inputs=["d", "w"]).D           # v_s = eps w, v_tau = w + d_s
     assert np.allclose(V, [[0, 0, DESIGN.topology_variation], [1, 0, 1]])
     with pytest.raises(DimensionError):
-        co.cooperative_agent(T, 1.5, DESIGN)
+        f16c.cooperative_agent(T, 1.5, DESIGN)
     with pytest.raises(DimensionError):
-        co.edge_weights([[0, 1, 1], [0, 0, 0], [0, 0, 0]], 0.75)
+        f16c.edge_weights([[0, 1, 1], [0, 0, 0], [0, 0, 0]], 0.75)
 
 
 def test_g_hat_matches_group_closed_by_adjacency(path2):
     A, agents = path2
-    Gh = co.g_hat(agents, A)
+    Gh = g_hat(agents, A)
     assert dict(Gh.inputs) == {"d": 4, "w1": 4, "u": 2} and dict(Gh.outputs) == {"v": 4, "z1": 4, "y": 4}
     # independent: close w = A z on G_group by hand (w[2] = a21 z[1])
-    S = co.g_group(agents)
+    S = g_group(agents)
     L = S.lft_lower(np.kron(A, np.eye(1)), inputs=["w[1]", "w[2]"], outputs=["z[1]", "z[2]"])
     w = np.logspace(-2, 2, 7)
     F1 = Gh.subsystem(outputs="y", inputs="w1").freqresp(w)
@@ -73,23 +78,28 @@ def test_g_hat_matches_group_closed_by_adjacency(path2):
 def test_distributed_certificates_imply_cooperative_bound(path2, distributed):
     A, _ = path2
     res = distributed
-    assert res["kappa"] == pytest.approx(2 ** 0.25 * 0.25)
-    for a in res["agents"]:
-        assert math.isfinite(a["gamma_rob"]) and math.isfinite(a["gamma_nom"])
-        gs = [e["gamma"] for e in a["history"]]
+    assert res.kappa == pytest.approx(2 ** 0.25 * 0.25)
+    for a in res.agents:
+        assert math.isfinite(a.gamma_rob) and math.isfinite(a.gamma_nom)
+        gs = [e["gamma"] for e in a.history]
         assert all(g2 <= g1 for g1, g2 in zip(gs, gs[1:]))             # never increases
-        assert a["gamma_rob"] <= a["gamma_nom"] * (1 + 1e-9)             # same analysis
+        assert a.gamma_rob <= a.gamma_nom * (1 + 1e-9)                   # same analysis
+        assert len(a.certificates) == 1 and a.certificates[0].verify()   # the per-agent certificate of K_rob
+    assert res.K_rob == [a.K_rob for a in res.agents] and res.solved_agents == 2 and res.executor == "inline"
     for which, check in (("K_nom", False), ("K_rob", True)):
         chk = cc.implied_bound(res, A, which=which, lumped_check=check)
-        assert chk["verified"], which                                      # assembled certificate verifies
-        pt = chk["points"][0]
-        assert pt["stable"]
+        assert chk.verified, which                                         # assembled certificate verifies
+        assert len(chk.certificates) == 1 and chk.certificates[0].verify()
+        pt = chk.points[0]
+        assert pt.stable
+        assert set(chk.as_dict()) == {"gamma", "agents_max", "verified", "points"}
         if not check:
+            assert pt.lumped_gamma is None and set(chk.as_dict()["points"][0]) == {"verified", "stable"}
             continue
         # the independent lumped IQC number of the assembled loop sits below the certified bound,
         # and the nominal H-inf norm below that
-        assert pt["nominal_hinf"] <= pt["lumped_gamma"] * (1 + 1e-3)
-        assert pt["lumped_gamma"] <= chk["gamma"] * (1 + 2e-3)
+        assert pt.nominal_hinf <= pt.lumped_gamma * (1 + 1e-3)
+        assert pt.lumped_gamma <= chk.gamma * (1 + 2e-3)
 
 
 def _leader_dc(agents, A, controllers):
@@ -100,7 +110,7 @@ def _leader_dc(agents, A, controllers):
         iz = G.output_index("z")
         tagged.append(StateSpace(G.A, G.B, np.vstack([G.C, G.C[iz]]), np.vstack([G.D, G.D[iz]]),
                                  inputs=dict(G.inputs), outputs={**dict(G.outputs), "alpha": 1}))
-    L = co._coop(tagged, A).lumped()
+    L = cooperative_system(tagged, A).lumped()
     for i, K in enumerate(controllers):
         L = L.lft_lower(K, inputs=f"u[{i + 1}]", outputs=f"y[{i + 1}]")
     N = len(agents)
@@ -113,43 +123,49 @@ def test_distributed_controllers_track_the_leader(path2, distributed):
     per-agent optimum halves the target of a vehicle without neighbours, is the contrast)."""
     A, agents = path2
     for which in ("K_nom", "K_rob"):
-        assert np.allclose(_leader_dc(agents, A, distributed[which]), 1.0, atol=0.02), which
+        assert np.allclose(_leader_dc(agents, A, getattr(distributed, which)), 1.0, atol=0.02), which
     # W_ref follows the target: with u = 0 a unit-DC inner loop has no steady tracking error from r0 or w
-    G = co.cooperative_agent(_inner(), 0.25, DESIGN)
+    G = f16c.cooperative_agent(_inner(), 0.25, DESIGN)
     assert np.allclose(G.subsystem(outputs="z1", inputs=["w", "w1"]).dcgain()[0], 0.0, atol=1e-12)
-    lead = co.CooperativeDesign(max_iter=1, patience=1, analysis_tol=2e-3, tracking="leader")
-    ag = [co.cooperative_agent(_inner(), A[i].sum(), lead) for i in range(2)]
-    res = co.distributed_synthesis([ag], A, [0.6], lead)
-    dc = _leader_dc(ag, A, res["K_nom"])
+    lead = f16c.F16CooperativeDesign(tracking="leader")
+    ag = [f16c.cooperative_agent(_inner(), A[i].sum(), lead) for i in range(2)]
+    res = co.distributed_synthesis(ag, A, f16c.edge_uncertainty(lead),
+                                   loop=co.CooperativeLoop(max_iter=1, patience=1, analysis_tol=2e-3))
+    dc = _leader_dc(ag, A, res.K_nom)
     assert dc[0] < 0.6                                # the vehicle without neighbours: g = 1/2 at the optimum
     with pytest.raises(DimensionError):
-        co.CooperativeDesign(tracking="neighbours")
+        f16c.F16CooperativeDesign(tracking="neighbours")
 
 
 def test_assembled_certificate_fails_below_the_bound(path2, distributed):
     A, _ = path2
-    cls = [cc.agent_closed_loop(p, K) for p, K in zip(distributed["plants"], distributed["K_rob"])]
-    g = distributed["gamma_rob"]
-    cert, _ = cc.assemble_certificate(cls, A, distributed["kappa"], distributed["uncertainty"], 0.9 * g)
+    cls = [cc.agent_closed_loop(p, K) for p, K in zip(distributed.plants, distributed.K_rob)]
+    g = distributed.gamma_rob
+    cert, _ = cc.assemble_certificate(cls, A, distributed.kappa, distributed.uncertainty, 0.9 * g)
     assert cert is None or not cert.verify()
 
 
 def test_lumped_robust_synthesis(path2):
     A, agents = path2
-    res = co.lumped_synthesis([agents], A, [0.6], co.CooperativeDesign(max_iter=2, patience=1, analysis_tol=2e-3))
-    gs = [e["gamma"] for e in res["history"]]
+    res = co.lumped_synthesis(agents, A, UNC, loop=co.CooperativeLoop(max_iter=2, patience=1, analysis_tol=2e-3))
+    gs = [e["gamma"] for e in res.history]
     assert all(g2 <= g1 for g1, g2 in zip(gs, gs[1:]))
-    assert min(e["gamma_k"] for e in res["history"]) == pytest.approx(res["gamma_rob_loop"])
-    assert res["gamma_rob"] <= res["gamma_nom"] * (1 + 1e-9)
+    assert min(e["gamma_k"] for e in res.history) == pytest.approx(res.gamma_rob_loop)
+    assert res.gamma_rob <= res.gamma_nom * (1 + 1e-9)
+    # the storage of the synthesis LMI: G-hat's states and the IQC filters of both agents (4 each)
+    assert res.x_size == res.plant.n_states + 2 * 4
+    t = res.timing
+    assert t.total_s == pytest.approx(t.build_s + t.nominal_s + t.robust_s) and t.analysis_solve_s > 0
+    assert res.analysis_nom[0].certificate.verify()
     # the reported K_rob, analysed again from scratch, gives the reported level; its certificate
     # verifies; closed loop stable; nominal norm below the robust level
     from drake_coop.synthesis.robust import analyze
 
-    g, _, rp = analyze(res["plant"], res["K_rob"], res["uncertainty"], ("w1", "z1"), options=co.FAST, rel_tol=2e-3)
-    assert g == pytest.approx(res["gamma_rob"], rel=5e-3) and rp[0].certificate.verify()
-    H = res["plant"].lft_lower(res["K_rob"], inputs="u", outputs="y")
+    g, _, rp = analyze(res.plant, res.K_rob, res.uncertainty, ("w1", "z1"), options=FAST, rel_tol=2e-3)
+    assert g == pytest.approx(res.gamma_rob, rel=5e-3) and rp[0].certificate.verify()
+    H = res.plant.lft_lower(res.K_rob, inputs="u", outputs="y")
     assert H.is_stable()
-    assert hinf_norm(H.subsystem(outputs="z1", inputs="w1")) <= res["gamma_rob"] * (1 + 1e-3)
+    assert hinf_norm(H.subsystem(outputs="z1", inputs="w1")) <= res.gamma_rob * (1 + 1e-3)
 
 
 def test_table24_study_one_row(tmp_path, monkeypatch):
@@ -163,7 +179,7 @@ def test_table24_study_one_row(tmp_path, monkeypatch):
                         lambda sc: ([None] * len(sc.mach), {"controller": "stand-in", "gamma_single": 1.0, "time_s": 0}))
 
     def agents(sc, Ks, A):
-        return [[co.cooperative_agent(_inner(), float(A[i].sum()), table24._design(sc)) for i in range(A.shape[0])]]
+        return [f16c.cooperative_agent(_inner(), float(A[i].sum()), table24.design_of(sc)) for i in range(A.shape[0])]
 
     monkeypatch.setattr(table24, "build_agents", agents)
     sc = override_scenario(default_scenario("nested-table24"),
@@ -204,8 +220,8 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
     monkeypatch.setattr(table24, "single_agent_controller", single)
     implied = cc.implied_bound      # the lumped IQC cross-check of N = 3 (~30 s each) is not this test's subject
     monkeypatch.setattr(cc, "implied_bound", lambda res, A, **kw: implied(res, A, **{**kw, "lumped_check": False}))
-    monkeypatch.setattr(table24, "build_agents", lambda sc, Ks, A: [[co.cooperative_agent(
-        _inner(), float(A[i].sum()), table24._design(sc)) for i in range(A.shape[0])]])
+    monkeypatch.setattr(table24, "build_agents", lambda sc, Ks, A: [f16c.cooperative_agent(
+        _inner(), float(A[i].sum()), table24.design_of(sc)) for i in range(A.shape[0])])
     sc = override_scenario(default_scenario("nested-table24"),
                            {"rows": "2", "simulate_rows": "2,6", "lumped_max_agents": "0", "max_iter": "1",
                             "patience": "1", "t_final": "4.0", "samples": "401",
@@ -251,4 +267,4 @@ def test_inner_start_and_lumped_handoff_are_checked():
         with pytest.raises(ScenarioError):
             scenario_from_dict({"study": "nested-table24", **bad})
     with pytest.raises(DimensionError, match="handoff"):
-        co.CooperativeDesign(handoff=0.0)
+        co.CooperativeLoop(handoff=0.0)

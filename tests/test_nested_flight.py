@@ -16,8 +16,9 @@ from scipy import signal
 from drake_coop.errors import DimensionError, EnvelopeError, GroupError
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.plants.f16 import f16_short_period
+from drake_coop.plants import f16_cooperative as f16c
 from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_plant
-from drake_coop.synthesis import cooperative as co
+from drake_coop.synthesis.coop_plants import g_hat, spatial_plant
 from drake_coop.synthesis.robust import nominal_synthesis
 from drake_coop.studies.nested.single import single_agent_uncertainty
 from drake_coop.studies.nested.table24 import table_graph
@@ -26,25 +27,25 @@ from drake_coop.systems import nested_flight as nf
 logging.getLogger("drake").setLevel(logging.WARNING)
 
 H_FT, MACH = 15000.0, 0.6
-DESIGN = co.CooperativeDesign()
+DESIGN = f16c.F16CooperativeDesign()
 
 
 @pytest.fixture(scope="module")
 def case():
     """DP with N = 3: inner K_nom, agents as the synthesis models them, distributed K^i_nom."""
     Ks = nominal_synthesis(f16_weighted_plant(H_FT, MACH), single_agent_uncertainty(), backoff=1e-2).controller
-    T = co.inner_loop(f16_short_period(H_FT, MACH), Ks)
-    A = co.edge_weights(table_graph("DP", 3), DESIGN.edge_weight)
-    agents = [co.cooperative_agent(T, float(A[i].sum()), DESIGN) for i in range(3)]
+    T = f16c.inner_loop(f16_short_period(H_FT, MACH), Ks)
+    A = f16c.edge_weights(table_graph("DP", 3), DESIGN.edge_weight)
+    agents = [f16c.cooperative_agent(T, float(A[i].sum()), DESIGN) for i in range(3)]
     from drake_coop.iqc.distributed import kappa
 
-    kap, unc = kappa(A, 1), co.edge_uncertainty(DESIGN)
+    kap, unc = kappa(A, 1), f16c.edge_uncertainty(DESIGN)
     by_row_sum = {}
     K = []
     for i, G in enumerate(agents):  # agents with equal row sums are identical: one synthesis each
         s = float(A[i].sum())
         if s not in by_row_sum:
-            by_row_sum[s] = nominal_synthesis(co._spatial_output(G, kap), unc, backoff=1e-2).controller
+            by_row_sum[s] = nominal_synthesis(spatial_plant(G, kap), unc, backoff=1e-2).controller
         K.append(by_row_sum[s])
     return {"Ks": Ks, "A": A, "agents": agents, "K": K}
 
@@ -60,7 +61,7 @@ def _lumped_from(K, N):
 
 def _reference(agents, A, K_lumped, t):
     """lsim of g_hat closed by K (w1 = [r0 = 1, n = 0] per agent): alpha, t_i and u_i per agent."""
-    Gh = co.g_hat(agents, A)
+    Gh = g_hat(agents, A)
     iy = Gh.output_index("y")
     G2 = StateSpace(Gh.A, Gh.B, np.vstack([Gh.C, Gh.C[iy]]), np.vstack([Gh.D, Gh.D[iy]]),
                     inputs=dict(Gh.inputs), outputs=list(Gh.outputs.items()) + [("ym", len(iy))])

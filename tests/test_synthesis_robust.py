@@ -55,11 +55,11 @@ def test_needs_a_norm_bound():
 
 
 def test_best_of_keeps_k_nom_when_the_loop_ends_above_it():
-    from drake_coop.synthesis.robust import RobustSynthesis, best_of
+    from drake_coop.synthesis.robust import BestController, RobustSynthesis, best_of
 
     rob = RobustSynthesis("K_loop", 2.36, {}, None, [])
-    assert best_of(rob, 1.91, "K_nom") == (1.91, "K_nom", "K_nom (the robust loop ended above it)")
-    assert best_of(rob, 2.5, "K_nom") == (2.36, "K_loop", "robust loop")
+    assert best_of(rob, 1.91, "K_nom") == BestController(1.91, "K_nom", "K_nom (the robust loop ended above it)")
+    assert best_of(rob, 2.5, "K_nom") == BestController(2.36, "K_loop", "robust loop")
 
 
 def test_handoff_multipliers_give_the_synthesis_room(case):

@@ -1,5 +1,5 @@
 """Certificates of the distributed cooperative synthesis (Table 2.2): the per-agent mixed-level
-certificates of :mod:`drake_coop.synthesis.cooperative` assembled into a certificate of the lumped
+certificates of :mod:`drake_coop.synthesis.mixed` assembled into a certificate of the lumped
 LMI of the interconnected closed loop, the least common level at which they do, and the
 independent lumped IQC cross-check.
 
@@ -12,60 +12,80 @@ LMI at the same gamma with block-diagonal storage and the agents' lambdas;
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
-from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system
+from drake_coop.errors import DimensionError
+from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system, robust_performance
 from drake_coop.iqc.scaled import level_scaled, scaled_margin
-from drake_coop.iqc.distributed import StackedUncertainty
+from drake_coop.linear.interconnect import merge_groups
+from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
-from drake_coop.synthesis.cooperative import FAST, _coop, _flat, _points
+from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, cooperative_system, frozen_points,
+                                              lumped_uncertainty, per_agent_uncertainty)
+from drake_coop.synthesis.coop_results import DistributedSynthesis
+from drake_coop.synthesis.mixed import FAST
 from drake_coop.synthesis.reconstruct import balance_states, balanced
 
-__all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound"]
+__all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "ImpliedBound",
+           "BoundPoint"]
 
 
-def agent_closed_loop(plant: StateSpace, K: StateSpace) -> StateSpace:
+def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
     """``F_l(G-bar^i, K^i)`` (inputs ``d, p``; outputs ``v, q``), balanced as the analysis does."""
-    H = plant.lft_lower(K, inputs="u", outputs="y")
+    H = plant.lft_lower(K, inputs=control[0], outputs=control[1])
     return balanced(H, balance_states([(H.A, H.B, H.C)]))
 
 
-def assembled_closed_loop(closed_loops, A, kap: float) -> StateSpace:
+def assembled_closed_loop(closed_loops, A, kap: float, uncertainty=None,
+                          groups: CooperativeGroups = CooperativeGroups(), n_spatial: int = 1) -> StateSpace:
     """The cooperative closed loop of per-agent closed loops (as from :func:`agent_closed_loop`):
-    ``w = (A kron I) z`` closed, flat groups ``d, w1`` / ``v, z1``; states agent-major."""
+    the last ``n_spatial`` rows of ``q`` (the spatial output) divided by ``kap``, ``w = (A kron I) z``
+    closed; flat groups ``d, w1`` / ``v, z1``; states agent-major. ``uncertainty`` (one, or one per
+    agent) names the channel (default ``d``, ``v``)."""
+    uncs = per_agent_uncertainty(uncertainty, len(closed_loops)) if uncertainty is not None else None
+    d, v = (uncs[0].d_group, uncs[0].v_group) if uncs else ("d", "v")
+    (w, z), (w1, z1) = groups.spatial, groups.performance
     parts = []
     for H in closed_loops:
         g = np.ones((H.n_outputs, 1))
-        g[H.output_slice("q").stop - 1] = 1.0 / kap
-        Hs = H.scale_outputs(g).regroup(inputs={"d": 2, "w1": 2, "w": 1}, outputs={"v": 2, "z1": 2, "z": 1})
-        parts.append(Hs)
-    return _flat(_coop(parts, A).lumped(), ["v", "z1"], ["d", "w1"], "cooperative closed loop")
+        stop = H.output_slice(Q_GROUP).stop
+        g[stop - n_spatial:stop] = 1.0 / kap
+        nq, nd, nv = H.output_size(Q_GROUP), H.input_size(d), H.output_size(v)
+        parts.append(H.scale_outputs(g).regroup(inputs={d: nd, w1: H.input_size(P_GROUP) - n_spatial, w: n_spatial},
+                                                outputs={v: nv, z1: nq - n_spatial, z: n_spatial}))
+    lumped = cooperative_system(parts, A, groups).lumped()
+    return merge_groups(lumped, outputs={v: v, z1: z1}, inputs={d: d, w1: w1}, name="cooperative closed loop")
 
 
-def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options: SolveOptions | None = None):
+def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options: SolveOptions | None = None, *,
+                         groups: CooperativeGroups = CooperativeGroups(), n_spatial: int = 1):
     """Per-agent mixed certificates at the common level ``gamma``, assembled into a certificate of
     the lumped LMI of :func:`assembled_closed_loop` (block-diagonal storage, the agents' lambdas).
 
-    Returns ``(certificate, per_agent_certificates)``; the certificate is None if some agent is not
-    certified at ``gamma``. ``certificate.verify()`` re-checks the lumped LMI independently.
+    ``unc``: one Uncertainty for all agents, or one per agent; ``groups`` and ``n_spatial`` (the
+    size of each agent's spatial signal) as the distributed synthesis had them. Returns ``(certificate,
+    per_agent_certificates)``; the certificate is None if some agent is not certified at
+    ``gamma``. ``certificate.verify()`` re-checks the lumped LMI independently.
     """
+    uncs = per_agent_uncertainty(unc, len(closed_loops))
     certs = []
-    for H in closed_loops:
+    for H, u in zip(closed_loops, uncs):
         # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
         # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
         # ~100 s per refused level on row 4 (SCS "solved inaccurate")
-        _, w = scaled_margin(H, unc, ("p", "q"), gamma, options=options or FAST, x_psd=_storage_psd(H, unc),
-                             unit_rows=1)
+        _, w = scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST, x_psd=_storage_psd(H, u),
+                             unit_rows=n_spatial)
         c = w[0] if w is not None else None
         if c is None:
             return None, certs
         certs.append(c)
-    N = len(closed_loops)
-    HL = assembled_closed_loop(closed_loops, A, kap)
-    lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
-    ext = level_scaled(extended_system(HL, lunc, ("w1", "z1"), v_scale=1.0 / gamma), gamma)
+    HL = assembled_closed_loop(closed_loops, A, kap, uncs, groups, n_spatial)
+    lunc = lumped_uncertainty(uncs, closed_loops, (uncs[0].d_group, uncs[0].v_group))
+    ext = level_scaled(extended_system(HL, lunc, groups.performance, v_scale=1.0 / gamma), gamma)
     n_pl = [H.n_states for H in closed_loops]
     n_ps = [c.ext.n_states - n for c, n in zip(certs, n_pl)]
     idx, off_x, off_p = [], 0, sum(n_pl)
@@ -80,50 +100,104 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     return cert, certs
 
 
-def implied_bound(result: dict, A, *, which: str = "K_rob", options: SolveOptions | None = None,
-                  lumped_check: bool = False, max_raise: float = 0.25) -> dict:
+@dataclass(frozen=True)
+class BoundPoint:
+    """The cooperative bound at one grid point (:class:`ImpliedBound`).
+
+    Attributes
+    ----------
+    verified : bool
+        The assembled certificate verified at the common level (at every point).
+    stable : bool
+        The assembled closed loop is stable.
+    lumped_gamma, nominal_hinf : float or None
+        With ``lumped_check``: the lumped IQC level of the assembled closed loop (an independent
+        number, at most the bound) and its nominal H-inf norm ``w1 -> z1``.
+    """
+
+    verified: bool
+    stable: bool
+    lumped_gamma: float | None = None
+    nominal_hinf: float | None = None
+
+    def as_dict(self) -> dict:
+        out = {"verified": self.verified, "stable": self.stable}
+        if self.lumped_gamma is not None:
+            out.update(lumped_gamma=self.lumped_gamma, nominal_hinf=self.nominal_hinf)
+        return out
+
+
+@dataclass(frozen=True)
+class ImpliedBound:
+    """Result of :func:`implied_bound`.
+
+    Attributes
+    ----------
+    gamma : float
+        The verified common level, or ``agents_max`` when none was found (``verified`` False).
+    agents_max : float
+        ``max_i`` of the per-agent certificates.
+    verified : bool
+        A common level was certified at every grid point.
+    points : list of BoundPoint
+    certificates : list of RobustCertificate
+        The assembled lumped certificates at the common level, one per grid point (empty if none).
+    """
+
+    gamma: float
+    agents_max: float
+    verified: bool
+    points: list = field(default_factory=list)
+    certificates: list = field(default_factory=list, repr=False)
+
+    def as_dict(self) -> dict:
+        """The plain-data form the studies write (``gamma, agents_max, verified, points``)."""
+        return {"gamma": self.gamma, "agents_max": self.agents_max, "verified": self.verified,
+                "points": [p.as_dict() for p in self.points]}
+
+
+def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom", "K_rob"] = "K_rob",
+                  options: SolveOptions | None = None, lumped_check: bool = False,
+                  max_raise: float = 0.25) -> ImpliedBound:
     """The cooperative bound implied by a distributed result (LTI plants or each grid point): the
     least common level, from ``gamma = max_i gamma_i`` up, at which the per-agent certificates
     assemble into a verified lumped certificate. The scaled-set notion is not monotone in the
     level for a fixed multiplier family (an agent certified at its own gamma_i can fail at a
     larger common one, and a fresh solve at an agent's own boundary level can fail numerically),
     so the levels ``gamma (1 + 1e-6)`` and then ``gamma (1 + 1e-3 * 2^k)`` up to
-    ``gamma (1 + max_raise)`` are tried. ``gamma``: the verified common level (``agents_max``
-    beside it), ``verified``: whether one was found at every grid point. With ``lumped_check``
-    also the lumped IQC analysis of the assembled closed loop (independent number, must be <= the
-    bound) and its nominal H-inf norm."""
-    from drake_coop.iqc import robust_performance
-    from drake_coop.linear import hinf_norm
-
-    gkey = "gamma_rob" if which == "K_rob" else "gamma_nom"
-    g0 = result[gkey]
-    out = {"gamma": g0, "agents_max": g0, "verified": False, "points": []}
+    ``gamma (1 + max_raise)`` are tried. ``A``: the adjacency (default the result's). With
+    ``lumped_check`` also the lumped IQC analysis of the assembled closed loop (independent number,
+    must be <= the bound) and its nominal H-inf norm."""
+    if which not in ("K_nom", "K_rob"):
+        raise DimensionError(f"implied_bound: which must be 'K_nom' or 'K_rob', got {which!r}")
+    A = result.adjacency if A is None else A
+    g0 = result.gamma_rob if which == "K_rob" else result.gamma_nom
     if not math.isfinite(g0):
-        return out
-    kap, unc, N = result["kappa"], result["uncertainty"], len(result["plants"])
+        return ImpliedBound(g0, g0, False)
+    kap, uncs = result.kappa, result.uncertainty
     levels = [g0 * (1 + 1e-6)]
     while levels[-1] < g0 * (1 + max_raise):
         levels.append(g0 * (1 + 1e-3 * 2 ** (len(levels) - 1)))
-    points = range(len(_points(result["plants"][0])))
-    loops = [[agent_closed_loop(_points(p)[k], _points(K)[k]) for p, K in zip(result["plants"], result[which])]
-             for k in points]
-    common = None
+    Ks, groups, n_z = getattr(result, which), result.groups, result.n_spatial
+    loops = [[agent_closed_loop(frozen_points(p)[k], frozen_points(K)[k], groups.control)
+              for p, K in zip(result.plants, Ks)] for k in range(len(frozen_points(result.plants[0])))]
+    common, certificates = None, []
     for level in levels:  # the least level certified at every grid point
-        certs = [assemble_certificate(cls, A, kap, unc, level, options)[0] for cls in loops]
+        certs = [assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z)[0]
+                 for cls in loops]
         if all(c is not None and c.verify() for c in certs):
-            common = level
+            common, certificates = level, certs
             break
+    points = []
     for cls in loops:
-        HL = assembled_closed_loop(cls, A, kap)
-        pt = {"verified": common is not None, "stable": bool(HL.is_stable())}
+        HL = assembled_closed_loop(cls, A, kap, uncs, groups, n_z)
+        lumped = nominal = None
         if lumped_check:
-            lunc = StackedUncertainty([(unc, 2, 2)] * N, channel=("d", "v"))
+            lunc = lumped_uncertainty(uncs, cls, (uncs[0].d_group, uncs[0].v_group))
             # no start: a guess makes the bisection walk from it, and the lumped level is far below the
             # distributed bound (row 1: 0.22 against 0.97); bisection on [0, 1] (doubled if need be)
-            pt["lumped_gamma"] = robust_performance(HL, lunc, ("w1", "z1"), scaled=True, options=options or FAST,
-                                                    rel_tol=1e-3).gamma
-            pt["nominal_hinf"] = hinf_norm(HL.subsystem(outputs="z1", inputs="w1"))
-        out["points"].append(pt)
-    out["verified"] = common is not None
-    out["gamma"] = common if common is not None else g0
-    return out
+            lumped = robust_performance(HL, lunc, groups.performance, scaled=True, options=options or FAST,
+                                        rel_tol=1e-3).gamma
+            nominal = hinf_norm(HL.subsystem(outputs=groups.performance[1], inputs=groups.performance[0]))
+        points.append(BoundPoint(common is not None, bool(HL.is_stable()), lumped, nominal))
+    return ImpliedBound(common if common is not None else g0, g0, common is not None, points, certificates)

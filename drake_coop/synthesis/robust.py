@@ -48,7 +48,8 @@ from drake_coop.synthesis.hinf import hinf_synthesis
 from drake_coop.synthesis.lpv import lpv_synthesis
 from drake_coop.synthesis.reconstruct import balance_states, balanced
 
-__all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze", "best_of"]
+__all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze", "best_of",
+           "BestController"]
 
 
 def scaled_plant(G: StateSpace, unc: Uncertainty, lambdas, gamma: float = 1.0) -> StateSpace:
@@ -323,11 +324,28 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
     return RobustSynthesis(syn.controller, g, lam_named, syn, res, history, converged, time.perf_counter() - t0)
 
 
-def best_of(rob: RobustSynthesis, g_nom: float, K_nom):
+@dataclass(frozen=True)
+class BestController:
+    """The controller reported as K_rob (:func:`best_of`).
+
+    Attributes
+    ----------
+    gamma : float
+        Its certified level.
+    controller : StateSpace or GridLPV
+    source : str
+        ``"robust loop"`` (the loop's best iterate) or ``"K_nom (the robust loop ended above it)"``.
+    """
+
+    gamma: float
+    controller: object
+    source: str
+
+
+def best_of(rob: RobustSynthesis, g_nom: float, K_nom) -> BestController:
     """K_rob as reported: the best certified iterate of the loop, or K_nom when the loop ended above
     it. A loop from steps 1-2 (lambda = (1, 0, ...)), or from K_nom's handoff, can end above it;
-    with K_nom as iterate 0 "K_rob cannot be worse than K_nom" (dissertation 2.4.3) holds.
-    Returns ``(gamma, controller, source)``."""
+    with K_nom as iterate 0 "K_rob cannot be worse than K_nom" (dissertation 2.4.3) holds."""
     if rob.gamma <= g_nom:
-        return rob.gamma, rob.controller, "robust loop"
-    return g_nom, K_nom, "K_nom (the robust loop ended above it)"
+        return BestController(rob.gamma, rob.controller, "robust loop")
+    return BestController(g_nom, K_nom, "K_nom (the robust loop ended above it)")

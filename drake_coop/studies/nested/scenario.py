@@ -147,10 +147,10 @@ class NestedTable24Scenario:
         ``drake-coop nested single``).
     lumped_handoff : the lumped loop's step-9 handoff margin (``handoff`` of ``nested single``);
         null (default): the analysis' multipliers, which keep the norm-bound weight large on G-hat
-        (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`). The distributed loop
-        keeps its analysis' multipliers.
-    edge_weight, max_delay, topology_variation, rate_bound : the cooperative design
-        (:class:`~drake_coop.synthesis.cooperative.CooperativeDesign`).
+        (:class:`~drake_coop.synthesis.CooperativeLoop`). The distributed loop keeps its
+        analysis' multipliers.
+    edge_weight, max_delay, topology_variation, rate_bound : the F-16 agents' cooperative design
+        (:class:`~drake_coop.plants.f16_cooperative.F16CooperativeDesign`).
     tracking : ``target`` (default) or ``leader``: what each agent's performance output compares
         alpha with through W_ref: its own target ``t = (1 - s_i) r0 + received`` (the agents keep
         the single agent's performance output) or the leader command alone. ``leader`` does not

@@ -120,8 +120,8 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
     """K_nom vs K_rob (Table 2.1 steps 1-9) with Bode plots and Drake step tracking."""
     from drake_coop.linear import hinf_norm
     from drake_coop.plants.f16 import f16_short_period
-    from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_lpv, f16_weighted_plant
-    from drake_coop.linear.statespace import StateSpace
+    from drake_coop.plants.f16_cooperative import f16_weight
+    from drake_coop.plants.f16_weights import f16_weighted_lpv, f16_weighted_plant
     from drake_coop.report import new_figure, write_results
     from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
@@ -139,11 +139,11 @@ def run_single(scenario, out_dir="results/nested-single", source: str = ""):
                            handoff=scenario.handoff,
                            start=(kn.controller, g_nom) if scenario.start == "nominal" else None)
     t_rob = time.perf_counter() - t1
-    g_rob, K_rob, k_rob_source = best_of(rob, g_nom, kn.controller)
+    best = best_of(rob, g_nom, kn.controller)
+    g_rob, K_rob, k_rob_source = best.gamma, best.controller, best.source
     fixed = {"K_nom": _fixed_set_gamma(plant, kn.controller, unc), "K_rob": _fixed_set_gamma(plant, K_rob, unc)}
     # frequency responses of the loop ref -> alpha (d = 0, n = 0) at every grid Mach
-    wn, z = 3.0, F16_WEIGHTS["W_ref"][1][1] / 6.0
-    Wref = StateSpace([[0.0, 1.0], [-wn**2, -2 * z * wn]], [[0.0], [1.0]], [[wn**2, 0.0]], [[0.0]], name="W_ref")
+    Wref = f16_weight("W_ref")
     omega = np.logspace(-2, 3, 400)
     fig_b = new_figure(7.0, 4.5)
     ax = fig_b.add_subplot(111)

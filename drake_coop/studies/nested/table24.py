@@ -1,8 +1,9 @@
 """Runner of ``drake-coop nested table-2.4`` (dissertation Table 2.4, Figs. 2.14, 2.15).
 
-Per row: the graph, N robustly closed F-16 agents (:mod:`drake_coop.synthesis.cooperative`), the
-distributed synthesis (Table 2.2) and, where the dissertation has it, the lumped one (Table 2.1
-steps 10-12); K_nom and K_rob of each, all gammas from the same IQC analysis. Every (row, method)
+Per row: the graph, N robustly closed F-16 agents (:mod:`drake_coop.plants.f16_cooperative`), the
+distributed synthesis (Table 2.2, :func:`drake_coop.synthesis.distributed_synthesis`) and, where the
+dissertation has it, the lumped one (Table 2.1 steps 10-12, :func:`drake_coop.synthesis.lumped_synthesis`);
+K_nom and K_rob of each, all gammas from the same IQC analysis. Every (row, method)
 entry is checkpointed atomically to ``checkpoint.json`` in the results folder, and a rerun with
 ``resume`` skips the entries already there (same scenario settings only). The entry's K_nom and
 K_rob are stored beside it (``controllers`` of the checkpoint, not in ``results.json``); after the
@@ -12,6 +13,7 @@ Figs. 2.10-2.13). Simulation-only settings do not enter the checkpoint key.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -24,7 +26,8 @@ from drake_coop.linear.serialize import system_from_dict, system_to_dict
 from drake_coop.scenario import scenario_to_dict
 from drake_coop.studies.nested.reference import table_row
 
-__all__ = ["run_table24", "table_graph", "single_agent_controller", "build_agents", "run_row"]
+__all__ = ["run_table24", "table_graph", "single_agent_controller", "build_agents", "design_of", "loop_of",
+           "run_row"]
 
 CHECKPOINT = "checkpoint.json"
 
@@ -52,8 +55,11 @@ def table_graph(kind: str, N: int, row: int | None = None) -> np.ndarray:
 
 def _controllers_json(res) -> dict:
     """K_nom and K_rob of a row, always as lists (one per agent, or the single lumped K)."""
-    return {k: [system_to_dict(K) for K in (res[k] if isinstance(res[k], list) else [res[k]])]
-            for k in ("K_nom", "K_rob")}
+    out = {}
+    for k in ("K_nom", "K_rob"):
+        Ks = getattr(res, k)
+        out[k] = [system_to_dict(K) for K in (Ks if isinstance(Ks, list) else [Ks])]
+    return out
 
 
 def single_agent_controller(scenario) -> tuple[list, dict]:
@@ -74,7 +80,8 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
             start = (kn.controller, analyze(plant, kn.controller, unc)[0])
         res = robust_synthesis(plant, unc, max_iter=scenario.max_iter, patience=scenario.patience,
                                rel_tol=scenario.rel_tol, backoff=scenario.backoff, start=start)
-        gamma, K, _ = best_of(res, start[1], start[0]) if start is not None else (res.gamma, res.controller, "")
+        best = best_of(res, start[1], start[0]) if start is not None else None
+        gamma, K = (best.gamma, best.controller) if best is not None else (res.gamma, res.controller)
     else:
         K = nominal_synthesis(plant, unc, backoff=scenario.backoff).controller
         gamma = analyze(plant, K, unc)[0]
@@ -83,25 +90,28 @@ def single_agent_controller(scenario) -> tuple[list, dict]:
 
 
 def build_agents(scenario, Ks, A) -> list:
-    """``agents_per_point[k][i]``: agent i at Mach k (:func:`cooperative_agent`)."""
-    from drake_coop.plants.f16 import f16_short_period
-    from drake_coop.synthesis.cooperative import cooperative_agent, inner_loop
+    """The N agents (:func:`~drake_coop.plants.f16_cooperative.f16_cooperative_agents`): LTI for
+    one Mach number, else GridLPV over ``"M"`` (the single-agent controller of each Mach inside)."""
+    from drake_coop.plants.f16_cooperative import f16_cooperative_agents
 
-    design = _design(scenario)
-    out = []
-    for m, K in zip(scenario.mach, Ks):
-        T = inner_loop(f16_short_period(scenario.h_ft, m), K)
-        out.append([cooperative_agent(T, float(A[i].sum()), design, name=f"agent {i + 1}") for i in range(A.shape[0])])
-    return out
+    return f16_cooperative_agents(Ks, A, h_ft=scenario.h_ft, mach=scenario.mach, design=design_of(scenario))
 
 
-def _design(scenario):
-    from drake_coop.synthesis.cooperative import CooperativeDesign
+def design_of(scenario):
+    """The F-16 agents' cooperative design of the scenario (:class:`F16CooperativeDesign`)."""
+    from drake_coop.plants.f16_cooperative import F16CooperativeDesign
 
-    return CooperativeDesign(edge_weight=scenario.edge_weight, max_delay=scenario.max_delay,
-                             topology_variation=scenario.topology_variation, rate_bound=scenario.rate_bound,
-                             tracking=scenario.tracking, max_iter=scenario.max_iter, patience=scenario.patience,
-                             rel_tol=scenario.rel_tol, backoff=scenario.backoff, handoff=scenario.lumped_handoff)
+    return F16CooperativeDesign(edge_weight=scenario.edge_weight, max_delay=scenario.max_delay,
+                                topology_variation=scenario.topology_variation, rate_bound=scenario.rate_bound,
+                                tracking=scenario.tracking)
+
+
+def loop_of(scenario):
+    """The cooperative loop settings of the scenario (:class:`~drake_coop.synthesis.CooperativeLoop`)."""
+    from drake_coop.synthesis.cooperative import CooperativeLoop
+
+    return CooperativeLoop(max_iter=scenario.max_iter, patience=scenario.patience, rel_tol=scenario.rel_tol,
+                           backoff=scenario.backoff, handoff=scenario.lumped_handoff)
 
 
 def _finite(x):
@@ -110,8 +120,9 @@ def _finite(x):
 
 def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     """One (row, method) entry of the table; returns ``(entry, raw result)``."""
-    from drake_coop.synthesis.coop_certificates import implied_bound
-    from drake_coop.synthesis.cooperative import distributed_synthesis, edge_weights, lumped_synthesis
+    from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
+    from drake_coop.synthesis import coop_certificates
+    from drake_coop.synthesis.cooperative import distributed_synthesis, lumped_synthesis
 
     spec = table_row(row)
     graph, N = spec.graph, spec.n_agents
@@ -119,44 +130,45 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     tb = time.perf_counter()
     agents = build_agents(scenario, Ks, A)
     t_build_agents = time.perf_counter() - tb
-    design = _design(scenario)
+    unc, loop = edge_uncertainty(design_of(scenario)), loop_of(scenario)
     paper = spec.paper(method)
     entry = {"row": row, "graph": graph, "n_agents": N, "method": method, "adjacency": A.tolist(),
              "paper": paper.as_dict() if paper else None}
     if method == "lumped":
-        res = lumped_synthesis(agents, A, scenario.mach, design)
-        entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(res["gamma_nom"]),
-                     gamma_rob=_finite(res["gamma_rob"]), x_size=res["x_size"], k_rob_source=res["k_rob_source"],
-                     gamma_rob_loop=_finite(res["gamma_rob_loop"]),
-                     build_s=res["build_s"] + t_build_agents, time_nominal_s=res["time_nominal_s"],
-                     time_robust_s=res["time_robust_s"], iterations=[{"gamma": e["gamma"], "gamma_k": e["gamma_k"],
-                                                                       "time_s": e["time_s"]} for e in res["history"]],
+        res = lumped_synthesis(agents, A, unc, loop=loop)
+        entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=_finite(res.gamma_nom),
+                     gamma_rob=_finite(res.gamma_rob), x_size=res.x_size, k_rob_source=res.k_rob_source,
+                     gamma_rob_loop=_finite(res.gamma_rob_loop),
+                     build_s=res.timing.build_s + t_build_agents, time_nominal_s=res.timing.nominal_s,
+                     time_robust_s=res.timing.robust_s, iterations=[{"gamma": e["gamma"], "gamma_k": e["gamma_k"],
+                                                                      "time_s": e["time_s"]} for e in res.history],
                      meaning="robust performance level w1 -> z1 of the lumped closed loop over the scaled edge set")
-        entry["n_iterations"] = len(res["history"]) + 1
+        entry["n_iterations"] = len(res.history) + 1
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     else:
-        res = distributed_synthesis(agents, A, scenario.mach, design, executor=executor, dedupe=scenario.dedupe)
+        res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe)
         t_check = time.perf_counter()
         small = N <= scenario.lumped_check_max_agents
-        checks = {k: implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
+        checks = {k: coop_certificates.implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
         # best_of at the assembly: the per-agent choice keeps gamma_rob^i <= gamma_nom^i, but the common level
         # of the K_rob set can still end above that of the K_nom set; then K_nom is K_rob, and says so
-        if checks["K_rob"]["verified"] and checks["K_nom"]["verified"] and \
-                checks["K_rob"]["gamma"] > checks["K_nom"]["gamma"]:
-            res = {**res, "K_rob": res["K_nom"]}
+        if checks["K_rob"].verified and checks["K_nom"].verified and checks["K_rob"].gamma > checks["K_nom"].gamma:
             checks["K_rob_assembled"], checks["K_rob"] = checks["K_rob"], checks["K_nom"]
-            res["agents"] = [{**a, "gamma_rob": a["gamma_nom"], "k_rob_source": "K_nom (the assembled K_rob set "
-                              "certified above the K_nom set)"} for a in res["agents"]]
-        entry.update(time_s=res["time_s"] + t_build_agents, gamma_nom=_finite(checks["K_nom"]["gamma"]),
-                     gamma_rob=_finite(checks["K_rob"]["gamma"]), x_size=res["x_size"], kappa=res["kappa"],
-                     agents_max={"gamma_nom": _finite(res["gamma_nom"]), "gamma_rob": _finite(res["gamma_rob"])},
-                     build_s=res["build_s"] + t_build_agents, synthesis_wall_s=res["wall_s"],
-                     solved_agents=res["solved_agents"], dedupe=res["dedupe"], executor=res["executor"],
-                     per_agent=[{"gamma_nom": _finite(a["gamma_nom"]), "gamma_rob": _finite(a["gamma_rob"]),
-                                 "gamma_rob_loop": _finite(a["gamma_rob_loop"]), "k_rob_source": a["k_rob_source"],
-                                 "wall_s": a["wall_s"], "n_iterations": len(a["history"]) + 1}
-                                for a in res["agents"]],
-                     certificate_check=checks, check_s=time.perf_counter() - t_check,
+            src = "K_nom (the assembled K_rob set certified above the K_nom set)"
+            res = dataclasses.replace(res, gamma_rob=res.gamma_nom, agents=[dataclasses.replace(
+                a, K_rob=a.K_nom, gamma_rob=a.gamma_nom, k_rob_source=src, analysis_rob=a.analysis_nom)
+                for a in res.agents])
+        entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=_finite(checks["K_nom"].gamma),
+                     gamma_rob=_finite(checks["K_rob"].gamma), x_size=res.x_size, kappa=res.kappa,
+                     agents_max={"gamma_nom": _finite(res.gamma_nom), "gamma_rob": _finite(res.gamma_rob)},
+                     build_s=res.timing.build_s + t_build_agents, synthesis_wall_s=res.timing.wall_s,
+                     solved_agents=res.solved_agents, dedupe=res.dedupe, executor=res.executor,
+                     per_agent=[{"gamma_nom": _finite(a.gamma_nom), "gamma_rob": _finite(a.gamma_rob),
+                                 "gamma_rob_loop": _finite(a.gamma_rob_loop), "k_rob_source": a.k_rob_source,
+                                 "wall_s": a.timing.wall_s, "n_iterations": len(a.history) + 1}
+                                for a in res.agents],
+                     certificate_check={k: c.as_dict() for k, c in checks.items()},
+                     check_s=time.perf_counter() - t_check,
                      meaning="the least common level, from max_i of the per-agent mixed-level certificates "
                              "(agents_max) up, at which their assembly certifies w1 -> z1 of the interconnected "
                              "closed loop (certificate_check.verified); max_i itself when none is found")
