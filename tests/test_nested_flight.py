@@ -1,4 +1,5 @@
-"""Drake runs of the nested cooperative F-16 system (drake_coop.systems.nested_flight).
+"""Drake runs of the nested cooperative F-16 system (drake_coop.systems.nested_flight, its Diagram in
+drake_coop.systems.nested_flight_diagram, the scheduled plant in drake_coop.systems.f16_scheduled).
 
 Checked independently: the Drake Diagram (delays 0, constant Mach, linear) against scipy's
 ``lsim`` of the closed loop assembled from the synthesis StateSpaces (``g_hat`` closed by the
@@ -22,7 +23,9 @@ from drake_coop.synthesis.coop_plants import g_hat, spatial_plant
 from drake_coop.synthesis.robust import nominal_synthesis
 from drake_coop.studies.nested.single import single_agent_uncertainty
 from drake_coop.studies.nested.table24 import table_graph
+from drake_coop.systems import f16_scheduled
 from drake_coop.systems import nested_flight as nf
+from drake_coop.systems.nested_flight_diagram import MakeNestedFlightDiagram, NestedFlightDiagram
 
 logging.getLogger("drake").setLevel(logging.WARNING)
 
@@ -78,7 +81,7 @@ def _reference(agents, A, K_lumped, t):
 
 
 def test_plant_polynomial_is_the_f16_model():
-    (A0, A1, A2), B, C = nf.f16_plant_polynomial(H_FT)
+    (A0, A1, A2), B, C = f16_scheduled.f16_plant_polynomial(H_FT)
     for m in (0.4, 0.47, 0.63, 0.8):
         P = f16_short_period(H_FT, m)
         assert np.allclose(A0 + m * A1 + m * m * A2, P.A, rtol=1e-12, atol=1e-12)
@@ -169,7 +172,11 @@ def test_step_metrics():
 
 def test_bad_inputs_raise(case):
     A, Ks, K = case["A"], case["Ks"], case["K"]
-    make = nf.MakeNestedFlightDiagram
+    make = MakeNestedFlightDiagram
+    built = make(A, Ks, K, delays=nf.paper_delays(3))
+    assert isinstance(built, NestedFlightDiagram) and set(built.logs) == {
+        "alpha", "reference", "mach", "elevator", "target", "received", "u_coop"}
+    assert built.info["delays_s"] == [0.25, 0.5, 0.75] and built.alpha_port.size() == 3
     with pytest.raises(DimensionError, match="one cooperative controller per agent"):
         make(A, Ks, K[:2])
     with pytest.raises(DimensionError, match="inner controllers for N = 3"):

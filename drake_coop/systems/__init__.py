@@ -13,7 +13,9 @@ from drake_coop.systems.interconnect import AdjacencyInterconnect, AdjacencyInte
 from drake_coop.systems.iqc import (IqcFilter, IqcFilter_, IqcIntegral, IqcIntegral_, MakeDeadZone, MakeSaturation,
                                     attach_iqc_monitor)
 from drake_coop.systems.lpv_agent import LpvAgentSystem
-from drake_coop.systems.nested_flight import MakeNestedFlightDiagram, simulate_nested_flight
+from drake_coop.systems.f16_scheduled import MakeScheduledF16Plant
+from drake_coop.systems.nested_flight_diagram import MakeNestedFlightDiagram, NestedFlightDiagram
+from drake_coop.systems.nested_flight import NestedFlightRun, simulate_nested_flight
 from drake_coop.systems.simulate import linearize_ports, simulate_step
 
 __all__ = [
@@ -21,5 +23,6 @@ __all__ = [
     "AdjacencyInterconnect", "AdjacencyInterconnect_", "delay_periods",
     "MakeCooperativeDiagram", "linearize_ports", "simulate_step", "SwitchedGain", "MakeDockingDiagram",
     "IqcFilter", "IqcFilter_", "IqcIntegral", "IqcIntegral_", "attach_iqc_monitor", "MakeDeadZone", "MakeSaturation",
-    "MakeNestedFlightDiagram", "simulate_nested_flight",
+    "MakeNestedFlightDiagram", "NestedFlightDiagram", "MakeScheduledF16Plant", "NestedFlightRun",
+    "simulate_nested_flight",
 ]
