@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from drake_coop.errors import DimensionError, GroupError
+from drake_coop.errors import DimensionError
 from drake_coop.linear import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.plants import f16_cooperative as f16c
