@@ -17,6 +17,7 @@ __all__ = [
     "NotWellPosedError",
     "EnvelopeError",
     "GraphError",
+    "OptionError",
 ]
 
 
@@ -70,3 +71,8 @@ class CertificateError(DrakeCoopError, RuntimeError):
 
 class GraphError(DrakeCoopError, ValueError):
     """A graph or adjacency matrix is invalid (negative weight, self loop, repeated edge ...)."""
+
+
+class OptionError(DrakeCoopError, ValueError):
+    """An option (a string choice or a setting) not among the allowed ones; the message names the
+    option, the value given and the allowed values."""

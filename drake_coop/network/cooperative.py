@@ -66,7 +66,7 @@ class CooperativeSystem:
     """
 
     def __init__(self, agents: Sequence[StateSpace], adjacency, *, performance=("w1", "z1"),
-                 spatial=("w", "z"), name: str = ""):
+                 spatial=("w", "z"), name: str = "", edge_uncertainty=None):
         agents = tuple(agents)
         if not agents:
             raise DimensionError("CooperativeSystem: no agents given")
@@ -110,6 +110,14 @@ class CooperativeSystem:
                                  f"for {len(agents)} agents, got shape {A.shape}")
         A.setflags(write=False)
         self._A = A
+        if edge_uncertainty is not None:
+            from drake_coop.network.edges import EdgeUncertainty, edge_list
+
+            if not isinstance(edge_uncertainty, EdgeUncertainty):
+                raise DimensionError(f"CooperativeSystem: edge_uncertainty must be an EdgeUncertainty, got "
+                                     f"{type(edge_uncertainty).__name__}")
+            edge_uncertainty.validate(edge_list(A))
+        self.edge_uncertainty = edge_uncertainty
 
     # ------------------------------------------------------------------ data
     @property
@@ -130,10 +138,23 @@ class CooperativeSystem:
         return (f"<CooperativeSystem{nm} agents={self.n_agents} n_z={self.n_z} "
                 f"states={sum(G.n_states for G in self.agents)}>")
 
+    @property
+    def edges(self) -> tuple:
+        """The edges, 1-based ``(i, j)`` (from agent j to agent i) with ``a_ij != 0``, sorted."""
+        from drake_coop.network.edges import edge_list
+
+        return edge_list(self._A)
+
     def with_adjacency(self, adjacency) -> "CooperativeSystem":
-        """The same agents coupled by another adjacency matrix (or Graph)."""
+        """The same agents (and edge uncertainty declaration) coupled by another adjacency matrix."""
         return CooperativeSystem(self.agents, adjacency, performance=self.performance,
-                                 spatial=self.spatial, name=self.name)
+                                 spatial=self.spatial, name=self.name, edge_uncertainty=self.edge_uncertainty)
+
+    def with_edge_uncertainty(self, edge_uncertainty) -> "CooperativeSystem":
+        """The same system with uncertainty on its edges
+        (:class:`~drake_coop.network.edges.EdgeUncertainty`; None removes it)."""
+        return CooperativeSystem(self.agents, self._A, performance=self.performance, spatial=self.spatial,
+                                 name=self.name, edge_uncertainty=edge_uncertainty)
 
     # -------------------------------------------------------------- models
     def _indexed(self, k: int, G: StateSpace) -> StateSpace:

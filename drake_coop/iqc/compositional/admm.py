@@ -1,0 +1,415 @@
+"""``method="admm"``: the compositional certificate by ADMM over per-agent SDPs.
+
+With the per-agent decomposition of the coupling LMI (:mod:`.coupling`, ``"agents"``) agent ``i``
+holds the clique matrix ``T_i = Q_i + S_i <= 0`` of its own supply matrix plus *split* variables
+``S_i`` on the entries its clique shares with others, and the cliques compose when the splits of
+every shared entry sum to zero: ``sum_i E_i' S_i E_i = 0`` (then ``sum_i E_i' T_i E_i = F(Q)``).
+The performance level is a local copy ``g_i`` with ``g_i = g``. So everything is local but two
+linear constraints, and ADMM (Boyd et al. 2011, the *exchange* form for the splits and the
+*consensus* form for ``g``) alternates
+
+1. per agent, in parallel (an executor of :mod:`drake_coop.parallel`): the local SDP
+   ``min g_i / N + rho/2 |S_i - S_i^k + mean(S)^k + U^k|^2 + rho/2 (g_i - g^k + u_i^k)^2`` over
+   ``(X_i, lambda_i, Q_i, S_i, g_i)`` subject to the local LMI and ``T_i <= 0``;
+2. the coupling step, closed form: the mean of every shared entry over its cliques and of the
+   ``g_i``;
+3. the dual updates; stopping when the primal residual (how far the splits are from summing to
+   zero, and the ``g_i`` from their mean) and the dual residual (the change of the means, times
+   rho) are below ``eps_abs sqrt(dim) + eps_rel * scale`` (rho adapted by residual balancing).
+
+An ADMM iterate is not a certificate. At the end the supply rates are fixed and made to compose:
+one small SDP over the splits and a shift ``delta >= 0`` (``Q_i - delta I + S_i <= -mu I``,
+splits summing to zero, ``delta`` minimized), then ``Q_i <- Q_i - delta I``; every agent then
+finds its least level with its supply rate fixed (in parallel), ``gamma`` is the largest, backed
+off, and the whole certificate is re-verified (:class:`~.certificate.CompositionalCertificate`).
+What is reported is therefore certified whenever ADMM stopped, at a level at most slightly
+above what it converged to.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.iqc.compositional.certificate import CompositionalCertificate
+from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi, values_of
+from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions, bmat, margin_level_search
+from drake_coop.parallel import as_executor
+
+__all__ = ["AdmmOptions", "admm_certificate", "local_step", "certify_agent"]
+
+#: strictness of the local LMIs and the clique LMIs in every ADMM and certification solve
+_LOCAL_MARGIN = 1e-7
+_CLIQUE_MARGIN = 1e-7
+
+
+@dataclass(frozen=True)
+class AdmmOptions:
+    """ADMM settings.
+
+    Attributes
+    ----------
+    rho : float
+        Initial penalty of the split consensus (> 0).
+    rho_gamma : float or None
+        Initial penalty of the consensus on gamma^2; None: ``1 / N`` (the local objective is
+        ``g_i / N``, so each iteration then moves the common level by about one unit).
+    max_iter : int
+        Iteration limit (>= 1).
+    eps_abs, eps_rel : float
+        Stopping tolerances on the primal and dual residuals (> 0).
+    adaptive : bool
+        Residual balancing: rho doubled / halved when one residual is ``mu_balance`` times the other.
+    mu_balance : float
+    """
+
+    rho: float = 1.0
+    rho_gamma: float | None = None
+    max_iter: int = 300
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-4
+    adaptive: bool = True
+    mu_balance: float = 10.0
+
+    def __post_init__(self):
+        for name in ("rho", "eps_abs", "eps_rel", "mu_balance"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise DimensionError(f"AdmmOptions: {name} must be finite and > 0, got {v!r}")
+        if self.rho_gamma is not None and not (isinstance(self.rho_gamma, (int, float))
+                                               and math.isfinite(self.rho_gamma) and self.rho_gamma > 0):
+            raise DimensionError(f"AdmmOptions: rho_gamma must be None or finite and > 0, got {self.rho_gamma!r}")
+        if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 100000):
+            raise DimensionError(f"AdmmOptions: max_iter must be an integer in [1, 100000], got {self.max_iter!r}")
+
+
+@dataclass(frozen=True)
+class _Agent:
+    """What a worker needs for agent ``lmi.index``: its LMI, its clique's order and shared entries."""
+
+    lmi: LocalLmi
+    perm: np.ndarray          # clique (sorted) position -> supply position
+    shared: np.ndarray        # (k, 2) clique positions (u <= v) of its shared entries
+    weights: np.ndarray       # 1 on the diagonal, 2 off it (Frobenius weights)
+
+
+def _split_matrix(prob, k, m, shared, name):
+    """The symmetric clique matrix of ``k`` split variables on ``shared`` positions."""
+    import scipy.sparse as sp
+
+    if k == 0:
+        return prob.constant(np.zeros((m, m))), None
+    S = prob.full(1, k, name)
+    idx = prob.variables[name].indices
+    rows, cols = [], []
+    for r, (u, v) in enumerate(shared):
+        rows.append(u * m + v)
+        cols.append(idx[r])
+        if u != v:
+            rows.append(v * m + u)
+            cols.append(idx[r])
+    coef = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(m * m, prob.num_vars))
+    return AffineMatrix(np.zeros((m, m)), coef, prob), S
+
+
+def _clique_of(prob, agent: _Agent, Q, split_name):
+    m = agent.perm.size
+    P = np.zeros((m, m))
+    P[np.arange(m), agent.perm] = 1.0
+    Smat, S = _split_matrix(prob, len(agent.shared), m, agent.shared, split_name)
+    return (P @ Q @ P.T) + Smat if not isinstance(Q, np.ndarray) else prob.constant(P @ Q @ P.T) + Smat, S
+
+
+def local_step(item) -> dict:
+    """One agent's ADMM step (module level, for process and dask workers); ``item`` =
+    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options)``."""
+    agent, tS, tg, (rho, rho_g), N, options = item
+    lmi = agent.lmi
+    prob = LmiProblem(f"admm agent {lmi.index}")
+    Q = prob.symmetric(lmi.n_supply, "Q")
+    g = prob.scalar("g")
+    add_local_lmi(prob, lmi, Q, g, margin=_LOCAL_MARGIN, tag="")
+    T, S = _clique_of(prob, agent, Q, "S")
+    prob.add_lmi(T, "<=", margin=_CLIQUE_MARGIN, name="clique")
+    # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2
+    t = prob.scalar("t")
+    parts = []
+    if S is not None:
+        w = np.sqrt(0.5 * rho * agent.weights)
+        parts.append(((S - np.asarray(tS, float).reshape(1, -1)) @ np.diag(w)).T)
+    parts.append((g - float(tg)) * math.sqrt(0.5 * rho_g))
+    r = bmat([[p] for p in parts])
+    k = r.shape[0]
+    prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
+    prob.minimize(g * (1.0 / N) + t)
+    res = prob.solve(options)
+    if not res.feasible:
+        return {"ok": False, "status": res.status.value, "index": lmi.index}
+    out = {"ok": True, "index": lmi.index, "Q": 0.5 * (res.values["Q"] + res.values["Q"].T), "g": float(res.values["g"]),
+           "S": np.ravel(res.values["S"]) if S is not None else np.zeros(0), "solve_s": res.solve_s,
+           "build_s": res.build_s}
+    return out
+
+
+def certify_agent(item) -> dict:
+    """One agent's least level with its supply rate fixed (module level, for workers); ``item`` =
+    ``(lmi, Q, options)``. The LMI is solved with a strictness margin that grows (x10, three times)
+    until the solution is strictly negative by the certificate's own test at its level."""
+    from drake_coop.iqc.compositional.local import local_matrix, strict_margin
+
+    lmi, Q, options = item[:3]
+    Q = np.asarray(Q, float)
+    status = ""
+    for margin in (_LOCAL_MARGIN, 10 * _LOCAL_MARGIN, 100 * _LOCAL_MARGIN, 1000 * _LOCAL_MARGIN):
+        prob = LmiProblem(f"certify agent {lmi.index}")
+        g = prob.scalar("g")
+        add_local_lmi(prob, lmi, Q, g, margin=margin, tag="")
+        prob.minimize(g)
+        res = prob.solve(options)
+        if not res.feasible:
+            status = res.status.value
+            break
+        X, lam = values_of(res, "", lmi)
+        g2 = max(float(res.values["g"]), 0.0)
+        if strict_margin(local_matrix(lmi, X, lam, Q, g2)) > 0:
+            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "solve_s": res.solve_s}
+    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
+
+
+def _agents(datas, st) -> list:
+    held = {}
+    for e, hs in enumerate(st.shared):
+        for (c, u, v) in hs:
+            held.setdefault(c, []).append((u, v, e))
+    agents = []
+    for c, (d, supp) in enumerate(zip(datas, st.supports)):
+        cl = st.cliques[c]
+        pos = {int(p): a for a, p in enumerate(supp.tolist())}
+        perm = np.array([pos[int(p)] for p in cl.tolist()])
+        sh = held.get(c, [])
+        shared = np.array([(u, v) for u, v, _ in sh], dtype=int).reshape(-1, 2)
+        weights = np.array([1.0 if u == v else 2.0 for u, v, _ in sh])
+        agents.append(_Agent(d.lmi, perm, shared, weights))
+    return agents, held
+
+
+def _repair(agents, Qs, st, options):
+    """The coupling repair SDP: splits summing to zero and the least shift delta (module docstring)."""
+    prob = LmiProblem("coupling repair")
+    delta = prob.scalar("delta")
+    prob.add_linear(delta, ">=", 0.0, name="delta >= 0")
+    split_names = []
+    for a, Q in zip(agents, Qs):
+        m = a.perm.size
+        name = f"S{a.lmi.index}"
+        T, S = _clique_of(prob, a, np.asarray(Q, float), name)
+        split_names.append(name if S is not None else None)
+        prob.add_lmi(T - delta * np.eye(m), "<=", margin=_CLIQUE_MARGIN, name=f"clique {a.lmi.index}")
+    # splits of each shared entry sum to zero
+    import scipy.sparse as sp
+
+    rows, cols = [], []
+    pos = {}
+    for c, (a, name) in enumerate(zip(agents, split_names)):
+        if name is None:
+            continue
+        idx = prob.variables[name].indices
+        for r in range(len(a.shared)):
+            pos[(c, r)] = idx[r]
+    # st.shared lists (clique, u, v) per entry; each agent's splits follow that order
+    k_of = {}
+    for c, a in enumerate(agents):
+        for r, (u, v) in enumerate(a.shared.tolist()):
+            k_of[(c, u, v)] = pos[(c, r)]
+    for e, hs in enumerate(st.shared):
+        for (c, u, v) in hs:
+            rows.append(e)
+            cols.append(k_of[(c, u, v)])
+    if rows:
+        E = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(st.shared), prob.num_vars))
+        prob.add_linear(AffineMatrix(np.zeros((len(st.shared), 1)), E, prob), "==", 0.0, name="splits sum to zero")
+    prob.minimize(delta)
+    res = prob.solve(options)
+    if not res.feasible:
+        raise InfeasibleError(f"compositional ADMM: the coupling repair SDP is {res.status.value}")
+    dlt = max(float(res.values["delta"]), 0.0)
+    splits = [np.ravel(res.values[n]) if n is not None else np.zeros(0) for n in split_names]
+    return dlt, splits
+
+
+def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, options: AdmmOptions = AdmmOptions(),
+                     solve_options: SolveOptions | None = None, backoff: float = 1e-6, rel_tol: float = 1e-3,
+                     stats: dict | None = None):
+    """Run ADMM, then certify its supply rates (module docstring). Returns ``(certificate or None,
+    info)``; ``info`` has the iterations, residual history, convergence and notes."""
+    if st.decomposition != "agents":
+        raise DimensionError("compositional ADMM needs the per-agent decomposition")
+    stats = {} if stats is None else stats
+    N = len(datas)
+    agents, held = _agents(datas, st)
+    # state: current S per agent, mean per shared entry, duals
+    n_sh = len(st.shared)
+    S_cur = [np.zeros(len(a.shared)) for a in agents]
+    mean = np.zeros(n_sh)
+    U = np.zeros(n_sh)
+    g_cur = np.ones(N)
+    g_bar, u_g = 1.0, np.zeros(N)
+    rho = float(options.rho)
+    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
+    entry_of = [np.array([e for _, _, e in held.get(c, [])], dtype=int) for c in range(N)]
+    counts = np.array([len(hs) for hs in st.shared], dtype=float)
+    history, converged, it = [], False, 0
+    ex, owned = as_executor(executor)
+    solve_s = build_s = 0.0
+    Qs = [None] * N
+    try:
+        for it in range(1, options.max_iter + 1):
+            items = []
+            for c, a in enumerate(agents):
+                e = entry_of[c]
+                tS = S_cur[c] - mean[e] - U[e]
+                tg = g_bar - u_g[c]
+                items.append((a, tS, tg, (rho, rho_g), N, solve_options))
+            outs = ex.map(local_step, items)
+            bad = [o["index"] for o in outs if not o["ok"]]
+            if bad:
+                raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} have no solution "
+                                      f"(status {outs[bad[0] - 1]['status'] if bad else ''}); an agent cannot be "
+                                      "certified for any supply rate")
+            for c, o in enumerate(outs):
+                S_cur[c] = o["S"]
+                g_cur[c] = o["g"]
+                Qs[c] = o["Q"]
+                solve_s += o["solve_s"]
+                build_s += o["build_s"]
+            new_mean = np.zeros(n_sh)
+            for c in range(N):
+                np.add.at(new_mean, entry_of[c], S_cur[c])
+            new_mean = new_mean / np.maximum(counts, 1)
+            g_new = float(np.mean(g_cur + u_g))
+            U = U + new_mean
+            u_g = u_g + g_cur - g_new
+            # residuals of the split consensus (S) and of the level consensus (g), each with its own rho
+            r_S = math.sqrt(float(np.sum(counts * (counts * new_mean) ** 2)))
+            s_S = rho * math.sqrt(float(np.sum(counts * (new_mean - mean) ** 2)))
+            r_g = math.sqrt(float(np.sum((g_cur - g_new) ** 2)))
+            s_g = rho_g * math.sqrt(N) * abs(g_new - g_bar)
+            mean, g_bar = new_mean, g_new
+            sc_S = max(math.sqrt(sum(float(np.sum(x ** 2)) for x in S_cur)), 1.0)
+            sc_g = max(float(np.linalg.norm(g_cur)), 1.0)
+            ok_S = r_S <= options.eps_abs * math.sqrt(max(n_sh, 1)) + options.eps_rel * sc_S and \
+                s_S <= options.eps_abs * math.sqrt(max(n_sh, 1)) + options.eps_rel * rho * max(float(np.linalg.norm(U)), 1.0)
+            ok_g = r_g <= options.eps_abs * math.sqrt(N) + options.eps_rel * sc_g and \
+                s_g <= options.eps_abs * math.sqrt(N) + options.eps_rel * rho_g * max(float(np.linalg.norm(u_g)), 1.0)
+            history.append({"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
+                            "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
+                            "rho": rho, "rho_gamma": rho_g, "gamma2": g_bar})
+            if ok_S and ok_g:
+                converged = True
+                break
+            if options.adaptive:
+                if r_S > options.mu_balance * s_S:
+                    rho *= 2.0
+                    U = U / 2.0
+                elif s_S > options.mu_balance * r_S:
+                    rho /= 2.0
+                    U = U * 2.0
+                if r_g > options.mu_balance * s_g:
+                    rho_g *= 2.0
+                    u_g = u_g / 2.0
+                elif s_g > options.mu_balance * r_g:
+                    rho_g /= 2.0
+                    u_g = u_g * 2.0
+        t_cert = time.perf_counter()
+        notes = [] if converged else [f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals "
+                                      "met the tolerances; its last supply rates were certified"]
+        delta, splits = _repair(agents, Qs, st, solve_options)
+        Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
+        if datas_at is None:
+            outs = ex.map(certify_agent, [(d.lmi, Q, solve_options) for d, Q in zip(datas, Qf)])
+            bad = [o["index"] for o in outs if not o["ok"]]
+            cert = None
+            if not bad:
+                g2 = max(o["g"] for o in outs)
+                b = backoff
+                for _ in range(6):
+                    gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
+                    Ts = []
+                    for a, Q, S in zip(agents, Qf, splits):
+                        m = a.perm.size
+                        T = Q[np.ix_(a.perm, a.perm)].copy()
+                        for (u, v), x in zip(a.shared.tolist(), S):
+                            T[u, v] += x
+                            if u != v:
+                                T[v, u] += x
+                        Ts.append(T)
+                    cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts,
+                                                    st, gamma, gamma**2, nominal)
+                    if cert.verify():
+                        break
+                    b *= 10
+            else:
+                notes.append(f"agents {bad[:10]} cannot be certified with the supply rates ADMM reached")
+        else:
+            cert = _certify_scaled(datas_at, agents, Qf, splits, st, nominal, ex, solve_options, rel_tol)
+            notes.append("scaled set: the supply rates come from the fixed-set ADMM iteration; each agent's least "
+                         "scaled-set level was then searched with its rate fixed")
+        stats["certify_s"] = time.perf_counter() - t_cert
+    finally:
+        if owned:
+            ex.close()
+    stats.update(build_s=build_s, solve_s=solve_s)
+    info = {"iterations": it, "converged": converged, "rho_final": rho, "rho_gamma_final": rho_g, "history": history,
+            "delta": delta,
+            "notes": notes, "executor": ex.kind}
+    return cert, info
+
+
+def _certify_scaled(datas_at, agents, Qf, splits, st, nominal, ex, options, rel_tol):
+    """The scaled-set level with the supply rates fixed: the least common level at which every
+    agent's local LMI (at unit level, filters reading v / gamma) is feasible."""
+
+    def probe(gamma):
+        datas = datas_at(gamma)
+        outs = ex.map(_scaled_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
+        t = min(o["t"] for o in outs)
+        if not all(o["ok"] for o in outs) or not t > 0:
+            return (t if math.isfinite(t) else math.nan), None
+        Ts = []
+        for a, Q, S in zip(agents, Qf, splits):
+            T = Q[np.ix_(a.perm, a.perm)].copy()
+            for (u, v), x in zip(a.shared.tolist(), S):
+                T[u, v] += x
+                if u != v:
+                    T[v, u] += x
+            Ts.append(T)
+        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts, st,
+                                        gamma, 1.0, nominal)
+        return t, (cert if cert.verify() else None)
+
+    try:
+        out = margin_level_search(probe, 0.0, 1.0, rel_tol=rel_tol, expand=20)
+    except InfeasibleError:
+        return None
+    return out.witness
+
+
+def _scaled_agent(item) -> dict:
+    lmi, Q, options = item
+    prob = LmiProblem(f"scaled agent {lmi.index}")
+    t = prob.scalar("t")
+    add_local_lmi(prob, lmi, np.asarray(Q, float), 1.0, tag="", t=t)
+    prob.add_linear(t, "<=", 1.0)
+    prob.minimize(-1.0 * t)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        return {"ok": False, "t": -math.inf}
+    if not res.feasible:
+        return {"ok": False, "t": -math.inf}
+    X, lam = values_of(res, "", lmi)
+    return {"ok": True, "t": float(res.values["t"]), "X": X, "lambdas": lam}

@@ -1,0 +1,138 @@
+"""``method="central"``: the compositional certificate as one sparse SDP.
+
+Variables: every agent's storage ``X_i``, multiplier weights ``lambda_i`` and supply matrix
+``Q_i``, the split variables of the coupling decomposition and ``g2 = gamma^2``. Constraints:
+the local LMIs (:mod:`~drake_coop.iqc.compositional.local`) and ``T_c <= 0`` for every clique of
+the coupling decomposition (:mod:`~drake_coop.iqc.compositional.coupling`). Fixed set: minimize
+``g2`` (the LMIs are linear in it). Scaled set: the largest margin of the LMIs at each probed
+level, regula falsi on it (:func:`drake_coop.lmi.margin_level_search`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from drake_coop.errors import CertificateError, InfeasibleError
+from drake_coop.iqc.compositional.certificate import CompositionalCertificate
+from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
+from drake_coop.iqc.compositional.local import add_local_lmi, values_of
+from drake_coop.lmi import LmiProblem, SolveOptions, margin_level_search
+
+__all__ = ["central_fixed", "central_scaled", "LOCAL_MARGIN", "COUPLING_MARGIN"]
+
+#: strictness of the local LMIs (relative to each one's constant term) and of the clique LMIs
+LOCAL_MARGIN = 1e-7
+COUPLING_MARGIN = 1e-7
+
+
+def _build(datas, st, g2, *, local_margin, coupling_margin, margin_var=False):
+    prob = LmiProblem("compositional certificate")
+    g = prob.scalar("gamma2") if g2 is None else float(g2)
+    t = prob.scalar("t") if margin_var else None
+    Qs = [prob.symmetric(d.n_supply, f"Q{d.index}") for d in datas]
+    for d, Q in zip(datas, Qs):
+        add_local_lmi(prob, d, Q, g, margin=local_margin, tag=str(d.index), t=t)
+    for c, T in enumerate(clique_expressions(prob, st, Qs)):
+        if margin_var:
+            prob.add_lmi(T + t * np.eye(T.shape[0]), "<=", name=f"clique {c}")
+        else:
+            prob.add_lmi(T, "<=", margin=coupling_margin, name=f"clique {c}")
+    if margin_var:
+        prob.add_linear(t, "<=", 1.0, name="t <= 1")
+        prob.minimize(-1.0 * t)
+    elif g2 is None:
+        prob.minimize(g)
+    return prob
+
+
+def _certificate(res, datas, st, gamma, lmi_g2, nominal):
+    Xs, lams, Qs = [], [], []
+    for d in datas:
+        X, lam = values_of(res, str(d.index), d)
+        Xs.append(X)
+        lams.append(lam)
+        Q = res.values[f"Q{d.index}"]
+        Qs.append(0.5 * (Q + Q.T))
+    split = np.ravel(res.values["split"]) if "split" in res.values else np.zeros(0)
+    Ts = clique_values(st, Qs, split)
+    return CompositionalCertificate(datas, Xs, lams, Qs, Ts, st, gamma, lmi_g2, nominal)
+
+
+def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, backoff: float = 1e-6,
+                  stats: dict | None = None):
+    """Least ``gamma`` of the fixed-set certificate; returns a verified CompositionalCertificate.
+
+    Raises
+    ------
+    InfeasibleError
+        No certificate at any level (the SDP is infeasible).
+    CertificateError
+        The solver's point does not verify even after backing off.
+    """
+    t0 = time.perf_counter()
+    cert = None
+    for boost in (1.0, 10.0, 100.0):   # strictness margins grown when the solution does not verify
+        tb = time.perf_counter()
+        prob = _build(datas, st, None, local_margin=boost * LOCAL_MARGIN, coupling_margin=boost * COUPLING_MARGIN)
+        build = time.perf_counter() - tb
+        res = prob.solve(options)
+        if stats is not None:
+            stats["build_s"] = stats.get("build_s", 0.0) + build + res.build_s
+            stats["solve_s"] = stats.get("solve_s", 0.0) + res.solve_s
+            stats.update(backend=res.backend, solver_iterations=stats.get("solver_iterations", 0) + res.iterations,
+                         variables=prob.num_vars, lmis=len(prob.lmis))
+        if not res.feasible:
+            raise InfeasibleError(f"compositional certificate: the central SDP is {res.status.value} "
+                                  f"({res.solver_status})", status=res.status)
+        g2 = max(float(res.values["gamma2"]), 0.0)
+        b = backoff
+        for _ in range(3):
+            gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
+            cert = _certificate(res, datas, st, gamma, gamma**2, nominal)
+            if cert.verify():
+                return cert
+            b *= 10
+    raise CertificateError(f"compositional certificate: the central solution does not verify at gamma = "
+                           f"{cert.gamma:.6g} (time {time.perf_counter() - t0:.1f} s): {cert.failures}")
+
+
+def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None, start: float = 1.0,
+                   rel_tol: float = 1e-3, gamma_max: float = 1e6, stats: dict | None = None, history=None):
+    """Least ``gamma`` of the scaled-set certificate (2.20); ``datas_at(gamma)`` gives the agents'
+    LocalData at that level. Returns a verified CompositionalCertificate (``lmi_g2 = 1``)."""
+    stats = {} if stats is None else stats
+    stats.setdefault("build_s", 0.0)
+    stats.setdefault("solve_s", 0.0)
+    history = [] if history is None else history
+
+    def probe(gamma):
+        t0 = time.perf_counter()
+        datas = datas_at(gamma)
+        prob = _build(datas, st, 1.0, local_margin=0.0, coupling_margin=0.0, margin_var=True)
+        stats["build_s"] += time.perf_counter() - t0
+        try:
+            res = prob.solve(options)
+        except InfeasibleError:
+            history.append((gamma, math.nan))
+            return math.nan, None
+        stats["build_s"] += res.build_s
+        stats["solve_s"] += res.solve_s
+        stats["backend"] = res.backend
+        if not res.feasible:
+            history.append((gamma, math.nan))
+            return math.nan, None
+        t = float(res.values["t"])
+        history.append((gamma, t))
+        if t <= 0:
+            return t, None
+        cert = _certificate(res, datas, st, gamma, 1.0, nominal)
+        return (t, cert) if cert.verify() else (t, None)
+
+    expand = max(1, int(math.log2(gamma_max / max(start, 1e-9))) + 1)
+    out = margin_level_search(probe, 0.0, start, rel_tol=rel_tol, expand=expand)
+    if out.witness is None:
+        raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
+    return out.witness

@@ -1,0 +1,174 @@
+"""The compositional certificate and its independent re-check (:meth:`CompositionalCertificate.verify`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from drake_coop.iqc.compositional.coupling import CouplingStructure
+from drake_coop.iqc.compositional.local import LocalData, local_matrix, strict_margin
+
+__all__ = ["CompositionalCertificate", "NominalNetwork", "DENSE_STABILITY_MAX_STATES", "pi_signs_ok"]
+
+#: Storage that need not be PSD needs the nominal interconnection to be stable (Seiler 2015); it is
+#: checked by the eigenvalues of the lumped state matrix up to this many states.
+DENSE_STABILITY_MAX_STATES = 2000
+#: frequencies (rad/s, beside 0 and a large one) where the combined multiplier's signs are checked
+_PI_GRID = np.r_[0.0, np.logspace(-3, 4, 60), 1e7]
+
+
+@dataclass
+class NominalNetwork:
+    """The nominal interconnection (no uncertainty: ``d = 0``): per agent ``x' = A x + B zeta``,
+    ``z = C x + D zeta`` and the routing ``zeta = (R kron I) z``; enough to form the lumped state
+    matrix. ``A, B, C, D`` are lists (agent order); ``in_neighbors`` 1-based tuples."""
+
+    A: list = field(repr=False)
+    B: list = field(repr=False)
+    C: list = field(repr=False)
+    D: list = field(repr=False)
+    in_neighbors: list
+    n_z: int
+
+    @property
+    def n_states(self) -> int:
+        return int(sum(a.shape[0] for a in self.A))
+
+    def lumped_A(self) -> np.ndarray:
+        """The state matrix of the interconnected nominal system (needs ``I - D R`` invertible)."""
+        N, nz = len(self.A), self.n_z
+        off = np.cumsum([0] + [a.shape[0] for a in self.A])
+        n = int(off[-1])
+        Ablk = sp.block_diag(self.A, format="csr") if n else sp.csr_matrix((0, 0))
+        # zeta = R z, z = C x + D zeta  =>  zeta = (I - R D)^-1 R C x
+        nzeta = [b.shape[1] for b in self.B]
+        zoff = np.cumsum([0] + nzeta)
+        R = np.zeros((int(zoff[-1]), N * nz))
+        for i, nb in enumerate(self.in_neighbors):
+            for p, j in enumerate(nb):
+                R[zoff[i] + p * nz:zoff[i] + (p + 1) * nz, (j - 1) * nz:j * nz] = np.eye(nz)
+        Cb = sp.block_diag(self.C, format="csr").toarray() if n else np.zeros((N * nz, 0))
+        Db = sp.block_diag(self.D, format="csr").toarray()
+        Bb = sp.block_diag(self.B, format="csr").toarray()
+        zeta_of_x = np.linalg.solve(np.eye(R.shape[0]) - R @ Db, R @ Cb) if R.size else np.zeros((0, n))
+        return Ablk.toarray() + Bb @ zeta_of_x
+
+    def is_stable(self) -> bool:
+        return bool(np.all(np.linalg.eigvals(self.lumped_A()).real < 0)) if self.n_states else True
+
+
+def pi_signs_ok(data: LocalData, lambdas) -> bool:
+    """Whether the agent's combined multiplier ``sum_k lambda_k Pi_k`` has ``Pi_11 > 0`` and
+    ``Pi_22 < 0`` on the frequency grid (the condition of Seiler 2015 for a storage that is not
+    PSD), from the closed forms of the multipliers (not from the factorizations)."""
+    atoms = data.ext.atoms
+    if not atoms:
+        return True
+    n_v = 1 + max(int(at.v_index.max()) for at in atoms if at.v_index.size)
+    n_d = 1 + max(int(at.d_index.max()) for at in atoms if at.d_index.size)
+    Pi = np.zeros((_PI_GRID.size, n_v + n_d, n_v + n_d), complex)
+    for lam, at in zip(lambdas, atoms):
+        src = at.source
+        base = src.base if getattr(src, "independent", False) else src
+        Pk = base.pi(_PI_GRID)
+        idx = np.concatenate([at.v_index, n_v + at.d_index])
+        Pi[:, idx[:, None], idx[None, :]] += lam * Pk
+    for P in Pi:
+        H = 0.5 * (P + P.conj().T)
+        if np.linalg.eigvalsh(H[:n_v, :n_v])[0] <= 0 or np.linalg.eigvalsh(H[n_v:, n_v:])[-1] >= 0:
+            return False
+    return True
+
+
+@dataclass
+class CompositionalCertificate:
+    """Local storages, multiplier weights and supply rates, and the coupling decomposition.
+
+    ``verify()`` re-assembles every local LMI and every clique matrix from the plant data and the
+    numbers here (not from any solver data) and checks, with a margin relative to each matrix's
+    scale (its size times machine epsilon times its norm):
+
+    1. every local LMI negative definite at the reported level;
+    2. every lambda at least its floor (norm bounds strictly positive);
+    3. every agent's extended system (agent and IQC filters) Hurwitz;
+    4. the coupling ``F(Q) = sum_i E_i' Q_i E_i <= 0``: every clique matrix ``T_c`` negative
+       definite and ``F - sum_c E_c' T_c E_c`` smaller in norm than their least margin;
+    5. storage: each ``X_i >= 0`` where required; where a storage is not PSD, the agent's combined
+       multiplier has ``Pi_11 > 0`` and ``Pi_22 < 0`` and the nominal interconnection is stable
+       (eigenvalues of the lumped state matrix).
+    """
+
+    datas: list = field(repr=False)
+    X: list = field(repr=False)
+    lambdas: list = field(repr=False)
+    Q: list = field(repr=False)
+    T: list = field(repr=False)
+    structure: CouplingStructure = field(repr=False)
+    gamma: float
+    #: the local LMIs' performance level: gamma^2 (fixed set) or 1 (scaled set, at gamma)
+    lmi_g2: float
+    nominal: NominalNetwork | None = field(default=None, repr=False)
+    failures: list = field(default_factory=list)
+
+    @property
+    def storage_psd(self) -> bool:
+        return all(d.x_psd for d in self.datas)
+
+    def local_margins(self) -> np.ndarray:
+        return np.array([strict_margin(local_matrix(d, X, l, Q, self.lmi_g2))
+                         for d, X, l, Q in zip(self.datas, self.X, self.lambdas, self.Q)])
+
+    def coupling_margin(self) -> float:
+        """``-(max_c lambda_max(T_c) + ||F - sum E' T E||)`` less the rounding allowance; > 0 proves
+        ``F < 0``."""
+        worst = -math.inf
+        scale = 1.0
+        for T in self.T:
+            lam = np.linalg.eigvalsh(0.5 * (T + T.T))
+            worst = max(worst, float(lam[-1]))
+            scale = max(scale, float(np.abs(lam).max()))
+        R = self.structure.coupling_sparse(self.Q) - self.structure.assemble(self.T)
+        res = float(abs(R).sum(axis=1).max()) if R.nnz else 0.0
+        tol = self.structure.max_clique * np.finfo(float).eps * scale
+        return -(worst + res) - tol
+
+    def verify(self) -> bool:
+        """All the conditions of the composition theorem (class docstring); the failed ones are
+        listed in ``failures``."""
+        fails = []
+        m = self.local_margins()
+        bad = [d.index for d, x in zip(self.datas, m) if not x > 0]
+        if bad:
+            fails.append(f"local LMI not strictly negative for agents {bad[:10]}")
+        for d, lam in zip(self.datas, self.lambdas):
+            if lam.size and np.any(lam < d.lambda_floor()):
+                fails.append(f"agent {d.index}: a lambda below its floor")
+        unstable = [d.index for d in self.datas if d.n_states and np.max(np.linalg.eigvals(d.ext.A).real) >= 0]
+        if unstable:
+            fails.append(f"extended systems not Hurwitz for agents {unstable[:10]}")
+        if not self.coupling_margin() > 0:
+            fails.append("coupling LMI not verified")
+        free = [d for d in self.datas if not d.x_psd]
+        for d, X in zip(self.datas, self.X):
+            if d.x_psd and X.size and np.linalg.eigvalsh(X)[0] < -X.shape[0] * np.finfo(float).eps * max(
+                    1.0, np.abs(X).max()):
+                fails.append(f"agent {d.index}: storage required PSD is not")
+        if free:
+            for d, lam in zip(self.datas, self.lambdas):
+                if not d.x_psd and not pi_signs_ok(d, lam):
+                    fails.append(f"agent {d.index}: storage not PSD and the combined multiplier lacks Pi_11 > 0, "
+                                 "Pi_22 < 0")
+            if self.nominal is None:
+                fails.append("storage not PSD and no nominal network to check its stability")
+            elif self.nominal.n_states > DENSE_STABILITY_MAX_STATES:
+                fails.append(f"storage not PSD and the nominal interconnection ({self.nominal.n_states} states) too "
+                             "large for the eigenvalue check")
+            elif not self.nominal.is_stable():
+                fails.append("storage not PSD and the nominal interconnection is not stable")
+        if not (math.isfinite(self.gamma) and self.gamma > 0):
+            fails.append(f"gamma {self.gamma} is not a finite positive level")
+        self.failures = fails
+        return not fails
