@@ -40,6 +40,16 @@ def _coef(e: AffineMatrix, N: int) -> sp.csc_matrix:
     return c.tocsc()
 
 
+def _constant_rows(const, name, problem, sense):
+    """A linear constraint without variables holds or makes the problem infeasible."""
+    c = np.ravel(const)
+    bad = np.any(c < -1e-9) if sense == ">=" else np.any(np.abs(c) > 1e-9)
+    if bad:
+        from drake_coop.errors import InfeasibleError
+
+        raise InfeasibleError(f"linear constraint {name!r} of problem {problem!r} involves no variable and is violated")
+
+
 @dataclass(frozen=True)
 class Variable:
     """A named block of decision variables (indices into the decision vector)."""
@@ -201,9 +211,12 @@ class LmiProblem:
         slacks = []
         for c in self.lmis:
             G = c.G
-            coef = _coef(G, N)
             m = G.shape[0]
-            used = np.where(np.diff(coef.indptr) > 0)[0]  # columns that appear
+            # only the columns that appear (O(nnz), not O(number of variables): large programs hold
+            # thousands of small LMIs over ~1e5 variables)
+            csr = sp.csr_matrix(G.coef)
+            used = np.unique(csr.indices)
+            coef = csr[:, used].tocsc() if used.size else None
             if used.size == 0:
                 # a constant LMI (e.g. a projection that eliminated every variable): it holds or
                 # the problem is infeasible; either way nothing goes to the solver
@@ -216,26 +229,36 @@ class LmiProblem:
                 continue
             if m <= SMALL_LMI:
                 F = [G.const]
-                for k in used:
-                    F.append(coef[:, k].toarray().reshape(m, m))
+                dense = coef.toarray()
+                for k in range(used.size):
+                    F.append(dense[:, k].reshape(m, m))
                 prog.AddLinearMatrixInequalityConstraint(F, x[used])
             else:
                 S = prog.NewSymmetricContinuousVariables(m, f"S_{c.name}")
                 b = prog.AddPositiveSemidefiniteConstraint(S)
                 iu, ju = np.tril_indices(m)
                 rows = iu * m + ju
-                sub = coef[rows][:, used]
+                sub = coef.tocsr()[rows]
                 # svec(S) - sum_k x_k svec(G_k) = svec(G_0)
                 Aeq = sp.hstack([sp.identity(rows.size, format="csc"), -sub], format="csc")
                 svars = np.array([S[i, j] for i, j in zip(iu, ju)])
                 prog.AddLinearEqualityConstraint(Aeq, G.const[iu, ju], np.concatenate([svars, x[used]]))
                 slacks.append(b)
         for name, e in self.linear:
-            coef = _coef(e, N)
-            prog.AddLinearConstraint(coef.toarray(), -e.const.ravel(), np.full(e.const.size, np.inf), x)
+            csr = sp.csr_matrix(e.coef)
+            used = np.unique(csr.indices)
+            if used.size == 0:
+                _constant_rows(e.const, name, self.name, ">=")
+                continue
+            prog.AddLinearConstraint(csr[:, used].toarray(), -e.const.ravel(), np.full(e.const.size, np.inf),
+                                     x[used])
         for name, e in self.equalities:
-            coef = _coef(e, N)
-            prog.AddLinearEqualityConstraint(coef, -e.const.ravel(), x)
+            csr = sp.csr_matrix(e.coef)
+            used = np.unique(csr.indices)
+            if used.size == 0:
+                _constant_rows(e.const, name, self.name, "==")
+                continue
+            prog.AddLinearEqualityConstraint(csr[:, used].tocsc(), -e.const.ravel(), x[used])
         if self.objective is not None:
             obj = self.objective
             a = np.zeros(N)

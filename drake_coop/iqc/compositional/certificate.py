@@ -76,11 +76,9 @@ def pi_signs_ok(data: LocalData, lambdas) -> bool:
         Pk = base.pi(_PI_GRID)
         idx = np.concatenate([at.v_index, n_v + at.d_index])
         Pi[:, idx[:, None], idx[None, :]] += lam * Pk
-    for P in Pi:
-        H = 0.5 * (P + P.conj().T)
-        if np.linalg.eigvalsh(H[:n_v, :n_v])[0] <= 0 or np.linalg.eigvalsh(H[n_v:, n_v:])[-1] >= 0:
-            return False
-    return True
+    H = 0.5 * (Pi + np.conj(np.swapaxes(Pi, 1, 2)))
+    return bool(np.all(np.linalg.eigvalsh(H[:, :n_v, :n_v])[:, 0] > 0)
+                and np.all(np.linalg.eigvalsh(H[:, n_v:, n_v:])[:, -1] < 0))
 
 
 @dataclass
@@ -112,6 +110,8 @@ class CompositionalCertificate:
     lmi_g2: float
     nominal: NominalNetwork | None = field(default=None, repr=False)
     failures: list = field(default_factory=list)
+    #: the outcome of the last :meth:`verify` (None: not checked yet)
+    checked: bool | None = None
 
     @property
     def storage_psd(self) -> bool:
@@ -171,4 +171,5 @@ class CompositionalCertificate:
         if not (math.isfinite(self.gamma) and self.gamma > 0):
             fails.append(f"gamma {self.gamma} is not a finite positive level")
         self.failures = fails
-        return not fails
+        self.checked = not fails
+        return self.checked

@@ -282,7 +282,7 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
         iterations = int(admm_info.get("iterations", 0))
         certify_s = float(stats.get("certify_s", 0.0))
         notes += admm_info.get("notes", [])
-    verified = cert is not None and cert.verify()
+    verified = cert is not None and (cert.checked if cert.checked is not None else cert.verify())
     gamma = float(cert.gamma) if verified else math.inf
     total = time.perf_counter() - t0
     timing = CompositionalTiming(t_models, float(stats.get("build_s", 0.0)), float(stats.get("solve_s", 0.0)),

@@ -216,41 +216,100 @@ def local_matrix(lmi, X, lambdas, Q, g2) -> np.ndarray:
     return 0.5 * (M + M.T)
 
 
+def _sym_basis(n: int) -> np.ndarray:
+    """``S`` with ``vec_r(X) = S x`` for the upper-triangle coordinates ``x`` of a symmetric X
+    (the order of :meth:`LmiProblem.symmetric`)."""
+    iu, ju = np.triu_indices(n)
+    S = np.zeros((n * n, iu.size))
+    S[iu * n + ju, np.arange(iu.size)] = 1.0
+    S[ju * n + iu, np.arange(iu.size)] = 1.0
+    return S
+
+
+def _storage_map(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The matrix of ``X -> [[A'X + XA, XB], [B'X, 0]]`` on row-major vecs (``vec_r(P X R) =
+    (P kron R') vec_r(X)``), restricted to symmetric X: ``((n+m)^2, n(n+1)/2)``."""
+    n, m = A.shape[0], B.shape[1]
+    k = n + m
+    In = np.eye(n)
+    T = np.zeros((k, k, n * n))
+    T[:n, :n] = (np.kron(A.T, In) + np.kron(In, A.T)).reshape(n, n, n * n)
+    T[:n, n:] = np.kron(In, B.T).reshape(n, m, n * n)
+    T[n:, :n] = np.kron(B.T, In).reshape(m, n, n * n)
+    return T.reshape(k * k, n * n) @ _sym_basis(n)
+
+
 def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str = "", t=None):
     """Add an agent's local LMI to ``prob`` (``lmi``: LocalLmi or LocalData): new variables
-    ``X{tag}``, ``lambda{tag}_k``; ``Q`` and ``g2`` are AffineMatrix expressions of ``prob`` (or
-    constants). ``margin``: the LMI holds with ``margin`` times its scale (its constant term's
-    largest entry, at least 1) to spare; ``t`` (a scalar variable): instead
-    ``F + t * scale * I <= 0`` (a margin to maximize). Returns ``(X, lambdas, constraint)``."""
+    ``X{tag}``, ``lambda{tag}`` (one per multiplier atom); ``Q`` and ``g2`` are AffineMatrix
+    expressions of ``prob`` (or constants). ``margin``: the LMI holds with ``margin`` times its
+    scale (its constant term's largest entry, at least 1) to spare; ``t`` (a scalar variable):
+    instead ``F + t * scale * I <= 0`` (a margin to maximize). The coefficients are assembled in
+    one step from the plant data (row-major vec identities), not by matrix algebra on
+    expressions. Returns ``(X, lambdas, constraint)``."""
+    import scipy.sparse as sp
+
+    from drake_coop.lmi import AffineMatrix
+
     lmi = lmi.lmi if isinstance(lmi, LocalData) else lmi
     n, m = lmi.A.shape[0], lmi.B.shape[1]
+    k = n + m
     X = prob.symmetric(n, f"X{tag}") if n else None
     if lmi.x_psd and n:
         prob.add_lmi(X, ">=", margin=1e-9, name=f"X{tag} psd")
-    F = prob.constant(lmi.Z1)
+    lam = prob.full(len(lmi.forms), 1, f"lambda{tag}") if lmi.forms else None
+    if lam is not None:
+        prob.add_linear(lam, ">=", np.asarray(lmi.floors, float).reshape(-1, 1), name=f"lambda{tag} floors")
+    const = lmi.Z1.astype(float).copy()
+    blocks, cols = [], []
     if n:
-        F = F + sym_bmat([[he(X @ lmi.A), X @ lmi.B], [None, np.zeros((m, m))]])
-    lams = []
-    for k, (Fk, lo) in enumerate(zip(lmi.forms, lmi.floors)):
-        lam = prob.scalar(f"lambda{tag}_{k}")
-        prob.add_linear(lam, ">=", float(lo), name=f"lambda{tag}_{k} floor")
-        F = F + lam * Fk
-        lams.append(lam)
+        blocks.append(_storage_map(lmi.A, lmi.B))
+        cols.append(prob.variables[f"X{tag}"].indices)
+    if lam is not None:
+        blocks.append(np.stack([F.reshape(-1) for F in lmi.forms], axis=1))
+        cols.append(prob.variables[f"lambda{tag}"].indices)
+    N = prob.num_vars
+    coef = sp.csr_matrix((k * k, N))
+    if blocks:
+        D = np.hstack(blocks)
+        cc = np.concatenate(cols)
+        rr, jj = np.nonzero(D)
+        coef = sp.csr_matrix((D[rr, jj], (rr, cc[jj])), shape=(k * k, N))
     L = lmi.L
-    F = F - (prob.constant(L.T @ Q @ L) if isinstance(Q, np.ndarray) else L.T @ Q @ L)
-    F = F - (prob.constant(float(g2) * lmi.Ew) if isinstance(g2, (float, int)) else g2 * lmi.Ew)
-    if t is not None:
-        c = prob.add_lmi(F + (lmi.scale * t) * np.eye(n + m), "<=", name=f"local{tag}, margin t")
+    # - L' Q L:  vec_r(L' Q L) = (L' kron L') vec_r(Q)
+    if isinstance(Q, np.ndarray):
+        const -= L.T @ Q @ L
     else:
-        c = prob.add_lmi(F, "<=", margin=margin * lmi.scale, name=f"local{tag}")
-    return X, lams, c
+        const -= L.T @ Q.const @ L
+        coef = coef - sp.csr_matrix(np.kron(L.T, L.T)) @ _padded(Q.coef, N)
+    # - g2 Ew
+    ew = sp.csr_matrix(lmi.Ew.reshape(-1, 1))
+    if isinstance(g2, (float, int)):
+        const -= float(g2) * lmi.Ew
+    else:
+        const -= float(g2.const[0, 0]) * lmi.Ew
+        coef = coef - ew @ _padded(g2.coef, N)
+    if t is not None:  # + t scale I
+        const += lmi.scale * float(t.const[0, 0]) * np.eye(k)
+        coef = coef + sp.csr_matrix((lmi.scale * np.eye(k)).reshape(-1, 1)) @ _padded(t.coef, N)
+    F = AffineMatrix(const, coef, prob)
+    name = f"local{tag}" + (", margin t" if t is not None else "")
+    c = prob.add_lmi(F, "<=", margin=0.0 if t is not None else margin * lmi.scale, name=name)
+    return X, lam, c
+
+
+def _padded(coef, N):
+    import scipy.sparse as sp
+
+    coef = sp.csr_matrix(coef)
+    return sp.csr_matrix((coef.data, coef.indices, coef.indptr), shape=(coef.shape[0], N))
 
 
 def values_of(result, tag: str, lmi):
     """``(X, lambdas)`` of agent ``tag``'s variables in a solved problem (lambdas clipped to their floor)."""
     lmi = lmi.lmi if isinstance(lmi, LocalData) else lmi
     X = result.values[f"X{tag}"] if lmi.n_states else np.zeros((0, 0))
-    lam = np.array([result.values[f"lambda{tag}_{k}"] for k in range(len(lmi.forms))])
+    lam = np.ravel(result.values[f"lambda{tag}"]) if lmi.forms else np.zeros(0)
     lam = np.maximum(lam, lmi.floors) if lam.size else lam
     return 0.5 * (X + X.T), lam
 

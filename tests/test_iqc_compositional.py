@@ -1,0 +1,197 @@
+"""Compositional robust performance: the two orderings of the module docstring, central against
+ADMM, edge delays against the real delays swept, and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from drake_coop.errors import DimensionError, GraphError, GroupError, OptionError, StabilityError
+from drake_coop.iqc import Uncertainty, robust_performance
+from drake_coop.iqc.compositional import compositional_performance
+from drake_coop.iqc.compositional.admm import AdmmOptions
+from drake_coop.iqc.compositional.coupling import chordal_cliques, coupling_structure
+from drake_coop.iqc.distributed import distributed_robust_performance
+from drake_coop.iqc.edges import network_uncertainty
+from drake_coop.iqc.norm_bound import NormBound
+from drake_coop.lmi import SolveOptions
+from drake_coop.linear import StateSpace
+from drake_coop.network import CooperativeSystem, EdgeUncertainty, add_uncertainty_channel, uncertain_lumped
+from drake_coop.plants import chapter4_agent
+
+FAST = SolveOptions(backend="clarabel", fallback=False)
+NB = Uncertainty(("d", "v"), [NormBound()])
+
+
+def _random_agent(rng, k):
+    """A stable 2-state agent with an uncertainty channel on its spatial input, and a performance
+    channel that enters where the spatial input does and reads the spatial output (w_ext -> z)."""
+    A = rng.standard_normal((2, 2))
+    A -= (np.max(np.linalg.eigvals(A).real) + 1.0 + rng.uniform()) * np.eye(2)
+    b, c = rng.standard_normal((2, 1)), rng.standard_normal((1, 2))
+    G = StateSpace(A, np.hstack([b, b]), np.vstack([c, c]), inputs={"w1": 1, "w": 1}, outputs={"z1": 1, "z": 1},
+                   name=f"r{k}")
+    bd = 0.3 * rng.standard_normal((2, 1))
+    return add_uncertainty_channel(G, Bd=bd, Dd={"z": [[0.1]], "z1": [[0.1]]})
+
+
+def _random_network(seed, N):
+    rng = np.random.default_rng(seed)
+    agents = [_random_agent(rng, k) for k in range(N)]
+    A = np.zeros((N, N))
+    for i in range(N):
+        for j in range(N):
+            if i != j and rng.uniform() < 0.6:
+                A[i, j] = rng.uniform(0.05, 0.3)
+    return CooperativeSystem(agents, A)
+
+
+def _lumped_gamma(coop, unc):
+    H, models = uncertain_lumped(coop, [(unc.d_group, unc.v_group)] * coop.n_agents if unc is not None else None)
+    lunc = network_uncertainty(models, unc)
+    return robust_performance(H, lunc, ("w1", "z1"), options=FAST).gamma
+
+
+# ------------------------------------------------------------------------------------- orderings
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), N=st.integers(2, 3))
+def test_compositional_is_between_lumped_and_kappa(seed, N):
+    coop = _random_network(seed, N)
+    try:
+        lumped = _lumped_gamma(coop, NB)
+    except Exception:       # a random network may not be robustly stable: nothing to compare
+        return
+    comp = compositional_performance(coop, NB, options=FAST)
+    assert comp.verified and comp.notion == "fixed"
+    # block-diagonal storage and a decomposed coupling are restrictions of the lumped LMI; both
+    # levels are the solver's optimum plus a strictness margin and back-off (~1e-5 relative)
+    assert comp.gamma >= lumped * (1 - 1e-4)
+    # the small-gain certificate of 2.3.2 is a feasible point of the compositional problem; its
+    # lumped_bound is the gain w_ext -> z, which the agents' w1 -> z1 channel is
+    dist = distributed_robust_performance(coop.agents, coop.adjacency, NB, options=FAST)
+    assert comp.gamma <= dist.lumped_bound * (1 + 1e-6)
+
+
+def test_central_and_admm_agree_and_both_certify():
+    coop = CooperativeSystem([chapter4_agent()] * 3, [[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    coop = coop.with_edge_uncertainty(EdgeUncertainty(max_delay=0.2))
+    central = compositional_performance(coop, decomposition="agents", options=FAST)
+    admm = compositional_performance(coop, method="admm", options=FAST, admm=AdmmOptions(rho=0.1, max_iter=150))
+    assert central.verified and admm.verified
+    assert admm.certificate.verify() and central.certificate.verify()
+    assert admm.gamma == pytest.approx(central.gamma, rel=1e-3)
+    assert admm.gamma >= central.gamma * (1 - 1e-6)       # both certify the same family of certificates
+    assert admm.admm["converged"] and admm.iterations < 150
+
+
+def test_decompositions_agree_on_a_chordal_pattern_and_dense_is_least():
+    coop = _random_network(3, 3)
+    g = {d: compositional_performance(coop, NB, decomposition=d, options=FAST).gamma
+         for d in ("dense", "chordal", "agents")}
+    assert g["chordal"] == pytest.approx(g["dense"], rel=1e-5)       # exact decompositions
+    assert g["agents"] >= g["dense"] * (1 - 1e-6)                      # a restriction
+
+
+def test_chordal_cliques_cover_every_edge():
+    rng = np.random.default_rng(5)
+    n = 30
+    adj = [set() for _ in range(n)]
+    for _ in range(60):
+        a, b = rng.choice(n, size=2, replace=False)
+        adj[a].add(int(b))
+        adj[b].add(int(a))
+    cl = [set(c) for c in chordal_cliques(adj)]
+    for a in range(n):
+        for b in adj[a]:
+            assert any(a in c and b in c for c in cl)
+    assert all(not (c1 < c2) for c1 in cl for c2 in cl)                 # maximal
+
+
+def test_edge_delays_against_the_real_delays_swept():
+    """N = 3 with constant delays up to 0.2 s on every edge: the compositional bound is above the
+    lumped one and above the worst gain over sampled delays (frequency response with exp(-s tau))."""
+    G = chapter4_agent()
+    A = np.array([[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    coop = CooperativeSystem([G] * 3, A).with_edge_uncertainty(EdgeUncertainty(max_delay=0.2))
+    comp = compositional_performance(coop, options=FAST)
+    H, models = uncertain_lumped(coop)
+    lumped = robust_performance(H, network_uncertainty(models), ("w1", "z1"), options=FAST).gamma
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(60):
+        taus = rng.uniform(0.0, 0.2, len(coop.edges))
+        for om in np.logspace(-2, 2, 120):
+            s = 1j * om
+            g = G.evaluate(s)                                 # outputs [z1, z], inputs [w1, w]
+            Ad = np.zeros((3, 3), complex)
+            for (i, j), tau in zip(coop.edges, taus):
+                Ad[i - 1, j - 1] = A[i - 1, j - 1] * np.exp(-s * tau)
+            Z = np.linalg.solve(np.eye(3) - g[1, 1] * Ad, g[1, 0] * np.eye(3))
+            worst = max(worst, np.linalg.svd(g[0, 0] * np.eye(3) + g[0, 1] * Ad @ Z, compute_uv=False)[0])
+    assert comp.verified
+    assert comp.gamma >= lumped * (1 - 1e-6) >= worst * (1 - 1e-6)
+
+
+def test_uncertain_lumped_without_uncertainty_is_the_lumped_model():
+    coop = _random_network(11, 3)
+    H0 = coop.lumped()
+    H, _ = uncertain_lumped(coop.with_edge_uncertainty(None), [("d", "v")] * 3)
+    w = [0.0, 0.3, 2.0]
+    a = H0.subsystem(outputs="z1", inputs="w1").freqresp(w)
+    b = H.subsystem(outputs="z1", inputs="w1").freqresp(w)
+    assert np.allclose(a, b, atol=1e-10)
+
+
+def test_scaled_notion_is_reported_and_not_below_the_fixed_one_for_small_uncertainty():
+    coop = CooperativeSystem([chapter4_agent()] * 2, [[0, 0], [0.5, 0]])
+    coop = coop.with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
+    fixed = compositional_performance(coop, options=FAST)
+    scaled = compositional_performance(coop, scaled=True, options=FAST, rel_tol=1e-3)
+    assert fixed.notion == "fixed" and scaled.notion == "scaled"
+    assert scaled.verified and math.isfinite(scaled.gamma)
+
+
+# ------------------------------------------------------------------------------------ bad input
+def test_bad_input_is_refused_with_named_errors():
+    G = chapter4_agent()
+    with pytest.raises(DimensionError, match="CooperativeSystem"):
+        compositional_performance([G, G])
+    coop = CooperativeSystem([G, G], [[0, 0], [0.5, 0]])
+    with pytest.raises(OptionError, match="method"):
+        compositional_performance(coop, method="newton")
+    with pytest.raises(OptionError, match="decomposition"):
+        compositional_performance(coop, decomposition="magic")
+    with pytest.raises(DimensionError, match="uncertainty"):
+        compositional_performance(coop, [NB])
+    with pytest.raises(DimensionError, match="no uncertainty channel"):
+        compositional_performance(coop, NB)
+    unstable = StateSpace([[1.0]], [[1.0, 1.0]], [[1.0], [1.0]], inputs={"w1": 1, "w": 1},
+                          outputs={"z1": 1, "z": 1}, name="unstable")
+    with pytest.raises(StabilityError, match="agent 2"):
+        compositional_performance(CooperativeSystem([G, unstable], [[0, 0], [0.5, 0]]))
+    with pytest.raises(DimensionError, match="adjacency must be"):
+        CooperativeSystem([G, G], np.zeros((3, 3)))
+    for bad in (0.0, -1.0, math.inf, math.nan, 1e300):
+        with pytest.raises(DimensionError, match="max_delay"):
+            EdgeUncertainty(max_delay=bad)
+    with pytest.raises(GraphError, match="not edges of the graph"):
+        coop.with_edge_uncertainty(EdgeUncertainty(max_delay={(1, 2): 0.1}))
+    no_spatial = StateSpace([[-1.0]], [[1.0]], [[1.0]], inputs={"w1": 1}, outputs={"z1": 1})
+    with pytest.raises(GroupError, match="no input group 'w'"):
+        CooperativeSystem([G, no_spatial], [[0, 0], [0.5, 0]])
+    with pytest.raises(DimensionError, match="max_iter"):
+        AdmmOptions(max_iter=0)
+
+
+def test_admm_stopped_early_still_reports_only_certified_levels():
+    coop = CooperativeSystem([chapter4_agent()] * 3, [[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    res = compositional_performance(coop, method="admm", options=FAST, admm=AdmmOptions(max_iter=3))
+    assert not res.admm["converged"] and any("iteration limit" in n for n in res.notes)
+    if res.verified:
+        assert math.isfinite(res.gamma) and res.certificate.verify()
+        central = compositional_performance(coop, decomposition="agents", options=FAST)
+        assert res.gamma >= central.gamma * (1 - 1e-6)
+    else:
+        assert res.gamma == math.inf
