@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from drake_coop.errors import DimensionError, GraphError, GroupError, OptionError, StabilityError
 from drake_coop.iqc import Uncertainty, robust_performance
-from drake_coop.iqc.compositional import compositional_performance
+from drake_coop.iqc.compositional import compositional_performance, kappa_performance
 from drake_coop.iqc.compositional.admm import AdmmOptions
 from drake_coop.iqc.compositional.coupling import chordal_cliques, coupling_structure
 from drake_coop.iqc.distributed import distributed_robust_performance
@@ -195,3 +195,23 @@ def test_admm_stopped_early_still_reports_only_certified_levels():
         assert res.gamma >= central.gamma * (1 - 1e-6)
     else:
         assert res.gamma == math.inf
+
+
+def test_kappa_certificate_of_2_3_2_is_above_the_compositional_one_and_loses_large_teams():
+    from drake_coop.plants.teams import heterogeneous_team
+
+    team = heterogeneous_team(4, "mixed", seed=1)
+    levels = {}
+    for N in (2, 4):
+        A = np.zeros((N, N))
+        A[np.arange(1, N), np.arange(N - 1)] = 0.5
+        coop = CooperativeSystem(team[:N], A).with_edge_uncertainty(EdgeUncertainty(max_delay=0.2))
+        comp = compositional_performance(coop, options=FAST)
+        kap = kappa_performance(coop, options=FAST)
+        assert comp.verified and kap.method == "kappa"
+        if kap.verified:
+            assert kap.certificate.verify() and comp.gamma <= kap.gamma * (1 + 1e-6)
+        else:
+            assert kap.gamma == math.inf and any("2.3.2" in n for n in kap.notes)
+        levels[N] = (comp.gamma, kap.gamma)
+    assert math.isfinite(levels[2][1]) and levels[4][1] == math.inf      # kappa grows like N^(1/4)

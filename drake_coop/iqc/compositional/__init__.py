@@ -67,7 +67,8 @@ Examples
 
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate, NominalNetwork
 from drake_coop.iqc.compositional.coupling import DECOMPOSITIONS, CouplingStructure, coupling_structure
-from drake_coop.iqc.compositional.front import CompositionalResult, compositional_performance, supply_rate_summary
+from drake_coop.iqc.compositional.front import (CompositionalResult, compositional_performance, kappa_performance,
+                                               supply_rate_summary)
 
-__all__ = ["compositional_performance", "CompositionalResult", "CompositionalCertificate", "NominalNetwork",
+__all__ = ["compositional_performance", "kappa_performance", "CompositionalResult", "CompositionalCertificate", "NominalNetwork",
            "CouplingStructure", "coupling_structure", "DECOMPOSITIONS", "supply_rate_summary"]

@@ -35,12 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
-from drake_coop.iqc.compositional.certificate import CompositionalCertificate
-from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi, values_of
-from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions, bmat, margin_level_search
+from drake_coop.iqc.compositional.fixed import certify_fixed, certify_scaled, clique_matrices
+from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi
+from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions, bmat
 from drake_coop.parallel import as_executor
 
-__all__ = ["AdmmOptions", "admm_certificate", "local_step", "certify_agent"]
+__all__ = ["AdmmOptions", "admm_certificate", "local_step"]
 
 #: strictness of the local LMIs and the clique LMIs in every ADMM and certification solve
 _LOCAL_MARGIN = 1e-7
@@ -146,38 +146,16 @@ def local_step(item) -> dict:
     k = r.shape[0]
     prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
     prob.minimize(g * (1.0 / N) + t)
-    res = prob.solve(options)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError as exc:
+        return {"ok": False, "status": f"infeasible ({exc})", "index": lmi.index}
     if not res.feasible:
         return {"ok": False, "status": res.status.value, "index": lmi.index}
     out = {"ok": True, "index": lmi.index, "Q": 0.5 * (res.values["Q"] + res.values["Q"].T), "g": float(res.values["g"]),
            "S": np.ravel(res.values["S"]) if S is not None else np.zeros(0), "solve_s": res.solve_s,
            "build_s": res.build_s}
     return out
-
-
-def certify_agent(item) -> dict:
-    """One agent's least level with its supply rate fixed (module level, for workers); ``item`` =
-    ``(lmi, Q, options)``. The LMI is solved with a strictness margin that grows (x10, three times)
-    until the solution is strictly negative by the certificate's own test at its level."""
-    from drake_coop.iqc.compositional.local import local_matrix, strict_margin
-
-    lmi, Q, options = item[:3]
-    Q = np.asarray(Q, float)
-    status = ""
-    for margin in (_LOCAL_MARGIN, 10 * _LOCAL_MARGIN, 100 * _LOCAL_MARGIN, 1000 * _LOCAL_MARGIN):
-        prob = LmiProblem(f"certify agent {lmi.index}")
-        g = prob.scalar("g")
-        add_local_lmi(prob, lmi, Q, g, margin=margin, tag="")
-        prob.minimize(g)
-        res = prob.solve(options)
-        if not res.feasible:
-            status = res.status.value
-            break
-        X, lam = values_of(res, "", lmi)
-        g2 = max(float(res.values["g"]), 0.0)
-        if strict_margin(local_matrix(lmi, X, lam, Q, g2)) > 0:
-            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "solve_s": res.solve_s}
-    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
 
 
 def _agents(datas, st) -> list:
@@ -329,33 +307,13 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
                                       "met the tolerances; its last supply rates were certified"]
         delta, splits = _repair(agents, Qs, st, solve_options)
         Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
+        Ts = clique_matrices(agents, Qf, splits)
         if datas_at is None:
-            outs = ex.map(certify_agent, [(d.lmi, Q, solve_options) for d, Q in zip(datas, Qf)])
-            bad = [o["index"] for o in outs if not o["ok"]]
-            cert = None
-            if not bad:
-                g2 = max(o["g"] for o in outs)
-                b = backoff
-                for _ in range(6):
-                    gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
-                    Ts = []
-                    for a, Q, S in zip(agents, Qf, splits):
-                        m = a.perm.size
-                        T = Q[np.ix_(a.perm, a.perm)].copy()
-                        for (u, v), x in zip(a.shared.tolist(), S):
-                            T[u, v] += x
-                            if u != v:
-                                T[v, u] += x
-                        Ts.append(T)
-                    cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts,
-                                                    st, gamma, gamma**2, nominal)
-                    if cert.verify():
-                        break
-                    b *= 10
-            else:
-                notes.append(f"agents {bad[:10]} cannot be certified with the supply rates ADMM reached")
+            cert, note = certify_fixed(datas, Qf, Ts, st, nominal, ex, solve_options, backoff)
+            if note:
+                notes.append(note)
         else:
-            cert = _certify_scaled(datas_at, agents, Qf, splits, st, nominal, ex, solve_options, rel_tol)
+            cert = certify_scaled(datas_at, Qf, Ts, st, nominal, ex, solve_options, rel_tol)
             notes.append("scaled set: the supply rates come from the fixed-set ADMM iteration; each agent's least "
                          "scaled-set level was then searched with its rate fixed")
         stats["certify_s"] = time.perf_counter() - t_cert
@@ -369,47 +327,3 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
     return cert, info
 
 
-def _certify_scaled(datas_at, agents, Qf, splits, st, nominal, ex, options, rel_tol):
-    """The scaled-set level with the supply rates fixed: the least common level at which every
-    agent's local LMI (at unit level, filters reading v / gamma) is feasible."""
-
-    def probe(gamma):
-        datas = datas_at(gamma)
-        outs = ex.map(_scaled_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
-        t = min(o["t"] for o in outs)
-        if not all(o["ok"] for o in outs) or not t > 0:
-            return (t if math.isfinite(t) else math.nan), None
-        Ts = []
-        for a, Q, S in zip(agents, Qf, splits):
-            T = Q[np.ix_(a.perm, a.perm)].copy()
-            for (u, v), x in zip(a.shared.tolist(), S):
-                T[u, v] += x
-                if u != v:
-                    T[v, u] += x
-            Ts.append(T)
-        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts, st,
-                                        gamma, 1.0, nominal)
-        return t, (cert if cert.verify() else None)
-
-    try:
-        out = margin_level_search(probe, 0.0, 1.0, rel_tol=rel_tol, expand=20)
-    except InfeasibleError:
-        return None
-    return out.witness
-
-
-def _scaled_agent(item) -> dict:
-    lmi, Q, options = item
-    prob = LmiProblem(f"scaled agent {lmi.index}")
-    t = prob.scalar("t")
-    add_local_lmi(prob, lmi, np.asarray(Q, float), 1.0, tag="", t=t)
-    prob.add_linear(t, "<=", 1.0)
-    prob.minimize(-1.0 * t)
-    try:
-        res = prob.solve(options)
-    except InfeasibleError:
-        return {"ok": False, "t": -math.inf}
-    if not res.feasible:
-        return {"ok": False, "t": -math.inf}
-    X, lam = values_of(res, "", lmi)
-    return {"ok": True, "t": float(res.values["t"]), "X": X, "lambdas": lam}

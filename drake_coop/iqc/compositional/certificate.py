@@ -92,8 +92,9 @@ class CompositionalCertificate:
     1. every local LMI negative definite at the reported level;
     2. every lambda at least its floor (norm bounds strictly positive);
     3. every agent's extended system (agent and IQC filters) Hurwitz;
-    4. the coupling ``F(Q) = sum_i E_i' Q_i E_i <= 0``: every clique matrix ``T_c`` negative
-       definite and ``F - sum_c E_c' T_c E_c`` smaller in norm than their least margin;
+    4. the coupling ``F(Q) = sum_i E_i' Q_i E_i <= 0`` (:meth:`coupling_ok`): its largest
+       eigenvalue, bounded from the clique matrices ``T_c`` and the residual
+       ``F - sum_c E_c' T_c E_c``, negative or small enough for the local LMIs' margins to absorb;
     5. storage: each ``X_i >= 0`` where required; where a storage is not PSD, the agent's combined
        multiplier has ``Pi_11 > 0`` and ``Pi_22 < 0`` and the nominal interconnection is stable
        (eigenvalues of the lumped state matrix).
@@ -121,19 +122,35 @@ class CompositionalCertificate:
         return np.array([strict_margin(local_matrix(d, X, l, Q, self.lmi_g2))
                          for d, X, l, Q in zip(self.datas, self.X, self.lambdas, self.Q)])
 
-    def coupling_margin(self) -> float:
-        """``-(max_c lambda_max(T_c) + ||F - sum E' T E||)`` less the rounding allowance; > 0 proves
-        ``F < 0``."""
-        worst = -math.inf
-        scale = 1.0
+    def coupling_excess(self) -> float:
+        """An upper bound on ``lambda_max(F(Q))`` from the clique matrices: with ``tau`` the largest
+        eigenvalue of any ``T_c``, ``m`` the most cliques any signal is in and ``R = F - sum_c
+        E_c' T_c E_c`` (the solver's residual), ``lambda_max(F) <= (tau m if tau > 0 else tau) +
+        ||R||_inf``. Negative: the coupling LMI holds strictly."""
+        tau = -math.inf
         for T in self.T:
-            lam = np.linalg.eigvalsh(0.5 * (T + T.T))
-            worst = max(worst, float(lam[-1]))
-            scale = max(scale, float(np.abs(lam).max()))
+            tau = max(tau, float(np.linalg.eigvalsh(0.5 * (T + T.T))[-1]))
+        mult = np.zeros(self.structure.n_total)
+        for cl in self.structure.cliques:
+            mult[cl] += 1
         R = self.structure.coupling_sparse(self.Q) - self.structure.assemble(self.T)
         res = float(abs(R).sum(axis=1).max()) if R.nnz else 0.0
+        return (tau * float(mult.max()) if tau > 0 else tau) + res
+
+    def coupling_ok(self, local_margins=None) -> bool:
+        """``F(Q) <= 0`` up to what the local LMIs' strictness absorbs: summed, the local
+        inequalities hold with ``-mu_i |xi_i|^2`` to spare and ``g' F g <= excess |g|^2 <=
+        excess sum_i ||L_i||^2 |xi_i|^2``, so an excess below ``min_i mu_i / ||L_i||^2`` still
+        proves the lumped inequality (a negative excess always does)."""
+        excess = self.coupling_excess()
+        scale = max([1.0] + [float(np.abs(Q).max()) for Q in self.Q if Q.size])
         tol = self.structure.max_clique * np.finfo(float).eps * scale
-        return -(worst + res) - tol
+        if excess + tol < 0:
+            return True
+        m = self.local_margins() if local_margins is None else local_margins
+        room = min((mu / max(float(np.linalg.norm(d.lmi.L, 2)) ** 2, 1e-300) for d, mu in zip(self.datas, m)),
+                   default=math.inf)
+        return bool(excess + tol < room)
 
     def verify(self) -> bool:
         """All the conditions of the composition theorem (class docstring); the failed ones are
@@ -149,7 +166,7 @@ class CompositionalCertificate:
         unstable = [d.index for d in self.datas if d.n_states and np.max(np.linalg.eigvals(d.ext.A).real) >= 0]
         if unstable:
             fails.append(f"extended systems not Hurwitz for agents {unstable[:10]}")
-        if not self.coupling_margin() > 0:
+        if not self.coupling_ok(m):
             fails.append("coupling LMI not verified")
         free = [d for d in self.datas if not d.x_psd]
         for d, X in zip(self.datas, self.X):

@@ -9,7 +9,7 @@ from typing import Literal, Optional
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, DrakeCoopError, OptionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.iqc.compositional.certificate import (DENSE_STABILITY_MAX_STATES, CompositionalCertificate,
                                                       NominalNetwork)
 from drake_coop.iqc.compositional.coupling import coupling_structure
@@ -17,7 +17,8 @@ from drake_coop.iqc.compositional.local import local_data
 from drake_coop.iqc.edges import local_uncertainty
 from drake_coop.iqc.uncertainty import Uncertainty
 
-__all__ = ["compositional_performance", "CompositionalResult", "CompositionalTiming", "supply_rate_summary",
+__all__ = ["compositional_performance", "kappa_performance", "CompositionalResult", "CompositionalTiming",
+           "supply_rate_summary",
            "CHORDAL_MAX_CLIQUE"]
 
 #: ``decomposition="auto"`` takes the exact chordal decomposition when its largest clique has at most
@@ -169,6 +170,43 @@ def _choose_decomposition(decomposition, in_neighbors, n_z, n_w1, method):
     return coupling_structure(in_neighbors, n_z, n_w1, "agents")
 
 
+def _check_tolerances(backoff, rel_tol):
+    if not (isinstance(backoff, (int, float)) and math.isfinite(backoff) and 0 < backoff < 1):
+        raise DimensionError(f"compositional: backoff must be in (0, 1), got {backoff!r}")
+    if not (isinstance(rel_tol, (int, float)) and math.isfinite(rel_tol) and 0 < rel_tol < 1):
+        raise DimensionError(f"compositional: rel_tol must be in (0, 1), got {rel_tol!r}")
+
+
+def _prepare(system, uncertainty, performance, storage):
+    """Local models, their data (fixed set, and ``datas_at(gamma)`` for the scaled set), the nominal
+    network and the storage policy."""
+    from drake_coop.network.cooperative import CooperativeSystem
+    from drake_coop.network.edges import local_models
+
+    if not isinstance(system, CooperativeSystem):
+        raise DimensionError(f"compositional: system must be a CooperativeSystem, got {type(system).__name__}")
+    if storage not in ("auto", "psd", "free"):
+        raise OptionError(f"compositional: storage must be 'auto', 'psd' or 'free', got {storage!r}")
+    performance = tuple(system.performance if performance is None else performance)
+    uncs, own = _own_channels(system, uncertainty)
+    models = local_models(system, own)
+    eu = system.edge_uncertainty
+    order = eu.delay_order if eu is not None else 2
+    lus = [local_uncertainty(m, u, order) for m, u in zip(models, uncs)]
+    nominal = _nominal(models)
+    psd_all = storage == "psd" or (storage == "auto" and nominal.n_states > DENSE_STABILITY_MAX_STATES)
+    notes = []
+    if storage == "auto" and psd_all:
+        notes.append(f"storage required PSD: the nominal interconnection has {nominal.n_states} states, above the "
+                     f"{DENSE_STABILITY_MAX_STATES} of the eigenvalue check that a storage without sign would need")
+
+    def datas_at(gamma_scale):
+        return [local_data(m, lu, performance, gamma_scale=gamma_scale, x_psd=True if psd_all else None)
+                for m, lu in zip(models, lus)]
+
+    return datas_at, datas_at(None), models, nominal, psd_all, notes
+
+
 def compositional_performance(system, uncertainty=None, performance=None, *,
                               method: Literal["central", "admm"] = "central", executor=None, scaled: bool = False,
                               decomposition: Literal["auto", "dense", "chordal", "agents"] = "auto",
@@ -223,39 +261,12 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
     InfeasibleError
         The central SDP has no solution.
     """
-    from drake_coop.network.cooperative import CooperativeSystem
-    from drake_coop.network.edges import local_models
-
     t0 = time.perf_counter()
-    if not isinstance(system, CooperativeSystem):
-        raise DimensionError(f"compositional_performance: system must be a CooperativeSystem, got "
-                             f"{type(system).__name__}")
     if method not in ("central", "admm"):
         raise OptionError(f"compositional_performance: method must be 'central' or 'admm', got {method!r}")
-    if storage not in ("auto", "psd", "free"):
-        raise OptionError(f"compositional_performance: storage must be 'auto', 'psd' or 'free', got {storage!r}")
-    if not (isinstance(backoff, (int, float)) and math.isfinite(backoff) and 0 < backoff < 1):
-        raise DimensionError(f"compositional_performance: backoff must be in (0, 1), got {backoff!r}")
-    if not (isinstance(rel_tol, (int, float)) and math.isfinite(rel_tol) and 0 < rel_tol < 1):
-        raise DimensionError(f"compositional_performance: rel_tol must be in (0, 1), got {rel_tol!r}")
-    performance = tuple(system.performance if performance is None else performance)
-    uncs, own = _own_channels(system, uncertainty)
-    models = local_models(system, own)
-    eu = system.edge_uncertainty
-    order = eu.delay_order if eu is not None else 2
-    lus = [local_uncertainty(m, u, order) for m, u in zip(models, uncs)]
-    nominal = _nominal(models)
-    psd_all = storage == "psd" or (storage == "auto" and nominal.n_states > DENSE_STABILITY_MAX_STATES)
-    notes = []
-    if storage == "auto" and psd_all:
-        notes.append(f"storage required PSD: the nominal interconnection has {nominal.n_states} states, above the "
-                     f"{DENSE_STABILITY_MAX_STATES} of the eigenvalue check that a storage without sign would need")
-
-    def datas_at(gamma_scale):
-        return [local_data(m, lu, performance, gamma_scale=gamma_scale, x_psd=True if psd_all else None)
-                for m, lu in zip(models, lus)]
-
-    datas = datas_at(None)
+    _check_tolerances(backoff, rel_tol)
+    prep = _prepare(system, uncertainty, performance, storage)
+    datas_at, datas, models, nominal, psd_all, notes = prep
     n_w1 = [d.n_w1 for d in datas]
     st = _choose_decomposition(decomposition, [m.in_neighbors for m in models], system.n_z, n_w1, method)
     t_models = time.perf_counter() - t0
@@ -282,16 +293,54 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
         iterations = int(admm_info.get("iterations", 0))
         certify_s = float(stats.get("certify_s", 0.0))
         notes += admm_info.get("notes", [])
+    timing_parts = (t_models, float(stats.get("build_s", 0.0)), float(stats.get("solve_s", 0.0)), certify_s)
+    return _result(cert, method, scaled, st.decomposition, iterations, models, datas, psd_all, timing_parts, t0,
+                   admm_info, notes)
+
+
+def _result(cert, method, scaled, decomposition, iterations, models, datas, psd_all, timing_parts, t0, admm_info,
+            notes) -> CompositionalResult:
     verified = cert is not None and (cert.checked if cert.checked is not None else cert.verify())
     gamma = float(cert.gamma) if verified else math.inf
-    total = time.perf_counter() - t0
-    timing = CompositionalTiming(t_models, float(stats.get("build_s", 0.0)), float(stats.get("solve_s", 0.0)),
-                                 certify_s, total)
+    timing = CompositionalTiming(*timing_parts, time.perf_counter() - t0)
     if cert is not None:
         Qs = cert.Q
         lams = [{lab: float(l) for lab, l in zip(d.labels, lam)} for d, lam in zip(cert.datas, cert.lambdas)]
     else:
         Qs, lams = [], []
-    return CompositionalResult(gamma, bool(verified), cert, method, "scaled" if scaled else "fixed",
-                               st.decomposition, iterations, Qs, [m.in_neighbors for m in models], lams,
+    return CompositionalResult(gamma, bool(verified), cert, method, "scaled" if scaled else "fixed", decomposition,
+                               iterations, Qs, [m.in_neighbors for m in models], lams,
                                bool(psd_all or all(d.x_psd for d in datas)), timing, admm_info, notes)
+
+
+def kappa_performance(system, uncertainty=None, performance=None, *, executor=None, scaled: bool = False,
+                      storage: Literal["auto", "psd", "free"] = "auto", options=None, backoff: float = 1e-6,
+                      rel_tol: float = 1e-3) -> CompositionalResult:
+    """The small-gain certificate of 2.3.2 (kappa of (2.32)) for the same system and notion as
+    :func:`compositional_performance`: fixed supply rates ``|w_i|^2 - kappa^2 |z_i|^2``, every
+    agent's least level in parallel on ``executor`` (:mod:`drake_coop.iqc.compositional.kappa`).
+    The compositional level is never above it (its supply rates are a feasible point). Returns a
+    :class:`CompositionalResult` with ``method="kappa"``; parameters as for
+    :func:`compositional_performance`."""
+    from drake_coop.iqc.compositional.kappa import kappa_certificate, kappa_of
+    from drake_coop.parallel import as_executor
+
+    t0 = time.perf_counter()
+    _check_tolerances(backoff, rel_tol)
+    datas_at, datas, models, nominal, psd_all, notes = _prepare(system, uncertainty, performance, storage)
+    kap = kappa_of(system.adjacency, system.n_z)
+    t_models = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    ex, owned = as_executor(executor)
+    try:
+        cert, note = kappa_certificate(datas, system.adjacency, [m.in_neighbors for m in models], system.n_z, kap,
+                                       nominal, ex, options, datas_at=datas_at if scaled else None, backoff=backoff,
+                                       rel_tol=rel_tol)
+    finally:
+        if owned:
+            ex.close()
+    if note:
+        notes.append(note)
+    notes.append(f"kappa = {kap:.6g} (2.32)")
+    return _result(cert, "kappa", scaled, "agents", 0, models, datas, psd_all,
+                   (t_models, 0.0, 0.0, time.perf_counter() - t1), t0, {"kappa": kap}, notes)

@@ -22,7 +22,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, GroupError, StabilityError
 from drake_coop.iqc.analysis import ExtendedSystem, extended_system
-from drake_coop.lmi import LmiProblem, he, sym_bmat
+from drake_coop.lmi import LmiProblem
 
 __all__ = ["LocalData", "LocalLmi", "local_data", "add_local_lmi", "local_matrix", "values_of", "strict_margin",
            "LAMBDA_FLOOR"]

@@ -1,0 +1,120 @@
+"""Certification with the supply rates fixed: every agent's least level, then the certificate.
+
+Used to certify an ADMM iterate (:mod:`.admm`) and to evaluate the small-gain certificate of 2.3.2
+(:mod:`.kappa`), whose supply rates are fixed by the graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_coop.errors import InfeasibleError
+from drake_coop.iqc.compositional.certificate import CompositionalCertificate
+from drake_coop.iqc.compositional.local import add_local_lmi, local_matrix, strict_margin, values_of
+from drake_coop.lmi import LmiProblem, margin_level_search
+
+__all__ = ["certify_agent", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
+
+#: strictness of the local LMIs (relative to each one's scale)
+LOCAL_MARGIN = 1e-7
+
+
+def certify_agent(item) -> dict:
+    """One agent's least level with its supply rate fixed (module level, for workers); ``item`` =
+    ``(lmi, Q, options)``, or ``(lmi, Q, options, True)`` for the supply ``g Q`` scaled by the level.
+    The LMI is solved with a strictness margin that grows (x10, three times)
+    until the solution is strictly negative by the certificate's own test at its level."""
+    lmi, Q, options = item[:3]
+    times_g = len(item) > 3 and bool(item[3])   # the supply is g Q (the mixed level of 2.3.2)
+    Q = np.asarray(Q, float)
+    status = ""
+    for margin in (LOCAL_MARGIN, 10 * LOCAL_MARGIN, 100 * LOCAL_MARGIN, 1000 * LOCAL_MARGIN):
+        prob = LmiProblem(f"certify agent {lmi.index}")
+        g = prob.scalar("g")
+        add_local_lmi(prob, lmi, g * Q if times_g else Q, g, margin=margin, tag="")
+        prob.minimize(g)
+        try:
+            res = prob.solve(options)
+        except InfeasibleError as exc:
+            status = f"infeasible ({exc})"
+            break
+        if not res.feasible:
+            status = res.status.value
+            break
+        X, lam = values_of(res, "", lmi)
+        g2 = max(float(res.values["g"]), 0.0)
+        if strict_margin(local_matrix(lmi, X, lam, g2 * Q if times_g else Q, g2)) > 0:
+            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "solve_s": res.solve_s}
+    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
+
+
+def clique_matrices(agents, Qs, splits) -> list:
+    """``T_i = Q_i`` (in its clique's sorted order) plus its split values on the shared entries."""
+    Ts = []
+    for a, Q, S in zip(agents, Qs, splits):
+        T = np.asarray(Q, float)[np.ix_(a.perm, a.perm)].copy()
+        for (u, v), x in zip(a.shared.tolist(), S):
+            T[u, v] += x
+            if u != v:
+                T[v, u] += x
+        Ts.append(T)
+    return Ts
+
+
+def certify_fixed(datas, Qs, Ts, st, nominal, executor, options, backoff: float = 1e-6):
+    """Fixed set: every agent's least ``gamma_i^2`` with its ``Q_i`` (in parallel), ``gamma`` the
+    largest, backed off, and the certificate verified. Returns ``(certificate or None, note)``."""
+    outs = executor.map(certify_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qs)])
+    bad = [o["index"] for o in outs if not o["ok"]]
+    if bad:
+        return None, f"agents {bad[:10]} cannot be certified with these supply rates"
+    g2 = max(o["g"] for o in outs)
+    cert, b = None, backoff
+    for _ in range(6):
+        gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
+        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], list(Qs), Ts, st,
+                                        gamma, gamma**2, nominal)
+        if cert.verify():
+            return cert, ""
+        b *= 10
+    return cert, f"the certificate does not verify: {cert.failures}"
+
+
+def certify_scaled(datas_at, Qf, Ts, st, nominal, ex, options, rel_tol):
+    """The scaled-set level with the supply rates fixed: the least common level at which every
+    agent's local LMI (at unit level, filters reading v / gamma) is feasible."""
+
+    def probe(gamma):
+        datas = datas_at(gamma)
+        outs = ex.map(_scaled_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
+        t = min(o["t"] for o in outs)
+        if not all(o["ok"] for o in outs) or not t > 0:
+            return (t if math.isfinite(t) else math.nan), None
+        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts, st,
+                                        gamma, 1.0, nominal)
+        return t, (cert if cert.verify() else None)
+
+    try:
+        out = margin_level_search(probe, 0.0, 1.0, rel_tol=rel_tol, expand=20)
+    except InfeasibleError:
+        return None
+    return out.witness
+
+
+def _scaled_agent(item) -> dict:
+    lmi, Q, options = item
+    prob = LmiProblem(f"scaled agent {lmi.index}")
+    t = prob.scalar("t")
+    add_local_lmi(prob, lmi, np.asarray(Q, float), 1.0, tag="", t=t)
+    prob.add_linear(t, "<=", 1.0)
+    prob.minimize(-1.0 * t)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        return {"ok": False, "t": -math.inf}
+    if not res.feasible:
+        return {"ok": False, "t": -math.inf}
+    X, lam = values_of(res, "", lmi)
+    return {"ok": True, "t": float(res.values["t"]), "X": X, "lambdas": lam}
