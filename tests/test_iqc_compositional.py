@@ -215,3 +215,16 @@ def test_kappa_certificate_of_2_3_2_is_above_the_compositional_one_and_loses_lar
             assert kap.gamma == math.inf and any("2.3.2" in n for n in kap.notes)
         levels[N] = (comp.gamma, kap.gamma)
     assert math.isfinite(levels[2][1]) and levels[4][1] == math.inf      # kappa grows like N^(1/4)
+
+
+@pytest.mark.parametrize("spec", ["process:2", "dask:2"])
+def test_admm_on_an_executor_gives_the_inline_result_exactly(spec):
+    pytest.importorskip("dask.distributed") if spec.startswith("dask") else None
+    coop = CooperativeSystem([chapter4_agent()] * 3, [[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    opts = AdmmOptions(rho=0.1, max_iter=12)
+    inline = compositional_performance(coop, method="admm", admm=opts)
+    other = compositional_performance(coop, method="admm", admm=opts, executor=spec)
+    assert other.admm["executor"] == spec.split(":")[0]
+    assert other.gamma == inline.gamma and other.verified == inline.verified
+    assert all(np.array_equal(a, b) for a, b in zip(inline.supply_rates, other.supply_rates))
+    assert [h["gamma2"] for h in inline.admm["history"]] == [h["gamma2"] for h in other.admm["history"]]

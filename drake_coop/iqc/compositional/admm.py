@@ -62,6 +62,8 @@ class AdmmOptions:
         Iteration limit (>= 1).
     eps_abs, eps_rel : float
         Stopping tolerances on the primal and dual residuals (> 0).
+    relaxation : float
+        Over-relaxation ``alpha`` in (0, 2) (1: none; on the scale study's teams 1.6 converged slower).
     adaptive : bool
         Residual balancing: rho doubled / halved when one residual is ``mu_balance`` times the other.
     mu_balance : float
@@ -69,7 +71,8 @@ class AdmmOptions:
 
     rho: float = 1.0
     rho_gamma: float | None = None
-    max_iter: int = 300
+    max_iter: int = 400
+    relaxation: float = 1.0
     eps_abs: float = 1e-5
     eps_rel: float = 1e-4
     adaptive: bool = True
@@ -83,6 +86,8 @@ class AdmmOptions:
         if self.rho_gamma is not None and not (isinstance(self.rho_gamma, (int, float))
                                                and math.isfinite(self.rho_gamma) and self.rho_gamma > 0):
             raise DimensionError(f"AdmmOptions: rho_gamma must be None or finite and > 0, got {self.rho_gamma!r}")
+        if not (isinstance(self.relaxation, (int, float)) and 0 < self.relaxation < 2):
+            raise DimensionError(f"AdmmOptions: relaxation must be in (0, 2), got {self.relaxation!r}")
         if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 100000):
             raise DimensionError(f"AdmmOptions: max_iter must be an integer in [1, 100000], got {self.max_iter!r}")
 
@@ -124,10 +129,15 @@ def _clique_of(prob, agent: _Agent, Q, split_name):
     return (P @ Q @ P.T) + Smat if not isinstance(Q, np.ndarray) else prob.constant(P @ Q @ P.T) + Smat, S
 
 
-def local_step(item) -> dict:
-    """One agent's ADMM step (module level, for process and dask workers); ``item`` =
-    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options)``."""
-    agent, tS, tg, (rho, rho_g), N, options = item
+#: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma) -> problem
+_PROBLEMS: dict = {}
+_PROBLEMS_MAX = 4096
+
+
+def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int):
+    """Agent's local ADMM problem with placeholder targets; returns ``(prob, epigraph constraint,
+    weights)``. The targets enter only the epigraph's constant part, which :func:`local_step`
+    rewrites each iteration."""
     lmi = agent.lmi
     prob = LmiProblem(f"admm agent {lmi.index}")
     Q = prob.symmetric(lmi.n_supply, "Q")
@@ -135,17 +145,38 @@ def local_step(item) -> dict:
     add_local_lmi(prob, lmi, Q, g, margin=_LOCAL_MARGIN, tag="")
     T, S = _clique_of(prob, agent, Q, "S")
     prob.add_lmi(T, "<=", margin=_CLIQUE_MARGIN, name="clique")
-    # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2
+    # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
     t = prob.scalar("t")
     parts = []
+    w = np.sqrt(0.5 * rho * agent.weights) if S is not None else np.zeros(0)
     if S is not None:
-        w = np.sqrt(0.5 * rho * agent.weights)
-        parts.append(((S - np.asarray(tS, float).reshape(1, -1)) @ np.diag(w)).T)
-    parts.append((g - float(tg)) * math.sqrt(0.5 * rho_g))
+        parts.append((S @ np.diag(w)).T)
+    parts.append(g * math.sqrt(0.5 * rho_g))
     r = bmat([[p] for p in parts])
     k = r.shape[0]
-    prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
+    epi = prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
     prob.minimize(g * (1.0 / N) + t)
+    return prob, epi, np.concatenate([w, [math.sqrt(0.5 * rho_g)]]), S is not None
+
+
+def local_step(item) -> dict:
+    """One agent's ADMM step (module level, for process and dask workers); ``item`` =
+    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options, token)``. The local problem
+    is built once per worker and penalty, and only its targets change between iterations."""
+    agent, tS, tg, (rho, rho_g), N, options, token = item
+    lmi = agent.lmi
+    key = (token, lmi.index, rho, rho_g)
+    if key not in _PROBLEMS:
+        if len(_PROBLEMS) >= _PROBLEMS_MAX:
+            _PROBLEMS.clear()
+        _PROBLEMS[key] = _local_problem(agent, rho, rho_g, N)
+    prob, epi, w, has_S = _PROBLEMS[key]
+    target = np.concatenate([np.asarray(tS, float), [float(tg)]])
+    # the epigraph's normalized constant G0 = [[0, -(W target)'], [-(W target), I]] (no margin)
+    c = -w * target
+    G0 = epi.G.const
+    G0[0, 1:] = c
+    G0[1:, 0] = c
     try:
         res = prob.solve(options)
     except InfeasibleError as exc:
@@ -153,9 +184,52 @@ def local_step(item) -> dict:
     if not res.feasible:
         return {"ok": False, "status": res.status.value, "index": lmi.index}
     out = {"ok": True, "index": lmi.index, "Q": 0.5 * (res.values["Q"] + res.values["Q"].T), "g": float(res.values["g"]),
-           "S": np.ravel(res.values["S"]) if S is not None else np.zeros(0), "solve_s": res.solve_s,
+           "S": np.ravel(res.values["S"]) if has_S else np.zeros(0), "solve_s": res.solve_s,
            "build_s": res.build_s}
     return out
+
+
+def local_final(item) -> dict:
+    """An agent's least level with the splits fixed (module level, for workers): with
+    ``sum_i E_i' S_i E_i = 0`` exactly, any supply matrices with ``Q_i + S_i <= 0`` compose, so each
+    agent picks its own ``Q_i`` (and storage, weights) for the least ``g_i`` -- the localization
+    of the coupling. ``item`` = ``(agent, S_i, options)``. The local LMI's strictness margin grows
+    until the solution is strictly negative by the certificate's own test."""
+    from drake_coop.iqc.compositional.local import local_matrix, strict_margin, values_of
+
+    agent, S_fixed, options = item
+    lmi = agent.lmi
+    m = agent.perm.size
+    Sm = np.zeros((m, m))
+    for (u, v), x in zip(agent.shared.tolist(), np.asarray(S_fixed, float)):
+        Sm[u, v] += x
+        if u != v:
+            Sm[v, u] += x
+    P = np.zeros((m, m))
+    P[np.arange(m), agent.perm] = 1.0
+    status = ""
+    for boost in (1.0, 10.0, 100.0, 1000.0):
+        prob = LmiProblem(f"admm final, agent {lmi.index}")
+        Q = prob.symmetric(lmi.n_supply, "Q")
+        g = prob.scalar("g")
+        add_local_lmi(prob, lmi, Q, g, margin=boost * _LOCAL_MARGIN, tag="")
+        prob.add_lmi(P @ Q @ P.T + Sm, "<=", margin=boost * _CLIQUE_MARGIN, name="clique")
+        prob.minimize(g)
+        try:
+            res = prob.solve(options)
+        except InfeasibleError as exc:
+            status = f"infeasible ({exc})"
+            break
+        if not res.feasible:
+            status = res.status.value
+            break
+        X, lam = values_of(res, "", lmi)
+        Qv = 0.5 * (res.values["Q"] + res.values["Q"].T)
+        g2 = max(float(res.values["g"]), 0.0)
+        T = P @ Qv @ P.T + Sm
+        if strict_margin(local_matrix(lmi, X, lam, Qv, g2)) > 0 and strict_margin(T) > 0:
+            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "Q": Qv, "T": T}
+    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
 
 
 def _agents(datas, st) -> list:
@@ -226,89 +300,103 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
     info)``; ``info`` has the iterations, residual history, convergence and notes."""
     if st.decomposition != "agents":
         raise DimensionError("compositional ADMM needs the per-agent decomposition")
+    if solve_options is None:   # one thread per local SDP: the same numbers on every executor
+        solve_options = SolveOptions(backend="clarabel", fallback=False, threads=1)
     stats = {} if stats is None else stats
     N = len(datas)
     agents, held = _agents(datas, st)
-    # state: current S per agent, mean per shared entry, duals
+    # ADMM in the form x_i = z_i: x_i = (S_i, g_i) local, z in {splits summing to zero} x {equal levels}
     n_sh = len(st.shared)
-    S_cur = [np.zeros(len(a.shared)) for a in agents]
-    mean = np.zeros(n_sh)
-    U = np.zeros(n_sh)
-    g_cur = np.ones(N)
-    g_bar, u_g = 1.0, np.zeros(N)
-    rho = float(options.rho)
-    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
     entry_of = [np.array([e for _, _, e in held.get(c, [])], dtype=int) for c in range(N)]
     counts = np.array([len(hs) for hs in st.shared], dtype=float)
+    zS = [np.zeros(len(a.shared)) for a in agents]
+    uS = [np.zeros(len(a.shared)) for a in agents]
+    zg, ug = 1.0, np.zeros(N)
+    S_cur = [np.zeros(len(a.shared)) for a in agents]
+    g_cur = np.ones(N)
+    rho = float(options.rho)
+    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
+    alpha = float(options.relaxation)
+    token = f"{time.time_ns()}-{id(st)}"
     history, converged, it = [], False, 0
     ex, owned = as_executor(executor)
     solve_s = build_s = 0.0
     Qs = [None] * N
+    mean = np.zeros(n_sh)
     try:
         for it in range(1, options.max_iter + 1):
-            items = []
-            for c, a in enumerate(agents):
-                e = entry_of[c]
-                tS = S_cur[c] - mean[e] - U[e]
-                tg = g_bar - u_g[c]
-                items.append((a, tS, tg, (rho, rho_g), N, solve_options))
+            items = [(a, zS[c] - uS[c], zg - ug[c], (rho, rho_g), N, solve_options, token)
+                     for c, a in enumerate(agents)]
             outs = ex.map(local_step, items)
             bad = [o["index"] for o in outs if not o["ok"]]
             if bad:
-                raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} have no solution "
-                                      f"(status {outs[bad[0] - 1]['status'] if bad else ''}); an agent cannot be "
-                                      "certified for any supply rate")
+                raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} have no solution; "
+                                      "an agent cannot be certified for any supply rate")
             for c, o in enumerate(outs):
-                S_cur[c] = o["S"]
-                g_cur[c] = o["g"]
-                Qs[c] = o["Q"]
+                S_cur[c], g_cur[c], Qs[c] = o["S"], o["g"], o["Q"]
                 solve_s += o["solve_s"]
                 build_s += o["build_s"]
-            new_mean = np.zeros(n_sh)
+            # over-relaxation, then the z-update: splits projected to sum to zero (minus their mean over
+            # the cliques holding each entry), levels averaged
+            xS = [alpha * S_cur[c] + (1 - alpha) * zS[c] for c in range(N)]
+            xg = alpha * g_cur + (1 - alpha) * zg
+            tot = np.zeros(n_sh)
             for c in range(N):
-                np.add.at(new_mean, entry_of[c], S_cur[c])
-            new_mean = new_mean / np.maximum(counts, 1)
-            g_new = float(np.mean(g_cur + u_g))
-            U = U + new_mean
-            u_g = u_g + g_cur - g_new
-            # residuals of the split consensus (S) and of the level consensus (g), each with its own rho
-            r_S = math.sqrt(float(np.sum(counts * (counts * new_mean) ** 2)))
-            s_S = rho * math.sqrt(float(np.sum(counts * (new_mean - mean) ** 2)))
-            r_g = math.sqrt(float(np.sum((g_cur - g_new) ** 2)))
-            s_g = rho_g * math.sqrt(N) * abs(g_new - g_bar)
-            mean, g_bar = new_mean, g_new
-            sc_S = max(math.sqrt(sum(float(np.sum(x ** 2)) for x in S_cur)), 1.0)
-            sc_g = max(float(np.linalg.norm(g_cur)), 1.0)
-            ok_S = r_S <= options.eps_abs * math.sqrt(max(n_sh, 1)) + options.eps_rel * sc_S and \
-                s_S <= options.eps_abs * math.sqrt(max(n_sh, 1)) + options.eps_rel * rho * max(float(np.linalg.norm(U)), 1.0)
-            ok_g = r_g <= options.eps_abs * math.sqrt(N) + options.eps_rel * sc_g and \
-                s_g <= options.eps_abs * math.sqrt(N) + options.eps_rel * rho_g * max(float(np.linalg.norm(u_g)), 1.0)
+                np.add.at(tot, entry_of[c], xS[c] + uS[c])
+            mean = tot / np.maximum(counts, 1)
+            zS_new = [xS[c] + uS[c] - mean[entry_of[c]] for c in range(N)]
+            zg_new = float(np.mean(xg + ug))
+            for c in range(N):
+                uS[c] = uS[c] + xS[c] - zS_new[c]
+            ug = ug + xg - zg_new
+            r_S = math.sqrt(sum(float(np.sum((S_cur[c] - zS_new[c]) ** 2)) for c in range(N)))
+            s_S = rho * math.sqrt(sum(float(np.sum((zS_new[c] - zS[c]) ** 2)) for c in range(N)))
+            r_g = float(np.linalg.norm(g_cur - zg_new))
+            s_g = rho_g * math.sqrt(N) * abs(zg_new - zg)
+            zS, zg = zS_new, zg_new
+            dim_S, dim_g = max(1, sum(x.size for x in zS)), N
+            sc_x = max(math.sqrt(sum(float(np.sum(x ** 2)) for x in S_cur)),
+                       math.sqrt(sum(float(np.sum(x ** 2)) for x in zS)), 1e-12)
+            ok_S = r_S <= options.eps_abs * math.sqrt(dim_S) + options.eps_rel * sc_x and \
+                s_S <= options.eps_abs * math.sqrt(dim_S) + options.eps_rel * rho * math.sqrt(
+                    sum(float(np.sum(x ** 2)) for x in uS))
+            ok_g = r_g <= options.eps_abs * math.sqrt(dim_g) + options.eps_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
+                and s_g <= options.eps_abs * math.sqrt(dim_g) + options.eps_rel * rho_g * float(np.linalg.norm(ug))
             history.append({"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
                             "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
-                            "rho": rho, "rho_gamma": rho_g, "gamma2": g_bar})
+                            "rho": rho, "rho_gamma": rho_g, "gamma2": zg})
             if ok_S and ok_g:
                 converged = True
                 break
             if options.adaptive:
                 if r_S > options.mu_balance * s_S:
                     rho *= 2.0
-                    U = U / 2.0
+                    uS = [x / 2.0 for x in uS]
                 elif s_S > options.mu_balance * r_S:
                     rho /= 2.0
-                    U = U * 2.0
+                    uS = [x * 2.0 for x in uS]
                 if r_g > options.mu_balance * s_g:
                     rho_g *= 2.0
-                    u_g = u_g / 2.0
+                    ug = ug / 2.0
                 elif s_g > options.mu_balance * r_g:
                     rho_g /= 2.0
-                    u_g = u_g * 2.0
+                    ug = ug * 2.0
         t_cert = time.perf_counter()
         notes = [] if converged else [f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals "
                                       "met the tolerances; its last supply rates were certified"]
-        delta, splits = _repair(agents, Qs, st, solve_options)
-        Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
-        Ts = clique_matrices(agents, Qf, splits)
+        delta = 0.0
+        cert = None
         if datas_at is None:
+            cert, note = _certify_localized(datas, agents, zS, st, nominal, ex, solve_options, backoff)
+            if cert is None:
+                notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
+        if cert is None:
+            delta, splits = _repair(agents, Qs, st, solve_options)
+            Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
+            Ts = clique_matrices(agents, Qf, splits)
+        if cert is not None:
+            pass
+        elif datas_at is None:
             cert, note = certify_fixed(datas, Qf, Ts, st, nominal, ex, solve_options, backoff)
             if note:
                 notes.append(note)
@@ -327,3 +415,24 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
     return cert, info
 
 
+
+
+def _certify_localized(datas, agents, zS, st, nominal, ex, options, backoff):
+    """The ADMM splits (the z iterate: they sum to zero exactly), then every agent's least level with
+    them fixed (:func:`local_final`, in parallel); ``(certificate or None, note)``."""
+    from drake_coop.iqc.compositional.certificate import CompositionalCertificate
+
+    outs = ex.map(local_final, [(a, S, options) for a, S in zip(agents, zS)])
+    bad = [o["index"] for o in outs if not o["ok"]]
+    if bad:
+        return None, f"agents {bad[:10]} cannot be certified with the ADMM splits"
+    g2 = max(o["g"] for o in outs)
+    cert, b = None, backoff
+    for _ in range(6):
+        gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
+        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs],
+                                        [o["Q"] for o in outs], [o["T"] for o in outs], st, gamma, gamma**2, nominal)
+        if cert.verify():
+            return cert, ""
+        b *= 10
+    return None, f"the localized certificate does not verify: {cert.failures}"

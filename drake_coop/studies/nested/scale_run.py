@@ -1,0 +1,238 @@
+"""Runner of ``drake-coop nested scale`` (scenario :class:`~drake_coop.studies.nested.scale.NestedScaleScenario`).
+
+One row per (graph, team size): the team, the graph, the edge delays, then the compositional
+certificate (timed: ``time_s`` with its model-building and solver parts), the certificate of 2.3.2
+(``bound_kappa``), ADMM where the team is small enough (``admm_iterations``, ``bound_admm``) and the
+lumped IQC analysis of the same uncertain system where N <= ``lumped_max_agents``
+(``bound_lumped``). Every row is checkpointed atomically to ``checkpoint.json``; a rerun with
+``resume`` skips the rows already there. ``peak_memory_mb`` is the process's peak resident set
+size after the row (a high-water mark of the run so far; the benchmark runs each size in its own
+process).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_coop.scenario import scenario_to_dict
+
+__all__ = ["run_scale", "scale_graph", "scale_system", "run_scale_row"]
+
+CHECKPOINT = "checkpoint.json"
+
+
+def scale_graph(kind: str, N: int, *, edge_weight: float, max_in_degree: int, seed: int) -> np.ndarray:
+    """The weighted adjacency of a row: ``path`` (weight ``edge_weight`` per edge) or ``random``
+    (each agent 1 .. ``max_in_degree`` in-neighbours, weights uniform in [0.2, 1] scaled to sum
+    ``edge_weight``; seeded by ``(seed, N)``)."""
+    A = np.zeros((N, N))
+    if kind == "path":
+        A[np.arange(1, N), np.arange(N - 1)] = edge_weight
+        return A
+    rng = np.random.default_rng([int(seed), int(N), 1])
+    for i in range(N):
+        k = int(rng.integers(1, min(max_in_degree, N - 1) + 1))
+        js = rng.choice([j for j in range(N) if j != i], size=k, replace=False)
+        w = rng.uniform(0.2, 1.0, size=k)
+        A[i, js] = edge_weight * w / w.sum()
+    return A
+
+
+def scale_system(scenario, kind: str, N: int):
+    """The uncertain cooperative system of a row: the team, the graph and a delay bound per edge."""
+    from drake_coop.network import CooperativeSystem, EdgeUncertainty
+    from drake_coop.plants.teams import heterogeneous_team
+
+    team = heterogeneous_team(N, scenario.family, seed=scenario.seed, spread=scenario.spread)
+    A = scale_graph(kind, N, edge_weight=scenario.edge_weight, max_in_degree=scenario.max_in_degree,
+                    seed=scenario.seed)
+    coop = CooperativeSystem(team, A, name=f"{scenario.family} team, {kind}, N = {N}")
+    rng = np.random.default_rng([int(scenario.seed), int(N), 2])
+    delays = {e: float(rng.uniform(0.5, 1.0) * scenario.max_delay) for e in coop.edges}
+    return coop.with_edge_uncertainty(EdgeUncertainty(max_delay=delays))
+
+
+def _peak_mb() -> float:
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return rss / 1024.0 if sys.platform != "darwin" else rss / 2**20
+
+
+def _finite(x):
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def run_scale_row(scenario, kind: str, N: int, executor=None) -> dict:
+    """One row of the study (module docstring); plain data."""
+    from drake_coop.iqc.compositional import compositional_performance, kappa_performance
+    from drake_coop.iqc.compositional.admm import AdmmOptions
+    from drake_coop.lmi import SolveOptions
+
+    fast = SolveOptions(backend="clarabel", fallback=False)
+    coop = scale_system(scenario, kind, N)
+    row = {"n_agents": N, "agents": scenario.family, "graph": kind, "edges": len(coop.edges),
+           "notion": "scaled" if scenario.scaled else "fixed"}
+    t0 = time.perf_counter()
+    comp = compositional_performance(coop, method=scenario.method, executor=executor, scaled=scenario.scaled,
+                                     options=fast)
+    row["time_s"] = time.perf_counter() - t0
+    row.update(bound_compositional=_finite(comp.gamma), verified=comp.verified, method=comp.method,
+               decomposition=comp.decomposition, storage_psd=comp.storage_psd,
+               timing={k: getattr(comp.timing, k) for k in ("models_s", "build_s", "solve_s", "certify_s", "total_s")},
+               admm_iterations=comp.iterations if comp.method == "admm" else None, notes=list(comp.notes))
+    if scenario.method == "central" and N <= scenario.admm_max_agents:
+        ta = time.perf_counter()
+        adm = compositional_performance(coop, method="admm", executor=executor, scaled=scenario.scaled,
+                                        admm=AdmmOptions())
+        row.update(bound_admm=_finite(adm.gamma), admm_verified=adm.verified, admm_iterations=adm.iterations,
+                   admm_converged=adm.admm.get("converged"), admm_time_s=time.perf_counter() - ta)
+    if scenario.kappa:
+        tk = time.perf_counter()
+        kap = kappa_performance(coop, executor=executor, scaled=scenario.scaled, options=fast)
+        row.update(bound_kappa=_finite(kap.gamma), kappa_verified=kap.verified, kappa=kap.admm.get("kappa"),
+                   kappa_time_s=time.perf_counter() - tk, kappa_notes=list(kap.notes))
+    else:
+        row["bound_kappa"] = None
+    row["bound_lumped"] = None
+    if N <= scenario.lumped_max_agents:
+        from drake_coop.iqc import robust_performance
+        from drake_coop.iqc.edges import network_uncertainty
+        from drake_coop.network import uncertain_lumped
+
+        tl = time.perf_counter()
+        H, models = uncertain_lumped(coop)
+        rp = robust_performance(H, network_uncertainty(models), ("w1", "z1"), scaled=scenario.scaled, options=fast)
+        row.update(bound_lumped=_finite(rp.gamma), lumped_time_s=time.perf_counter() - tl)
+    row["peak_memory_mb"] = _peak_mb()
+    return row
+
+
+def _key(scenario) -> str:
+    d = scenario_to_dict(scenario)
+    for k in ("agents", "graphs", "resume", "executor", "name", "description"):
+        d.pop(k, None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _load(path: Path, key: str) -> dict:
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        return {}
+    except (OSError, ValueError) as exc:
+        aside = path.with_name(f"{path.name}.corrupt-{int(time.time())}")
+        path.replace(aside)
+        print(f"nested scale: checkpoint {path} is unreadable ({exc}); moved aside to {aside.name}", file=sys.stderr)
+        return {}
+    return doc if doc.get("key") == key else {}
+
+
+def _slope(points):
+    pts = [(n, t) for n, t in points if n >= 50 and t and t > 0]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _figures(rows, new_figure):
+    figs = {}
+    fig = new_figure(7.0, 4.5)
+    ax = fig.add_subplot(111)
+    for g, mk in (("path", "o"), ("random", "s")):
+        pts = sorted((r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g)
+        if pts:
+            sl = _slope(pts)
+            ax.loglog(*zip(*pts), mk + "-", label=f"{g}" + (f" (slope {sl:.2f} from N = 50)" if sl else ""))
+    ax.set_xlabel("number of agents N")
+    ax.set_ylabel("time to certify [s]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("compositional certificate: time against N")
+    figs["time_vs_agents"] = fig
+    fig = new_figure(9.0, 4.0)
+    for k, g in enumerate(("path", "random")):
+        ax = fig.add_subplot(1, 2, k + 1)
+        rs = sorted((r for r in rows if r["graph"] == g), key=lambda r: r["n_agents"])
+        for key, mk, lab in (("bound_compositional", "o-", "compositional"), ("bound_kappa", "s--", "kappa (2.3.2)"),
+                             ("bound_lumped", "^:", "lumped IQC")):
+            pts = [(r["n_agents"], r[key]) for r in rs if r.get(key) is not None]
+            if pts:
+                ax.semilogx(*zip(*pts), mk, label=lab)
+        none = [r["n_agents"] for r in rs if r.get("bound_kappa") is None]
+        if none:
+            ax.plot(none, [0] * len(none), "x", color="tab:orange", label="kappa: no certificate")
+        ax.set_xlabel("N")
+        ax.set_ylabel(r"certified $\gamma$ ($w_1 \to z_1$)")
+        ax.set_title(f"{g} graph")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    figs["bounds_vs_agents"] = fig
+    return figs
+
+
+def run_scale(scenario, out_dir="results/nested-scale", source: str = ""):
+    """All rows (checkpointed), the figures, the summary."""
+    from drake_coop.parallel import as_executor
+    from drake_coop.report import new_figure, write_results
+    from drake_coop.report.atomic import atomic_write_text
+    from drake_coop.report.jsonable import dumps, from_jsonable
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ck_path = out / CHECKPOINT
+    key = _key(scenario)
+    ck = _load(ck_path, key) if scenario.resume else {}
+    ck.setdefault("key", key)
+    rows_done = {k: from_jsonable(v) for k, v in ck.get("rows", {}).items()}
+    todo = [(g, N) for g in scenario.graphs for N in sorted(scenario.agents)]
+    executor, owned = as_executor(scenario.executor)
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(todo, desc="nested scale", unit="row", disable=not sys.stderr.isatty(), file=sys.stderr)
+        for g, N in bar:
+            tag = f"{g}/{N}"
+            bar.set_postfix_str(tag)
+            if tag in rows_done:
+                continue
+            print(f"nested scale: {g} graph, N = {N}", file=sys.stderr, flush=True)
+            rows_done[tag] = run_scale_row(scenario, g, N, executor)
+            ck["rows"] = rows_done
+            atomic_write_text(ck_path, dumps(ck))
+    finally:
+        if owned:
+            executor.close()
+    rows = [rows_done[f"{g}/{N}"] for g, N in todo]
+    slopes = {g: _slope([(r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g]) for g in scenario.graphs}
+    results = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
+               "rows": rows, "time_slope_from_50": slopes,
+               "notes": ["bound_*: certified robust performance levels from every w1 to every z1 "
+                         f"({'scaled set (2.20)' if scenario.scaled else 'fixed set: L2 gain over the stated delays'}); "
+                         "null where not run or not certified (kappa: no level certified with the supply rates of "
+                         "2.3.2)",
+                         "time_s: the compositional certificate (central SDP or ADMM) of the row, model building "
+                         "included; timing: its parts",
+                         "peak_memory_mb: the process's peak resident set size after the row (high-water mark)"]}
+    summary = {}
+    for r in rows:
+        lab = f"{r['graph']} N={r['n_agents']}"
+        parts = [f"compositional {r['bound_compositional']:.4g}" if r["bound_compositional"] is not None
+                 else "compositional: not verified",
+                 f"kappa {r['bound_kappa']:.4g}" if r.get("bound_kappa") is not None else "kappa: none",
+                 f"lumped {r['bound_lumped']:.4g}" if r.get("bound_lumped") is not None else "lumped: -",
+                 f"{r['time_s']:.1f} s", f"{r['peak_memory_mb']:.0f} MB"]
+        if r.get("bound_admm") is not None:
+            parts.insert(1, f"ADMM {r['bound_admm']:.4g} ({r['admm_iterations']} it.)")
+        summary[lab] = ", ".join(parts)
+    for g, sl in slopes.items():
+        summary[f"{g}: log-log slope of time against N (N >= 50)"] = sl
+    return write_results(out, results, _figures(rows, new_figure), summary, title=f"nested scale: {scenario.name}",
+                         description=scenario.description)
