@@ -46,7 +46,8 @@ from typing import Literal, Optional
 import numpy as np
 
 from drake_coop.errors import DimensionError, GraphError, GroupError
-from drake_coop.linear.statespace import StateSpace, append, connect, static_gain
+from drake_coop.linear.interconnect import connect
+from drake_coop.linear.statespace import StateSpace, append, static_gain
 
 __all__ = ["EdgeUncertainty", "EdgeChannel", "LocalModel", "local_models", "routing_matrix", "uncertain_lumped",
            "edge_list"]
