@@ -36,6 +36,11 @@ class GroupError(DrakeCoopError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class OptionError(DrakeCoopError, ValueError):
+    """An option, or a part of a problem handed to a backend, is not one of the allowed kinds: the
+    message names the option (or the offending part) and what is allowed."""
+
+
 class ScenarioError(DrakeCoopError, ValueError):
     """A scenario file is malformed: names the file, the key and what was expected."""
 

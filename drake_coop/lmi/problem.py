@@ -228,10 +228,8 @@ class LmiProblem:
                                           f"violated (min eigenvalue {lo:.3e})")
                 continue
             if m <= SMALL_LMI:
-                F = [G.const]
-                dense = coef.toarray()
-                for k in range(used.size):
-                    F.append(dense[:, k].reshape(m, m))
+                dense = coef.toarray()  # one extraction (coef holds the used columns only)
+                F = [G.const] + [dense[:, t].reshape(m, m) for t in range(used.size)]
                 prog.AddLinearMatrixInequalityConstraint(F, x[used])
             else:
                 S = prog.NewSymmetricContinuousVariables(m, f"S_{c.name}")
