@@ -9,9 +9,9 @@ import pytest
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import ConstantDelay, NormBound, Sector, SlowlyVarying, Uncertainty, robust_performance
-from drake_coop.iqc.analysis import _lmi_matrix, extended_system
-from drake_coop.iqc.kyp import _crossings, _largest, _Pieces, frequency_grid, kyp_margin, kyp_scaled_margin
-from drake_coop.iqc.scaled import level_scaled, scaled_margin
+from drake_coop.iqc.core import extended_system, level_scaled, lmi_matrix
+from drake_coop.iqc.kyp import _crossings, _largest, _Pieces, frequency_grid, kyp_margin
+from drake_coop.iqc.scaled import kyp_scaled_margin, scaled_margin
 from drake_coop.linear import StateSpace, hinf_norm
 
 
@@ -60,7 +60,7 @@ def test_kyp_storage_satisfies_the_inequality_on_a_dense_grid():
     pieces = _Pieces(cert.ext)
     dense = np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 4000)])
     assert np.max(_largest(pieces, dense, cert.lambdas)) < 0
-    L = _lmi_matrix(cert.ext, cert.X, cert.lambdas, 1.0)
+    L = lmi_matrix(cert.ext, cert.X, cert.lambdas, 1.0)
     assert np.linalg.eigvalsh(L)[-1] < 0
     assert cert.max_eig() < 0
 

@@ -112,8 +112,8 @@ def test_explicit_reconstruction_matches_the_sdp_one(seed):
     reconstruction SDP, and the closed-form controller (central solution) reaches it: every
     variant's closed loop is certified there."""
     from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
-    from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                                  controller_from_lyapunov)
+    from drake_coop.linear import balance_states, balanced
+    from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_from_lyapunov
 
     G, _ = regular_plant(seed)
     Gb = balanced(G, balance_states([(G.A, G.B, G.C)]))
@@ -144,8 +144,8 @@ def test_projection_basis_lmi_is_the_omega_lmi(seed):
     returned Omega the normalized bounded-real matrix has largest eigenvalue -t, the SDP's margin,
     and its constraint matrix is far sparser."""
     from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
-    from drake_coop.synthesis.reconstruct import (_controller_lmi, _projection_data, balance_states, balanced,
-                                                  controller_explicit)
+    from drake_coop.linear import balance_states, balanced
+    from drake_coop.synthesis.reconstruct import _controller_lmi, _projection_data, controller_explicit
 
     G, _ = regular_plant(seed)
     p = plant_parts(balanced(G, balance_states([(G.A, G.B, G.C)])))

@@ -5,8 +5,8 @@ channels of a system; :func:`robust_performance` certifies robust performance by
 (2.26)/(3.42).
 """
 
-from drake_coop.iqc.analysis import (ExtendedSystem, RobustCertificate, RobustPerformance, extended_system,
-                                     robust_performance)
+from drake_coop.iqc.analysis import RobustPerformance, robust_performance
+from drake_coop.iqc.core import ExtendedSystem, RobustCertificate, extended_system
 from drake_coop.iqc.jspectral import (FactorizationError, JSpectralFactor, combined_factorization,
                                       j_spectral_factor, partition_margins, psi_plus)
 from drake_coop.iqc.delay import ConstantDelay, delay_envelope

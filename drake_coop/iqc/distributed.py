@@ -40,7 +40,8 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, GroupError
 from drake_coop.graphs.graph import as_adjacency, kron_expand
-from drake_coop.iqc.analysis import extended_system, robust_performance
+from drake_coop.iqc.analysis import robust_performance
+from drake_coop.iqc.core import extended_system
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.network.cooperative import CooperativeSystem

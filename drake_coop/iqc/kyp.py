@@ -5,7 +5,7 @@ The scaled-set LMI of :mod:`drake_coop.iqc.scaled` at a fixed level is
     L(X, lambda) = [[A'X + XA, XB], [B'X, 0]] + M(lambda) < 0,
     M(lambda) = M_0 + sum_k lambda_k M_k,
 
-on the extended system (A, B) (:func:`~drake_coop.iqc.analysis._lmi_matrix` with X = 0 is
+on the extended system (A, B) (:func:`~drake_coop.iqc.core.lmi_matrix` with X = 0 is
 M(lambda)). For Hurwitz A the strict KYP lemma makes it equivalent to the frequency-domain
 inequality
 
@@ -28,7 +28,7 @@ linear in them at every frequency. So:
    (Willems 1971; A is Hurwitz), at which the perturbed L is <= 0 by its Schur complement; the
    LMI itself then holds with margin min(e1, e2).
 
-The result is a :class:`~drake_coop.iqc.analysis.RobustCertificate` re-verified by eigenvalues
+The result is a :class:`~drake_coop.iqc.core.RobustCertificate` re-verified by eigenvalues
 like every other; steps 1-3 only find it. Storage with a sign constraint (X >= 0, hard IQCs
 without a norm bound) is not what the KYP lemma gives: those problems keep the LMI.
 """
@@ -36,18 +36,17 @@ without a norm bound) is not what the KYP lemma gives: those problems keep the L
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
 from drake_coop.errors import DimensionError, InfeasibleError
-from drake_coop.iqc.analysis import LAMBDA_MIN, ExtendedSystem, RobustCertificate, _clip_lambdas, _lmi_matrix
+from drake_coop.iqc.core import LAMBDA_MIN, ExtendedSystem, RobustCertificate, lmi_matrix
 from drake_coop.lmi import LmiProblem
 from drake_coop.lmi.affine import AffineMatrix
 
-__all__ = ["kyp_margin", "kyp_scaled_margin", "frequency_grid", "KYP_ROUNDS", "KYP_MARGIN"]
+__all__ = ["kyp_margin", "frequency_grid", "KYP_ROUNDS", "KYP_MARGIN", "LMI_FALLBACK_STATES", "NORM_BOUND_CAP"]
 
 #: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
 KYP_ROUNDS = 12
@@ -91,12 +90,12 @@ class _Pieces:
         n, m = ext.B.shape
         self.n, self.m = n, m
         zero = np.zeros(len(ext.atoms))
-        self.M0 = _lmi_matrix(ext, np.zeros((n, n)), zero, 1.0)  # M(0): the constant part
+        self.M0 = lmi_matrix(ext, np.zeros((n, n)), zero, 1.0)  # M(0): the constant part
         self.Mk = []
         for k in range(len(ext.atoms)):
             e = np.zeros(len(ext.atoms))
             e[k] = 1.0
-            self.Mk.append(_lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
+            self.Mk.append(lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
         # the margin: t I on the inequality (the Popov function of M + t W). The LMI's own margin
         # t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets its tolerance
         # long before the margins of ~1e-9 near the least level (Table 2.4 row 1's lumped loop: 0.1811
@@ -269,7 +268,7 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     eigenvalue on a dense grid and, when there are none, the Hamiltonian's crossings (with the
     midpoints between them). Returns ``(t, lambdas, X)``: ``t`` the grid's largest margin
     (absolute, ``Phi + t I``; <= 1; NaN when an SDP failed) and ``X`` a storage at which
-    :class:`~drake_coop.iqc.analysis.RobustCertificate` verifies, or None (``t < margin``, or
+    :class:`~drake_coop.iqc.core.RobustCertificate` verifies, or None (``t < margin``, or
     no verified storage was found in ``KYP_ROUNDS`` rounds). ``omegas`` is the starting grid
     (default :func:`frequency_grid`); the final one is appended to ``grid_out`` when given (a
     search over levels of one system passes it on: the cuts found at one level are the
@@ -333,44 +332,3 @@ def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=Non
         if RobustCertificate(ext, X, lam, 1.0, lmi_level=1.0).verify():
             return t, lam, X, grid
     return t, lam, None, grid
-
-
-def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
-                      unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
-                      economize: float | None = None):
-    """:func:`drake_coop.iqc.scaled.scaled_margin` by :func:`kyp_margin`: ``(t - margin, witness)``
-    at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
-    ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
-    the same list to every level). ``economize``: see :func:`kyp_margin`."""
-    from drake_coop.iqc.analysis import extended_system
-    from drake_coop.iqc.scaled import level_scaled
-
-    tb = time.perf_counter()
-    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
-    ext_s = level_scaled(ext, gamma, unit_rows)
-    if stats is not None:
-        stats["build"] += time.perf_counter() - tb
-    found = []
-    t, lam, X = kyp_margin(ext_s, options=options, margin=margin, stats=stats, grid_out=found,
-                           omegas=grid[0] if grid else None, economize=economize)
-    if grid is not None:
-        grid[:] = found
-    w = None
-    if X is not None:
-        lam = _clip_lambdas(ext_s, lam)
-        cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
-        w = (cert, lam, ext_s) if cert.verify() else None
-    if (w is None and economize is None and math.isfinite(t) and t >= margin
-            and ext_s.n_states <= LMI_FALLBACK_STATES):
-        # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
-        from drake_coop.iqc.scaled import scaled_margin
-
-        t_lmi, w = scaled_margin(system, uncertainty, performance, gamma, options=options, unit_rows=unit_rows,
-                                 stats=stats)
-        if w is not None and stats is not None:
-            stats["kyp_fallbacks"] = stats.get("kyp_fallbacks", 0) + 1
-    if history is not None:
-        history.append({"gamma": gamma, "feasible": w is not None, "margin": t,
-                        "lambdas": None if lam is None else np.asarray(lam).tolist(), "method": "kyp",
-                        "economical": economize is not None})
-    return (t - margin if math.isfinite(t) else math.nan), w

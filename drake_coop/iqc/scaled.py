@@ -3,7 +3,7 @@
 performance outputs over gamma; the least certified gamma is searched by feasibility LMIs
 (bisection), by their largest margin (:func:`scaled_margin_search`), or by the best performance
 level at a fixed uncertainty scale (:func:`scaled_level_search`). Every returned level carries a
-re-verified :class:`~drake_coop.iqc.analysis.RobustCertificate`.
+re-verified :class:`~drake_coop.iqc.core.RobustCertificate`.
 """
 
 from __future__ import annotations
@@ -14,11 +14,14 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
-from drake_coop.iqc.analysis import ExtendedSystem, RobustCertificate, _build, _clip_lambdas, extended_system
+from drake_coop.iqc.core import RobustCertificate, build_lmi, clip_lambdas, extended_system, level_scaled
+from drake_coop.iqc.kyp import KYP_MARGIN, LMI_FALLBACK_STATES, NORM_BOUND_CAP, kyp_margin
+from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
 
-__all__ = ["scaled_feasible", "scaled_margin", "scaled_margin_search", "scaled_probe", "scaled_level_search",
-           "level_scaled", "auto_search", "synthesis_multipliers", "SECANT_MAX_STATES", "MARGIN_SEARCH_MARGIN"]
+__all__ = ["scaled_feasible", "scaled_margin", "kyp_scaled_margin", "scaled_margin_search", "scaled_probe",
+           "scaled_level_search", "auto_search", "synthesis_multipliers", "SECANT_MAX_STATES",
+           "MARGIN_SEARCH_MARGIN"]
 
 
 #: extended systems up to this many states use the secant search by default (measured here: a
@@ -45,16 +48,6 @@ def auto_search(n_states: int, x_psd: bool = False) -> str:
     return "secant" if n_states <= SECANT_MAX_STATES else "bisection"
 
 
-def level_scaled(ext: ExtendedSystem, gamma: float, unit_rows: int = 0) -> ExtendedSystem:
-    """(2.26) divided through: the performance outputs (but the last ``unit_rows``) over gamma."""
-    if not ext.n_z:
-        return ext
-    sc = np.ones(ext.C.shape[0])
-    sc[ext.C.shape[0] - ext.n_z:ext.C.shape[0] - unit_rows] = 1.0 / gamma
-    return ExtendedSystem(ext.A, ext.B, ext.C * sc[:, None], ext.D * sc[:, None], ext.n_d, ext.n_w, ext.n_z,
-                          ext.rows, ext.atoms)
-
-
 def _tally(stats, res):
     if stats is not None:
         stats["solve"] += res.solve_s
@@ -67,7 +60,7 @@ def _level_problem(system, uncertainty, performance, gamma, margin, x_psd, unit_
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
     ext_s = level_scaled(ext, gamma, unit_rows)
-    prob = _build(ext_s, 1.0, margin or 0.0, x_psd, margin_var=margin is None)
+    prob = build_lmi(ext_s, 1.0, margin or 0.0, x_psd, margin_var=margin is None)
     if stats is not None:
         stats["build"] += time.perf_counter() - tb
     return ext, ext_s, prob
@@ -85,7 +78,7 @@ def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=N
             history.append({"gamma": gamma, "feasible": False})
         return None
     _tally(stats, res)
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
+    lam = clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
     cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
     ok = cert.verify()
     if history is not None:
@@ -120,12 +113,50 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
         return math.nan, None
     _tally(stats, res)
     t = float(res.values["t"])
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
+    lam = clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
     cert = RobustCertificate(ext_s, res.values["X"], lam, gamma, lmi_level=1.0, x_psd=x_psd)
     ok = t >= margin and cert.verify()
     if history is not None:
         history.append({"gamma": gamma, "feasible": ok, "margin": t, "lambdas": lam.tolist()})
     return t - margin, ((cert, lam, ext_s) if ok else None)
+
+
+def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
+                      unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
+                      economize: float | None = None):
+    """:func:`scaled_margin` by :func:`drake_coop.iqc.kyp.kyp_margin`: ``(t - margin, witness)``
+    at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
+    ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
+    the same list to every level). ``economize``: see :func:`~drake_coop.iqc.kyp.kyp_margin`.
+    Where the grid says feasible but no Riccati storage verified, the LMI (:func:`scaled_margin`)
+    decides up to :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES` states."""
+    tb = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
+    ext_s = level_scaled(ext, gamma, unit_rows)
+    if stats is not None:
+        stats["build"] += time.perf_counter() - tb
+    found = []
+    t, lam, X = kyp_margin(ext_s, options=options, margin=margin, stats=stats, grid_out=found,
+                           omegas=grid[0] if grid else None, economize=economize)
+    if grid is not None:
+        grid[:] = found
+    w = None
+    if X is not None:
+        lam = clip_lambdas(ext_s, lam)
+        cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
+        w = (cert, lam, ext_s) if cert.verify() else None
+    if (w is None and economize is None and math.isfinite(t) and t >= margin
+            and ext_s.n_states <= LMI_FALLBACK_STATES):
+        # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
+        t_lmi, w = scaled_margin(system, uncertainty, performance, gamma, options=options, unit_rows=unit_rows,
+                                 stats=stats)
+        if w is not None and stats is not None:
+            stats["kyp_fallbacks"] = stats.get("kyp_fallbacks", 0) + 1
+    if history is not None:
+        history.append({"gamma": gamma, "feasible": w is not None, "margin": t,
+                        "lambdas": None if lam is None else np.asarray(lam).tolist(), "method": "kyp",
+                        "economical": economize is not None})
+    return (t - margin if math.isfinite(t) else math.nan), w
 
 
 def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
@@ -134,13 +165,11 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
                          gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
-    ``kyp`` over :func:`drake_coop.iqc.kyp.kyp_scaled_margin`, the same LMI solved in the
+    ``kyp`` over :func:`kyp_scaled_margin`, the same LMI solved in the
     frequency domain."""
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
-    from drake_coop.iqc.kyp import KYP_MARGIN, kyp_scaled_margin
-
     grid = []     # the KYP search's frequency grid, grown over the levels
     margins = {}  # and the largest margin found at each level
 
@@ -174,7 +203,7 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
     because ``|z|^2 / t >= |z|^2 / scale^2`` (re-verified numerically, as always)."""
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / scale)
-    prob = _build(ext, None, margin, x_psd, unit_rows)
+    prob = build_lmi(ext, None, margin, x_psd, unit_rows)
     if stats is not None:
         stats["build"] += time.perf_counter() - tb
     try:
@@ -202,7 +231,7 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
                             unit_rows=unit_rows, stats=stats, history=history)
         return g, w
     ext_s = level_scaled(ext, scale, unit_rows)
-    lam = _clip_lambdas(ext, [res.values[f"lambda{k}"] / t for k in range(len(ext.atoms))])
+    lam = clip_lambdas(ext, [res.values[f"lambda{k}"] / t for k in range(len(ext.atoms))])
     X = res.values["X"] / t
     cert = RobustCertificate(ext_s, 0.5 * (X + X.T), lam, scale, lmi_level=1.0, x_psd=x_psd)
     ok = cert.verify()
@@ -264,9 +293,6 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
     (:func:`~drake_coop.iqc.kyp.kyp_margin`, ``objective="norm_bound"`` at half the largest
     margin, one SDP on the largest margin's grid). No certificate is needed: the analysis of the
     next controller certifies."""
-    from drake_coop.iqc.kyp import KYP_MARGIN, LMI_FALLBACK_STATES, NORM_BOUND_CAP, kyp_margin
-    from drake_coop.synthesis.reconstruct import balance_states, balanced
-
     if system.n_states:  # a state similarity leaves the lambdas feasible; unbalanced, clarabel's optimum
         # was off (the F-16 K_nom loop at Mach 0.6: lambda_1 = 2e-5 raw, 0.068 balanced)
         system = balanced(system, balance_states([(system.A, system.B, system.C)]))
@@ -284,8 +310,8 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
             return None
         _, lam, _ = kyp_margin(ext_s, options=options, economize=t, objective="norm_bound", omegas=grid[0],
                                max_rounds=1)
-        return None if lam is None else _clip_lambdas(ext_s, lam)
-    prob = _build(ext_s, 1.0, margin, False, unit_rows)
+        return None if lam is None else clip_lambdas(ext_s, lam)
+    prob = build_lmi(ext_s, 1.0, margin, False, unit_rows)
     obj = None
     C, D = ext_s.C, ext_s.D
     for k, (sl, at) in enumerate(zip(ext_s.rows, ext_s.atoms)):
@@ -300,4 +326,4 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
         res = prob.solve(options)
     except InfeasibleError:
         return None
-    return _clip_lambdas(ext_s, [res.values[f"lambda{k}"] for k in range(len(ext_s.atoms))])
+    return clip_lambdas(ext_s, [res.values[f"lambda{k}"] for k in range(len(ext_s.atoms))])

@@ -39,7 +39,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc.multiplier import Multiplier
-from drake_coop.iqc.zames_falb import _siso_stable
+from drake_coop.iqc.zames_falb import stable_siso
 from drake_coop.linear.norms import hinf_peak
 from drake_coop.linear.statespace import StateSpace
 
@@ -71,7 +71,7 @@ def commutator_bound(H: StateSpace | None, rate_bound: float) -> float:
     >>> round(commutator_bound(None, 1.0), 6)   # H = 1/(s + 1): 1 - exp(-2)
     0.864665
     """
-    H = _siso_stable(H, "commutator_bound")
+    H = stable_siso(H, "commutator_bound")
     d = _positive_real("rate_bound", rate_bound, "commutator_bound", allow_zero=True)
     if d == 0.0 or H.n_states == 0:
         return 0.0
@@ -130,7 +130,7 @@ class SlowlyVarying(Multiplier):
         owner = "SlowlyVarying"
         self._rate = _positive_real("rate_bound", rate_bound, owner, allow_zero=True)
         self._nu = _positive_real("nu", nu, owner)
-        self._H = _siso_stable(H, owner)
+        self._H = stable_siso(H, owner)
         self._phi_min = commutator_bound(self._H, self._rate)
         if phi is None:
             self._phi = self._phi_min

@@ -31,7 +31,7 @@ from drake_coop.errors import DimensionError, StabilityError
 from drake_coop.iqc.multiplier import Multiplier
 from drake_coop.linear.statespace import StateSpace
 
-__all__ = ["ZamesFalb", "impulse_l1", "default_filter"]
+__all__ = ["ZamesFalb", "impulse_l1", "default_filter", "stable_siso"]
 
 _L1_TOL = 1e-6
 _MAX_SAMPLES = 1_000_000
@@ -42,8 +42,29 @@ def default_filter() -> StateSpace:
     return StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], name="H")
 
 
-def _siso_stable(H, owner: str) -> StateSpace:
-    """``H`` (None: the default filter) checked to be a stable SISO StateSpace."""
+def stable_siso(H, owner: str) -> StateSpace:
+    """``H`` checked to be a stable SISO StateSpace (the filter of a Zames-Falb or slowly-varying
+    multiplier).
+
+    Parameters
+    ----------
+    H : StateSpace or None
+        None gives :func:`default_filter`.
+    owner : str
+        Named in the error messages.
+
+    Returns
+    -------
+    StateSpace
+        A copy of H (named ``"H"`` when it has no name).
+
+    Raises
+    ------
+    DimensionError
+        If H is not a SISO StateSpace.
+    StabilityError
+        If H is not stable.
+    """
     if H is None:
         return default_filter()
     if not isinstance(H, StateSpace):
@@ -129,7 +150,7 @@ def impulse_l1(H: StateSpace) -> tuple[float, str]:
     >>> impulse_l1(default_filter())
     (1.0, 'exact')
     """
-    H = _siso_stable(H, "impulse_l1")
+    H = stable_siso(H, "impulse_l1")
     D = float(H.D[0, 0])
     dc = float(np.real(H.evaluate(0.0))[0, 0])
     if H.n_states == 0:
@@ -183,7 +204,7 @@ class ZamesFalb(Multiplier):
 
     def __init__(self, H: StateSpace | None = None):
         owner = "ZamesFalb"
-        self._H = _siso_stable(H, owner)
+        self._H = stable_siso(H, owner)
         dc = float(np.real(self._H.evaluate(0.0))[0, 0])
         if abs(dc) > 1.0 + 1e-12:
             raise DimensionError(f"{owner}: the filter needs ||h||_1 <= 1, but |H(0)| = {abs(dc):.6g} > 1 "

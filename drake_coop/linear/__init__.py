@@ -1,11 +1,12 @@
-"""Linear systems with named signal groups, interconnections, norms and grid LPV models."""
+"""Linear systems with named signal groups, interconnections, norms, grid LPV models and state balancing."""
 
 from drake_coop.linear.statespace import StateSpace, append, connect, feedback, series, static_gain
 from drake_coop.linear.norms import HinfNorm, h2_norm, hinf_norm, hinf_peak, sigma_max
 from drake_coop.linear.lpv import GridLPV, Parameter
+from drake_coop.linear.balance import balance_states, balanced
 
 __all__ = [
     "StateSpace", "append", "connect", "feedback", "series", "static_gain",
     "HinfNorm", "h2_norm", "hinf_norm", "hinf_peak", "sigma_max",
-    "GridLPV", "Parameter",
+    "GridLPV", "Parameter", "balance_states", "balanced",
 ]

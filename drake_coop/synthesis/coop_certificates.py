@@ -6,7 +6,7 @@ independent lumped IQC cross-check.
 Summed over agents, with ``|w|^2 = |A_bb z|^2 <= kappa^2 |z|^2``, the per-agent dissipation
 inequalities (supply ``|w1|^2 - |z1|^2 / gamma^2 + |w|^2 - kappa^2 |z|^2``) certify the lumped
 LMI at the same gamma with block-diagonal storage and the agents' lambdas;
-:meth:`~drake_coop.iqc.analysis.RobustCertificate.verify` re-checks it on the assembled loop.
+:meth:`~drake_coop.iqc.core.RobustCertificate.verify` re-checks it on the assembled loop.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ import math
 
 import numpy as np
 
-from drake_coop.iqc.analysis import RobustCertificate, _storage_psd, extended_system
-from drake_coop.iqc.scaled import level_scaled, scaled_margin
+from drake_coop.iqc.core import RobustCertificate, extended_system, level_scaled, storage_psd
+from drake_coop.iqc.scaled import scaled_margin
 from drake_coop.iqc.distributed import StackedUncertainty
+from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
 from drake_coop.synthesis.cooperative import FAST, _coop, _flat, _points
-from drake_coop.synthesis.reconstruct import balance_states, balanced
 
 __all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound"]
 
@@ -56,7 +56,7 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
         # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
         # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
         # ~100 s per refused level on row 4 (SCS "solved inaccurate")
-        _, w = scaled_margin(H, unc, ("p", "q"), gamma, options=options or FAST, x_psd=_storage_psd(H, unc),
+        _, w = scaled_margin(H, unc, ("p", "q"), gamma, options=options or FAST, x_psd=storage_psd(H, unc),
                              unit_rows=1)
         c = w[0] if w is not None else None
         if c is None:

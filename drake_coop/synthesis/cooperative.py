@@ -84,9 +84,11 @@ import numpy as np
 from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError
 from drake_coop.graphs.graph import as_adjacency
 from drake_coop.iqc import ConstantDelay, NormBound, SlowlyVarying, Uncertainty
-from drake_coop.iqc.analysis import RobustPerformance, _named, _storage_psd, extended_system
+from drake_coop.iqc.analysis import RobustPerformance
+from drake_coop.iqc.core import extended_system, named_lambdas, storage_psd
 from drake_coop.iqc.scaled import scaled_feasible
 from drake_coop.iqc.distributed import StackedUncertainty, kappa as kappa_of
+from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
@@ -94,7 +96,6 @@ from drake_coop.lmi.bisection import bisect_from
 from drake_coop.network.cooperative import CooperativeSystem
 from drake_coop.parallel import as_executor
 from drake_coop.plants.f16_weights import F16_WEIGHTS
-from drake_coop.synthesis.reconstruct import balance_states, balanced
 from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
 __all__ = ["CooperativeDesign", "inner_loop", "cooperative_agent", "edge_uncertainty", "edge_weights", "g_group",
@@ -366,7 +367,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     and 11.3 s against bisection's 14 and 4.6 s from a cold bracket)."""
     from drake_coop.iqc.scaled import MARGIN_SEARCH_MARGIN, auto_search, scaled_level_search, scaled_margin_search
 
-    x_psd = _storage_psd(H, unc)
+    x_psd = storage_psd(H, unc)
     if search == "auto":
         search = auto_search(extended_system(H, unc, ("p", "q")).A.shape[0], x_psd)
     options = FAST if options is None else options
@@ -409,7 +410,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                  f"got {search!r}")
     except InfeasibleError:
         return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0, history)
-    return RobustPerformance(out.upper, _named(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],
+    return RobustPerformance(out.upper, named_lambdas(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],
                              "", len(history), history)
 
 

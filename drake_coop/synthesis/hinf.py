@@ -48,13 +48,13 @@ from drake_coop.errors import CertificateError, DimensionError, InfeasibleError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate
-from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                              controller_explicit, controller_from_lyapunov)
+from drake_coop.linear.balance import balance_states, balanced
+from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_explicit, controller_from_lyapunov
 from drake_coop.synthesis.riccati import (contragredient, diagonal_storage, is_regular, plant_sides, riccati_level,
                                           riccati_pt)
 
 __all__ = ["hinf_synthesis", "HinfSynthesis", "PlantParts", "plant_parts", "add_elimination_lmis",
-           "closed_loop_lyapunov", "controller_from_lyapunov", "certify_closed_loop"]
+           "closed_loop_lyapunov", "controller_from_lyapunov", "certify_closed_loop", "restore_d22"]
 
 
 @dataclass(frozen=True)
@@ -142,8 +142,21 @@ def closed_loop_lyapunov(R: np.ndarray, S: np.ndarray, M: np.ndarray | None = No
     return 0.5 * (X + X.T)
 
 
-def _restore_d22(Ak, Bk, Ck, Dk, D22):
-    """Controller for the plant with D22 from the one designed on ``y0 = y - D22 u``."""
+def restore_d22(Ak, Bk, Ck, Dk, D22):
+    """The controller for the plant with ``D22`` from the one designed on ``y0 = y - D22 u``.
+
+    Parameters
+    ----------
+    Ak, Bk, Ck, Dk : numpy.ndarray
+        The controller designed for the plant without ``D22``.
+    D22 : numpy.ndarray
+        The plant's feedthrough from u to y.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Ak, Bk, Ck, Dk)`` of the same controller in the loop with ``D22``.
+    """
     if not np.any(D22):
         return Ak, Bk, Ck, Dk
     Mi = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ D22)
@@ -431,7 +444,7 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
         else:
             continue
         t3 = time.perf_counter()
-        Ak, Bk, Ck, Dk = _restore_d22(Ak, Bk, Ck, Dk, p0.D22)
+        Ak, Bk, Ck, Dk = restore_d22(Ak, Bk, Ck, Dk, p0.D22)
         K = StateSpace(Ak, Bk, Ck, Dk, inputs=[(g, G.outputs[g]) for g in ny_names],
                        outputs=[(g, G.inputs[g]) for g in nu_names], name=name)
         cl_w = Gw.lft_lower(K, inputs=u, outputs=y)  # exactly the closed loop, working coordinates

@@ -48,10 +48,10 @@ from drake_coop.linear.lpv import GridLPV, Parameter
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
 from drake_coop.lmi.hinf import RateCertificate
-from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, rate_vertices, solve_xy, solve_xy_storage, \
-    _restore_d22
-from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                              controller_from_lyapunov)
+from drake_coop.linear.balance import balance_states, balanced
+from drake_coop.synthesis.hinf import (closed_loop_lyapunov, plant_parts, rate_vertices, restore_d22, solve_xy,
+                                       solve_xy_storage)
+from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_from_lyapunov
 
 __all__ = ["lpv_synthesis", "LpvSynthesis", "RateCertificate", "polynomial_basis"]
 
@@ -215,7 +215,7 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
             except (InfeasibleError, CertificateError) as exc:
                 ok, last_exc = False, exc
                 break
-            Ak, Bk, Ck, Dk = _restore_d22(Ak, Bk, Ck, Dk, p.D22)
+            Ak, Bk, Ck, Dk = restore_d22(Ak, Bk, Ck, Dk, p.D22)
             K = StateSpace(Ak, Bk, Ck, Dk, inputs=[(g, ref.outputs[g]) for g in y_names],
                            outputs=[(g, ref.inputs[g]) for g in u_names], name=name)
             clb = Gb.lft_lower(K, inputs=u, outputs=y)

@@ -3,10 +3,10 @@
 Three measures, each an exact equivalence of the synthesis problem (none changes what is
 certified):
 
-* **State balancing** (:func:`balance_states`): a diagonal similarity ``x = T x_b`` with powers
-  of two (exact in floating point) that equalizes the row norms of ``[A B]`` and the column
-  norms of ``[A; C]``. The controller maps ``y -> u`` and does not depend on the plant's state
-  coordinates; the LMIs, which do, become far better scaled. On the F-16 weighted plant the LMI
+* **State balancing** (:func:`drake_coop.linear.balance_states`): a diagonal similarity
+  ``x = T x_b`` with powers of two (exact in floating point) that equalizes the row norms of
+  ``[A B]`` and the column norms of ``[A; C]``. The controller maps ``y -> u`` and does not
+  depend on the plant's state coordinates; the LMIs, which do, become far better scaled. On the F-16 weighted plant the LMI
   optimum of step 1 moved from 0.1188 (raw coordinates, interior-point solver stopping early) to
   0.0865, against the two-Riccati optimum 0.0854.
 * **Closed-loop LMI in normalized coordinates** (:func:`controller_from_lyapunov`): with
@@ -36,46 +36,8 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, SolveOptions, he, hinf_bound, sym_bmat
 from drake_coop.lmi.hinf import HinfCertificate, RateCertificate
 
-__all__ = ["balance_states", "balanced", "normalizing_root", "controller_explicit", "controller_from_lyapunov",
+__all__ = ["normalizing_root", "controller_explicit", "controller_from_lyapunov",
            "certify_closed_loop"]
-
-
-def balance_states(systems, iterations: int = 30) -> np.ndarray:
-    """Diagonal state scaling ``d`` (powers of two) for one or several realizations.
-
-    ``x = diag(d) x_b`` gives ``A_b = D^-1 A D``, ``B_b = D^-1 B``, ``C_b = C D``. With several
-    systems (grid points) the elementwise largest magnitudes are balanced, so one ``d`` serves
-    them all.
-
-    Examples
-    --------
-    >>> A = np.array([[-1.0, 1000.0], [0.0, -2.0]])
-    >>> d = balance_states([(A, np.ones((2, 1)), np.ones((1, 2)))])
-    >>> bool(np.abs(A[0, 1] * d[1] / d[0]) < 100)
-    True
-    """
-    A = np.max([np.abs(s[0]) for s in systems], axis=0)
-    B = np.max([np.abs(s[1]) for s in systems], axis=0)
-    C = np.max([np.abs(s[2]) for s in systems], axis=0)
-    n = A.shape[0]
-    d = np.ones(n)
-    off = A - np.diag(np.diag(A))
-    for _ in range(iterations):
-        Ab = off / d[:, None] * d[None, :]
-        r = np.sqrt((Ab**2).sum(1) + ((B / d[:, None]) ** 2).sum(1))
-        c = np.sqrt((Ab**2).sum(0) + ((C * d[None, :]) ** 2).sum(0))
-        ok = (r > 0) & (c > 0)
-        f = np.ones(n)
-        f[ok] = 2.0 ** np.round(0.5 * np.log2(r[ok] / c[ok]))
-        if np.all(f == 1.0):
-            break
-        d *= f
-    return d
-
-
-def balanced(G: StateSpace, d: np.ndarray) -> StateSpace:
-    """``G`` in the coordinates ``x = diag(d) x_b`` (exact for powers of two)."""
-    return G.copy(A=G.A / d[:, None] * d[None, :], B=G.B / d[:, None], C=G.C * d[None, :])
 
 
 def normalizing_root(X: np.ndarray):

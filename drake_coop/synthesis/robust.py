@@ -39,13 +39,13 @@ import numpy as np
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
 from drake_coop.iqc.scaled import synthesis_multipliers
+from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.statespace import StateSpace, append, connect
 from drake_coop.lmi import SolveOptions
 from drake_coop.synthesis.hinf import hinf_synthesis
 from drake_coop.synthesis.lpv import lpv_synthesis
-from drake_coop.synthesis.reconstruct import balance_states, balanced
 
 __all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze", "best_of"]
 
