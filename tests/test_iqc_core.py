@@ -200,3 +200,56 @@ def test_scaled_secant_search_matches_bisection_with_fewer_sdps(seed):
     assert len(sec.history) < len(bis.history)
     with pytest.raises(DimensionError):
         robust_performance(M, unc, ("w", "z"), scaled=True, search="golden")
+
+
+def _platoon():
+    """A heterogeneous platoon from the public API: three different agents (a fast and a slow lag,
+    a damped second-order one) reading their predecessor through the spatial input w, each with
+    an uncertainty channel on it (v = w, d entering the state)."""
+    from drake_coop.graphs import directed_path
+    from drake_coop.network import CooperativeSystem, add_uncertainty_channel
+
+    def agent(A, B, C):
+        A, B, C = np.atleast_2d(A), np.atleast_2d(B), np.atleast_2d(C)
+        return StateSpace(A, np.hstack([B, 0.5 * B]), np.vstack([C, C]), np.zeros((2, 2)),
+                          inputs={"w1": 1, "w": 1}, outputs={"z1": 1, "z": 1})
+
+    agents = [agent([[-1.0]], [[1.0]], [[1.0]]), agent([[-3.0]], [[2.0]], [[1.5]]),
+              agent([[0.0, 1.0], [-4.0, -2.0]], [[0.0], [1.0]], [[3.0, 0.5]])]
+    agents = [add_uncertainty_channel(G, Bd=0.3 * G.B[:, 1]) for G in agents]
+    return CooperativeSystem(agents, 0.5 * directed_path(3).adjacency)
+
+
+def test_cooperative_system_defaults_to_its_performance_groups():
+    """performance=None is the object's default: a CooperativeSystem's performance groups
+    (w1, z1; the spatial w, z are closed by the graph), a StateSpace's ("w", "z"); every IQC
+    entry point (fixed and scaled analysis, the scaled searches, the extended system, the
+    distributed analysis) takes it."""
+    from drake_coop.errors import GroupError
+    from drake_coop.iqc.distributed import distributed_robust_performance
+    from drake_coop.iqc.scaled import scaled_margin
+
+    coop = _platoon()
+    unc = Uncertainty(("d", "v"), [NormBound()])
+    assert coop.performance == ("w1", "z1")
+    res = robust_performance(coop, unc)
+    explicit = robust_performance(coop.lumped(), unc, ("w1", "z1"))
+    assert res.certificate.verify() and res.gamma == pytest.approx(explicit.gamma, rel=1e-9)
+    assert res.gamma >= hinf_norm(coop.lumped()["z1", "w1"])
+    ext = extended_system(coop, unc)
+    assert (ext.n_w, ext.n_z, ext.n_d) == (3, 3, 3)
+    sc = robust_performance(coop, unc, scaled=True, rel_tol=1e-3)
+    assert sc.certificate.verify() and math.isfinite(sc.gamma)
+    t, w = scaled_margin(coop, unc, None, 1.05 * sc.gamma)
+    assert w is not None and w[0].verify()
+    # a StateSpace keeps ("w", "z")
+    M = plant(0)
+    assert robust_performance(M, unc).gamma == pytest.approx(robust_performance(M, unc, ("w", "z")).gamma,
+                                                                rel=1e-9)
+    with pytest.raises(DimensionError, match="pair"):
+        robust_performance(M, unc, "w")
+    # the distributed analysis: the system's spatial groups by default, another pair refused
+    dist = distributed_robust_performance(coop, uncertainty_per_agent=unc)
+    assert dist.verify() and len(dist.agents) == 3
+    with pytest.raises(GroupError, match="spatial"):
+        distributed_robust_performance(coop, uncertainty_per_agent=unc, spatial=("w1", "z1"))

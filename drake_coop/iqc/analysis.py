@@ -22,11 +22,11 @@ import time
 from dataclasses import dataclass, field
 
 from drake_coop.errors import CertificateError, DimensionError
-from drake_coop.iqc.core import (RobustCertificate, build_lmi, clip_lambdas, extended_system, named_lambdas,
+from drake_coop.iqc.certificate import RobustCertificate
+from drake_coop.iqc.core import (analysed_system, build_lmi, clip_lambdas, extended_system, named_lambdas,
                                  storage_psd)
 from drake_coop.iqc.scaled import auto_search, scaled_feasible, scaled_level_search, scaled_margin_search
 from drake_coop.iqc.uncertainty import Uncertainty
-from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
 from drake_coop.lmi.bisection import bisect_from
 
@@ -57,7 +57,7 @@ class RobustPerformance:
                 "certificate_max_eig": self.certificate.max_eig(), "solves": len(self.history) or 1}
 
 
-def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance=("w", "z"), *,
+def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
                        backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
                        search: str = "auto", start: float | None = None) -> RobustPerformance:
@@ -70,6 +70,12 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
         Stable, with the uncertainty groups of ``uncertainty`` and the performance groups; a
         cooperative system is analysed through its lumped model (family names such as ``"d"``
         for ``d[1] .. d[N]`` select the stacked channels).
+    uncertainty : Uncertainty
+        The channel ``d <- v`` and its multipliers.
+    performance : (str, str), optional
+        ``(w, z)``, the performance input and output groups. None (default): the object's own,
+        ``system.performance`` of a CooperativeSystem (normally ``("w1", "z1")``) and
+        ``("w", "z")`` for a StateSpace (:func:`~drake_coop.iqc.core.analysed_system`).
     scaled : bool
         False: fixed uncertainty set, gamma^2 minimized directly. True: the scaled set of (2.20),
         bisection on gamma (``rel_tol``).
@@ -85,8 +91,7 @@ def robust_performance(system: StateSpace, uncertainty: Uncertainty, performance
     start : float, optional
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
     """
-    if not isinstance(system, StateSpace) and hasattr(system, "lumped"):
-        system = system.lumped()  # a CooperativeSystem: analyse its lumped model F_L(S, A kron I)
+    system, performance = analysed_system(system, performance)  # a CooperativeSystem: its lumped model
     x_psd = storage_psd(system, uncertainty)
     t0 = time.perf_counter()
     history = []

@@ -1,4 +1,4 @@
-"""The IQC core: the extended system (2.21)/(3.37), its LMI (2.26)/(3.42) and the certificate.
+"""The IQC core: the extended system (2.21)/(3.37) and its LMI (2.26)/(3.42).
 
 For ``M`` with the uncertainty channel ``d -> v`` and the performance channel ``w -> z``, and the
 multipliers ``Pi_k = Psi_k^* P_k Psi_k`` of an :class:`~drake_coop.iqc.uncertainty.Uncertainty`,
@@ -12,9 +12,9 @@ the extended system ``H`` (:func:`extended_system`) has the states ``[x; x_psi]`
 certifies ``||F_u(M, Delta)|| < gamma`` for every Delta satisfying the IQCs, under one of two
 theorems (:func:`storage_psd` says which): with a norm-bound multiplier weighted ``lambda_1 > 0``
 the combined multiplier has ``Pi_11 > 0`` and ``Pi_22 < 0`` and X needs no sign (Seiler 2015);
-without one, only hard IQCs and ``X >= 0``. :class:`RobustCertificate` holds ``(X, lambda,
-gamma)`` on an extended system and :meth:`RobustCertificate.verify` re-checks the LMI by its
-eigenvalues.
+without one, only hard IQCs and ``X >= 0``. :class:`~drake_coop.iqc.certificate.RobustCertificate`
+holds ``(X, lambda, gamma)`` on an extended system and re-checks the LMI and the theorem's
+conditions.
 
 The front end is :func:`drake_coop.iqc.analysis.robust_performance`; the scaled-set searches
 (:mod:`drake_coop.iqc.scaled`) and the frequency-domain solver (:mod:`drake_coop.iqc.kyp`) build
@@ -23,7 +23,7 @@ on this module.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,12 +31,51 @@ from drake_coop.errors import DimensionError, StabilityError
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, he, sym_bmat
+from drake_coop.network.cooperative import CooperativeSystem
 
-__all__ = ["LAMBDA_MIN", "ExtendedSystem", "extended_system", "level_scaled", "lmi_matrix", "build_lmi",
-           "clip_lambdas", "named_lambdas", "storage_psd", "RobustCertificate"]
+__all__ = ["LAMBDA_MIN", "DEFAULT_PERFORMANCE", "analysed_system", "ExtendedSystem", "extended_system",
+           "level_scaled", "lmi_matrix", "build_lmi", "clip_lambdas", "named_lambdas", "storage_psd"]
 
 #: The lower bound on the multiplier weights that must stay strictly positive (the norm bound's).
 LAMBDA_MIN = 1e-6
+
+#: The performance channel ``(w, z)`` of a StateSpace when none is given.
+DEFAULT_PERFORMANCE = ("w", "z")
+
+
+def analysed_system(system, performance=None) -> tuple[StateSpace, tuple]:
+    """The StateSpace an analysis works on and its performance channel.
+
+    Parameters
+    ----------
+    system : StateSpace or CooperativeSystem
+        A cooperative system is analysed through its lumped model ``F_L(S, A kron I)``.
+    performance : (str, str), optional
+        ``(w, z)``. None: the object's default, the performance groups of a CooperativeSystem
+        (``system.performance``, normally ``("w1", "z1")``; the lumped model keeps them as the
+        families ``w1[i]``, ``z1[i]``) and :data:`DEFAULT_PERFORMANCE` ``("w", "z")`` for a StateSpace.
+
+    Returns
+    -------
+    (StateSpace, (str, str))
+
+    Raises
+    ------
+    DimensionError
+        If ``system`` is neither, or ``performance`` is not a pair of group names.
+    """
+    if isinstance(system, CooperativeSystem):
+        default, system = tuple(system.performance), system.lumped()
+    elif isinstance(system, StateSpace):
+        default = DEFAULT_PERFORMANCE
+    else:
+        raise DimensionError(f"IQC analysis: the system must be a StateSpace or a CooperativeSystem, got "
+                             f"{type(system).__name__}")
+    if performance is None:
+        return system, default
+    if isinstance(performance, str) or len(tuple(performance)) != 2:
+        raise DimensionError(f"IQC analysis: performance must be a pair (w_group, z_group), got {performance!r}")
+    return system, tuple(str(g) for g in performance)
 
 
 @dataclass
@@ -86,18 +125,20 @@ def _channel(system: StateSpace, uncertainty: Uncertainty, performance):
         D[np.ix_(z_idx, d_idx)], D[np.ix_(z_idx, w_idx)]
 
 
-def extended_system(system: StateSpace, uncertainty: Uncertainty, performance=("w", "z"),
+def extended_system(system: StateSpace, uncertainty: Uncertainty, performance=None,
                     v_scale: float = 1.0) -> ExtendedSystem:
     """The extended system (2.21)/(3.37) of ``system`` with the filters of ``uncertainty``.
 
     Parameters
     ----------
-    system : StateSpace
-        With the channel groups of ``uncertainty`` and the performance groups.
+    system : StateSpace or CooperativeSystem
+        With the channel groups of ``uncertainty`` and the performance groups (a cooperative
+        system: its lumped model).
     uncertainty : Uncertainty
         The channel ``d <- v`` and its multipliers.
-    performance : (str, str)
-        ``(w, z)``: the performance input and output groups.
+    performance : (str, str), optional
+        ``(w, z)``: the performance input and output groups; None: the object's default
+        (:func:`analysed_system`).
     v_scale : float
         Multiplies v before the filters (``1 / gamma`` for the scaled set (2.20)).
 
@@ -113,6 +154,7 @@ def extended_system(system: StateSpace, uncertainty: Uncertainty, performance=("
     >>> ext.n_states, ext.n_d, ext.n_w, ext.n_z
     (1, 1, 1, 1)
     """
+    system, performance = analysed_system(system, performance)
     A, Bd, Bw, Cv, Cz, Dvd, Dvw, Dzd, Dzw = _channel(system, uncertainty, performance)
     n, nd, nw = A.shape[0], Bd.shape[1], Bw.shape[1]
     nv, nz = Cv.shape[0], Cz.shape[0]
@@ -309,51 +351,3 @@ def storage_psd(system: StateSpace, uncertainty: Uncertainty) -> bool:
         raise DimensionError(f"robust_performance: the soft IQCs {soft} need a NormBound multiplier beside them "
                              "(lambda_1 > 0 gives Pi_11 > 0)")
     return True
-
-
-@dataclass
-class RobustCertificate:
-    """Storage X, multiplier weights and level on an extended system; :meth:`verify` re-checks.
-
-    Attributes
-    ----------
-    ext : ExtendedSystem
-        The system the LMI is written for.
-    X : numpy.ndarray
-        Storage.
-    lambdas : numpy.ndarray
-        One weight per atom of ``ext``.
-    gamma : float
-        The certified level.
-    lmi_level : float, optional
-        For the scaled notion the extended system already carries ``v / gamma`` and
-        ``z / gamma`` (2.26) and the LMI is checked at level one; None: the LMI level is gamma.
-    x_psd : bool
-        ``X >= 0`` is part of the certificate (hard IQCs without a norm bound).
-    """
-
-    ext: ExtendedSystem = field(repr=False)
-    X: np.ndarray = field(repr=False)
-    lambdas: np.ndarray
-    gamma: float
-    lmi_level: float | None = None
-    x_psd: bool = False
-
-    def matrix(self) -> np.ndarray:
-        """The LMI matrix at the certificate (:func:`lmi_matrix`)."""
-        level = self.gamma if self.lmi_level is None else self.lmi_level
-        return lmi_matrix(self.ext, self.X, self.lambdas, level**2)
-
-    def max_eig(self) -> float:
-        """The largest eigenvalue of the LMI matrix (negative: the LMI holds)."""
-        return float(np.linalg.eigvalsh(self.matrix())[-1])
-
-    def verify(self) -> bool:
-        """LMI strictly negative, every lambda >= 0, the positive ones (norm bound) > 0, and the
-        extended system stable (M and every filter Hurwitz)."""
-        lam_ok = all(l >= 0 for l in self.lambdas) and all(
-            l > 0 for l, a in zip(self.lambdas, self.ext.atoms) if a.requires_positive)
-        stable = bool(np.all(np.linalg.eigvals(self.ext.A).real < 0)) if self.ext.n_states else True
-        x_ok = (not self.x_psd) or (np.linalg.eigvalsh(0.5 * (self.X + self.X.T)).min() >= 0 if self.X.size else True)
-        return bool(lam_ok and stable and x_ok and self.max_eig() < 0)
-

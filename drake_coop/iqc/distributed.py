@@ -42,7 +42,7 @@ from drake_coop.errors import DimensionError, GroupError
 from drake_coop.graphs.graph import as_adjacency, kron_expand
 from drake_coop.iqc.analysis import robust_performance
 from drake_coop.iqc.core import extended_system
-from drake_coop.iqc.uncertainty import Uncertainty
+from drake_coop.iqc.uncertainty import StackedUncertainty, Uncertainty
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.network.cooperative import CooperativeSystem
 from drake_coop.parallel import as_executor
@@ -135,8 +135,12 @@ def _agents_of(coop_or_agents, adjacency, spatial):
     if isinstance(coop_or_agents, CooperativeSystem):
         agents = list(coop_or_agents.agents)
         A = coop_or_agents.adjacency if adjacency is None else as_adjacency(adjacency)
+        if spatial is not None and tuple(spatial) != tuple(coop_or_agents.spatial):
+            raise GroupError(f"spatial={tuple(spatial)} differs from the cooperative system's spatial groups "
+                             f"{tuple(coop_or_agents.spatial)}, through which its graph couples the agents")
         spatial = coop_or_agents.spatial
     else:
+        spatial = ("w", "z") if spatial is None else spatial
         agents = list(coop_or_agents)
         if adjacency is None:
             raise DimensionError("give the adjacency matrix with a list of agents")
@@ -258,7 +262,7 @@ class DistributedResult:
 
 
 def distributed_robust_performance(coop_or_agents, adjacency=None, uncertainty_per_agent=None, *, executor=None,
-                                   scaled: bool = False, options=None, spatial=("w", "z")) -> DistributedResult:
+                                   scaled: bool = False, options=None, spatial=None) -> DistributedResult:
     """Distributed robust performance (2.33)-(2.39): one certified IQC analysis per agent.
 
     Parameters
@@ -276,6 +280,10 @@ def distributed_robust_performance(coop_or_agents, adjacency=None, uncertainty_p
     scaled : bool
         The notion of robust performance per agent (:func:`robust_performance`); with True the
         gains ``g_i`` need a second, fixed-set analysis per agent. ``options``: SolveOptions.
+    spatial : (str, str), optional
+        The spatial groups ``(w, z)`` each agent is analysed on. None (default): the object's
+        own, ``coop.spatial`` of a CooperativeSystem (a different pair is refused) and
+        ``("w", "z")`` for a list of agents.
 
     Returns
     -------
@@ -353,37 +361,6 @@ def lumped_interconnected(agents, adjacency=None, d: str = "d", v: str = "v", w:
     H = aug.lft_lower(kron_expand(A, n_z), inputs=[f"{w}[{k}]" for k in range(1, N + 1)],
                       outputs=[f"{z}[{k}]" for k in range(1, N + 1)])  # NotWellPosedError if I - A_bb D_zw singular
     return H.copy(name="lumped interconnection")
-
-
-class StackedUncertainty(Uncertainty):
-    """Block-diagonal uncertainty ``diag(Delta_1, ..., Delta_N)`` on a stacked channel, each block
-    with its own multipliers (agents with different delays, say); atoms are named ``name@i``.
-
-    Every block must contain a norm-bound multiplier, or none may (then only hard IQCs, with
-    ``X >= 0``): a norm bound on some blocks only would not give the whole channel ``Pi_11 > 0``.
-    """
-
-    def __init__(self, blocks, channel=("d", "v")):
-        blocks = [(u, int(nv), int(nd)) for u, nv, nd in blocks]
-        super().__init__(channel, [m for u, _, _ in blocks for m in u.multipliers])
-        has_nb = [any(m.requires_positive for m in u.multipliers) for u, _, _ in blocks]
-        if any(has_nb) and not all(has_nb):
-            raise DimensionError(f"StackedUncertainty: blocks {[k + 1 for k, h in enumerate(has_nb) if not h]} have "
-                                 "no NormBound while others do; give every block a NormBound or none (hard IQCs only)")
-        self.blocks = blocks
-
-    def atoms(self, n_v: int, n_d: int):
-        tv, td = sum(b[1] for b in self.blocks), sum(b[2] for b in self.blocks)
-        if (n_v, n_d) != (tv, td):
-            raise DimensionError(f"StackedUncertainty: the blocks cover a {td}x{tv} channel, the system's "
-                                 f"{self.d_group!r} <- {self.v_group!r} is {n_d}x{n_v}")
-        out, ov, od = [], 0, 0
-        for k, (u, nv, nd) in enumerate(self.blocks, start=1):
-            for at in u.atoms(nv, nd):
-                out.append(dataclasses.replace(at, name=f"{at.name}@{k}", v_index=at.v_index + ov,
-                                               d_index=at.d_index + od))
-            ov, od = ov + nv, od + nd
-        return out
 
 
 def stacked_uncertainty(uncertainty_per_agent, agents, d: str = "d", v: str = "v") -> StackedUncertainty:

@@ -28,7 +28,7 @@ linear in them at every frequency. So:
    (Willems 1971; A is Hurwitz), at which the perturbed L is <= 0 by its Schur complement; the
    LMI itself then holds with margin min(e1, e2).
 
-The result is a :class:`~drake_coop.iqc.core.RobustCertificate` re-verified by eigenvalues
+The result is a :class:`~drake_coop.iqc.certificate.RobustCertificate` re-verified by eigenvalues
 like every other; steps 1-3 only find it. Storage with a sign constraint (X >= 0, hard IQCs
 without a norm bound) is not what the KYP lemma gives: those problems keep the LMI.
 """
@@ -42,7 +42,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from drake_coop.errors import DimensionError, InfeasibleError
-from drake_coop.iqc.core import LAMBDA_MIN, ExtendedSystem, RobustCertificate, lmi_matrix
+from drake_coop.iqc.certificate import RobustCertificate
+from drake_coop.iqc.core import LAMBDA_MIN, ExtendedSystem, lmi_matrix
 from drake_coop.lmi import LmiProblem
 from drake_coop.lmi.affine import AffineMatrix
 

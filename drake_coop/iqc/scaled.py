@@ -3,7 +3,11 @@
 performance outputs over gamma; the least certified gamma is searched by feasibility LMIs
 (bisection), by their largest margin (:func:`scaled_margin_search`), or by the best performance
 level at a fixed uncertainty scale (:func:`scaled_level_search`). Every returned level carries a
-re-verified :class:`~drake_coop.iqc.core.RobustCertificate`.
+re-verified :class:`~drake_coop.iqc.certificate.RobustCertificate`.
+
+Every function takes a StateSpace or a CooperativeSystem (its lumped model) and the performance
+channel ``(w, z)``; ``performance=None`` is the object's default (a cooperative system's
+performance groups, ``("w", "z")`` for a StateSpace: :func:`~drake_coop.iqc.core.analysed_system`).
 """
 
 from __future__ import annotations
@@ -14,7 +18,8 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
-from drake_coop.iqc.core import RobustCertificate, build_lmi, clip_lambdas, extended_system, level_scaled
+from drake_coop.iqc.certificate import RobustCertificate
+from drake_coop.iqc.core import analysed_system, build_lmi, clip_lambdas, extended_system, level_scaled
 from drake_coop.iqc.kyp import KYP_MARGIN, LMI_FALLBACK_STATES, NORM_BOUND_CAP, kyp_margin
 from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
@@ -70,6 +75,7 @@ def scaled_feasible(system, uncertainty, performance, gamma: float, *, options=N
                     x_psd: bool = False, unit_rows: int = 0, stats=None, history=None):
     """Is the scaled-set level ``gamma`` certified? ``(certificate, lambdas, extended system)`` or
     None (a feasibility LMI in (X, lambda) on the system with ``v / gamma`` and ``z / gamma``)."""
+    system, performance = analysed_system(system, performance)
     ext, ext_s, prob = _level_problem(system, uncertainty, performance, gamma, margin, x_psd, unit_rows, stats)
     try:
         res = prob.solve(options)
@@ -104,6 +110,7 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
     at that level, never a point on the LMI's boundary. ``t`` is NaN when the solver failed.
     One SDP like the feasibility LMI, and ``t`` says how far the level is from the least one
     (:func:`drake_coop.lmi.margin_level_search`)."""
+    system, performance = analysed_system(system, performance)
     ext, ext_s, prob = _level_problem(system, uncertainty, performance, gamma, None, x_psd, unit_rows, stats)
     try:
         res = prob.solve(options)
@@ -130,6 +137,7 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
     the same list to every level). ``economize``: see :func:`~drake_coop.iqc.kyp.kyp_margin`.
     Where the grid says feasible but no Riccati storage verified, the LMI (:func:`scaled_margin`)
     decides up to :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES` states."""
+    system, performance = analysed_system(system, performance)
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
     ext_s = level_scaled(ext, gamma, unit_rows)
@@ -167,6 +175,7 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
     ``kyp`` over :func:`kyp_scaled_margin`, the same LMI solved in the
     frequency domain."""
+    system, performance = analysed_system(system, performance)
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
@@ -201,6 +210,7 @@ def scaled_probe(system, uncertainty, performance, scale: float, *, options=None
     ``(certificate, lambdas, extended system)`` certifies the scaled-set level ``scale`` when
     ``g < scale``: ``X = X~ / t``, ``lambda = lambda~ / t`` satisfy the level-``scale`` LMI
     because ``|z|^2 / t >= |z|^2 / scale^2`` (re-verified numerically, as always)."""
+    system, performance = analysed_system(system, performance)
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / scale)
     prob = build_lmi(ext, None, margin, x_psd, unit_rows)
@@ -251,6 +261,7 @@ def scaled_level_search(system, uncertainty, performance, *, lo: float, start: f
                         gamma_max: float = 1e6, stats=None, history=None):
     """The least certified scaled-set level by :func:`drake_coop.lmi.secant_level_search` over
     :func:`scaled_probe` (``BisectionResult``; witness ``(certificate, lambdas, ext)``)."""
+    system, performance = analysed_system(system, performance)
     def probe(s):
         return scaled_probe(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
                             unit_rows=unit_rows, stats=stats, history=history)
@@ -293,6 +304,7 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
     (:func:`~drake_coop.iqc.kyp.kyp_margin`, ``objective="norm_bound"`` at half the largest
     margin, one SDP on the largest margin's grid). No certificate is needed: the analysis of the
     next controller certifies."""
+    system, performance = analysed_system(system, performance)
     if system.n_states:  # a state similarity leaves the lambdas feasible; unbalanced, clarabel's optimum
         # was off (the F-16 K_nom loop at Mach 0.6: lambda_1 = 2e-5 raw, 0.068 balanced)
         system = balanced(system, balance_states([(system.A, system.B, system.C)]))

@@ -15,6 +15,7 @@ the channel automatically.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from drake_coop.errors import DimensionError
 from drake_coop.iqc.multiplier import Multiplier, Repeated
 from drake_coop.linear.statespace import StateSpace
 
-__all__ = ["Uncertainty", "Atom"]
+__all__ = ["Uncertainty", "Atom", "StackedUncertainty"]
 
 
 @dataclass(frozen=True)
@@ -113,4 +114,35 @@ class Uncertainty:
             Pi = base.pi(omega)
             idx = np.concatenate([at.v_index, n_v + at.d_index])
             out[:, idx[:, None], idx[None, :]] += lam * Pi
+        return out
+
+
+class StackedUncertainty(Uncertainty):
+    """Block-diagonal uncertainty ``diag(Delta_1, ..., Delta_N)`` on a stacked channel, each block
+    with its own multipliers (agents with different delays, say); atoms are named ``name@i``.
+
+    Every block must contain a norm-bound multiplier, or none may (then only hard IQCs, with
+    ``X >= 0``): a norm bound on some blocks only would not give the whole channel ``Pi_11 > 0``.
+    """
+
+    def __init__(self, blocks, channel=("d", "v")):
+        blocks = [(u, int(nv), int(nd)) for u, nv, nd in blocks]
+        super().__init__(channel, [m for u, _, _ in blocks for m in u.multipliers])
+        has_nb = [any(m.requires_positive for m in u.multipliers) for u, _, _ in blocks]
+        if any(has_nb) and not all(has_nb):
+            raise DimensionError(f"StackedUncertainty: blocks {[k + 1 for k, h in enumerate(has_nb) if not h]} have "
+                                 "no NormBound while others do; give every block a NormBound or none (hard IQCs only)")
+        self.blocks = blocks
+
+    def atoms(self, n_v: int, n_d: int):
+        tv, td = sum(b[1] for b in self.blocks), sum(b[2] for b in self.blocks)
+        if (n_v, n_d) != (tv, td):
+            raise DimensionError(f"StackedUncertainty: the blocks cover a {td}x{tv} channel, the system's "
+                                 f"{self.d_group!r} <- {self.v_group!r} is {n_d}x{n_v}")
+        out, ov, od = [], 0, 0
+        for k, (u, nv, nd) in enumerate(self.blocks, start=1):
+            for at in u.atoms(nv, nd):
+                out.append(dataclasses.replace(at, name=f"{at.name}@{k}", v_index=at.v_index + ov,
+                                               d_index=at.d_index + od))
+            ov, od = ov + nv, od + nd
         return out

@@ -6,7 +6,7 @@ independent lumped IQC cross-check.
 Summed over agents, with ``|w|^2 = |A_bb z|^2 <= kappa^2 |z|^2``, the per-agent dissipation
 inequalities (supply ``|w1|^2 - |z1|^2 / gamma^2 + |w|^2 - kappa^2 |z|^2``) certify the lumped
 LMI at the same gamma with block-diagonal storage and the agents' lambdas;
-:meth:`~drake_coop.iqc.core.RobustCertificate.verify` re-checks it on the assembled loop.
+:meth:`~drake_coop.iqc.certificate.RobustCertificate.verify` re-checks it on the assembled loop.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from drake_coop.iqc.core import RobustCertificate, extended_system, level_scaled, storage_psd
+from drake_coop.iqc.certificate import RobustCertificate
+from drake_coop.iqc.core import extended_system, level_scaled, storage_psd
 from drake_coop.iqc.scaled import scaled_margin
 from drake_coop.iqc.distributed import StackedUncertainty
 from drake_coop.linear.balance import balance_states, balanced
