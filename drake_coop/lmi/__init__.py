@@ -7,6 +7,7 @@ quasi-convex level problems.
 """
 
 from drake_coop.lmi.affine import AffineMatrix, bmat, he, sym_bmat
+from drake_coop.lmi.certificate import acceptance_margin, definiteness, strictly_negative, strictly_positive
 from drake_coop.lmi.bisection import BisectionResult, bisect, margin_level_search, secant_level_search
 from drake_coop.lmi.hinf import HinfBound, HinfCertificate, bounded_real_matrix, hinf_bound
 from drake_coop.lmi.problem import LmiProblem
@@ -19,5 +20,6 @@ __all__ = [
     "AffineMatrix", "bmat", "he", "sym_bmat", "BisectionResult", "bisect", "margin_level_search", "secant_level_search", "HinfBound", "HinfCertificate",
     "bounded_real_matrix", "hinf_bound", "LmiProblem", "BACKENDS", "Certificate", "LmiResult",
     "SolveOptions", "SolveStatus", "available_backends", "require_verified", "solve",
+    "acceptance_margin", "definiteness", "strictly_negative", "strictly_positive",
     "Bmi", "Formulation", "Iterate", "SequentialResult", "sequential_lmi", "solve_fixed", "split_quadratic",
 ]

@@ -9,14 +9,15 @@ complement, which keeps the LMI one block smaller). When A is Hurwitz the cone X
 and dropped by default (NOTES.md: 3.5x faster at 68 states).
 
 Solvers stop about 1e-7 short of the boundary, so the returned ``gamma`` is *certified*: it is
-``gamma_solver * (1 + backoff)``, and the LMI is re-checked there with strictly negative
-eigenvalues. If the solver's X is not strictly feasible at that level, X is moved into the
+``gamma_solver * (1 + backoff)``, and the LMI is re-checked there with eigenvalues below zero by
+more than the rounding margin (:mod:`drake_coop.lmi.certificate`). If the solver's X is not strictly feasible at that level, X is moved into the
 interior along the Lyapunov solution P (A'P + PA = -I), which lowers the (1,1) block while the
 backed-off gamma pays for the coupling term.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -26,6 +27,7 @@ import scipy.linalg as sla
 from drake_coop.errors import CertificateError, StabilityError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi.affine import he, sym_bmat
+from drake_coop.lmi.certificate import definiteness
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.solver import LmiResult, SolveOptions
 
@@ -39,9 +41,44 @@ def bounded_real_matrix(A, B, C, D, X, gamma) -> np.ndarray:
                      [B.T @ X + D.T @ C, D.T @ D - gamma**2 * np.eye(m)]])
 
 
+class _Similar:
+    """A realization ``(A, B, C, D)`` -- the system a certificate is reported for -- and an optional
+    similarity ``x = T x~``: the inequality is checked on ``(T^-1 A T, T^-1 B, C T, D)``, which
+    :meth:`realization` computes from the reported matrices every time (by solves with T, so the
+    checked realization is the reported one up to ``cond(T) * eps``)."""
+
+    def realization(self):
+        """``(A~, B~, C~, D)``: the reported realization in the certificate's coordinates."""
+        if self.T is None:
+            return self.A, self.B, self.C, self.D
+        T = np.asarray(self.T, dtype=float)
+        return np.linalg.solve(T, self.A @ T), np.linalg.solve(T, self.B), self.C @ T, self.D
+
+    def for_realization(self, A, B, C, D, P):
+        """The same certificate for the realization ``(A, B, C, D)`` whose states are ``x0 = P x``
+        (x the states of this certificate's reported realization): ``T`` becomes ``P T``."""
+        T = np.asarray(P, dtype=float) if self.T is None else np.asarray(P, dtype=float) @ self.T
+        return dataclasses.replace(self, A=np.asarray(A, float), B=np.asarray(B, float), C=np.asarray(C, float),
+                                   D=np.asarray(D, float), T=T)
+
+
 @dataclass
-class HinfCertificate:
-    """Storage matrix X and level gamma; :meth:`verify` recomputes the LMI's eigenvalues."""
+class HinfCertificate(_Similar):
+    """Storage X and level gamma of the bounded-real LMI of ``(A, B, C, D)``; :meth:`verify`
+    recomputes the LMI's eigenvalues.
+
+    Attributes
+    ----------
+    A, B, C, D : numpy.ndarray
+        The realization the certificate is for (e.g. ``HinfSynthesis.closed_loop``).
+    X : numpy.ndarray
+        Storage, in the coordinates ``x = T x~`` when ``T`` is given.
+    gamma : float
+        The certified level.
+    T : numpy.ndarray, optional
+        State similarity into the coordinates where the LMI is checked (a balancing, the
+        coordinates where the synthesis storage is the identity); None: the realization's own.
+    """
 
     A: np.ndarray = field(repr=False)
     B: np.ndarray = field(repr=False)
@@ -49,27 +86,35 @@ class HinfCertificate:
     D: np.ndarray = field(repr=False)
     X: np.ndarray = field(repr=False)
     gamma: float = math.inf
+    T: np.ndarray | None = field(default=None, repr=False)
+
+    def matrix(self) -> np.ndarray:
+        """The bounded-real matrix at the certificate."""
+        M = bounded_real_matrix(*self.realization(), self.X, self.gamma)
+        return 0.5 * (M + M.T)
 
     def max_eig(self) -> float:
-        M = bounded_real_matrix(self.A, self.B, self.C, self.D, self.X, self.gamma)
-        return float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
+        return float(np.linalg.eigvalsh(self.matrix())[-1])
 
     def min_eig_X(self) -> float:
         return float(np.linalg.eigvalsh(0.5 * (self.X + self.X.T))[0]) if self.X.size else math.inf
 
     def verify(self) -> bool:
-        """Strict: the LMI matrix negative definite and X positive definite."""
-        return bool(self.max_eig() < 0.0 and self.min_eig_X() > 0.0)
+        """The LMI matrix negative definite and X positive definite, both beyond the rounding
+        margin of :func:`drake_coop.lmi.certificate.acceptance_margin`."""
+        return bool(definiteness(self.matrix()).negative and definiteness(self.X).positive)
 
 
 @dataclass
-class RateCertificate:
+class RateCertificate(_Similar):
     """The bounded-real LMI with a time-varying storage (a grid point of an LPV synthesis with
-    parameter-dependent storage), in the coordinates where the storage is the identity:
-    ``(A, B, C, D)`` the system there,
-    ``rate_terms`` the storage's derivative ``X^-1/2 dX X^-1/2`` at each vertex of the rate box.
-    :meth:`verify` re-checks ``A' X + X A + rate + C'C ... < 0`` at ``X = gamma I`` for every
-    vertex (the dissipation inequality along every admissible parameter rate)."""
+    parameter-dependent storage), checked in the coordinates where the storage is the identity.
+
+    ``(A, B, C, D)`` is the reported system and ``T`` the similarity into those coordinates (None:
+    they are the realization's own, as in :class:`HinfCertificate`); ``rate_terms`` the storage's
+    derivative ``X^-1/2 dX X^-1/2`` there at each vertex of the rate box. :meth:`verify` re-checks
+    ``A' X + X A + rate + C'C ... < 0`` at ``X = gamma I`` for every vertex (the dissipation
+    inequality along every admissible parameter rate), beyond the rounding margin."""
 
     A: np.ndarray = field(repr=False)
     B: np.ndarray = field(repr=False)
@@ -77,19 +122,25 @@ class RateCertificate:
     D: np.ndarray = field(repr=False)
     rate_terms: list = field(repr=False)
     gamma: float = math.inf
+    T: np.ndarray | None = field(default=None, repr=False)
+
+    def matrices(self) -> list:
+        """The bounded-real matrix at every rate vertex."""
+        A, B, C, D = self.realization()
+        n = A.shape[0]
+        M0 = bounded_real_matrix(A, B, C, D, self.gamma * np.eye(n), self.gamma)
+        out = []
+        for Tr in self.rate_terms or [np.zeros((n, n))]:
+            M = M0.copy()
+            M[:n, :n] += self.gamma * Tr
+            out.append(0.5 * (M + M.T))
+        return out
 
     def max_eig(self) -> float:
-        n = self.A.shape[0]
-        M0 = bounded_real_matrix(self.A, self.B, self.C, self.D, self.gamma * np.eye(n), self.gamma)
-        worst = -math.inf
-        for T in self.rate_terms or [np.zeros((n, n))]:
-            M = M0.copy()
-            M[:n, :n] += self.gamma * T
-            worst = max(worst, float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1]))
-        return worst
+        return max(float(np.linalg.eigvalsh(M)[-1]) for M in self.matrices())
 
     def verify(self) -> bool:
-        return bool(self.max_eig() < 0.0)
+        return bool(all(definiteness(M).negative for M in self.matrices()))
 
 
 @dataclass

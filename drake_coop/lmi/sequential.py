@@ -32,6 +32,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.lmi.affine import AffineMatrix, bmat, sym_bmat
+from drake_coop.lmi.certificate import definiteness
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.solver import LmiResult, SolveOptions
 
@@ -73,6 +74,14 @@ class Bmi:
 
     def max_eig(self, x) -> float:
         return float(np.linalg.eigvalsh(self.value(x))[-1])
+
+    def holds(self, x, margin: float = 0.0) -> bool:
+        """The BMI at ``x`` negative definite beyond the rounding margin
+        (:func:`drake_coop.lmi.certificate.acceptance_margin`), and by ``margin`` times its
+        scale (its largest absolute eigenvalue, at least one) when ``margin > 0``."""
+        d = definiteness(self.value(x))
+        scale = max(1.0, abs(d.min_eig), abs(d.max_eig))
+        return bool(d.negative and d.max_eig <= -margin * scale)
 
 
 @dataclass
@@ -222,7 +231,7 @@ def solve_fixed(formulate: Callable, fixed: dict, options: SolveOptions | None =
 
 def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, *,
                    options: SolveOptions | None = None, max_iter: int = 50, tol: float = 1e-4,
-                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 1e-7,
+                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 0.0,
                    on_iterate: Callable | None = None) -> SequentialResult:
     """Algorithm 1 (Optimization 2): sequential inner convex approximations of the BMIs.
 
@@ -239,7 +248,9 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         Weight rho of ``rho/2 ||x_P - x_P^t||^2`` on the variables named in
         ``Formulation.proximal`` (0 disables it).
     feas_tol : float
-        An iterate is accepted only if every BMI's largest eigenvalue is <= feas_tol * scale.
+        An iterate is accepted only if every BMI is negative definite beyond rounding (its largest
+        eigenvalue below ``-n eps ||M||``, :func:`drake_coop.lmi.certificate.acceptance_margin`),
+        and, when ``feas_tol > 0``, below ``-feas_tol`` times its scale.
     """
     t0 = time.perf_counter()
     prob = LmiProblem("sequential")
@@ -284,12 +295,11 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         names = [n for n in prob.variables if n != "_prox"]
         xn = _vector_from_result(prob, res, names)
         worst = max(b.max_eig(xn) for b in form.bmis)
-        scale = max(1.0, max(np.abs(b.Z.value(xn)).max() for b in form.bmis))
-        if worst > feas_tol * scale:
+        if not all(b.holds(xn, feas_tol) for b in form.bmis):
             # the solver met the inner approximation only to its tolerance: the new point is not
             # certified, so the sequence ends at the last iterate that is
-            stopped = (f"iterate {k + 1} violated the BMI (max eig {worst:.3e} > {feas_tol * scale:.1e}); "
-                       "stopped at the last feasible iterate")
+            stopped = (f"iterate {k + 1} does not satisfy the BMI strictly (max eig {worst:.3e}, beyond "
+                       "rounding required); stopped at the last feasible iterate")
             break
         new_obj = float(form.objective.value(xn)[0, 0])
         vals = {n: prob.variables[n].value(xn) for n in names}

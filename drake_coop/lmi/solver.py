@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, SolverUnavailableError
+from drake_coop.lmi.certificate import definiteness
 
 __all__ = ["SolveOptions", "SolveStatus", "LmiResult", "Certificate", "solve", "available_backends",
            "BACKENDS"]
@@ -109,12 +110,20 @@ class Certificate:
         return float(min(m.values())) if m else np.inf
 
     def verify(self, strict: bool = False) -> bool:
-        """True when every LMI holds to ``feas_tol`` (``strict``: with min eig > 0)."""
+        """True when every constraint holds to ``feas_tol`` (relative). ``strict``: every LMI
+        ``G(x) >= 0`` positive definite beyond the rounding margin
+        (:func:`drake_coop.lmi.certificate.acceptance_margin`), every linear row positive, and
+        the equalities to ``feas_tol``."""
         m = self.lmi_margins()
         if not m:
             return True
-        w = min(m.values())
-        return bool(w > 0.0) if strict else bool(w >= -self.feas_tol)
+        if not strict:
+            return bool(min(m.values()) >= -self.feas_tol)
+        eq = {name for name, _ in self.problem.equalities}
+        return bool(all(definiteness(c.G.value(self.x)).positive for c in self.problem.lmis)
+                    and all(v > 0.0 for k, v in m.items() if k not in eq and k not in
+                            {c.name for c in self.problem.lmis})
+                    and all(m[k] >= -self.feas_tol for k in eq))
 
 
 @dataclass
