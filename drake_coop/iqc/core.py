@@ -329,25 +329,36 @@ def named_lambdas(ext: ExtendedSystem, lam) -> dict:
 def storage_psd(system: StateSpace, uncertainty: Uncertainty) -> bool:
     """Which theorem certifies the LMI of ``system`` with ``uncertainty``: whether X >= 0 is needed.
 
-    With a norm-bound multiplier weighted ``lambda_1 > 0`` the combined multiplier has
-    ``Pi_11 > 0`` and ``Pi_22 < 0`` and X needs no sign (Seiler 2015): False. Without one, every
-    multiplier must give a hard IQC and ``X >= 0`` is imposed (Megretski-Rantzer with a
-    dissipation inequality): True.
+    * False, X of any sign (Seiler 2015): there is a norm-bound multiplier (its weight
+      ``lambda_1 >= LAMBDA_MIN > 0``) and every other one has ``Pi_11 >= 0`` and ``Pi_22 <= 0``
+      at every frequency (:attr:`~drake_coop.iqc.multiplier.Multiplier.semidefinite_blocks`), so
+      the combined multiplier has ``Pi_11 > 0`` and ``Pi_22 < 0`` whatever the weights.
+    * True, ``X >= 0`` imposed (a dissipation inequality with hard IQCs): otherwise, when every
+      multiplier gives a hard IQC -- e.g. ``Sector(alpha, beta)`` with ``alpha beta > 0``
+      (``Pi_11 = -2 alpha beta < 0``) beside a norm bound whose weight may sit at its floor.
+
+    The certificate re-checks the conditions of the theorem chosen
+    (:meth:`~drake_coop.iqc.certificate.RobustCertificate.conditions`).
 
     Raises
     ------
     StabilityError
         If ``system`` is not stable (IQC analysis needs a stable M).
     DimensionError
-        For soft IQCs without a norm bound beside them.
+        When neither applies: soft IQCs without a norm bound, or beside a multiplier whose
+        ``Pi_11`` may be negative.
     """
     if not system.is_stable():
         raise StabilityError(f"robust_performance: the nominal system {system.name or ''} is not stable "
                              f"(max Re pole {np.max(system.poles().real):.3g}); IQC analysis needs a stable M")
-    if any(m.requires_positive for m in uncertainty.multipliers):
+    ms = uncertainty.multipliers
+    if any(m.requires_positive for m in ms) and all(m.requires_positive or m.semidefinite_blocks for m in ms):
         return False
-    soft = [m.name for m in uncertainty.multipliers if not m.hard]
+    soft = [m.name for m in ms if not m.hard]
     if soft:
-        raise DimensionError(f"robust_performance: the soft IQCs {soft} need a NormBound multiplier beside them "
-                             "(lambda_1 > 0 gives Pi_11 > 0)")
+        indefinite = [m.name for m in ms if not (m.requires_positive or m.semidefinite_blocks)]
+        why = (f"beside {indefinite}, whose Pi_11 can be negative" if indefinite and any(m.requires_positive for m in ms)
+               else "without a NormBound beside them (lambda_1 > 0 gives Pi_11 > 0)")
+        raise DimensionError(f"robust_performance: no theorem covers the soft IQCs {soft} {why}; X >= 0 needs hard "
+                             "IQCs, X of any sign needs Pi_11 > 0 and Pi_22 < 0")
     return True

@@ -92,6 +92,7 @@ class ConstantDelay(Multiplier):
 
     hard = True
     requires_positive = False
+    semidefinite_blocks = True  # diag(|W|^2, -1)
 
     def __init__(self, max_delay: float, order: int = 2, *, _gain: float | None = None):
         owner = "ConstantDelay"

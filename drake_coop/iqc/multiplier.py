@@ -44,7 +44,12 @@ class Multiplier(ABC):
         The factorization gives a *hard* IQC (``int_0^T z_psi' P z_psi dt >= 0`` for all T).
     requires_positive : bool
         Its lambda must be strictly positive (the norm-bound multiplier, which supplies
-        ``Pi_11 > 0`` to the combined multiplier, see NOTES.md).
+        ``Pi_11 > 0`` to the combined multiplier).
+    semidefinite_blocks : bool
+        ``Pi_11(jw) >= 0`` and ``Pi_22(jw) <= 0`` at every frequency. A norm bound beside
+        multipliers with this property gives the combined multiplier ``Pi_11 > 0`` and
+        ``Pi_22 < 0`` for any weights, the condition under which the storage X needs no sign
+        (Seiler 2015); False (the default) when the multiplier does not guarantee it.
     """
 
     n_v: int = 1
@@ -52,6 +57,7 @@ class Multiplier(ABC):
     name: str = "multiplier"
     hard: bool = True
     requires_positive: bool = False
+    semidefinite_blocks: bool = False
 
     @abstractmethod
     def factor(self) -> tuple[StateSpace, np.ndarray]:
@@ -107,6 +113,7 @@ class Repeated(Multiplier):
         self.name = f"{base.name} x{count}"
         self.hard = base.hard
         self.requires_positive = base.requires_positive
+        self.semidefinite_blocks = base.semidefinite_blocks
 
     def copies(self) -> list[Multiplier]:
         return [self.base] * self.count

@@ -49,6 +49,7 @@ class NormBound(Multiplier):
 
     hard = True
     requires_positive = True
+    semidefinite_blocks = True
 
     def __init__(self, n: int = 1, bound: float = 1.0):
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or int(n) < 1:

@@ -50,6 +50,11 @@ class Sector(Multiplier):
     hard = True
     requires_positive = False
 
+    @property
+    def semidefinite_blocks(self) -> bool:
+        """``Pi_11 = -2 alpha beta >= 0`` (``alpha beta <= 0``); ``Pi_22 = -2 < 0`` always."""
+        return self._alpha * self._beta <= 0.0
+
     def __init__(self, alpha: float = 0.0, beta: float = 1.0):
         try:
             a, b = float(alpha), float(beta)

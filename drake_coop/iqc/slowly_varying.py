@@ -125,6 +125,7 @@ class SlowlyVarying(Multiplier):
 
     hard = True
     requires_positive = False
+    semidefinite_blocks = True  # Pi_11 = (1 + nu)(|H|^2 + phi^2 / nu) >= 0, Pi_22 = -|H|^2 <= 0
 
     def __init__(self, rate_bound: float, H: StateSpace | None = None, nu: float = 1.0, phi: float | None = None):
         owner = "SlowlyVarying"

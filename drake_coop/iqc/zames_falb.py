@@ -201,6 +201,7 @@ class ZamesFalb(Multiplier):
 
     hard = False
     requires_positive = False
+    semidefinite_blocks = True  # Pi_11 = 0, Pi_22 <= 0
 
     def __init__(self, H: StateSpace | None = None):
         owner = "ZamesFalb"
