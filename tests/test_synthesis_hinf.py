@@ -165,3 +165,19 @@ def test_projection_basis_lmi_is_the_omega_lmi(seed):
     prob_min, _, _ = _controller_lmi(p, Xc)
     assert float(prob_min.solve().values["gamma"]) == pytest.approx(level / 1.001, rel=1e-5)
     assert res.info["nnz"] < 0.5 * F.shape[0] * (F.shape[0] + 1) / 2 * Om.size
+
+
+@pytest.mark.parametrize("method", ["lmi", "riccati"])
+def test_certificate_is_for_the_reported_closed_loop(method):
+    """The synthesis works in balanced (and, on the Riccati path, contragredient) coordinates and
+    checks its LMI where the storage is the identity; the certificate holds the reported closed
+    loop itself and the similarity into those coordinates, and a different loop fails it."""
+    import dataclasses
+
+    G, _ = regular_plant(1)
+    G = G.copy(A=G.A * np.array([1.0, 30.0, 1.0, 0.05])[:, None])  # badly scaled states: balancing acts
+    r = hinf_synthesis(G, "u", "y", method=method)
+    c, cl = r.certificate, r.closed_loop
+    assert all(np.array_equal(a, b) for a, b in ((c.A, cl.A), (c.B, cl.B), (c.C, cl.C), (c.D, cl.D)))
+    assert c.T is not None and c.verify() and hinf_norm(cl) <= r.gamma
+    assert not dataclasses.replace(c, B=1.5 * c.B).verify()

@@ -1,5 +1,7 @@
 """Grid LPV synthesis: every frozen closed loop stable with norm <= the certified gamma."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -86,7 +88,7 @@ def test_rate_certificates_hold_at_every_vertex_and_can_fail(by_storage):
         assert cert.verify() and hinf_norm(v["closed_loop"]) <= r.gamma
         assert np.allclose(cert.rate_terms[0], -cert.rate_terms[1])
         # not vacuous: a storage moving 1e4 times faster breaks it
-        fast = RateCertificate(cert.A, cert.B, cert.C, cert.D, [1e4 * T for T in cert.rate_terms], cert.gamma)
+        fast = dataclasses.replace(cert, rate_terms=[1e4 * T for T in cert.rate_terms])
         assert not fast.verify()
 
 

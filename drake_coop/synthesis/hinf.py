@@ -459,6 +459,8 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     Tm = d[:, None] * (np.eye(n) if V is None else V)
     Tmi = (np.eye(n) if Vi is None else Vi) / d[None, :]
     Tx = sla.block_diag(Tmi, np.eye(K.n_states))
+    # the certificate of the reported closed loop: its states are x = blkdiag(Tm, I) x_w
+    cert = cert.for_realization(cl.A, cl.B, cl.C, cl.D, sla.block_diag(Tm, np.eye(K.n_states)))
     timing = {"xy_s": t1 - t0 + spent[0], "reconstruct_s": t3 - t1 - spent[0], "certify_s": t4 - t3,
               "total_s": t4 - t0, "method": method}
     if method == "riccati":

@@ -221,6 +221,8 @@ def lpv_synthesis(plant: GridLPV, u="u", y="y", *, backoff: float = 1e-2, option
             clb = Gb.lft_lower(K, inputs=u, outputs=y)
             cert, _ = certify_closed_loop(clb, Xc, gk, fallback=False, rate_terms=dX)
             cl = plant.grid_system(*pt).lft_lower(K, inputs=u, outputs=y)
+            if cert is not None:  # for the reported closed loop: its plant states are diag(d) x_b
+                cert = cert.for_realization(cl.A, cl.B, cl.C, cl.D, np.diag(np.r_[d, np.ones(K.n_states)]))
             if cert is None:
                 ok = False
                 last_exc = CertificateError(f"lpv_synthesis: the storage does not certify the closed loop at "

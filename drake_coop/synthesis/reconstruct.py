@@ -368,8 +368,9 @@ def certify_closed_loop(cl: StateSpace, Xc: np.ndarray | None, gamma: float, bac
                         fallback: bool = True, rate_terms=None):
     """A strictly verified bounded-real certificate of ``||cl|| < gamma_c``.
 
-    First from the synthesis storage: the closed loop in the coordinates where ``X_cl = I``
-    (the certificate holds that similar realization and storage ``gamma_c I``); else, with
+    First from the synthesis storage: the certificate holds ``cl`` itself with the similarity
+    ``x = X_cl^-1/2 x~`` into the coordinates where ``X_cl = I``, and checks the LMI there with
+    storage ``gamma_c I``; else, with
     ``fallback``, from a fresh :func:`hinf_bound` on ``cl`` itself. Returns
     ``(certificate, refreshed)``; ``(None, False)`` when neither applies. ``rate_terms``: the
     storage's derivatives at the rate vertices (a parameter-dependent storage): the certificate
@@ -381,13 +382,13 @@ def certify_closed_loop(cl: StateSpace, Xc: np.ndarray | None, gamma: float, bac
         except CertificateError:
             Xh = None
         if Xh is not None:
-            A, B, C, D = Xh @ cl.A @ Xih, Xh @ cl.B, cl.C @ Xih, cl.D
+            A, B, C, D = cl.A, cl.B, cl.C, cl.D
             T = [Xih @ Dx @ Xih for Dx in rate_terms] if rate_terms else None
             bo = 0.0
             for _ in range(4):
                 gc = gamma * (1 + bo)
-                cert = (RateCertificate(A, B, C, D, T, gc) if T else
-                        HinfCertificate(A, B, C, D, gc * np.eye(A.shape[0]), gc))
+                cert = (RateCertificate(A, B, C, D, T, gc, T=Xih) if T else
+                        HinfCertificate(A, B, C, D, gc * np.eye(A.shape[0]), gc, T=Xih))
                 if cert.verify():
                     return cert, False
                 bo = max(10 * bo, backoff)

@@ -39,7 +39,6 @@ import numpy as np
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
 from drake_coop.iqc.scaled import synthesis_multipliers
-from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.statespace import StateSpace, append, connect
@@ -130,12 +129,6 @@ def _frozen_loops(plant, controller, u="u", y="y"):
     return [plant.lft_lower(controller, inputs=u, outputs=y)]
 
 
-def _balanced_loops(plant, controller, u="u", y="y"):
-    """:func:`_frozen_loops`, each in balanced state coordinates (a state similarity leaves the
-    IQC analysis unchanged and conditions its LMI)."""
-    return [balanced(H, balance_states([(H.A, H.B, H.C)])) for H in _frozen_loops(plant, controller, u, y)]
-
-
 def _handoff(plant, controller, unc, performance, level, u, y, options):
     """:func:`~drake_coop.iqc.scaled.synthesis_multipliers` of every frozen closed loop at ``level``
     (None where it is refused; the function balances each loop itself)."""
@@ -147,13 +140,14 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
             options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | None = None):
     """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
     worst frozen point. ``start``: the first level probed (a guess such as the previous
-    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``."""
+    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``, each
+    certificate for its frozen closed loop ``F_l(plant, controller)`` itself."""
     # balanced coordinates: clarabel then solves levels it failed on in raw coordinates (1.582
-    # instead of 1.717, in 0.5 s, not 30 s)
-    cls = _balanced_loops(plant, controller, u, y)
+    # instead of 1.717, in 0.5 s, not 30 s); each certificate is mapped back to its frozen loop
+    cls = _frozen_loops(plant, controller, u, y)
     start = start if start is not None and math.isfinite(start) and start > 0 else None
-    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=start)
-           for H in cls]
+    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=start,
+                              balance=True) for H in cls]
     worst = max(res, key=lambda r: r.gamma)
     return worst.gamma, worst.lambdas, res
 
