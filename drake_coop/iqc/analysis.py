@@ -9,7 +9,9 @@ Two notions of robust performance:
   is minimized directly.
 * ``scaled=True``: the dissertation's (2.19)-(2.26), robust performance of level gamma over the
   scaled set Delta_{1/gamma}: each filter reads ``v / gamma`` (2.20). The LMI is then not linear
-  in gamma; gamma is found by a search over levels.
+  in gamma; gamma is found by a search over levels. This gamma is for the scaled set, not an
+  L2-gain bound for the stated uncertainty (it can lie below the worst gain over it); the result
+  names its notion (:attr:`RobustPerformance.notion`).
 
 The returned gamma is certified: the LMI is re-assembled numerically from the matrices (not from
 the solver's data) and must hold strictly at the reported gamma.
@@ -20,6 +22,9 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
 
 from drake_coop.errors import CertificateError, DimensionError
 from drake_coop.iqc.certificate import RobustCertificate
@@ -27,6 +32,7 @@ from drake_coop.iqc.core import (analysed_system, build_lmi, clip_lambdas, exten
                                  storage_psd)
 from drake_coop.iqc.scaled import auto_search, scaled_feasible, scaled_level_search, scaled_margin_search
 from drake_coop.iqc.uncertainty import Uncertainty
+from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.lmi import SolveOptions, bisect
 from drake_coop.lmi.bisection import bisect_from
 
@@ -35,7 +41,31 @@ __all__ = ["robust_performance", "RobustPerformance"]
 
 @dataclass
 class RobustPerformance:
-    """Result of :func:`robust_performance`."""
+    """Result of :func:`robust_performance`: a certified gamma and the notion it is certified for.
+
+    ``notion == "fixed"``: gamma bounds the L2 gain of ``F_u(system, Delta)`` over the stated
+    uncertainty set. ``notion == "scaled"``: gamma is the robust performance level of (2.26) over
+    the *scaled* set of (2.20) (each filter reads ``v / gamma``), which is a different set: for
+    gamma > 1 it is smaller than the stated one, and gamma can lie below the worst L2 gain over the
+    stated uncertainty (it is not a gain bound for it).
+
+    Attributes
+    ----------
+    gamma : float
+        The certified level (``certificate.gamma``).
+    lambdas : dict
+        The multiplier weights by atom name.
+    certificate : RobustCertificate
+        Re-checked by ``certificate.verify()``, for the system given (in its state coordinates).
+    scaled : bool
+        The notion: True for the scaled set (``notion == "scaled"``).
+    build_s, solve_s : float
+        Model-building and solver time.
+    backend : str
+    iterations : int
+    history : list
+        The probes of a scaled-set search.
+    """
 
     gamma: float
     lambdas: dict
@@ -48,21 +78,31 @@ class RobustPerformance:
     history: list = field(default_factory=list)
 
     @property
+    def notion(self) -> Literal["fixed", "scaled"]:
+        """Which set gamma is certified for: ``"fixed"`` (the stated uncertainty set; gamma bounds
+        its worst L2 gain) or ``"scaled"`` (the scaled set of (2.20); not an L2-gain bound for
+        the stated set)."""
+        return "scaled" if self.scaled else "fixed"
+
+    @property
     def X(self):
         return self.certificate.X
 
     def stats(self) -> dict:
-        return {"gamma": self.gamma, "lambdas": self.lambdas, "scaled": self.scaled, "build_s": self.build_s,
-                "solve_s": self.solve_s, "backend": self.backend, "iterations": self.iterations,
-                "certificate_max_eig": self.certificate.max_eig(), "solves": len(self.history) or 1}
+        return {"gamma": self.gamma, "notion": self.notion, "lambdas": self.lambdas, "scaled": self.scaled,
+                "build_s": self.build_s, "solve_s": self.solve_s, "backend": self.backend,
+                "iterations": self.iterations, "certificate_max_eig": self.certificate.max_eig(),
+                "solves": len(self.history) or 1}
 
 
 def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
                        backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
-                       search: str = "auto", start: float | None = None) -> RobustPerformance:
+                       search: str = "auto", start: float | None = None, balance: bool = False) -> RobustPerformance:
     """Certified robust performance gamma of F_u(system, Delta) from ``performance[0]`` to
-    ``performance[1]`` over the uncertainties described by ``uncertainty``.
+    ``performance[1]``: with ``scaled=False`` an L2-gain bound over the stated uncertainty set,
+    with ``scaled=True`` the level of (2.26) over the scaled set of (2.20), which is *not* a gain
+    bound for the stated set (``result.notion`` says which).
 
     Parameters
     ----------
@@ -77,8 +117,8 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
         ``system.performance`` of a CooperativeSystem (normally ``("w1", "z1")``) and
         ``("w", "z")`` for a StateSpace (:func:`~drake_coop.iqc.core.analysed_system`).
     scaled : bool
-        False: fixed uncertainty set, gamma^2 minimized directly. True: the scaled set of (2.20),
-        bisection on gamma (``rel_tol``).
+        False: fixed uncertainty set, gamma^2 minimized directly (``notion="fixed"``). True: the
+        scaled set of (2.20), a search over levels (``rel_tol``; ``notion="scaled"``).
     margin : float
         Strictness margin of the LMI, relative to its constant term.
     search : {"auto", "kyp", "margin", "secant", "bisection"}
@@ -90,32 +130,30 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
         :func:`~drake_coop.iqc.scaled.auto_search`.
     start : float, optional
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
+    balance : bool
+        Solve in balanced state coordinates (:func:`drake_coop.linear.balance_states`, an exact
+        diagonal similarity that conditions the LMI); the certificate is mapped back and is for
+        ``system`` itself.
+
+    Returns
+    -------
+    RobustPerformance
     """
     system, performance = analysed_system(system, performance)  # a CooperativeSystem: its lumped model
+    if balance and system.n_states:
+        d = balance_states([(system.A, system.B, system.C)])
+        res = robust_performance(balanced(system, d), uncertainty, performance, scaled=scaled, options=options,
+                                 margin=margin, backoff=backoff, rel_tol=rel_tol, gamma_max=gamma_max,
+                                 search=search, start=start)
+        res.certificate = res.certificate.similar(np.diag(d))
+        return res
     x_psd = storage_psd(system, uncertainty)
-    t0 = time.perf_counter()
-    history = []
     if not scaled:
-        ext = extended_system(system, uncertainty, performance)
-        prob = build_lmi(ext, None, margin, x_psd)
-        build = time.perf_counter() - t0
-        res = prob.solve(options)
-        lam = clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
-        X = res.values["X"]
-        gamma = math.sqrt(max(res.values["gamma2"], 0.0))
-        for _ in range(6):
-            g_c = max(gamma, 1e-12) * (1 + backoff)
-            cert = RobustCertificate(ext, 0.5 * (X + X.T), lam, g_c, x_psd=x_psd)
-            if cert.verify():
-                return RobustPerformance(g_c, named_lambdas(ext, lam), cert, False, build + res.build_s, res.solve_s,
-                                         res.backend, res.iterations, history)
-            backoff *= 10
-        raise CertificateError(f"robust_performance: the solution does not certify gamma = {g_c:.6g} "
-                               f"(max eig {cert.max_eig():.3e}); try a larger margin")
-    # scaled set: each level a feasibility LMI in (X, lambda) (bisection), or (default) the
-    # secant search on the best performance level at a fixed uncertainty scale (one SDP, linear
-    # in gamma^2): 3-5 SDPs instead of 10-15 (:func:`drake_coop.lmi.secant_level_search`)
+        return _fixed_set(system, uncertainty, performance, x_psd, options, margin, backoff)
+    # scaled set: each level a feasibility LMI in (X, lambda) (bisection), or the margin / secant
+    # searches (:func:`drake_coop.lmi.margin_level_search`, :func:`drake_coop.lmi.secant_level_search`)
     stats = {"build": 0.0, "solve": 0.0, "backend": "", "iters": 0}
+    history = []
     if search == "auto":
         search = auto_search(extended_system(system, uncertainty, performance).A.shape[0], x_psd)
     if search == "secant":
@@ -141,3 +179,25 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
     cert, lam, ext_s = out.witness
     return RobustPerformance(out.upper, named_lambdas(ext_s, lam), cert, True, stats["build"], stats["solve"],
                              stats["backend"], stats["iters"], history)
+
+
+def _fixed_set(system, uncertainty, performance, x_psd, options, margin, backoff) -> RobustPerformance:
+    """The fixed set: gamma^2 minimized in one SDP, then backed off until the certificate verifies."""
+    t0 = time.perf_counter()
+    ext = extended_system(system, uncertainty, performance)
+    prob = build_lmi(ext, None, margin, x_psd)
+    build = time.perf_counter() - t0
+    res = prob.solve(options)
+    lam = clip_lambdas(ext, [res.values[f"lambda{k}"] for k in range(len(ext.atoms))])
+    X = res.values["X"]
+    gamma = math.sqrt(max(res.values["gamma2"], 0.0))
+    for _ in range(6):
+        g_c = max(gamma, 1e-12) * (1 + backoff)
+        cert = RobustCertificate(ext, 0.5 * (X + X.T), lam, g_c, x_psd=x_psd)
+        if cert.verify():
+            return RobustPerformance(g_c, named_lambdas(ext, lam), cert, False, build + res.build_s, res.solve_s,
+                                     res.backend, res.iterations, [])
+        backoff *= 10
+    failed = [k for k, ok in cert.conditions().items() if not ok]
+    raise CertificateError(f"robust_performance: the solution does not certify gamma = {g_c:.6g} "
+                           f"(failed: {failed}; LMI max eig {cert.max_eig():.3e}); try a larger margin")
