@@ -9,12 +9,14 @@ vehicles (row 12). Distributed cases run without deduplication (every agent solv
 Usage::
 
     python benchmarks/nested_table24.py --rows 1,4 --workers 1,2
+    python benchmarks/nested_table24.py --rows 1,4 --methods lumped     # the lumped rows alone
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -34,6 +36,7 @@ def main(argv=None):
     ap.add_argument("--rows", default="1,4")
     ap.add_argument("--workers", default="1,2")
     ap.add_argument("--no-lumped", action="store_true")
+    ap.add_argument("--methods", default="lumped,distributed", help="which methods of each row (comma-separated)")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "nested_table24.json"))
     args = ap.parse_args(argv)
     rows = [int(r) for r in args.rows.split(",")]
@@ -48,7 +51,8 @@ def main(argv=None):
     for row in rows:
         # timing only: no lumped IQC cross-check of the distributed rows (the assembled certificate is still verified)
         sc = override_scenario(sc0, {"rows": str(row), "dedupe": "false", "lumped_check_max_agents": "0"})
-        methods = [m for m in table24._methods(sc, row) if not (args.no_lumped and m == "lumped")]
+        methods = [m for m in table24._methods(sc, row) if not (args.no_lumped and m == "lumped")
+                   and m in args.methods.split(",")]
         for method in methods:
             for w in (workers if method == "distributed" else [1]):
                 for dedupe in ((False, True) if method == "distributed" and w == workers[0] else (False,)):
@@ -60,7 +64,8 @@ def main(argv=None):
                         wall = time.perf_counter() - t
                     finally:
                         ex.close()
-                    case = {"row": row, "graph": entry["graph"], "n_agents": entry["n_agents"], "method": method,
+                    case = {"row": row, "load_avg": list(os.getloadavg()), "graph": entry["graph"],
+                            "n_agents": entry["n_agents"], "method": method,
                             "workers": w, "dedupe": dedupe, "wall_s": wall, "time_s": entry["time_s"],
                             "build_s": entry["build_s"], "gamma_nom": entry["gamma_nom"],
                             "gamma_rob": entry["gamma_rob"], "x_size": entry["x_size"],

@@ -40,6 +40,7 @@ import math
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
 
 from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.iqc.certificate import RobustCertificate
@@ -106,6 +107,8 @@ class _Pieces:
         self.W = np.zeros((n + m, n + m))
         self.W[n:, n:] = np.eye(m)
         self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])
+        self._cache = {}  # frequency set -> stack(): the dense grid is evaluated every round
+        self._gains = {}  # frequency set -> the largest |(jwI - A)^-1 B| there
 
     def at(self, omegas) -> tuple[np.ndarray, list]:
         """``(Phi_0, [Phi_k, ..., I])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m), the
@@ -121,6 +124,8 @@ class _Pieces:
             idx = fin[c:c + _CHUNK]
             Z = 1j * omegas[idx, None, None] * I - ext.A
             G[idx, :n, :] = np.linalg.solve(Z, np.broadcast_to(ext.B, (idx.size, n, m)))
+        if fin.size:
+            self._gains[omegas.tobytes()] = float(np.max(np.linalg.norm(G[fin, :n, :], ord=2, axis=(1, 2))))
         GH = np.conj(np.swapaxes(G, 1, 2))
 
         def form(Mat):
@@ -128,10 +133,24 @@ class _Pieces:
 
         return form(self.M0), [form(Mk) for Mk in self.Mk] + [np.broadcast_to(np.eye(m), (F, m, m))]
 
+    def stack(self, omegas) -> np.ndarray:
+        """The Hermitian parts of ``Phi_0, Phi_k, ..., I`` over ``omegas``: array (K + 2, F, m, m),
+        kept for the last few frequency sets (a KYP analysis evaluates its dense grid every round)."""
+        omegas = np.asarray(omegas, dtype=float)
+        key = omegas.tobytes()
+        if key in self._cache:  # least recently used first
+            self._cache[key] = self._cache.pop(key)
+        else:
+            P0, Pk = self.at(omegas)
+            S = np.stack([P0] + Pk)
+            if len(self._cache) >= 4:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = 0.5 * (S + np.conj(np.swapaxes(S, 2, 3)))
+        return self._cache[key]
+
     def value(self, omegas, lam, tau: float = 0.0) -> np.ndarray:
-        """``Phi(w, lambda) + tau I`` at each of ``omegas``."""
-        P0, Pk = self.at(omegas)
-        return P0 + sum(l * P for l, P in zip(list(lam) + [tau], Pk))
+        """``Phi(w, lambda) + tau I`` at each of ``omegas`` (Hermitian)."""
+        return np.tensordot(np.r_[1.0, np.asarray(lam, dtype=float), tau], self.stack(omegas), axes=1)
 
 
 def _embed(H: np.ndarray) -> np.ndarray:
@@ -144,24 +163,63 @@ def _embed(H: np.ndarray) -> np.ndarray:
 NORM_BOUND_CAP = 1e6
 
 
+#: a grid frequency outside the grid SDP's active set joins it when its constraint is violated by
+#: more than this relative to the margin t (:func:`_grid_sdp`)
+ACTIVE_TOL = 1e-3
+
+
 def _grid_sdp(pieces: _Pieces, omegas, lam_lo, options, t_fixed: float | None = None,
-              objective: str = "economical"):
+              objective: str = "economical", hint: dict | None = None):
     """Step 1: max t, ``Phi(w_i, lambda) + t I <= 0`` on the grid and at w = inf, t <= 1; with
     ``t_fixed``, at that margin, the least weighted sum of the lambdas (``objective="economical"``,
     the economical multiplier) or the largest norm-bound weights (``"norm_bound"``, each over its
     quadratic form's largest entry, every weight capped at NORM_BOUND_CAP: the multipliers of
     :func:`drake_coop.iqc.scaled.synthesis_multipliers`). Returns ``(t, lambda, solve_s)``, lambda
-    None on a solver failure."""
-    K = len(pieces.Mk)  # the multipliers; the last piece of ``at`` is the margin's
+    None on a solver failure.
+
+    Only a few frequencies bind at the optimum (three of 14 on the lumped loop of Table 2.4 row 1),
+    and the SDP's cost grows with every block it carries (clarabel: about the cube of each block's
+    ``2m (2m + 1) / 2`` entries). It is therefore solved on an active set: the frequencies of
+    ``hint["active"]`` (those that bound the last solve on this system) or every third one, and
+    w = inf; every grid frequency violated by more than ``ACTIVE_TOL |t|`` then joins it, until none
+    is. Each SDP relaxes the grid SDP (refusals stay sound); the last one's lambda attains its margin
+    on the whole grid to within that tolerance."""
     pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
-    P0, Pk = pieces.at(pts)
+    S = pieces.stack(pts)
+    F = pts.size
+    known = np.asarray((hint or {}).get("active", []), dtype=float)
+    sub = np.zeros(F, dtype=bool)
+    sub[-1] = True
+    if known.size:
+        sub |= np.isin(pts, known)
+    if sub.sum() < 2:
+        sub[::3] = True
+    solve_s = 0.0
+    for _ in range(F):
+        t, lam, s_s = _subset_sdp(pieces, pts[sub], S[:, sub], lam_lo, options, t_fixed, objective)
+        solve_s += s_s
+        if lam is None:
+            return t, lam, solve_s
+        tt = t if t_fixed is None else t_fixed
+        top = np.linalg.eigvalsh(np.tensordot(np.r_[1.0, np.maximum(lam, lam_lo), tt], S, axes=1))[:, -1]
+        new = ~sub & (top > ACTIVE_TOL * max(abs(tt), 1e-9))
+        if not new.any():
+            break
+        sub |= new
+    if hint is not None:
+        hint["active"] = pts[sub & (top > -0.5 * max(abs(tt), 1e-9))]
+    return t, lam, solve_s
+
+
+def _subset_sdp(pieces: _Pieces, pts, S, lam_lo, options, t_fixed, objective):
+    """The SDP of :func:`_grid_sdp` on the frequencies ``pts`` (their pieces ``S``)."""
+    K = len(pieces.Mk)  # the multipliers; the last piece of ``stack`` is the margin's
     prob = LmiProblem("kyp multipliers" if t_fixed is None else "kyp economical multipliers")
     lams = [prob.scalar(f"lambda{k}") for k in range(K)]
     t = prob.scalar("t")
     for i in range(pts.size):
-        herm = [0.5 * (P[i] + np.conj(P[i]).T) for P in [P0] + Pk]
         real = not np.isfinite(pts[i]) or pts[i] == 0.0
-        mats = [H.real if real else _embed(H) for H in herm]
+        mats = [H.real if real else _embed(H) for H in S[:, i]]
         coef = np.column_stack([Mk.ravel() for Mk in mats])[:, 1:]
         prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
     for k, lk in enumerate(lams):
@@ -201,8 +259,7 @@ def _popov_parts(pieces: _Pieces, lam, tau: float = 0.0):
 
 def _largest(pieces: _Pieces, omegas, lam, tau: float = 0.0) -> np.ndarray:
     """``lambda_max(Phi(w, lambda) + tau I)`` at each of ``omegas``."""
-    vals = pieces.value(omegas, lam, tau)
-    return np.array([np.linalg.eigvalsh(0.5 * (V + np.conj(V).T))[-1] for V in vals])
+    return np.linalg.eigvalsh(pieces.value(omegas, lam, tau))[:, -1]
 
 
 def _violated_peaks(pieces: _Pieces, dense, lam, tau) -> np.ndarray:
@@ -250,19 +307,16 @@ def _storage(pieces: _Pieces, lam, tau, gain: float):
 
 
 def _gain(pieces: _Pieces, omegas) -> float:
-    """The largest ``|(jwI - A)^{-1} B|`` over ``omegas``."""
-    ext, n, m = pieces.ext, pieces.n, pieces.m
-    out = 0.0
-    for c in range(0, omegas.size, _CHUNK):
-        g = omegas[c:c + _CHUNK]
-        T = np.linalg.solve(1j * g[:, None, None] * np.eye(n) - ext.A, np.broadcast_to(ext.B, (g.size, n, m)))
-        out = max(out, float(np.max(np.linalg.norm(T, ord=2, axis=(1, 2)))))
-    return out
+    """The largest ``|(jwI - A)^{-1} B|`` over ``omegas`` (from the resolvents of :meth:`_Pieces.at`)."""
+    key = np.asarray(omegas, dtype=float).tobytes()
+    if key not in pieces._gains:
+        pieces.at(omegas)
+    return pieces._gains.get(key, 0.0)
 
 
 def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN, omegas=None, stats=None,
                grid_out: list | None = None, economize: float | None = None, objective: str = "economical",
-               max_rounds: int = KYP_ROUNDS):
+               max_rounds: int = KYP_ROUNDS, hint: dict | None = None):
     """The multipliers of the level-one LMI on ``ext`` by steps 1-3 (module docstring).
 
     Each round solves the grid SDP, then adds to the grid the violated peaks of the largest
@@ -281,7 +335,18 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     storage does not verify. The largest margin alone rewards large weights on the norm bound;
     ``objective="norm_bound"`` seeks the largest norm-bound weights there instead (see
     :func:`_grid_sdp`). ``max_rounds``: at most this many grid SDPs (the lambdas of the last are
-    returned, X None if the rounds ran out)."""
+    returned, X None if the rounds ran out). ``hint``: a dict a search passes to every level of
+    one system (the frequencies that bound the last grid SDP, where the next one starts).
+
+    The analysis runs with one BLAS thread: its matrices are small (dozens to a few hundred rows),
+    where a second thread only costs (on this machine's two shared cores: the eigenvalues of a
+    116-square Hamiltonian took 0.36 s with two threads, 0.04 s with one)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _kyp_margin(ext, options, margin, omegas, stats, grid_out, economize, objective, max_rounds,
+                           {} if hint is None else hint)
+
+
+def _kyp_margin(ext, options, margin, omegas, stats, grid_out, economize, objective, max_rounds, hint):
     if ext.n_states and np.any(np.linalg.eigvals(ext.A).real >= 0):
         raise DimensionError("kyp_margin: the extended system must be stable (the KYP lemma needs Hurwitz A)")
     pieces = _Pieces(ext)
@@ -289,10 +354,10 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
     dense = frequency_grid(ext.A, 40, dense=True)
     if economize is None:
-        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, rounds=max_rounds)
+        out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, rounds=max_rounds, hint=hint)
     else:
         out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=0.5 * economize,
-                          objective=objective, rounds=max_rounds)
+                          objective=objective, rounds=max_rounds, hint=hint)
         out = (economize,) + out[1:]
     if grid_out is not None:
         grid_out.append(out[3])
@@ -300,11 +365,11 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
 
 
 def _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, t_fixed=None, objective="economical",
-                rounds=KYP_ROUNDS):
+                rounds=KYP_ROUNDS, hint=None):
     ext = pieces.ext
     t, lam = math.nan, None
     for _ in range(rounds):
-        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed, objective)
+        t, lam, solve_s = _grid_sdp(pieces, grid, lam_lo, options, t_fixed, objective, hint)
         if stats is not None:
             stats["solve"] += solve_s
             stats["iters"] += 1

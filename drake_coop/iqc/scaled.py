@@ -16,6 +16,7 @@ import math
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.iqc.certificate import RobustCertificate
@@ -130,7 +131,7 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
 
 def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
                       unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
-                      economize: float | None = None):
+                      economize: float | None = None, hint: dict | None = None):
     """:func:`scaled_margin` by :func:`drake_coop.iqc.kyp.kyp_margin`: ``(t - margin, witness)``
     at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
     ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
@@ -145,7 +146,7 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
         stats["build"] += time.perf_counter() - tb
     found = []
     t, lam, X = kyp_margin(ext_s, options=options, margin=margin, stats=stats, grid_out=found,
-                           omegas=grid[0] if grid else None, economize=economize)
+                           omegas=grid[0] if grid else None, economize=economize, hint=hint)
     if grid is not None:
         grid[:] = found
     w = None
@@ -180,23 +181,25 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
     grid = []     # the KYP search's frequency grid, grown over the levels
+    hint = {}     # the frequencies binding at the last level
     margins = {}  # and the largest margin found at each level
 
     def probe(s):
         if kyp:
             t, w = kyp_scaled_margin(system, uncertainty, performance, s, options=options,
-                                     unit_rows=unit_rows, stats=stats, history=history, grid=grid)
+                                     unit_rows=unit_rows, stats=stats, history=history, grid=grid, hint=hint)
             margins[s] = t + KYP_MARGIN
             return t, w
         return scaled_margin(system, uncertainty, performance, s, options=options, margin=margin, x_psd=x_psd,
                              unit_rows=unit_rows, stats=stats, history=history)
 
-    out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
-                              expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    with threadpool_limits(limits=1, user_api="blas"):  # small matrices (:func:`~drake_coop.iqc.kyp.kyp_margin`)
+        out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
+                                  expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
     if kyp and math.isfinite(margins.get(out.upper, math.nan)):
         # the witness handed on: the economical multipliers at the level found (its margin is known)
         _, w = kyp_scaled_margin(system, uncertainty, performance, out.upper, options=options, unit_rows=unit_rows,
-                                 stats=stats, history=history, grid=grid, economize=margins[out.upper])
+                                 stats=stats, history=history, grid=grid, economize=margins[out.upper], hint=hint)
         if w is not None:
             out.witness = w
     return out
@@ -316,12 +319,12 @@ def synthesis_multipliers(system, uncertainty, performance, gamma: float, *, opt
     if ext_s.n_states > limit:
         # the largest margin with its converged grid, then one SDP on that grid: no certificate is
         # needed here, and refining the grid for these multipliers once took 765 s (a lumped G-hat loop)
-        grid = []
-        t, _, _ = kyp_margin(ext_s, options=options, grid_out=grid)
+        grid, hint = [], {}
+        t, _, _ = kyp_margin(ext_s, options=options, grid_out=grid, hint=hint)
         if not (math.isfinite(t) and t >= KYP_MARGIN):
             return None
         _, lam, _ = kyp_margin(ext_s, options=options, economize=t, objective="norm_bound", omegas=grid[0],
-                               max_rounds=1)
+                               max_rounds=1, hint=hint)
         return None if lam is None else clip_lambdas(ext_s, lam)
     prob = build_lmi(ext_s, 1.0, margin, False, unit_rows)
     obj = None

@@ -1,0 +1,169 @@
+"""KYP grid SDP micro-benchmark on the 60-state lumped loop of Table 2.4 row 1.
+
+The loop: ``F_l(G-hat, K_nom)`` of row 1 (directed path, N = 2, the robust single-agent K_rob
+inside each agent, Mach 0.6), balanced, with the edge uncertainty of the lumped analysis; its
+extended system at the scaled-set level ``gamma`` has 58 states and 8 channel inputs. It is
+generated once (single-agent and lumped nominal synthesis, about a minute) and stored with
+pickle in ``--loop`` (a temporary file; never committed).
+
+For each source tree (``--trees``: this checkout, and e.g. a ``git archive`` of the commit before
+the change, so that before and after run in the same run, same moment) a subprocess times, on
+that loop:
+
+* ``grid_sdp``: one grid SDP of :mod:`drake_coop.iqc.kyp` at the start grid
+  (``frequency_grid``): wall, model building (LmiProblem and MathematicalProgram), conic-data
+  extraction of the clarabel backend, solver time, iterations, the margin t;
+* ``kyp_margin``: the whole KYP analysis of one level (grid rounds, Hamiltonian checks, Riccati
+  storage and certificate), with the number of grid SDPs;
+* ``search``: ``robust_performance(..., scaled=True, search="kyp")`` on the loop (the lumped
+  analysis of one Table 2.4 controller), its gamma and whether its certificate verifies.
+
+Each is the median of ``--repeat`` runs. Writes JSON (``--out``).
+
+    python benchmarks/kyp_grid.py --trees .,/tmp/base --out /tmp/kyp_grid.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pickle
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+LEVELS = (0.2, 0.12)
+
+
+def make_loop(path: Path) -> None:
+    """Row 1's lumped closed loop with K_nom, balanced, and its uncertainty, pickled to ``path``."""
+    from drake_coop.scenario import default_scenario
+    from drake_coop.synthesis import table24
+    from drake_coop.synthesis.cooperative import edge_uncertainty, edge_weights, g_hat
+    from drake_coop.synthesis.robust import nominal_synthesis
+    from drake_coop.iqc.distributed import StackedUncertainty
+
+    sc = default_scenario("nested-table24")
+    Ks, _ = table24.single_agent_controller(sc)
+    A = edge_weights(table24.table_graph("DP", 2, 1), sc.edge_weight)
+    design = table24._design(sc)
+    plant = g_hat(table24.build_agents(sc, Ks, A)[0], A)
+    unc = StackedUncertainty([(edge_uncertainty(design), 2, 2)] * 2, channel=("d", "v"))
+    K = nominal_synthesis(plant, unc, backoff=design.backoff, reduction=design.synthesis_reduction).controller
+    H = plant.lft_lower(K, inputs="u", outputs="y")
+    data = {"A": H.A, "B": H.B, "C": H.C, "D": H.D, "inputs": list(H.inputs.items()),
+            "outputs": list(H.outputs.items()), "unc": unc}
+    path.write_bytes(pickle.dumps(data))
+
+
+def _measure(loop: Path, repeat: int) -> dict:
+    """Run inside one tree (its drake_coop first on sys.path)."""
+    import numpy as np
+
+    import drake_coop.lmi.problem as problem
+    from drake_coop.iqc import kyp, robust_performance
+    from drake_coop.linear import StateSpace
+    from drake_coop.lmi import SolveOptions
+
+    try:
+        from drake_coop.iqc.core import extended_system, level_scaled
+        from drake_coop.linear.balance import balanced
+    except ImportError:  # the tree before the IQC core module
+        from drake_coop.iqc.analysis import extended_system
+        from drake_coop.iqc.scaled import level_scaled
+        from drake_coop.synthesis.reconstruct import balance_states, balanced as _bal
+
+        def balanced(G):
+            return _bal(G, balance_states([(G.A, G.B, G.C)]))
+
+    d = pickle.loads(loop.read_bytes())
+    H = balanced(StateSpace(d["A"], d["B"], d["C"], d["D"], inputs=d["inputs"], outputs=d["outputs"]))
+    unc = d["unc"]
+    fast = SolveOptions(backend="clarabel", fallback=False)
+    tally = {"sdps": 0, "program_s": 0.0, "extract_s": 0.0, "solve_s": 0.0, "iterations": 0}
+    orig = problem.LmiProblem.solve
+
+    def counted(self, options=None):
+        r = orig(self, options)
+        tally["sdps"] += 1
+        tally["program_s"] += r.build_s
+        tally["extract_s"] += r.info.get("setup_s", 0.0)
+        tally["solve_s"] += r.solve_s
+        tally["iterations"] += r.iterations
+        return r
+
+    problem.LmiProblem.solve = counted
+
+    def run(f):
+        for k in tally:
+            tally[k] = 0 if isinstance(tally[k], int) else 0.0
+        t0 = time.perf_counter()
+        out = f()
+        return time.perf_counter() - t0, dict(tally), out
+
+    def median_of(f):
+        runs = [run(f) for _ in range(repeat)]
+        runs.sort(key=lambda r: r[0])
+        wall, tal, out = runs[len(runs) // 2]
+        return wall, tal, out, [r[0] for r in runs]
+
+    res = {"levels": {}}
+    for gamma in LEVELS:
+        ext = level_scaled(extended_system(H, unc, ("w1", "z1"), v_scale=1.0 / gamma), gamma)
+        pieces = kyp._Pieces(ext)
+        grid = kyp.frequency_grid(ext.A)
+        lam_lo = np.array([kyp.LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
+        wall, tal, out, walls = median_of(lambda: kyp._grid_sdp(pieces, grid, lam_lo, fast))
+        entry = {"states": ext.n_states, "channel_inputs": int(ext.B.shape[1]), "grid": int(grid.size) + 1,
+                 "grid_sdp": {"wall_s": wall, "walls_s": walls, "t": float(out[0]), **tal,
+                              "model_s": wall - tal["extract_s"] - tal["solve_s"]}}
+        wall, tal, out, walls = median_of(lambda: kyp.kyp_margin(ext, options=fast))
+        entry["kyp_margin"] = {"wall_s": wall, "walls_s": walls, "t": float(out[0]), "storage": out[2] is not None,
+                               **tal}
+        res["levels"][str(gamma)] = entry
+    wall, tal, out, walls = median_of(lambda: robust_performance(H, unc, ("w1", "z1"), scaled=True, search="kyp",
+                                                                 options=fast, rel_tol=1e-3, start=0.15))
+    res["search"] = {"wall_s": wall, "walls_s": walls, "gamma": out.gamma, "verified": bool(out.certificate.verify()),
+                     "probes": len(out.history), **tal}
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trees", default=".", help="comma-separated source trees (each holding drake_coop/)")
+    ap.add_argument("--loop", default=str(Path(tempfile.gettempdir()) / "kyp_grid_row1_loop.pkl"))
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "kyp_grid.json"))
+    ap.add_argument("--measure", help=argparse.SUPPRESS)  # internal: run in one tree, print JSON
+    args = ap.parse_args(argv)
+    loop = Path(args.loop)
+    if args.measure:
+        print(json.dumps(_measure(loop, args.repeat)))
+        return None
+    if not loop.exists():
+        t0 = time.perf_counter()
+        make_loop(loop)
+        print(f"loop generated in {time.perf_counter() - t0:.1f} s: {loop}", flush=True)
+    doc = {"benchmark": "kyp_grid", "loop": str(loop), "repeat": args.repeat, "load_avg": os.getloadavg(),
+           "trees": {}}
+    for tree in args.trees.split(","):
+        root = str(Path(tree).resolve())
+        env = {**os.environ, "PYTHONPATH": root}
+        out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--measure", "1", "--loop", str(loop),
+                              "--repeat", str(args.repeat)], env=env, cwd=root, capture_output=True, text=True)
+        if out.returncode:
+            doc["trees"][root] = {"error": out.stderr[-2000:]}
+        else:
+            doc["trees"][root] = json.loads(out.stdout.strip().splitlines()[-1])
+        print(root, json.dumps(doc["trees"][root])[:600], flush=True)
+    doc["load_avg_end"] = os.getloadavg()
+    Path(args.out).write_text(json.dumps(doc, indent=1))
+    return doc
+
+
+if __name__ == "__main__":
+    main()
