@@ -231,7 +231,7 @@ def solve_fixed(formulate: Callable, fixed: dict, options: SolveOptions | None =
 
 def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, *,
                    options: SolveOptions | None = None, max_iter: int = 50, tol: float = 1e-4,
-                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 0.0,
+                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 0.0, strict: float = 1e-7,
                    on_iterate: Callable | None = None) -> SequentialResult:
     """Algorithm 1 (Optimization 2): sequential inner convex approximations of the BMIs.
 
@@ -251,6 +251,11 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         An iterate is accepted only if every BMI is negative definite beyond rounding (its largest
         eigenvalue below ``-n eps ||M||``, :func:`drake_coop.lmi.certificate.acceptance_margin`),
         and, when ``feas_tol > 0``, below ``-feas_tol`` times its scale.
+    strict : float
+        Each subproblem asks for its linearized BMIs ``<= -(margin + strict * s) I`` (``s`` the
+        BMI's scale at the iterate, its largest absolute entry, at least one): solvers meet an LMI
+        only to their tolerance, and a solution on the boundary would not satisfy the BMI beyond
+        rounding. Still an inner approximation.
     """
     t0 = time.perf_counter()
     prob = LmiProblem("sequential")
@@ -269,7 +274,8 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         obj = form.objective
         for b in form.bmis:
             lin, rows = _linearized(b, x, balance)
-            _schur_lmi(prob, lin, rows, b.margin, f"{b.name} (linearized)")
+            s_b = max(1.0, float(np.abs(b.Z.value(x)).max()))
+            _schur_lmi(prob, lin, rows, b.margin + strict * s_b, f"{b.name} (linearized)")
         if proximal > 0 and form.proximal:
             idx = np.concatenate([prob.variables[n].indices for n in form.proximal])
             t = prob.scalar("_prox")
