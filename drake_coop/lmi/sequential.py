@@ -32,6 +32,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.lmi.affine import AffineMatrix, bmat, sym_bmat
+from drake_coop.lmi.certificate import definiteness
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.solver import LmiResult, SolveOptions
 
@@ -73,6 +74,14 @@ class Bmi:
 
     def max_eig(self, x) -> float:
         return float(np.linalg.eigvalsh(self.value(x))[-1])
+
+    def holds(self, x, margin: float = 0.0) -> bool:
+        """The BMI at ``x`` negative definite beyond the rounding margin
+        (:func:`drake_coop.lmi.certificate.acceptance_margin`), and by ``margin`` times its
+        scale (its largest absolute eigenvalue, at least one) when ``margin > 0``."""
+        d = definiteness(self.value(x))
+        scale = max(1.0, abs(d.min_eig), abs(d.max_eig))
+        return bool(d.negative and d.max_eig <= -margin * scale)
 
 
 @dataclass
@@ -222,7 +231,7 @@ def solve_fixed(formulate: Callable, fixed: dict, options: SolveOptions | None =
 
 def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, *,
                    options: SolveOptions | None = None, max_iter: int = 50, tol: float = 1e-4,
-                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 1e-7,
+                   proximal: float = 1e-4, balance: bool = True, feas_tol: float = 0.0, strict: float = 1e-7,
                    on_iterate: Callable | None = None) -> SequentialResult:
     """Algorithm 1 (Optimization 2): sequential inner convex approximations of the BMIs.
 
@@ -239,7 +248,14 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         Weight rho of ``rho/2 ||x_P - x_P^t||^2`` on the variables named in
         ``Formulation.proximal`` (0 disables it).
     feas_tol : float
-        An iterate is accepted only if every BMI's largest eigenvalue is <= feas_tol * scale.
+        An iterate is accepted only if every BMI is negative definite beyond rounding (its largest
+        eigenvalue below ``-n eps ||M||``, :func:`drake_coop.lmi.certificate.acceptance_margin`),
+        and, when ``feas_tol > 0``, below ``-feas_tol`` times its scale.
+    strict : float
+        Each subproblem asks for its linearized BMIs ``<= -(margin + strict * s) I`` (``s`` the
+        BMI's scale at the iterate, its largest absolute entry, at least one): solvers meet an LMI
+        only to their tolerance, and a solution on the boundary would not satisfy the BMI beyond
+        rounding. Still an inner approximation.
     """
     t0 = time.perf_counter()
     prob = LmiProblem("sequential")
@@ -258,7 +274,8 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         obj = form.objective
         for b in form.bmis:
             lin, rows = _linearized(b, x, balance)
-            _schur_lmi(prob, lin, rows, b.margin, f"{b.name} (linearized)")
+            s_b = max(1.0, float(np.abs(b.Z.value(x)).max()))
+            _schur_lmi(prob, lin, rows, b.margin + strict * s_b, f"{b.name} (linearized)")
         if proximal > 0 and form.proximal:
             idx = np.concatenate([prob.variables[n].indices for n in form.proximal])
             t = prob.scalar("_prox")
@@ -284,12 +301,11 @@ def sequential_lmi(formulate: Callable[[LmiProblem], Formulation], start: dict, 
         names = [n for n in prob.variables if n != "_prox"]
         xn = _vector_from_result(prob, res, names)
         worst = max(b.max_eig(xn) for b in form.bmis)
-        scale = max(1.0, max(np.abs(b.Z.value(xn)).max() for b in form.bmis))
-        if worst > feas_tol * scale:
+        if not all(b.holds(xn, feas_tol) for b in form.bmis):
             # the solver met the inner approximation only to its tolerance: the new point is not
             # certified, so the sequence ends at the last iterate that is
-            stopped = (f"iterate {k + 1} violated the BMI (max eig {worst:.3e} > {feas_tol * scale:.1e}); "
-                       "stopped at the last feasible iterate")
+            stopped = (f"iterate {k + 1} does not satisfy the BMI strictly (max eig {worst:.3e}, beyond "
+                       "rounding required); stopped at the last feasible iterate")
             break
         new_obj = float(form.objective.value(xn)[0, 0])
         vals = {n: prob.variables[n].value(xn) for n in names}
