@@ -35,17 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.iqc.compositional.admm_certify import (CLIQUE_MARGIN, LOCAL_MARGIN, certify_localized, clique_of,
+                                                       repair)
 from drake_coop.iqc.compositional.fixed import certify_fixed, certify_scaled, clique_matrices
 from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi
-from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions, bmat
+from drake_coop.lmi import LmiProblem, SolveOptions, bmat
 from drake_coop.parallel import as_executor
 
 __all__ = ["AdmmOptions", "admm_certificate", "local_step"]
-
-#: strictness of the local LMIs and the clique LMIs in every ADMM and certification solve
-_LOCAL_MARGIN = 1e-7
-_CLIQUE_MARGIN = 1e-7
-
 
 @dataclass(frozen=True)
 class AdmmOptions:
@@ -102,33 +99,6 @@ class _Agent:
     weights: np.ndarray       # 1 on the diagonal, 2 off it (Frobenius weights)
 
 
-def _split_matrix(prob, k, m, shared, name):
-    """The symmetric clique matrix of ``k`` split variables on ``shared`` positions."""
-    import scipy.sparse as sp
-
-    if k == 0:
-        return prob.constant(np.zeros((m, m))), None
-    S = prob.full(1, k, name)
-    idx = prob.variables[name].indices
-    rows, cols = [], []
-    for r, (u, v) in enumerate(shared):
-        rows.append(u * m + v)
-        cols.append(idx[r])
-        if u != v:
-            rows.append(v * m + u)
-            cols.append(idx[r])
-    coef = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(m * m, prob.num_vars))
-    return AffineMatrix(np.zeros((m, m)), coef, prob), S
-
-
-def _clique_of(prob, agent: _Agent, Q, split_name):
-    m = agent.perm.size
-    P = np.zeros((m, m))
-    P[np.arange(m), agent.perm] = 1.0
-    Smat, S = _split_matrix(prob, len(agent.shared), m, agent.shared, split_name)
-    return (P @ Q @ P.T) + Smat if not isinstance(Q, np.ndarray) else prob.constant(P @ Q @ P.T) + Smat, S
-
-
 #: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma) -> problem
 _PROBLEMS: dict = {}
 _PROBLEMS_MAX = 4096
@@ -142,9 +112,9 @@ def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int):
     prob = LmiProblem(f"admm agent {lmi.index}")
     Q = prob.symmetric(lmi.n_supply, "Q")
     g = prob.scalar("g")
-    add_local_lmi(prob, lmi, Q, g, margin=_LOCAL_MARGIN, tag="")
-    T, S = _clique_of(prob, agent, Q, "S")
-    prob.add_lmi(T, "<=", margin=_CLIQUE_MARGIN, name="clique")
+    add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
+    T, S = clique_of(prob, agent, Q, "S")
+    prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
     # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
     t = prob.scalar("t")
     parts = []
@@ -189,49 +159,6 @@ def local_step(item) -> dict:
     return out
 
 
-def local_final(item) -> dict:
-    """An agent's least level with the splits fixed (module level, for workers): with
-    ``sum_i E_i' S_i E_i = 0`` exactly, any supply matrices with ``Q_i + S_i <= 0`` compose, so each
-    agent picks its own ``Q_i`` (and storage, weights) for the least ``g_i`` -- the localization
-    of the coupling. ``item`` = ``(agent, S_i, options)``. The local LMI's strictness margin grows
-    until the solution is strictly negative by the certificate's own test."""
-    from drake_coop.iqc.compositional.local import local_matrix, strict_margin, values_of
-
-    agent, S_fixed, options = item
-    lmi = agent.lmi
-    m = agent.perm.size
-    Sm = np.zeros((m, m))
-    for (u, v), x in zip(agent.shared.tolist(), np.asarray(S_fixed, float)):
-        Sm[u, v] += x
-        if u != v:
-            Sm[v, u] += x
-    P = np.zeros((m, m))
-    P[np.arange(m), agent.perm] = 1.0
-    status = ""
-    for boost in (1.0, 10.0, 100.0, 1000.0):
-        prob = LmiProblem(f"admm final, agent {lmi.index}")
-        Q = prob.symmetric(lmi.n_supply, "Q")
-        g = prob.scalar("g")
-        add_local_lmi(prob, lmi, Q, g, margin=boost * _LOCAL_MARGIN, tag="")
-        prob.add_lmi(P @ Q @ P.T + Sm, "<=", margin=boost * _CLIQUE_MARGIN, name="clique")
-        prob.minimize(g)
-        try:
-            res = prob.solve(options)
-        except InfeasibleError as exc:
-            status = f"infeasible ({exc})"
-            break
-        if not res.feasible:
-            status = res.status.value
-            break
-        X, lam = values_of(res, "", lmi)
-        Qv = 0.5 * (res.values["Q"] + res.values["Q"].T)
-        g2 = max(float(res.values["g"]), 0.0)
-        T = P @ Qv @ P.T + Sm
-        if strict_margin(local_matrix(lmi, X, lam, Qv, g2)) > 0 and strict_margin(T) > 0:
-            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "Q": Qv, "T": T}
-    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
-
-
 def _agents(datas, st) -> list:
     held = {}
     for e, hs in enumerate(st.shared):
@@ -247,50 +174,6 @@ def _agents(datas, st) -> list:
         weights = np.array([1.0 if u == v else 2.0 for u, v, _ in sh])
         agents.append(_Agent(d.lmi, perm, shared, weights))
     return agents, held
-
-
-def _repair(agents, Qs, st, options):
-    """The coupling repair SDP: splits summing to zero and the least shift delta (module docstring)."""
-    prob = LmiProblem("coupling repair")
-    delta = prob.scalar("delta")
-    prob.add_linear(delta, ">=", 0.0, name="delta >= 0")
-    split_names = []
-    for a, Q in zip(agents, Qs):
-        m = a.perm.size
-        name = f"S{a.lmi.index}"
-        T, S = _clique_of(prob, a, np.asarray(Q, float), name)
-        split_names.append(name if S is not None else None)
-        prob.add_lmi(T - delta * np.eye(m), "<=", margin=_CLIQUE_MARGIN, name=f"clique {a.lmi.index}")
-    # splits of each shared entry sum to zero
-    import scipy.sparse as sp
-
-    rows, cols = [], []
-    pos = {}
-    for c, (a, name) in enumerate(zip(agents, split_names)):
-        if name is None:
-            continue
-        idx = prob.variables[name].indices
-        for r in range(len(a.shared)):
-            pos[(c, r)] = idx[r]
-    # st.shared lists (clique, u, v) per entry; each agent's splits follow that order
-    k_of = {}
-    for c, a in enumerate(agents):
-        for r, (u, v) in enumerate(a.shared.tolist()):
-            k_of[(c, u, v)] = pos[(c, r)]
-    for e, hs in enumerate(st.shared):
-        for (c, u, v) in hs:
-            rows.append(e)
-            cols.append(k_of[(c, u, v)])
-    if rows:
-        E = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(st.shared), prob.num_vars))
-        prob.add_linear(AffineMatrix(np.zeros((len(st.shared), 1)), E, prob), "==", 0.0, name="splits sum to zero")
-    prob.minimize(delta)
-    res = prob.solve(options)
-    if not res.feasible:
-        raise InfeasibleError(f"compositional ADMM: the coupling repair SDP is {res.status.value}")
-    dlt = max(float(res.values["delta"]), 0.0)
-    splits = [np.ravel(res.values[n]) if n is not None else np.zeros(0) for n in split_names]
-    return dlt, splits
 
 
 def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, options: AdmmOptions = AdmmOptions(),
@@ -387,11 +270,11 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
         delta = 0.0
         cert = None
         if datas_at is None:
-            cert, note = _certify_localized(datas, agents, zS, st, nominal, ex, solve_options, backoff)
+            cert, note = certify_localized(datas, agents, zS, st, nominal, ex, solve_options, backoff)
             if cert is None:
                 notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
         if cert is None:
-            delta, splits = _repair(agents, Qs, st, solve_options)
+            delta, splits = repair(agents, Qs, st, solve_options)
             Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
             Ts = clique_matrices(agents, Qf, splits)
         if cert is not None:
@@ -413,26 +296,3 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
             "delta": delta,
             "notes": notes, "executor": ex.kind}
     return cert, info
-
-
-
-
-def _certify_localized(datas, agents, zS, st, nominal, ex, options, backoff):
-    """The ADMM splits (the z iterate: they sum to zero exactly), then every agent's least level with
-    them fixed (:func:`local_final`, in parallel); ``(certificate or None, note)``."""
-    from drake_coop.iqc.compositional.certificate import CompositionalCertificate
-
-    outs = ex.map(local_final, [(a, S, options) for a, S in zip(agents, zS)])
-    bad = [o["index"] for o in outs if not o["ok"]]
-    if bad:
-        return None, f"agents {bad[:10]} cannot be certified with the ADMM splits"
-    g2 = max(o["g"] for o in outs)
-    cert, b = None, backoff
-    for _ in range(6):
-        gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b
-        cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs],
-                                        [o["Q"] for o in outs], [o["T"] for o in outs], st, gamma, gamma**2, nominal)
-        if cert.verify():
-            return cert, ""
-        b *= 10
-    return None, f"the localized certificate does not verify: {cert.failures}"

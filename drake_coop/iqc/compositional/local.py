@@ -22,6 +22,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, GroupError, StabilityError
 from drake_coop.iqc.core import ExtendedSystem, extended_system
+from drake_coop.linear.balance import balance_states
 from drake_coop.lmi import LmiProblem
 
 __all__ = ["LocalData", "LocalLmi", "local_data", "add_local_lmi", "local_matrix", "values_of", "strict_margin",
@@ -75,7 +76,8 @@ class LocalData:
     index : int
         1-based agent number.
     ext : ExtendedSystem
-        Inputs ``[d; zeta; w1]``; outputs ``[z_psi; z; z1]`` (``ext.n_z = n_z + n_z1``).
+        Inputs ``[d; zeta; w1]``; outputs ``[z_psi; z; z1]`` (``ext.n_z = n_z + n_z1``), in balanced
+        state coordinates (``state_scale``).
     n_zeta, n_z, n_w1, n_z1 : int
         Sizes of the routed spatial input, spatial output and performance channels.
     in_neighbors : tuple of int
@@ -96,6 +98,9 @@ class LocalData:
     x_psd: bool
     labels: list
     gamma_scale: float | None = None
+    #: ``x = diag(state_scale) x_b``: the extended system here is in the balanced coordinates x_b
+    #: (a storage X_b there is ``X = D^-1 X_b D^-1`` in the original ones)
+    state_scale: np.ndarray | None = field(default=None, repr=False)
     _lmi: LocalLmi | None = field(default=None, repr=False)
 
     @property
@@ -183,7 +188,11 @@ def local_data(model, uncertainty, performance=("w1", "z1"), *, gamma_scale: flo
         ext = _no_uncertainty_ext(sys, zeta, w1, z1)
         labels, has_nb = [], False
     else:
-        ext = extended_system(sys, uncertainty, performance=(zeta + [w1], ["z", z1]), v_scale=v_scale)
+        # one performance input [zeta; w1] and one output [z; z1], in that order
+        sub = sys.subsystem(outputs=["v", "z", z1], inputs=["d"] + zeta + [w1])
+        sub = sub.regroup(inputs=[("d", sub.inputs["d"]), ("_p", sub.input_size(zeta + [w1]))],
+                          outputs=[("v", sub.outputs["v"]), ("_q", sub.output_size(["z", z1]))])
+        ext = extended_system(sub, uncertainty, performance=("_p", "_q"), v_scale=v_scale)
         labels = [at.name for at in ext.atoms]
         has_nb = any(at.requires_positive for at in ext.atoms)
         soft = [at.name for at in ext.atoms if not at.source.hard]
@@ -197,8 +206,13 @@ def local_data(model, uncertainty, performance=("w1", "z1"), *, gamma_scale: flo
         ext = ExtendedSystem(ext.A, ext.B, ext.C * rows[:, None], ext.D * rows[:, None], ext.n_d, ext.n_w, ext.n_z,
                              ext.rows, ext.atoms)
     psd = (not has_nb) if x_psd is None else bool(x_psd)
+    # the LMIs are written on the balanced realization (a diagonal similarity by powers of two, exact): the
+    # agents' and filters' states can differ in scale by orders of magnitude (the F-16 agents of Table 2.4)
+    d = balance_states([(ext.A, ext.B, ext.C)]) if ext.A.size else np.ones(0)
+    ext = ExtendedSystem(ext.A / d[:, None] * d[None, :], ext.B / d[:, None], ext.C * d[None, :], ext.D, ext.n_d,
+                         ext.n_w, ext.n_z, ext.rows, ext.atoms)
     return LocalData(model.index, ext, sys.inputs.get("zeta", 0), sys.outputs["z"], sys.inputs[w1], n_z1,
-                     tuple(model.in_neighbors), psd, labels, gamma_scale)
+                     tuple(model.in_neighbors), psd, labels, gamma_scale, state_scale=d)
 
 
 def local_matrix(lmi, X, lambdas, Q, g2) -> np.ndarray:

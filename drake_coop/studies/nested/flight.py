@@ -116,8 +116,10 @@ def simulate_table_rows(scenario, entries: dict, controllers: dict, Ks, new_figu
                              "dead_zone": scenario.dead_zone, "t_final": scenario.t_final, "r0": 1.0}
             for lab in ("K_nom", "K_rob"):
                 Kc = [system_from_dict(d) for d in stored[lab]]
-                coop = Kc if method == "distributed" else Kc[0]
-                run = simulate_nested_flight(A, inner, coop, method=method, h_ft=scenario.h_ft,
+                per_agent = method in ("distributed", "compositional")   # one controller per agent
+                coop = Kc if per_agent else Kc[0]
+                run = simulate_nested_flight(A, inner, coop, method="distributed" if per_agent else method,
+                                             h_ft=scenario.h_ft,
                                              mach_trajectory=scenario.mach_trajectory, delays=delays,
                                              period=scenario.delay_period, dead_zone=scenario.dead_zone,
                                              t_final=scenario.t_final, samples=scenario.samples, accuracy=1e-8)

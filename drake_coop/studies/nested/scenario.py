@@ -123,7 +123,8 @@ class NestedSingleScenario:
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
-                options=("rows", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents", "simulate_rows",
+                options=("rows", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents",
+                         "compositional_max_agents", "simulate_rows",
                          "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
@@ -163,6 +164,11 @@ class NestedTable24Scenario:
         Solve identical agent problems once (agents with equal in-degree are identical here).
     lumped_max_agents : int
         Lumped syntheses only for rows the dissertation has and N up to this.
+    compositional_max_agents : int
+        Rows with at most this many agents also get the compositional method (issue 17): the
+        localized synthesis against each agent's supply rate, alternating with the compositional
+        analysis (:func:`~drake_coop.synthesis.compositional.compositional_synthesis`), K_nom the
+        distributed K_nom; every gamma a verified compositional certificate (scaled set); 0: none.
     lumped_check_max_agents : int
         Distributed rows with N up to this also get the lumped IQC analysis of the assembled
         closed loop (an independent number below the distributed bound; its LMI has N times the
@@ -218,6 +224,7 @@ class NestedTable24Scenario:
     dedupe: bool = True
     lumped_max_agents: int = 3
     lumped_check_max_agents: int = 2
+    compositional_max_agents: int = 50
     resume: bool = True
     simulate_rows: List[int] = field(default_factory=lambda: [2, 4, 6])
     t_final: float = 20.0
@@ -250,6 +257,7 @@ class NestedTable24Scenario:
         require(self.workers >= 1, "workers", f"must be >= 1, got {self.workers}")
         require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
         require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
+        require(0 <= self.compositional_max_agents <= 1000, "compositional_max_agents", "must be in [0, 1000]")
         bad = [r for r in self.simulate_rows if r not in known]
         require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
         require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",
@@ -276,7 +284,8 @@ class NestedTable24Scenario:
 
     def methods(self, row: int) -> list:
         """The methods run for a row: ``"lumped"`` where the dissertation has a lumped result and N
-        is at most ``lumped_max_agents``, then ``"distributed"``."""
+        is at most ``lumped_max_agents``, then ``"distributed"``, then ``"compositional"`` (N at most
+        ``compositional_max_agents``)."""
         spec = table_row(row)
         return (["lumped"] if spec.lumped is not None and spec.n_agents <= self.lumped_max_agents else []) + \
-            ["distributed"]
+            ["distributed"] + (["compositional"] if spec.n_agents <= self.compositional_max_agents else [])

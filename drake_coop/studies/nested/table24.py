@@ -145,6 +145,9 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
                      meaning="robust performance level w1 -> z1 of the lumped closed loop over the scaled edge set")
         entry["n_iterations"] = len(res.history) + 1
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
+    elif method == "compositional":
+        res = _compositional_row(entry, scenario, agents, A, unc, executor, N)
+        entry["time_s"] += t_build_agents
     else:
         res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe)
         t_check = time.perf_counter()
@@ -175,6 +178,46 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
         entry["n_iterations"] = max(a["n_iterations"] for a in entry["per_agent"])
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     return entry, res
+
+
+def _compositional_row(entry, scenario, agents, A, unc, executor, N):
+    """The compositional method of a row (issue 17): K_nom as the distributed synthesis', the
+    localized loop for K_rob, both certified compositionally (scaled set); for small rows the lumped
+    IQC level of both closed loops beside them. Fills ``entry``; returns the result."""
+    from drake_coop.iqc import robust_performance
+    from drake_coop.lmi import SolveOptions
+    from drake_coop.synthesis.compositional import compositional_synthesis
+    from drake_coop.synthesis.coop_plants import g_hat, lumped_uncertainty
+
+    t0 = time.perf_counter()
+    res = compositional_synthesis(agents, A, unc, scaled=True, max_iter=scenario.max_iter, patience=scenario.patience,
+                                  rel_tol=scenario.rel_tol, backoff=scenario.backoff, executor=executor,
+                                  options=SolveOptions(backend="clarabel", fallback=False))
+    entry.update(time_s=time.perf_counter() - t0, gamma_nom=_finite(res.gamma_nom), gamma_rob=_finite(res.gamma_rob),
+                 verified=bool(res.analysis_nom.verified and res.analysis_rob.verified), k_rob_source=res.k_rob_source,
+                 decomposition=res.analysis_rob.decomposition, storage_psd=res.analysis_rob.storage_psd,
+                 iterations=[{k: v for k, v in h.items() if k != "synthesis_levels"} for h in res.history],
+                 n_iterations=len(res.history) + 1, x_size=None,
+                 meaning="the compositional certificate (local storages, supply rates, one coupling LMI) of the "
+                         "interconnected closed loop, w1 -> z1 of all agents over the scaled edge set")
+    entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
+    if N <= scenario.lumped_check_max_agents:
+        lunc = lumped_uncertainty([unc] * N, agents, ("d", "v"))
+        fast = SolveOptions(backend="clarabel", fallback=False)
+        checks = {}
+        for lab, Ks in (("K_nom", res.K_nom), ("K_rob", res.K_rob)):
+            H = g_hat(agents, A).lft_lower(_block_diag(Ks), inputs="u", outputs="y")
+            checks[lab] = robust_performance(H, lunc, ("w1", "z1"), scaled=True, options=fast, rel_tol=1e-3).gamma
+        entry["lumped_check"] = {"gamma_nom": _finite(checks["K_nom"]), "gamma_rob": _finite(checks["K_rob"])}
+    return res
+
+
+def _block_diag(Ks):
+    """One controller for the stacked measurements of all agents (agent-major)."""
+    from drake_coop.linear.statespace import append
+
+    S = append(*Ks)
+    return S.regroup(inputs={"y": S.n_inputs}, outputs={"u": S.n_outputs})
 
 
 def _scenario_key(scenario) -> str:
@@ -289,11 +332,12 @@ def _figures(rows, new_figure):
     marks = {"DP": "o", "DG": "s", "DC": "^"}
     fig_t = new_figure(7.0, 4.5)
     ax = fig_t.add_subplot(111)
-    for meth, color in (("distributed", "k"), ("lumped", "r")):
+    styles = {"distributed": ("k", "-"), "lumped": ("r", "--"), "compositional": ("tab:blue", "-.")}
+    for meth, (color, ls) in styles.items():
         for g, mk in marks.items():
             pts = sorted((e["n_agents"], e["time_s"]) for e in rows if e["method"] == meth and e["graph"] == g)
             if pts:
-                ax.plot(*zip(*pts), mk + ("-" if meth == "distributed" else "--"), color=color, label=f"{meth} {g}")
+                ax.plot(*zip(*pts), mk + ls, color=color, label=f"{meth} {g}")
         pp = sorted((e["n_agents"], e["paper"]["time_s"]) for e in rows if e["method"] == meth and e["paper"])
         if pp:
             ax.plot(*zip(*pp), "*", color=color, alpha=0.4, ms=10, label=f"{meth}, dissertation (MATLAB)")
@@ -305,12 +349,12 @@ def _figures(rows, new_figure):
     ax.set_title("Fig. 2.14 analogue: time to find the robust controllers")
     fig_g = new_figure(7.0, 4.5)
     ax2 = fig_g.add_subplot(111)
-    for meth, ls in (("distributed", "-"), ("lumped", "--")):
+    for meth, (color, ls) in styles.items():
         for g, mk in marks.items():
             pts = sorted((e["n_agents"], e["gamma_rob"]) for e in rows
                          if e["method"] == meth and e["graph"] == g and math.isfinite(e["gamma_rob"]))
             if pts:
-                ax2.plot(*zip(*pts), mk + ls, label=f"{meth} {g}")
+                ax2.plot(*zip(*pts), mk + ls, color=color, label=f"{meth} {g}")
     ax2.set_xlabel("number of vehicles N")
     ax2.set_ylabel(r"$\gamma_{rob}$")
     ax2.set_xscale("log")
