@@ -132,8 +132,9 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
     balance : bool
         Solve in balanced state coordinates (:func:`drake_coop.linear.balance_states`, an exact
-        diagonal similarity that conditions the LMI); the certificate is mapped back and is for
-        ``system`` itself.
+        diagonal similarity of powers of two that conditions the LMI). The certificate is for
+        ``system`` itself: its ``ext`` is ``system``'s extended system and it checks the LMI in
+        the balanced coordinates it recomputes from it (``RobustCertificate.T``).
 
     Returns
     -------

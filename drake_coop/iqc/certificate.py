@@ -134,6 +134,10 @@ class RobustCertificate:
     x_psd : bool
         Which theorem: True, ``X >= 0`` with hard IQCs; False, X of any sign with the combined
         multiplier's ``Pi_11 > 0``, ``Pi_22 < 0`` (module docstring).
+    T : numpy.ndarray, optional
+        A similarity of the plant states, ``x = T x~``, into the coordinates where the LMI is
+        checked (X is in those); ``ext`` is then the reported system's and :meth:`checked_ext`
+        recomputes the checked one from it. None: X is in ``ext``'s own coordinates.
     """
 
     ext: ExtendedSystem = field(repr=False)
@@ -142,11 +146,20 @@ class RobustCertificate:
     gamma: float
     lmi_level: float | None = None
     x_psd: bool = False
+    T: np.ndarray | None = field(default=None, repr=False)
+
+    def checked_ext(self) -> ExtendedSystem:
+        """``ext`` in the coordinates of X: ``(T_f^-1 A T_f, T_f^-1 B, C T_f, D)``, ``T_f = blkdiag(T, I)``
+        (exact for a diagonal T of powers of two, by solves otherwise)."""
+        if self.T is None:
+            return self.ext
+        return _transformed(self.ext, np.linalg.inv(self.T) if not _is_diagonal(self.T) else
+                            np.diag(1.0 / np.diag(self.T)))
 
     def matrix(self) -> np.ndarray:
         """The LMI matrix at the certificate (:func:`~drake_coop.iqc.core.lmi_matrix`)."""
         level = self.gamma if self.lmi_level is None else self.lmi_level
-        return lmi_matrix(self.ext, self.X, self.lambdas, level**2)
+        return lmi_matrix(self.checked_ext(), self.X, self.lambdas, level**2)
 
     def max_eig(self) -> float:
         """The largest eigenvalue of the LMI matrix (negative: the LMI holds)."""
@@ -174,21 +187,26 @@ class RobustCertificate:
 
     def similar(self, T: np.ndarray) -> "RobustCertificate":
         """The certificate for the plant whose states are ``x = T x_c`` (``x_c`` this certificate's
-        plant states; the filters' states unchanged): the extended system ``(T_f A T_f^-1, T_f B,
-        C T_f^-1, D)`` with ``T_f = blkdiag(T, I)``, and ``X -> T_f^-T X T_f^-1``. A diagonal T of
-        powers of two (:func:`drake_coop.linear.balance_states`) maps the realization exactly.
-        """
+        plant states; the filters' states unchanged): ``ext`` becomes that plant's extended system
+        ``(T_f A T_f^-1, T_f B, C T_f^-1, D)``, ``T_f = blkdiag(T, I)``, and the LMI is still checked
+        in this certificate's coordinates, recomputed from it (:meth:`checked_ext`). A diagonal T
+        of powers of two (:func:`drake_coop.linear.balance_states`) maps the realization exactly."""
         T = np.asarray(T, dtype=float)
-        n = T.shape[0]
-        N = self.ext.n_states
-        Tf = sla.block_diag(T, np.eye(N - n))
-        if np.allclose(T, np.diag(np.diag(T)), rtol=0.0, atol=0.0):
-            t = np.diag(Tf)
-            A, B, C = self.ext.A * t[:, None] / t[None, :], self.ext.B * t[:, None], self.ext.C / t[None, :]
-            X = self.X / t[:, None] / t[None, :]
-        else:
-            Ti = np.linalg.inv(Tf)
-            A, B, C = Tf @ self.ext.A @ Ti, Tf @ self.ext.B, self.ext.C @ Ti
-            X = Ti.T @ self.X @ Ti
-        ext = dataclasses.replace(self.ext, A=A, B=B, C=C)
-        return dataclasses.replace(self, ext=ext, X=0.5 * (X + X.T))
+        return dataclasses.replace(self, ext=_transformed(self.ext, T),
+                                   T=T if self.T is None else T @ self.T)
+
+
+def _is_diagonal(T) -> bool:
+    return bool(np.array_equal(T, np.diag(np.diag(T))))
+
+
+def _transformed(ext: ExtendedSystem, T: np.ndarray) -> ExtendedSystem:
+    """``ext`` with plant states ``x' = T x``: ``(T_f A T_f^-1, T_f B, C T_f^-1, D)``."""
+    n, N = T.shape[0], ext.n_states
+    if _is_diagonal(T):
+        t = np.r_[np.diag(T), np.ones(N - n)]
+        return dataclasses.replace(ext, A=ext.A * t[:, None] / t[None, :], B=ext.B * t[:, None],
+                                   C=ext.C / t[None, :])
+    Tf = sla.block_diag(T, np.eye(N - n))
+    return dataclasses.replace(ext, A=Tf @ np.linalg.solve(Tf.T, ext.A.T).T, B=Tf @ ext.B,
+                               C=np.linalg.solve(Tf.T, ext.C.T).T)
