@@ -13,7 +13,8 @@ Declare what, then how::
 Every LMI is kept as sparse affine data (:class:`AffineMatrix`), which is what the certificate
 re-evaluates; :meth:`LmiProblem.to_program` writes the same data into a pydrake
 ``MathematicalProgram`` (small LMIs as ``LinearMatrixInequalityConstraint``, large ones as a
-PSD slack matrix tied by one sparse linear equality, which keeps the program sparse).
+PSD slack matrix tied by one sparse linear equality, which keeps the program sparse; large LMIs in
+few variables stay LinearMatrixInequalityConstraints, see DENSE_LMI_ENTRIES).
 """
 
 from __future__ import annotations
@@ -31,6 +32,11 @@ __all__ = ["LmiProblem", "Variable", "LmiConstraint", "ProgramData"]
 
 #: LMIs up to this size go to Drake as LinearMatrixInequalityConstraint (dense F_i).
 SMALL_LMI = 10
+#: larger LMIs too, when their dense coefficient matrices hold at most this many entries (few
+#: variables: the frequency-grid SDPs of :mod:`drake_coop.iqc.kyp`, 9-13 variables on blocks of
+#: 16-24 rows, where the slack form's PSD matrix variables and their elimination cost more than the
+#: solve: 0.47 s of extraction per SDP on Table 2.4 row 1's lumped loop)
+DENSE_LMI_ENTRIES = 100_000
 
 
 def _coef(e: AffineMatrix, N: int) -> sp.csc_matrix:
@@ -214,7 +220,7 @@ class LmiProblem:
                     raise InfeasibleError(f"LMI {c.name!r} of problem {self.name!r} involves no variable and is "
                                           f"violated (min eigenvalue {lo:.3e})")
                 continue
-            if m <= SMALL_LMI:
+            if m <= SMALL_LMI or used.size * m * m <= DENSE_LMI_ENTRIES:
                 F = [G.const]
                 for k in used:
                     F.append(coef[:, k].toarray().reshape(m, m))
