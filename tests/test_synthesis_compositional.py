@@ -56,6 +56,10 @@ def test_localized_loop_certifies_below_k_nom_and_its_certificate_holds():
     res = compositional_synthesis(agents, A, NB, scaled=False, max_iter=2, patience=1, options=FAST)
     assert math.isfinite(res.gamma_nom) and res.analysis_nom.verified
     assert res.gamma_rob <= res.gamma_nom * (1 + 1e-9)
+    # on this network every localized synthesis meets its supply with room (levels < 1) and the loop
+    # improves on K_nom (measured: 0.152 -> 0.127 -> 0.114)
+    assert res.k_rob_source == "compositional loop" and res.gamma_rob < 0.9 * res.gamma_nom
+    assert all(lv < 1 for lv in res.history[0]["synthesis_levels"])
     assert res.analysis_rob.certificate.verify()
     # the reported K_rob, analysed again from scratch, gives the reported level; its nominal norm is below it
     closed = [G.lft_lower(K, inputs="u", outputs="y") for G, K in zip(agents, res.K_rob)]
