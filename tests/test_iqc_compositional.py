@@ -228,3 +228,15 @@ def test_admm_on_an_executor_gives_the_inline_result_exactly(spec):
     assert other.gamma == inline.gamma and other.verified == inline.verified
     assert all(np.array_equal(a, b) for a, b in zip(inline.supply_rates, other.supply_rates))
     assert [h["gamma2"] for h in inline.admm["history"]] == [h["gamma2"] for h in other.admm["history"]]
+
+
+def test_robust_performance_reads_the_edge_uncertainty_of_a_cooperative_system():
+    G = chapter4_agent()
+    coop = CooperativeSystem([G] * 3, [[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    coop = coop.with_edge_uncertainty(EdgeUncertainty(max_delay=0.2))
+    direct = robust_performance(coop, None, options=FAST)            # performance defaults to (w1, z1)
+    H, models = uncertain_lumped(coop)
+    by_hand = robust_performance(H, network_uncertainty(models), ("w1", "z1"), options=FAST)
+    assert direct.gamma == pytest.approx(by_hand.gamma, rel=1e-9)
+    labels = set(direct.lambdas)
+    assert {"delay@edge(2,1)", "delay@edge(3,1)", "delay@edge(3,2)"} <= labels

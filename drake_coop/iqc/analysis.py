@@ -28,11 +28,13 @@ import numpy as np
 
 from drake_coop.errors import CertificateError, DimensionError
 from drake_coop.iqc.certificate import RobustCertificate
+from drake_coop.iqc.edges import with_edge_channels
 from drake_coop.iqc.core import (analysed_system, build_lmi, clip_lambdas, extended_system, named_lambdas,
                                  storage_psd)
 from drake_coop.iqc.scaled import auto_search, scaled_feasible, scaled_level_search, scaled_margin_search
 from drake_coop.iqc.uncertainty import Uncertainty
 from drake_coop.linear.balance import balance_states, balanced
+from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
 from drake_coop.lmi.bisection import bisect_from
 
@@ -140,6 +142,9 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
     -------
     RobustPerformance
     """
+    if performance is None and not isinstance(system, StateSpace) and hasattr(system, "performance"):
+        performance = tuple(system.performance)   # a CooperativeSystem's, kept through its edge channels
+    system, uncertainty = with_edge_channels(system, uncertainty)  # uncertainty declared on the edges, if any
     system, performance = analysed_system(system, performance)  # a CooperativeSystem: its lumped model
     if balance and system.n_states:
         d = balance_states([(system.A, system.B, system.C)])

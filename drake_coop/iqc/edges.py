@@ -25,12 +25,13 @@ import dataclasses
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc.delay import ConstantDelay
-from drake_coop.iqc.distributed import StackedUncertainty
+from drake_coop.iqc.uncertainty import StackedUncertainty
 from drake_coop.iqc.norm_bound import NormBound
 from drake_coop.iqc.slowly_varying import SlowlyVarying
 from drake_coop.iqc.uncertainty import Uncertainty
 
-__all__ = ["channel_multipliers", "LabelledUncertainty", "local_uncertainty", "network_uncertainty"]
+__all__ = ["channel_multipliers", "LabelledUncertainty", "local_uncertainty", "network_uncertainty",
+           "with_edge_channels"]
 
 
 def channel_multipliers(channel, delay_order: int = 2) -> list:
@@ -118,3 +119,19 @@ def _per_agent(own, N):
     if len(own) != N:
         raise DimensionError(f"need one Uncertainty per agent ({N}), got {len(own)}")
     return own
+
+
+def with_edge_channels(system, uncertainty):
+    """``(system, uncertainty)`` for an analysis: a CooperativeSystem with uncertainty on its edges
+    becomes the lumped model with every agent's and every edge's channel on the families ``d`` /
+    ``v`` (:func:`drake_coop.network.edges.uncertain_lumped`) and the matching labelled
+    uncertainty (``uncertainty``: the agents' own, one for all or a list; None: only the edges);
+    anything else is returned as it is."""
+    from drake_coop.network.cooperative import CooperativeSystem
+    from drake_coop.network.edges import uncertain_lumped
+
+    if not isinstance(system, CooperativeSystem) or system.edge_uncertainty is None:
+        return system, uncertainty
+    own = _per_agent(uncertainty, system.n_agents)
+    H, models = uncertain_lumped(system, [None if u is None else (u.d_group, u.v_group) for u in own])
+    return H, network_uncertainty(models, own, system.edge_uncertainty.delay_order)
