@@ -169,7 +169,8 @@ def _closed(agents, Ks, control):
     return [G.lft_lower(K, inputs=u, outputs=y) for G, K in zip(agents, Ks)]
 
 
-def compositional_synthesis(agents, adjacency, uncertainty, *, K_nom=None, groups: CooperativeGroups = CooperativeGroups(),
+def compositional_synthesis(agents, adjacency, uncertainty, *, K_nom=None, K_start=None,
+                            groups: CooperativeGroups = CooperativeGroups(),
                             scaled: bool = True, max_iter: int = 6, patience: int = 2, rel_tol: float = 1e-3,
                             backoff: float = 1e-2, executor=None, options=None, analysis_tol: float = 1e-3,
                             progress=None) -> CompositionalSynthesis:
@@ -186,10 +187,14 @@ def compositional_synthesis(agents, adjacency, uncertainty, *, K_nom=None, group
     K_nom : list of StateSpace, optional
         The nominal controllers (e.g. the distributed synthesis' K_nom); default: the H-inf
         synthesis of each agent's nominal spatial plant (as the distributed synthesis does).
+    K_start : list of StateSpace, optional
+        Another candidate (e.g. the distributed synthesis' K_rob): analysed too, and the loop starts
+        from the better certified of it and K_nom (K_rob can be it).
     scaled : bool
         The notion of every gamma: the scaled set of (2.20) (Table 2.4's) or the fixed set.
     max_iter, patience, rel_tol : int, int, float
-        Loop iterations, the stall limit and the relative improvement that counts.
+        Loop iterations (0: no loop, K_rob the better certified of K_nom and K_start), the stall
+        limit and the relative improvement that counts.
     backoff : float
         H-inf back-off of every synthesis.
     executor : str or Executor, optional
@@ -224,6 +229,8 @@ def compositional_synthesis(agents, adjacency, uncertainty, *, K_nom=None, group
     K_nom = list(K_nom)
     if len(K_nom) != len(agents):
         raise DimensionError(f"compositional_synthesis: {len(K_nom)} controllers for {len(agents)} agents")
+    if not (isinstance(max_iter, int) and 0 <= max_iter <= 100):
+        raise DimensionError(f"compositional_synthesis: max_iter must be an integer in [0, 100], got {max_iter!r}")
 
     def analysis(Ks, start=None):
         coop = CooperativeSystem(_closed(agents, Ks, groups.control), adjacency, performance=groups.performance,
@@ -237,7 +244,16 @@ def compositional_synthesis(agents, adjacency, uncertainty, *, K_nom=None, group
     ana_nom = analysis(K_nom)
     g_nom = ana_nom.gamma if ana_nom.verified else math.inf
     best = (g_nom, K_nom, ana_nom, "K_nom (the loop never certified below it)")
-    history, stall, cur, Ks = [], 0, ana_nom, K_nom
+    cur, Ks = ana_nom, K_nom
+    if K_start is not None:
+        K_start = list(K_start)
+        if len(K_start) != len(agents):
+            raise DimensionError(f"compositional_synthesis: {len(K_start)} start controllers for {len(agents)} agents")
+        ana_s = analysis(K_start, start=g_nom if math.isfinite(g_nom) else None)
+        if ana_s.verified and ana_s.gamma < best[0]:
+            best = (ana_s.gamma, K_start, ana_s, "K_start (the loop never certified below it)")
+            cur, Ks = ana_s, K_start
+    history, stall = [], 0
     ex, owned = as_executor(executor)
     try:
         for k in range(1, max_iter + 1):

@@ -131,8 +131,36 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
         cert = _certificate(res, datas, st, gamma, 1.0, nominal)
         return (t, cert) if cert.verify() else (t, None)
 
-    expand = max(1, int(math.log2(gamma_max / max(start, 1e-9))) + 1)
-    out = margin_level_search(probe, 0.0, start, rel_tol=rel_tol, expand=expand)
+    # a coarse bracket by halving / doubling first (the margin's secant is slow far from the level), then
+    # regula falsi on the margin inside it
+    lo, hi, cache = 0.0, float(start), {}
+
+    def coarse(g):
+        cache[g] = probe(g)
+        return cache[g][1] is not None
+
+    if coarse(hi):
+        while hi / 2 > 1e-9 and len(cache) < 30:
+            if not coarse(hi / 2):
+                lo = hi / 2
+                break
+            hi /= 2
+    else:
+        lo = hi
+        while hi < gamma_max:
+            hi *= 2
+            if coarse(hi):
+                break
+        else:
+            raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
+    if lo > 0 and hi / lo <= 1 + rel_tol:
+        return cache[hi][1]
+    known = dict(cache)
+
+    def probe_cached(g):
+        return known.pop(g) if g in known else probe(g)
+
+    out = margin_level_search(probe_cached, lo, hi, rel_tol=rel_tol, step=0.5 * (1 - lo / hi) if lo else 2e-2)
     if out.witness is None:
         raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
     return out.witness

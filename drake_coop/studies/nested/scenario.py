@@ -124,7 +124,7 @@ class NestedSingleScenario:
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
                 options=("rows", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents",
-                         "compositional_max_agents", "simulate_rows",
+                         "compositional_max_agents", "compositional_loop_max_agents", "simulate_rows",
                          "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
@@ -169,6 +169,10 @@ class NestedTable24Scenario:
         localized synthesis against each agent's supply rate, alternating with the compositional
         analysis (:func:`~drake_coop.synthesis.compositional.compositional_synthesis`), K_nom the
         distributed K_nom; every gamma a verified compositional certificate (scaled set); 0: none.
+    compositional_loop_max_agents : int
+        Rows with more agents run no localized loop: their compositional K_rob is the better
+        certified of the distributed K_nom and K_rob (each loop iteration costs one synthesis per
+        agent and a scaled-set analysis of the whole team).
     lumped_check_max_agents : int
         Distributed rows with N up to this also get the lumped IQC analysis of the assembled
         closed loop (an independent number below the distributed bound; its LMI has N times the
@@ -224,7 +228,8 @@ class NestedTable24Scenario:
     dedupe: bool = True
     lumped_max_agents: int = 3
     lumped_check_max_agents: int = 2
-    compositional_max_agents: int = 50
+    compositional_max_agents: int = 6
+    compositional_loop_max_agents: int = 6
     resume: bool = True
     simulate_rows: List[int] = field(default_factory=lambda: [2, 4, 6])
     t_final: float = 20.0
@@ -258,6 +263,8 @@ class NestedTable24Scenario:
         require(self.lumped_max_agents >= 0, "lumped_max_agents", "must be >= 0")
         require(self.lumped_check_max_agents >= 0, "lumped_check_max_agents", "must be >= 0")
         require(0 <= self.compositional_max_agents <= 1000, "compositional_max_agents", "must be in [0, 1000]")
+        require(0 <= self.compositional_loop_max_agents <= 1000, "compositional_loop_max_agents",
+                "must be in [0, 1000]")
         bad = [r for r in self.simulate_rows if r not in known]
         require(not bad, "simulate_rows", f"rows must be among {sorted(known)}, got {self.simulate_rows}")
         require(len(set(self.simulate_rows)) == len(self.simulate_rows), "simulate_rows",

@@ -118,8 +118,10 @@ def _finite(x):
     return float(x) if x is not None and math.isfinite(x) else math.inf
 
 
-def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
-    """One (row, method) entry of the table; returns ``(entry, raw result)``."""
+def run_row(scenario, row, method: str, Ks, executor=None, stored=None) -> tuple[dict, dict]:
+    """One (row, method) entry of the table; returns ``(entry, raw result)``. ``stored``: controllers
+    of entries already computed (``"row/method"`` -> JSON); the compositional method starts from the
+    distributed entry's K_nom and K_rob when they are there."""
     from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
     from drake_coop.synthesis import coop_certificates
     from drake_coop.synthesis.cooperative import distributed_synthesis, lumped_synthesis
@@ -146,7 +148,8 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
         entry["n_iterations"] = len(res.history) + 1
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
     elif method == "compositional":
-        res = _compositional_row(entry, scenario, agents, A, unc, executor, N)
+        prev = (stored or {}).get(f"{row}/distributed")
+        res = _compositional_row(entry, scenario, agents, A, unc, executor, N, prev)
         entry["time_s"] += t_build_agents
     else:
         res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe)
@@ -180,17 +183,25 @@ def run_row(scenario, row, method: str, Ks, executor=None) -> tuple[dict, dict]:
     return entry, res
 
 
-def _compositional_row(entry, scenario, agents, A, unc, executor, N):
-    """The compositional method of a row (issue 17): K_nom as the distributed synthesis', the
-    localized loop for K_rob, both certified compositionally (scaled set); for small rows the lumped
-    IQC level of both closed loops beside them. Fills ``entry``; returns the result."""
+def _compositional_row(entry, scenario, agents, A, unc, executor, N, distributed=None):
+    """The compositional method of a row (issue 17): K_nom the distributed synthesis' (recomputed
+    the same way when the distributed entry is not at hand), the distributed K_rob a candidate start,
+    the localized loop for K_rob (up to ``compositional_loop_max_agents``; above it, the better
+    certified of those two), every gamma certified compositionally (scaled set); for small rows the
+    lumped IQC level of both closed loops beside them. Fills ``entry``; returns the result."""
     from drake_coop.iqc import robust_performance
     from drake_coop.lmi import SolveOptions
     from drake_coop.synthesis.compositional import compositional_synthesis
     from drake_coop.synthesis.coop_plants import g_hat, lumped_uncertainty
 
     t0 = time.perf_counter()
-    res = compositional_synthesis(agents, A, unc, scaled=True, max_iter=scenario.max_iter, patience=scenario.patience,
+    K_nom = K_start = None
+    if distributed is not None:
+        K_nom = [system_from_dict(d) for d in distributed["K_nom"]]
+        K_start = [system_from_dict(d) for d in distributed["K_rob"]]
+    loop = N <= scenario.compositional_loop_max_agents
+    res = compositional_synthesis(agents, A, unc, K_nom=K_nom, K_start=K_start, scaled=True,
+                                  max_iter=scenario.max_iter if loop else 0, patience=scenario.patience,
                                   rel_tol=scenario.rel_tol, backoff=scenario.backoff, executor=executor,
                                   options=SolveOptions(backend="clarabel", fallback=False))
     entry.update(time_s=time.perf_counter() - t0, gamma_nom=_finite(res.gamma_nom), gamma_rob=_finite(res.gamma_rob),
@@ -277,7 +288,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                 tag = f"{row}/{method}"
                 if tag in ck["entries"]:
                     continue
-                entry, raw = run_row(scenario, row, method, Ks, executor)
+                entry, raw = run_row(scenario, row, method, Ks, executor, stored=ck["controllers"])
                 raws[tag] = raw
                 ck["entries"][tag] = entry
                 ck["controllers"][tag] = _controllers_json(raw)
