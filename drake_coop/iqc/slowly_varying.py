@@ -39,7 +39,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc.multiplier import Multiplier
-from drake_coop.iqc.zames_falb import _siso_stable
+from drake_coop.iqc.zames_falb import stable_siso
 from drake_coop.linear.norms import hinf_peak
 from drake_coop.linear.statespace import StateSpace
 
@@ -71,7 +71,7 @@ def commutator_bound(H: StateSpace | None, rate_bound: float) -> float:
     >>> round(commutator_bound(None, 1.0), 6)   # H = 1/(s + 1): 1 - exp(-2)
     0.864665
     """
-    H = _siso_stable(H, "commutator_bound")
+    H = stable_siso(H, "commutator_bound")
     d = _positive_real("rate_bound", rate_bound, "commutator_bound", allow_zero=True)
     if d == 0.0 or H.n_states == 0:
         return 0.0
@@ -125,12 +125,13 @@ class SlowlyVarying(Multiplier):
 
     hard = True
     requires_positive = False
+    semidefinite_blocks = True  # Pi_11 = (1 + nu)(|H|^2 + phi^2 / nu) >= 0, Pi_22 = -|H|^2 <= 0
 
     def __init__(self, rate_bound: float, H: StateSpace | None = None, nu: float = 1.0, phi: float | None = None):
         owner = "SlowlyVarying"
         self._rate = _positive_real("rate_bound", rate_bound, owner, allow_zero=True)
         self._nu = _positive_real("nu", nu, owner)
-        self._H = _siso_stable(H, owner)
+        self._H = stable_siso(H, owner)
         self._phi_min = commutator_bound(self._H, self._rate)
         if phi is None:
             self._phi = self._phi_min

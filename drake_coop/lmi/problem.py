@@ -13,7 +13,8 @@ Declare what, then how::
 Every LMI is kept as sparse affine data (:class:`AffineMatrix`), which is what the certificate
 re-evaluates; :meth:`LmiProblem.to_program` writes the same data into a pydrake
 ``MathematicalProgram`` (small LMIs as ``LinearMatrixInequalityConstraint``, large ones as a
-PSD slack matrix tied by one sparse linear equality, which keeps the program sparse).
+PSD slack matrix tied by one sparse linear equality, which keeps the program sparse; large LMIs in
+few variables stay LinearMatrixInequalityConstraints, see DENSE_LMI_ENTRIES).
 """
 
 from __future__ import annotations
@@ -31,6 +32,11 @@ __all__ = ["LmiProblem", "Variable", "LmiConstraint", "ProgramData"]
 
 #: LMIs up to this size go to Drake as LinearMatrixInequalityConstraint (dense F_i).
 SMALL_LMI = 10
+#: larger LMIs too, when their dense coefficient matrices hold at most this many entries (few
+#: variables: the frequency-grid SDPs of :mod:`drake_coop.iqc.kyp`, 9-13 variables on blocks of
+#: 16-24 rows, where the slack form's PSD matrix variables and their elimination cost more than the
+#: solve: 0.47 s of extraction per SDP on Table 2.4 row 1's lumped loop)
+DENSE_LMI_ENTRIES = 100_000
 
 
 def _coef(e: AffineMatrix, N: int) -> sp.csc_matrix:
@@ -38,6 +44,16 @@ def _coef(e: AffineMatrix, N: int) -> sp.csc_matrix:
     c = sp.csr_matrix(e.coef)
     c = sp.csr_matrix((c.data, c.indices, c.indptr), shape=(c.shape[0], N))
     return c.tocsc()
+
+
+def _constant_rows(const, name, problem, sense):
+    """A linear constraint without variables holds or makes the problem infeasible."""
+    c = np.ravel(const)
+    bad = np.any(c < -1e-9) if sense == ">=" else np.any(np.abs(c) > 1e-9)
+    if bad:
+        from drake_coop.errors import InfeasibleError
+
+        raise InfeasibleError(f"linear constraint {name!r} of problem {problem!r} involves no variable and is violated")
 
 
 @dataclass(frozen=True)
@@ -201,9 +217,12 @@ class LmiProblem:
         slacks = []
         for c in self.lmis:
             G = c.G
-            coef = _coef(G, N)
             m = G.shape[0]
-            used = np.where(np.diff(coef.indptr) > 0)[0]  # columns that appear
+            # only the columns that appear (O(nnz), not O(number of variables): large programs hold
+            # thousands of small LMIs over ~1e5 variables)
+            csr = sp.csr_matrix(G.coef)
+            used = np.unique(csr.indices)
+            coef = csr[:, used].tocsc() if used.size else None
             if used.size == 0:
                 # a constant LMI (e.g. a projection that eliminated every variable): it holds or
                 # the problem is infeasible; either way nothing goes to the solver
@@ -214,8 +233,8 @@ class LmiProblem:
                     raise InfeasibleError(f"LMI {c.name!r} of problem {self.name!r} involves no variable and is "
                                           f"violated (min eigenvalue {lo:.3e})")
                 continue
-            if m <= SMALL_LMI:
-                dense = coef[:, used].toarray()  # one extraction, not one sparse slice per variable
+            if m <= SMALL_LMI or used.size * m * m <= DENSE_LMI_ENTRIES:
+                dense = coef.toarray()  # one extraction (coef holds the used columns only)
                 F = [G.const] + [dense[:, t].reshape(m, m) for t in range(used.size)]
                 prog.AddLinearMatrixInequalityConstraint(F, x[used])
             else:
@@ -223,18 +242,27 @@ class LmiProblem:
                 b = prog.AddPositiveSemidefiniteConstraint(S)
                 iu, ju = np.tril_indices(m)
                 rows = iu * m + ju
-                sub = coef[rows][:, used]
+                sub = coef.tocsr()[rows]
                 # svec(S) - sum_k x_k svec(G_k) = svec(G_0)
                 Aeq = sp.hstack([sp.identity(rows.size, format="csc"), -sub], format="csc")
                 svars = np.array([S[i, j] for i, j in zip(iu, ju)])
                 prog.AddLinearEqualityConstraint(Aeq, G.const[iu, ju], np.concatenate([svars, x[used]]))
                 slacks.append(b)
         for name, e in self.linear:
-            coef = _coef(e, N)
-            prog.AddLinearConstraint(coef.toarray(), -e.const.ravel(), np.full(e.const.size, np.inf), x)
+            csr = sp.csr_matrix(e.coef)
+            used = np.unique(csr.indices)
+            if used.size == 0:
+                _constant_rows(e.const, name, self.name, ">=")
+                continue
+            prog.AddLinearConstraint(csr[:, used].toarray(), -e.const.ravel(), np.full(e.const.size, np.inf),
+                                     x[used])
         for name, e in self.equalities:
-            coef = _coef(e, N)
-            prog.AddLinearEqualityConstraint(coef, -e.const.ravel(), x)
+            csr = sp.csr_matrix(e.coef)
+            used = np.unique(csr.indices)
+            if used.size == 0:
+                _constant_rows(e.const, name, self.name, "==")
+                continue
+            prog.AddLinearEqualityConstraint(csr[:, used].tocsc(), -e.const.ravel(), x[used])
         if self.objective is not None:
             obj = self.objective
             a = np.zeros(N)

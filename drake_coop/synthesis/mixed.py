@@ -17,7 +17,8 @@ import math
 import numpy as np
 
 from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError, OptionError
-from drake_coop.iqc.analysis import RobustPerformance, _named, _storage_psd, extended_system
+from drake_coop.iqc.analysis import RobustPerformance
+from drake_coop.iqc.core import extended_system, named_lambdas, storage_psd
 from drake_coop.iqc.scaled import (MARGIN_SEARCH_MARGIN, auto_search, scaled_feasible, scaled_level_search,
                                    scaled_margin_search)
 from drake_coop.linear.norms import hinf_norm
@@ -25,7 +26,7 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
 from drake_coop.lmi.bisection import bisect_from
 from drake_coop.synthesis.coop_plants import P_GROUP, Q_GROUP, frozen_points
-from drake_coop.synthesis.reconstruct import balance_states, balanced
+from drake_coop.linear.balance import balance_states, balanced
 
 __all__ = ["FAST", "mixed_robust_performance", "mixed_analysis"]
 
@@ -77,7 +78,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
     if not 1 <= unit_rows < nq:
         raise DimensionError(f"mixed_robust_performance: unit_rows must be in [1, {nq - 1}] (the spatial rows of "
                              f"{Q_GROUP!r}), got {unit_rows}")
-    x_psd = _storage_psd(H, unc)
+    x_psd = storage_psd(H, unc)
     if search == "auto":
         search = auto_search(extended_system(H, unc, (P_GROUP, Q_GROUP)).A.shape[0], x_psd)
     options = FAST if options is None else options
@@ -115,7 +116,7 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
             cert = out.witness
     except InfeasibleError:
         return RobustPerformance(math.inf, {}, None, True, stats["build"], stats["solve"], "", 0, history)
-    return RobustPerformance(out.upper, _named(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],
+    return RobustPerformance(out.upper, named_lambdas(cert.ext, cert.lambdas), cert, True, stats["build"], stats["solve"],
                              "", len(history), history)
 
 
