@@ -321,13 +321,54 @@ def _cases_api():
         ("executor-spec-count", lambda: from_spec("process:two"), _option_error(), "process:two"),
         ("executor-workers", lambda: ProcessExecutor(workers=0), _option_error(), "workers"),
         ("executor-spec-type", lambda: from_spec(3), _option_error(), "3"),
+        ("robust-gamma-max-nan", lambda: _robust(gamma_max=math.nan), DimensionError, "gamma_max"),
+        ("robust-rel-tol-zero", lambda: _robust(rel_tol=0.0), DimensionError, "rel_tol"),
+        ("robust-search", lambda: _robust(search="golden"), _option_error(), "golden"),
+        ("delay-huge", lambda: _delay(1e308), DimensionError, "max_delay"),
+        ("delay-tiny", lambda: _delay(1e-300), DimensionError, "max_delay"),
+        ("edge-delay-nan", lambda: _edges(max_delay=math.nan), DimensionError, "max_delay"),
+        ("edge-nothing", lambda: _edges(), DimensionError, "declares nothing"),
+        ("compositional-method", lambda: _compositional(method="newton"), _option_error(), "newton"),
+        ("compositional-storage", lambda: _compositional(storage="pd"), _option_error(), "storage"),
+        ("compositional-not-a-network", lambda: _compositional(system=_ss()), DimensionError, "CooperativeSystem"),
     ]
+
+
+def _robust(**kw):
+    from drake_coop.iqc import NormBound, Uncertainty, robust_performance
+    from drake_coop.linear import StateSpace
+
+    G = StateSpace([[-1.0]], [[1.0, 1.0]], [[0.8], [1.0]], inputs={"d": 1, "w": 1}, outputs={"v": 1, "z": 1})
+    return robust_performance(G, Uncertainty(("d", "v"), [NormBound()]), scaled=True, **kw)
+
+
+def _delay(T):
+    from drake_coop.iqc import ConstantDelay
+
+    return ConstantDelay(T)
+
+
+def _edges(**kw):
+    from drake_coop.network import EdgeUncertainty
+
+    return EdgeUncertainty(**kw)
+
+
+def _compositional(system=None, **kw):
+    from drake_coop.iqc.compositional import compositional_performance
+    from drake_coop.network import CooperativeSystem
+    from drake_coop.plants import chapter4_agent
+
+    coop = CooperativeSystem([chapter4_agent()] * 2, [[0, 0], [0.5, 0]]) if system is None else system
+    return compositional_performance(coop, **kw)
 
 
 API_IDS = ["ss-nan", "ss-inf-b", "ss-overflowing", "ss-string", "ss-numeric-string", "ss-complex",
            "ss-complex-array", "ss-zero-states-with-b", "ss-zero-states-with-c", "hinf-tol-zero", "hinf-tol-negative",
            "hinf-tol-nan", "hinf-tol-string", "hinf-max-iter-zero", "solve-options-backend", "executor-kind",
-           "executor-spec", "executor-spec-count", "executor-workers", "executor-spec-type"]
+           "executor-spec", "executor-spec-count", "executor-workers", "executor-spec-type", "robust-gamma-max-nan",
+           "robust-rel-tol-zero", "robust-search", "delay-huge", "delay-tiny", "edge-delay-nan", "edge-nothing",
+           "compositional-method", "compositional-storage", "compositional-not-a-network"]
 
 
 @pytest.mark.parametrize("case_id", API_IDS)

@@ -26,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 
-from drake_coop.errors import CertificateError, OptionError
+from drake_coop.errors import CertificateError, DimensionError, OptionError
 from drake_coop.iqc.certificate import RobustCertificate
 from drake_coop.iqc.edges import with_edge_channels
 from drake_coop.iqc.core import (analysed_system, build_lmi, clip_lambdas, extended_system, named_lambdas,
@@ -97,6 +97,24 @@ class RobustPerformance:
                 "solves": len(self.history) or 1}
 
 
+SEARCHES = ("auto", "kyp", "margin", "secant", "bisection")
+
+
+def _check_settings(*, search, margin, backoff, rel_tol, gamma_max, start):
+    """Refuse settings that would run to a misleading result (named errors, before any solve)."""
+    if search not in SEARCHES:
+        raise OptionError(f"robust_performance: search must be one of {SEARCHES}, got {search!r}")
+    for name, v, lo, hi in (("margin", margin, 0.0, 1.0), ("backoff", backoff, 0.0, 1.0),
+                            ("rel_tol", rel_tol, 0.0, 1.0), ("gamma_max", gamma_max, 0.0, 1e12)):
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo < v < hi
+        if name == "margin" and isinstance(v, (int, float)) and v == 0.0:
+            ok = True
+        if not ok:
+            raise DimensionError(f"robust_performance: {name} must be a finite number in ({lo:g}, {hi:g}), got {v!r}")
+    if start is not None and not (isinstance(start, (int, float)) and math.isfinite(start) and start > 0):
+        raise DimensionError(f"robust_performance: start must be None or a finite level > 0, got {start!r}")
+
+
 def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
                        backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
@@ -142,6 +160,7 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
     -------
     RobustPerformance
     """
+    _check_settings(search=search, margin=margin, backoff=backoff, rel_tol=rel_tol, gamma_max=gamma_max, start=start)
     if performance is None and not isinstance(system, StateSpace) and hasattr(system, "performance"):
         performance = tuple(system.performance)   # a CooperativeSystem's, kept through its edge channels
     system, uncertainty = with_edge_channels(system, uncertainty)  # uncertainty declared on the edges, if any

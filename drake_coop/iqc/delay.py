@@ -59,6 +59,11 @@ def delay_envelope(omega, max_delay: float) -> np.ndarray:
     return np.where(x < np.pi, 2.0 * np.sin(np.minimum(x, np.pi) / 2.0), 2.0)
 
 
+#: the delay bounds a ConstantDelay accepts [s]: below, its filter's poles (~1 / max_delay) overflow the
+#: LMIs' scaling; above, the multiplier only restricts frequencies below 1e-6 rad/s
+MIN_DELAY, MAX_DELAY = 1e-6, 1e6
+
+
 class ConstantDelay(Multiplier):
     """IQC multiplier of ``d = (exp(-s tau) - 1) v`` for a constant ``tau in [0, max_delay]``.
 
@@ -102,6 +107,9 @@ class ConstantDelay(Multiplier):
             raise DimensionError(f"{owner}: max_delay must be a real number, got {max_delay!r}") from None
         if not math.isfinite(T) or T <= 0.0:
             raise DimensionError(f"{owner}: max_delay must be finite and > 0, got {T}")
+        if not MIN_DELAY <= T <= MAX_DELAY:  # the cover is in omega * T: its filter's entries scale with 1 / T
+            raise DimensionError(f"{owner}: max_delay must be in [{MIN_DELAY:g}, {MAX_DELAY:g}] s (the cover's filter "
+                                 f"has entries of order 1 / max_delay), got {T:g}")
         if order not in _COVERS or isinstance(order, bool):
             raise OptionError(f"{owner}: order must be 1 or 2, got {order!r}")
         num, den = (c.copy() for c in _COVERS[order])

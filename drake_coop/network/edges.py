@@ -55,8 +55,8 @@ __all__ = ["EdgeUncertainty", "EdgeChannel", "LocalModel", "local_models", "rout
 #: Delays larger than this many seconds are refused (a bound of years is an input error, and the
 #: delay cover of :class:`~drake_coop.iqc.ConstantDelay` is built on ``omega * max_delay``).
 MAX_DELAY_S = 1e6
-#: Delays below this are refused: the channel would carry nothing a solver can tell from zero.
-MIN_DELAY_S = 1e-9
+#: Delays below this are refused (the delay multiplier's own floor, :data:`drake_coop.iqc.delay.MIN_DELAY`).
+MIN_DELAY_S = 1e-6
 
 
 def _finite_positive(value, what, lo=0.0, hi=math.inf, allow_zero=False) -> float:
