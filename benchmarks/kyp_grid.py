@@ -75,7 +75,7 @@ def _measure(loop: Path, repeat: int) -> dict:
     except ImportError:  # the tree before the IQC core module
         from drake_coop.iqc.analysis import extended_system
         from drake_coop.iqc.scaled import level_scaled
-        from drake_coop.synthesis.reconstruct import balance_states, balanced as _bal
+        from drake_coop.linear.balance import balance_states, balanced as _bal
 
         def balanced(G):
             return _bal(G, balance_states([(G.A, G.B, G.C)]))

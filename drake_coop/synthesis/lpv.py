@@ -49,8 +49,7 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
 from drake_coop.lmi.hinf import RateCertificate
 from drake_coop.linear.balance import balance_states, balanced
-from drake_coop.synthesis.hinf import (closed_loop_lyapunov, plant_parts, rate_vertices, restore_d22, solve_xy,
-                                       solve_xy_storage)
+from drake_coop.synthesis.elimination import (closed_loop_lyapunov, plant_parts, rate_vertices, restore_d22, solve_xy, solve_xy_storage)
 from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_from_lyapunov
 
 __all__ = ["lpv_synthesis", "LpvSynthesis", "RateCertificate", "polynomial_basis"]

@@ -4,11 +4,10 @@ Three measures, each an exact equivalence of the synthesis problem (none changes
 certified):
 
 * **State balancing** (:func:`drake_coop.linear.balance_states`): a diagonal similarity
-  ``x = T x_b`` with powers of two (exact in floating point) that equalizes the row norms of
-  ``[A B]`` and the column norms of ``[A; C]``. The controller maps ``y -> u`` and does not
-  depend on the plant's state coordinates; the LMIs, which do, become far better scaled. On the F-16 weighted plant the LMI
-  optimum of step 1 moved from 0.1188 (raw coordinates, interior-point solver stopping early) to
-  0.0865, against the two-Riccati optimum 0.0854.
+  ``x = T x_b`` with powers of two (exact) equalizing the row norms of ``[A B]`` and the column
+  norms of ``[A; C]``. The controller ``y -> u`` does not depend on the plant's state coordinates;
+  the LMIs, which do, become far better scaled (the F-16 weighted plant's step-1 optimum: 0.1188 in
+  raw coordinates, the solver stopping early; 0.0865 balanced; the two-Riccati optimum 0.0854).
 * **Closed-loop LMI in normalized coordinates** (:func:`controller_from_lyapunov`): with
   ``X_cl = Xh Xh`` fixed, the bounded-real LMI in ``Omega = [[A_K, B_K], [C_K, D_K]]`` is
   written for the closed loop in the coordinates ``x~ = Xh x`` (congruence by ``Xh^-1``), where
@@ -58,10 +57,8 @@ def _normalized_data(p, Xc: np.ndarray):
     A0 = sla.block_diag(p.A, np.zeros((nk, nk)))
     B0 = np.block([[np.zeros((n, nk)), p.B2], [np.eye(nk), np.zeros((nk, nu))]])
     C0 = np.block([[np.zeros((nk, n)), np.eye(nk)], [p.C2, np.zeros((ny, nk))]])
-    B1 = np.vstack([p.B1, np.zeros((nk, nw))])
-    D21 = np.vstack([np.zeros((nk, nw)), p.D21])
-    C1 = np.hstack([p.C1, np.zeros((nz, nk))])
-    D12 = np.hstack([np.zeros((nz, nk)), p.D12])
+    B1, D21 = np.vstack([p.B1, np.zeros((nk, nw))]), np.vstack([np.zeros((nk, nw)), p.D21])
+    C1, D12 = np.hstack([p.C1, np.zeros((nz, nk))]), np.hstack([np.zeros((nz, nk)), p.D12])
     XB0, C0i = Xh @ B0, C0 @ Xih
     return nk, Xh, Xih, A0, B0, C0, B1, D21, C1, D12, XB0, C0i
 
@@ -281,7 +278,7 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bo
     # O W O' + he(O b) + c with W = L2 N L2', N = -T22^-1, b = L1 + L2 N T21, c = T11 + T12 N T21:
     # smallest (matrix sense) at the central solution O = -b' W^-1, feasible iff any O is.
     Lam = LamT.T
-    T11, T12, T22 = Gam.T @ Th @ Gam, Gam.T @ Th @ Nu, Nu.T @ Th @ Nu
+    T12, T22 = Gam.T @ Th @ Nu, Nu.T @ Th @ Nu
     try:
         c22 = np.linalg.cholesky(-T22)
     except np.linalg.LinAlgError:
