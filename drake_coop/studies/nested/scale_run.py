@@ -154,12 +154,14 @@ def _figures(rows, new_figure):
     ax.set_xlabel("number of agents N")
     ax.set_ylabel("time to certify [s]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     ax.set_title("compositional certificate: time against N")
     figs["time_vs_agents"] = fig
-    fig = new_figure(9.0, 4.0)
-    for k, g in enumerate(("path", "random")):
-        ax = fig.add_subplot(1, 2, k + 1)
+    graphs = [g for g in ("path", "random") if any(r["graph"] == g for r in rows)]
+    fig = new_figure(4.5 * max(len(graphs), 1), 4.0)
+    for k, g in enumerate(graphs):
+        ax = fig.add_subplot(1, len(graphs), k + 1)
         rs = sorted((r for r in rows if r["graph"] == g), key=lambda r: r["n_agents"])
         for key, mk, lab in (("bound_compositional", "o-", "compositional"), ("bound_kappa", "s--", "kappa (2.3.2)"),
                              ("bound_lumped", "^:", "lumped IQC")):
@@ -173,7 +175,8 @@ def _figures(rows, new_figure):
         ax.set_ylabel(r"certified $\gamma$ ($w_1 \to z_1$)")
         ax.set_title(f"{g} graph")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     figs["bounds_vs_agents"] = fig
     return figs
 
