@@ -142,6 +142,17 @@ def _slope(points):
     return float(np.polyfit(x, y, 1)[0])
 
 
+def _plain_log_ticks(ax, ns):
+    """The team sizes as the tick labels of a logarithmic N axis, no minor labels (they collide)."""
+    from matplotlib.ticker import NullFormatter
+
+    ns = sorted(set(int(n) for n in ns))
+    if ns:
+        ax.set_xticks(ns)
+        ax.set_xticklabels([str(n) for n in ns])
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
 def _figures(rows, new_figure):
     figs = {}
     fig = new_figure(7.0, 4.5)
@@ -151,6 +162,7 @@ def _figures(rows, new_figure):
         if pts:
             sl = _slope(pts)
             ax.loglog(*zip(*pts), mk + "-", label=f"{g}" + (f" (slope {sl:.2f} from N = 50)" if sl else ""))
+    _plain_log_ticks(ax, [r["n_agents"] for r in rows])
     ax.set_xlabel("number of agents N")
     ax.set_ylabel("time to certify [s]")
     ax.grid(True, which="both", alpha=0.3)
@@ -169,8 +181,10 @@ def _figures(rows, new_figure):
             if pts:
                 ax.semilogx(*zip(*pts), mk, label=lab)
         none = [r["n_agents"] for r in rs if r.get("bound_kappa") is None]
-        if none:
-            ax.plot(none, [0] * len(none), "x", color="tab:orange", label="kappa: no certificate")
+        if none:   # no level certified with the supply rates of 2.3.2: marked on the axis
+            ax.plot(none, [0] * len(none), "x", color="tab:red", ms=8, clip_on=False,
+                    label="kappa (2.3.2): no certificate")
+        _plain_log_ticks(ax, [r["n_agents"] for r in rs])
         ax.set_xlabel("N")
         ax.set_ylabel(r"certified $\gamma$ ($w_1 \to z_1$)")
         ax.set_title(f"{g} graph")
