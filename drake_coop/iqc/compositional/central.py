@@ -4,8 +4,12 @@ Variables: every agent's storage ``X_i``, multiplier weights ``lambda_i`` and su
 ``Q_i``, the split variables of the coupling decomposition and ``g2 = gamma^2``. Constraints:
 the local LMIs (:mod:`~drake_coop.iqc.compositional.local`) and ``T_c <= 0`` for every clique of
 the coupling decomposition (:mod:`~drake_coop.iqc.compositional.coupling`). Fixed set: minimize
-``g2`` (the LMIs are linear in it). Scaled set: the largest margin of the LMIs at each probed
-level, regula falsi on it (:func:`drake_coop.lmi.margin_level_search`).
+``g2`` (the LMIs are linear in it). Scaled set: each probed level maximizes the LMIs' margin (a
+level counts as certified when the margin is positive and the certificate verifies); a coarse
+bracket by halving or doubling from ``start``, then bisection inside it to ``rel_tol``. (Regula
+falsi on the margin, as the lumped searches use, needed 27 probes from 1.0 on the Table 2.4 row-1
+team; the margin there is far from linear in the level, and a solver failure inside the
+bracket stopped it 3 % high once.)
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from drake_coop.errors import CertificateError, InfeasibleError
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
 from drake_coop.iqc.compositional.local import add_local_lmi, values_of
-from drake_coop.lmi import LmiProblem, SolveOptions, margin_level_search
+from drake_coop.lmi import LmiProblem, SolveOptions, bisect
 
 __all__ = ["central_fixed", "central_scaled", "LOCAL_MARGIN", "COUPLING_MARGIN"]
 
@@ -157,10 +161,11 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
         return cache[hi][1]
     known = dict(cache)
 
-    def probe_cached(g):
-        return known.pop(g) if g in known else probe(g)
+    def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
+        t, cert = known.pop(g) if g in known else probe(g)
+        return cert
 
-    out = margin_level_search(probe_cached, lo, hi, rel_tol=rel_tol, step=0.5 * (1 - lo / hi) if lo else 2e-2)
+    out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=0)
     if out.witness is None:
         raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
     return out.witness
