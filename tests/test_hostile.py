@@ -527,7 +527,7 @@ EDGE_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e12, 10**9, -(10**
                [], {}, [math.nan], [1e12]]
 #: fields that may take a huge value on purpose: a seed, a threshold above the table's sizes, and the
 #: docking constraints' switch-off values (tests/test_docking.py turns the approach cone off with 1e3 .. 1e6)
-HUGE_OK = {("edges-distributed", "seed"), ("nested-table24", "lumped_max_agents")} | {
+HUGE_OK = {("edges-distributed", "seed"), ("nested-scale", "seed"), ("nested-table24", "lumped_max_agents")} | {
     (s, f"lmpc.{f}") for s in ("dock_proximity", "dock_long_range") for f in ("cone_margin", "descent_tau",
                                                                              "touchdown_speed")}
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.signal import lsim
 
-from drake_coop.errors import DimensionError, StabilityError
+from drake_coop.errors import DimensionError, OptionError, StabilityError
 from drake_coop.iqc.delay import ConstantDelay, delay_envelope
 from drake_coop.iqc.multiplier import Multiplier, factor_response
 from drake_coop.iqc.norm_bound import NormBound
@@ -189,7 +189,7 @@ def test_delay_rejects_invalid_cover_and_names_the_frequency():
     for bad in (0.0, -1.0, math.inf):
         with pytest.raises(DimensionError):
             ConstantDelay(bad)
-    with pytest.raises(DimensionError):
+    with pytest.raises(OptionError, match="order"):
         ConstantDelay(1.0, order=3)
 
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.linear import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.plants import f16_cooperative as f16c
@@ -133,7 +133,7 @@ def test_distributed_controllers_track_the_leader(path2, distributed):
                                    loop=co.CooperativeLoop(max_iter=1, patience=1, analysis_tol=2e-3))
     dc = _leader_dc(ag, A, res.K_nom)
     assert dc[0] < 0.6                                # the vehicle without neighbours: g = 1/2 at the optimum
-    with pytest.raises(DimensionError):
+    with pytest.raises(OptionError, match="tracking"):
         f16c.F16CooperativeDesign(tracking="neighbours")
 
 
@@ -183,7 +183,8 @@ def test_table24_study_one_row(tmp_path, monkeypatch):
 
     monkeypatch.setattr(table24, "build_agents", agents)
     sc = override_scenario(default_scenario("nested-table24"),
-                           {"rows": "1", "lumped_max_agents": "0", "max_iter": "1", "patience": "1"})
+                           {"rows": "1", "lumped_max_agents": "0", "compositional_max_agents": "0",
+                            "max_iter": "1", "patience": "1"})
     monkeypatch.setattr(table24, "system_to_dict", lambda K: None)
     monkeypatch.setattr(table24, "system_from_dict", lambda d: None)
     table24.run_table24(sc, tmp_path)
@@ -223,7 +224,8 @@ def test_table24_study_simulates_row(tmp_path, monkeypatch):
     monkeypatch.setattr(table24, "build_agents", lambda sc, Ks, A: [f16c.cooperative_agent(
         _inner(), float(A[i].sum()), table24.design_of(sc)) for i in range(A.shape[0])])
     sc = override_scenario(default_scenario("nested-table24"),
-                           {"rows": "2", "simulate_rows": "2,6", "lumped_max_agents": "0", "max_iter": "1",
+                           {"rows": "2", "simulate_rows": "2,6", "lumped_max_agents": "0", "compositional_max_agents": "0",
+                            "max_iter": "1",
                             "patience": "1", "t_final": "4.0", "samples": "401",
                             "mach_trajectory": [[0.0, 0.6], [2.0, 0.7]]})
     table24.run_table24(sc, tmp_path)

@@ -163,6 +163,8 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
 
     def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
         t, cert = known.pop(g) if g in known else probe(g)
+        if cert is None and not (t <= 0):   # a solver failure (NaN) or a positive margin that did not
+            t, cert = probe(g * (1 + 0.25 * rel_tol))   # verify says nothing: one retry a hair above
         return cert
 
     out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=0)

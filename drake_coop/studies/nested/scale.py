@@ -97,7 +97,7 @@ class NestedScaleScenario:
                 f"need distinct graphs among 'path', 'random', got {self.graphs}")
         require(math.isfinite(self.spread) and 0.0 <= self.spread <= 0.5, "spread",
                 f"must be in [0, 0.5], got {self.spread}")
-        require(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
+        require(0 <= self.seed <= 2**63 - 1, "seed", f"must be >= 0 (and < 2**63), got {self.seed}")
         require(1 <= self.max_in_degree <= 10, "max_in_degree", f"must be in [1, 10], got {self.max_in_degree}")
         require(math.isfinite(self.edge_weight) and 0.0 < self.edge_weight <= 1.0, "edge_weight",
                 f"must be in (0, 1], got {self.edge_weight}")
