@@ -13,6 +13,7 @@ from typing import Mapping
 from drake_coop.report.atomic import atomic_write_bytes, atomic_write_text
 from drake_coop.report.html import format_value, render_index
 from drake_coop.report.jsonable import dumps
+from drake_coop.report.style import StyledFigure
 
 __all__ = ["ResultsFolder", "new_figure", "write_results", "read_results", "format_summary"]
 
@@ -33,11 +34,33 @@ class ResultsFolder:
 
 
 def new_figure(width: float = 6.4, height: float = 4.0, dpi: int = 100):
-    """A matplotlib Figure drawn by the Agg backend (no pyplot, no display, no global state)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    """A matplotlib Figure in the package's one style, drawn by the Agg backend.
 
-    fig = Figure(figsize=(width, height), dpi=dpi)
+    No pyplot, no display and no change to matplotlib's global state: the figure is a
+    :class:`~drake_coop.report.style.StyledFigure` (constrained layout, the rc parameters of
+    :data:`~drake_coop.report.style.STYLE` applied to its axes and its drawing).
+
+    Parameters
+    ----------
+    width, height : float
+        Size in inches.
+    dpi : int
+        Resolution on screen (:func:`write_results` chooses the PNG's).
+
+    Returns
+    -------
+    StyledFigure
+
+    Examples
+    --------
+    >>> fig = new_figure(4.0, 3.0)
+    >>> ax = fig.add_subplot()
+    >>> fig.get_layout_engine().__class__.__name__, ax.xaxis.get_gridlines()[0].get_visible()
+    ('ConstrainedLayoutEngine', True)
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = StyledFigure(figsize=(width, height), dpi=dpi)
     FigureCanvasAgg(fig)
     return fig
 

@@ -1,0 +1,106 @@
+"""A Sphinx directive that writes one package's API page: ``.. package-page:: drake_coop.iqc``.
+
+The page holds the package's docstring, the public names its face exports (linked to where they
+are documented) and then, for every module of the package (subpackages included, found by
+walking the package, so that a new module appears without editing the page), a section with that
+module's docstring and its public members: the names of its ``__all__`` that are defined in the
+module itself. A name re-exported by a package face is documented once, in its own module.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+from docutils import nodes
+from docutils.statemachine import StringList
+from sphinx.util.docutils import SphinxDirective
+from sphinx.util.nodes import nested_parse_with_titles
+
+__all__ = ["PackagePage", "modules_of", "public_members", "setup"]
+
+
+def modules_of(package: str) -> list[str]:
+    """``package`` and every module below it (sorted; a subpackage just before its modules)."""
+    pkg = importlib.import_module(package)
+    names = [package]
+    if hasattr(pkg, "__path__"):
+        names += sorted(m.name for m in pkgutil.walk_packages(pkg.__path__, package + "."))
+    return names
+
+
+def _home(module, obj) -> str:
+    home = getattr(obj, "__module__", None)
+    if not isinstance(home, str) or not home.startswith("drake_coop"):
+        return module.__name__  # constants (numbers, arrays, dicts) belong where they are named
+    return home
+
+
+def public_members(module) -> list[str]:
+    """The names of ``module.__all__`` defined in ``module`` itself (not re-exported)."""
+    return [name for name in getattr(module, "__all__", ())
+            if _home(module, getattr(module, name, None)) == module.__name__]
+
+
+def _directive(module, name) -> list[str]:
+    obj = getattr(module, name)
+    target = f"{module.__name__}.{name}"
+    if inspect.isclass(obj):
+        kind = "exception" if issubclass(obj, BaseException) else "class"
+        return [f".. auto{kind}:: {target}", "   :members:", ""]
+    if inspect.isroutine(obj):
+        return [f".. autofunction:: {target}", ""]
+    if callable(obj):  # pydrake TemplateClass / TemplateFunction instances
+        return [f".. py:data:: {target}", "", "   " + _first_line(obj), ""]
+    return [f".. autodata:: {target}", "   :no-value:", ""]
+
+
+def _first_line(obj) -> str:
+    doc = inspect.getdoc(obj) or ""
+    return doc.strip().splitlines()[0] if doc.strip() else type(obj).__name__
+
+
+def _exports(module) -> list[str]:
+    """Cross references to every name of a package face's ``__all__``, at its defining module."""
+    refs = []
+    for name in getattr(module, "__all__", ()):
+        obj = getattr(module, name, None)
+        role = "class" if inspect.isclass(obj) else "func" if inspect.isroutine(obj) else "data"
+        refs.append(f":py:{role}:`~{_home(module, obj)}.{name}`")
+    return refs
+
+
+def _title(text: str, char: str) -> list[str]:
+    return [text, char * len(text), ""]
+
+
+class PackagePage(SphinxDirective):
+    """``.. package-page:: drake_coop.pkg``: the package docstring, its exports, its modules."""
+
+    required_arguments = 1
+    has_content = False
+
+    def run(self):
+        package = self.arguments[0]
+        lines: list[str] = []
+        for name in modules_of(package):
+            module = importlib.import_module(name)
+            self.env.note_dependency(getattr(module, "__file__", "") or "")
+            is_face = hasattr(module, "__path__")
+            depth = name.count(".") - package.count(".")
+            if depth:
+                lines += _title(f"``{name}``", "=-~^"[min(depth, 4) - 1])
+            lines += [f".. automodule:: {name}", "   :no-members:", ""]
+            if is_face and getattr(module, "__all__", None):
+                lines += [f"Exported by ``{name}``: " + ", ".join(_exports(module)) + ".", ""]
+            for member in public_members(module):
+                lines += _directive(module, member)
+        node = nodes.container()
+        nested_parse_with_titles(self.state, StringList(lines, source=f"<package-page {package}>"), node)
+        return node.children
+
+
+def setup(app):
+    app.add_directive("package-page", PackagePage)
+    return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
