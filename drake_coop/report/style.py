@@ -63,9 +63,10 @@ def _style_axes(ax) -> None:
     ax.tick_params(axis="y", which="both", labelsize=STYLE["ytick.labelsize"])
 
 
-def _under_style(cls, names, doc=None):
+def _under_style(cls, base_name, names):
     """Wrap the methods ``names`` of ``cls`` so that they run under :data:`STYLE`: matplotlib reads
-    most rc parameters when an artist is made (``set_title`` even on every call)."""
+    most rc parameters when an artist is made (``set_title`` even on every call). The wrappers'
+    docstrings point to matplotlib's (whose examples are not ours to run as doctests)."""
     for name in names:
         base = getattr(cls, name)
 
@@ -74,7 +75,7 @@ def _under_style(cls, names, doc=None):
                 with style_context():
                     return base(self, *args, **kwargs)
             method.__name__ = method.__qualname__ = name
-            method.__doc__ = base.__doc__ if doc is None else doc.format(name=name)
+            method.__doc__ = f"matplotlib's ``{base_name}.{name}``, run under :data:`STYLE`."
             return method
 
         setattr(cls, name, make())
@@ -92,7 +93,7 @@ class _StyledAxes(Axes):
     """matplotlib's Axes whose artist-making methods run under :data:`STYLE`."""
 
 
-_under_style(_StyledAxes, _AXES_METHODS)
+_under_style(_StyledAxes, "Axes", _AXES_METHODS)
 
 
 class StyledFigure(Figure):
@@ -133,8 +134,7 @@ class StyledFigure(Figure):
             return super().draw(renderer)
 
 
-_under_style(StyledFigure, ("suptitle", "supxlabel", "supylabel", "legend", "text", "colorbar"),
-             doc="matplotlib's ``Figure.{name}``, run under :data:`STYLE`.")
+_under_style(StyledFigure, "Figure", ("suptitle", "supxlabel", "supylabel", "legend", "text", "colorbar"))
 
 
 def tidy_log_axis(axis) -> None:

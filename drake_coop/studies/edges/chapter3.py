@@ -149,7 +149,9 @@ def run_robust(scenario, out_dir="results/edges-robust", source: str = ""):
     n_atoms = len(res.lambdas)
     unit = [1.0 if name.startswith("norm_bound") else 0.0 for name in res.lambdas]
     fixed, optimized, nominal = [], [], []
-    for a in grid:
+    from drake_coop.report import progress
+
+    for a in progress(grid, "robust sweep"):
         A = param.at([a])
         try:
             fixed.append(robust_gamma_fixed_lambda(coop, A, unc, unit))
@@ -240,12 +242,13 @@ def _envelope_point(args):
 def run_envelope(scenario, out_dir="results/edges-envelope", source: str = ""):
     """Robust synthesis at every (h, M) of the grid, through drake_coop.parallel (Fig. 3.10)."""
     from drake_coop.parallel import from_spec
-    from drake_coop.report import new_figure, write_results
+    from drake_coop.report import ProgressExecutor, new_figure, write_results
 
     jobs = [(float(h), float(M), scenario.uncertainty, scenario.a0, scenario.rounds, scenario.max_iter)
             for M in scenario.mach for h in scenario.h_ft]
     t0 = time.perf_counter()
-    with from_spec(scenario.executor) as ex:
+    with ProgressExecutor(from_spec(scenario.executor), "envelope points",
+                          describe=lambda k, job: f"h = {job[0]:.0f} ft, M = {job[1]:.2f}") as ex:
         points = ex.map(_envelope_point, jobs)
     wall = time.perf_counter() - t0
     H, Mg = len(scenario.h_ft), len(scenario.mach)

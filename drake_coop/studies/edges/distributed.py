@@ -224,7 +224,7 @@ def run_distributed_study(scenario, out_dir="results/edges-distributed", source:
     """Run ``drake-coop edges distributed`` (scenario: :class:`~drake_coop.studies.edges.
     EdgesDistributedScenario`) and write the results folder (results.json, graph.png,
     convergence.png, disturbances.png, runs.png with ``runs``, index.html)."""
-    from drake_coop.report import write_results
+    from drake_coop.report import ProgressExecutor, write_results
 
     sc = scenario
     t0 = time.perf_counter()
@@ -251,7 +251,8 @@ def run_distributed_study(scenario, out_dir="results/edges-distributed", source:
         if sc.runs > 0:
             params = {k: getattr(sc, k) for k in ("objective", "keep_row_sums", "max_loop1", "max_loop2", "tol")}
             starts = [random_row_normalized(rng, sc.n_agents) for _ in range(sc.runs)]
-            results["runs"] = _runs_summary(ex.map(_run_item, [(U, params) for U in starts]))
+            runs = ProgressExecutor(ex, "random runs", describe=lambda k, item: f"run {k + 1}")
+            results["runs"] = _runs_summary(runs.map(_run_item, [(U, params) for U in starts]))
     finally:
         if owned:
             ex.close()

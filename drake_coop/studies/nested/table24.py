@@ -198,7 +198,7 @@ def _save_checkpoint(path: Path, doc: dict) -> None:
 def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     """All requested rows (checkpointed), figures 2.14 / 2.15, the table next to the paper's."""
     from drake_coop.parallel import as_executor
-    from drake_coop.report import new_figure, write_results
+    from drake_coop.report import ProgressExecutor, new_figure, progress, say, write_results
 
     out = Path(out_dir)
     ck_path = out / CHECKPOINT
@@ -217,12 +217,13 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     executor, owned = as_executor("inline" if scenario.workers == 1 else f"process:{scenario.workers}")
     raws = {}
     try:
-        for row in scenario.rows:
+        for row in progress(scenario.rows, "table 2.4 rows"):
             for method in scenario.methods(row):
                 tag = f"{row}/{method}"
                 if tag in ck["entries"]:
                     continue
-                entry, raw = run_row(scenario, row, method, Ks, executor)
+                say(f"table 2.4: row {row}, {method}")
+                entry, raw = run_row(scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"))
                 raws[tag] = raw
                 ck["entries"][tag] = entry
                 ck["controllers"][tag] = _controllers_json(raw)
@@ -274,6 +275,8 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
 
 
 def _figures(rows, new_figure):
+    from drake_coop.report import tidy_log_axis
+
     marks = {"DP": "o", "DG": "s", "DC": "^"}
     fig_t = new_figure(7.0, 4.5)
     ax = fig_t.add_subplot(111)
@@ -288,6 +291,7 @@ def _figures(rows, new_figure):
     ax.set_xlabel("number of vehicles N")
     ax.set_ylabel("elapsed time [s]")
     ax.set_yscale("log")
+    tidy_log_axis(ax.yaxis)  # plain 1-2-5 labels; minor labels of a short log axis collide
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title("Fig. 2.14 analogue: time to find the robust controllers")
@@ -302,6 +306,7 @@ def _figures(rows, new_figure):
     ax2.set_xlabel("number of vehicles N")
     ax2.set_ylabel(r"$\gamma_{rob}$")
     ax2.set_xscale("log")
+    tidy_log_axis(ax2.xaxis)
     ax2.grid(True, which="both", alpha=0.3)
     ax2.legend(fontsize=7)
     ax2.set_title(r"Fig. 2.15 analogue: $\gamma_{rob}$ vs N and topology")
