@@ -26,7 +26,8 @@ class DrakeCoopError(Exception):
 
 
 class DimensionError(DrakeCoopError, ValueError):
-    """A matrix or signal has the wrong size; the message names it with expected and actual sizes."""
+    """A matrix or signal has the wrong size, or is not a finite real matrix; the message names it
+    with expected and actual sizes (or the offending entries)."""
 
 
 class GroupError(DrakeCoopError, KeyError):

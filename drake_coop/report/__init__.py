@@ -17,5 +17,6 @@ __all__ = [
     "atomic_write_bytes", "atomic_write_text", "format_value", "render_index",
     "dumps", "from_jsonable_float", "to_jsonable",
     "ResultsFolder", "format_summary", "new_figure", "read_results", "write_results",
-    "ProgressExecutor", "progress", "say", "STYLE", "StyledFigure", "overlapping_labels", "style_context", "tidy_log_axis",
+    "ProgressExecutor", "progress", "say",
+    "STYLE", "StyledFigure", "overlapping_labels", "style_context", "tidy_log_axis",
 ]

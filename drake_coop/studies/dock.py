@@ -20,7 +20,8 @@ from typing import Literal
 
 import numpy as np
 
-from drake_coop.scenario import require, scenario_to_dict
+from drake_coop.scenario import require, require_size, scenario_to_dict
+from drake_coop.studies.common import require_ranges
 from drake_coop.studies.registry import register_study
 
 __all__ = ["DockInitial", "DockPriority", "DockLmpc", "DockNmpc", "DockSimulation", "DockReference",
@@ -37,6 +38,7 @@ class DockInitial:
     def __post_init__(self):
         require(len(self.quadrotor) == 12, "quadrotor", f"needs 12 entries, got {len(self.quadrotor)}")
         require(len(self.rover) == 5, "rover", f"needs 5 entries, got {len(self.rover)}")
+        require_ranges(self, quadrotor=(-1e3, 1e3), rover=(-1e3, 1e3))  # m, m/s, rad
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,9 @@ class DockPriority:
     v: int = 3
     e: int = 1
     w: int = 4
+
+    def __post_init__(self):
+        require(sorted(self.as_dict().values()) == [1, 2, 3, 4], "p", f"p, v, e, w must be 1-4 in some order: {self}")
 
     def as_dict(self) -> dict:
         return {"p": self.p, "v": self.v, "e": self.e, "w": self.w}
@@ -69,8 +74,8 @@ class DockLmpc:
     qp_backend: Literal["workspace", "drake"] = "workspace"
 
     def __post_init__(self):
-        require(self.horizon >= 2, "horizon", f"must be >= 2, got {self.horizon}")
-        require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        require_ranges(self, horizon=(2, 200), dt=(0, 1, "open"), q=(0, 1e8), r=(0, 1e8), tilt_max_deg=(0, 85, "open"),
+                       cone_slope=(0, 1e6, "open"), cone_margin=(0, 1e9), descent_tau=(0, 1e9, "open"), touchdown_speed=(0, 1e9))
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,7 @@ class DockNmpc:
         require(1 <= self.control_horizon <= self.horizon, "control_horizon",
                  f"must be in [1, horizon], got {self.control_horizon}")
         require(self.t_f > 0 and self.e_d > 0, "t_f", f"t_f and e_d must be > 0, got {self.t_f}, {self.e_d}")
+        require_ranges(self, horizon=(1, 100), t_f=(0, 60), q=(0, 1e8), r=(0, 1e8), q_s=(0, 1e8), e_d=(0, 1e3))
 
 
 @dataclass(frozen=True)
@@ -107,7 +113,9 @@ class DockSimulation:
     meshcat: bool = True
 
     def __post_init__(self):
-        require(self.time_limit > 0 and self.time_step > 0, "time_limit", "time_limit and time_step must be > 0")
+        require_ranges(self, time_limit=(0, 600, "open"), time_step=(0, 0.05, "open"), rover_speed=(-5, 5),
+                       rover_yaw_rate=(-5, 5), settle_time=(0, 600), dwell=(0, 600), speed_tol=(0, 10, "open"))
+        require_size(self.time_limit / self.time_step, "time_step", 1e6, "plant steps (time_limit / time_step)")
 
 
 @dataclass(frozen=True)
