@@ -18,7 +18,7 @@ from docutils.statemachine import StringList
 from sphinx.util.docutils import SphinxDirective
 from sphinx.util.nodes import nested_parse_with_titles
 
-__all__ = ["PackagePage", "modules_of", "public_members", "setup"]
+__all__ = ["PackagePage", "modules_of", "public_members", "skip_foreign_members", "setup"]
 
 
 def modules_of(package: str) -> list[str]:
@@ -101,6 +101,16 @@ class PackagePage(SphinxDirective):
         return node.children
 
 
+def skip_foreign_members(app, what, name, obj, skip, options):
+    """Class members defined outside drake_coop (e.g. the ``set`` matplotlib generates for every
+    Artist subclass) are documented by their own project, not here."""
+    home = getattr(obj, "__module__", None)
+    if what in ("class", "exception") and isinstance(home, str) and not home.startswith("drake_coop"):
+        return True
+    return None
+
+
 def setup(app):
     app.add_directive("package-page", PackagePage)
+    app.connect("autodoc-skip-member", skip_foreign_members)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

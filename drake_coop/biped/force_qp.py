@@ -49,7 +49,7 @@ from drake_coop.errors import DimensionError, InfeasibleError
 
 __all__ = ["ForceQP", "ForcePlan", "ForceWeights", "friction_margin", "FRICTION_SCALE", "OSQP_OPTIONS"]
 
-#: the pyramid inscribed in the cone (6.55): |f_t|, |f_s| <= 0.707 mu f_n
+#: the pyramid inscribed in the cone (6.55): ``|f_t|, |f_s| <= 0.707 mu f_n``
 FRICTION_SCALE = 0.707
 
 #: OSQP settings of the force QP

@@ -8,7 +8,7 @@ velocity along n_0 (towards the CoM: the foot lifts), the end velocity along n_f
 CoM: it lands) and the samples towards the straight line L.
 
 (6.42) compares unit vectors with velocities and the vector L with positions; we scale the unit
-vectors by the mean swing speed |L| / T and measure the distance of each sample from its point
+vectors by the mean swing speed ``|L| / T`` and measure the distance of each sample from its point
 ``x_1 + s_k L`` on the line. State bounds (6.41) are the swing leg's box, with the ground as the
 lower bound of y.
 

@@ -20,12 +20,12 @@ every trajectory. :func:`neutrality_residual` checks this on signals.
 
 All inequalities are written in the gamma^2-scaled variables of the bounded real lemma (storage
 ``gamma^2 X``, rates ``gamma^2 Y``; ``g = gamma^2``), in which (4.24) reads, for agent i on
-``[x; w1; w]``:
+``[x; w1; w]``::
 
     [[He(X A), X B1, X B], [*, -g I, 0], [*, *, 0]] + [C1 D1 E1]'[C1 D1 E1] + N' Y N  <  0,
     N = [[0, 0, I], [C, F1, 0]]                       (the agent rows of (4.16)-(4.21))
 
-and for cG on ``cw`` (Upsilon standing for ``Upsilon kron I``, hats for block-diagonal stacks):
+and for cG on ``cw`` (Upsilon standing for ``Upsilon kron I``, hats for block-diagonal stacks)::
 
     -(Y22^ + He(Y12^' Upsilon) + Upsilon' Y11^ Upsilon)  <=  0       (spatial part)
     Upsilon' Upsilon - g I  <=  0                                     (own channel, Thm 4.3.2)

@@ -1,7 +1,7 @@
 """The norm-bound multiplier: ``||Delta|| <= b`` (``b = 1``: Pi_1 of Table 2.3 and (3.62)).
 
 For any causal operator with induced L2 gain at most ``b`` (a static matrix, an LTI system with
-``||Delta||_inf <= b``, a time-varying gain ...), ``d = Delta(v)`` satisfies, for every T,
+``||Delta||_inf <= b``, a time-varying gain ...), ``d = Delta(v)`` satisfies, for every T::
 
     int_0^T b^2 |v|^2 - |d|^2 dt >= 0,
 

@@ -20,7 +20,7 @@ form above. Every operator involved is causal, so the same holds on every ``[0, 
 The commutator gain (``phi(H, d)`` of the table) follows from
 ``e(t) = int h(t - s) (delta(s) - delta(t)) v(s) ds`` (a direct term of H commutes with delta)
 and ``|delta(s) - delta(t)| <= min(d |t - s|, 2)``: by Young's inequality
-``||e|| <= ||min(d tau, 2) h(tau)||_1 ||v||``. For a first-order ``H = g/(s + a)`` this is
+``||e|| <= ||min(d tau, 2) h(tau)||_1 ||v||``. For a first-order ``H = g/(s + a)`` this is::
 
     phi_min = |g| d (1 - exp(-2 a / d)) / a^2,
 

@@ -21,7 +21,7 @@ __all__ = ["GridLPV", "Parameter"]
 
 @dataclass(frozen=True)
 class Parameter:
-    """A scheduling parameter: its grid values, and a rate bound |d rho/dt| <= rate (inf: none)."""
+    """A scheduling parameter: its grid values, and a rate bound ``|d rho/dt| <= rate`` (inf: none)."""
 
     name: str
     values: tuple

@@ -21,7 +21,7 @@ makes the controller independent of the rates (Apkarian & Adams 1998): with
 rate term is known once S's is, and one controller per grid point satisfies the bounded-real
 LMI with it at every rate vertex (an SDP with one LMI per vertex). With all rates zero the
 storage is frozen: every grid point has its own S (frozen-parameter synthesis, which is what the
-frozen-point IQC analysis of :mod:`.robust` measures), and any factorization of ``I - R S``
+frozen-point IQC analysis of :mod:`~drake_coop.synthesis.robust` measures), and any factorization of ``I - R S``
 will do at each point.
 
 What is certified: at every grid point the frozen closed loop has ``||.|| <= gamma`` with the

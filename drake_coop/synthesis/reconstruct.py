@@ -1,4 +1,4 @@
-"""Well-conditioned controller reconstruction for the elimination method of :mod:`.hinf`.
+"""Well-conditioned controller reconstruction for the elimination method of :mod:`~drake_coop.synthesis.hinf`.
 
 Three measures, each an exact equivalence of the synthesis problem (none changes what is
 certified):
@@ -172,7 +172,7 @@ def _controller_lmi(p, Xc: np.ndarray, level=None, congruence: bool = False, rat
     diagonal congruence below.
     ``rate_terms``: derivatives ``dX_cl`` (closed-loop state coordinates) of a parameter-dependent
     storage at the vertices of the rate bounds; the LMI is then imposed once per term with it
-    added to the state block (one controller for every rate, :mod:`.lpv`).
+    added to the state block (one controller for every rate, :mod:`~drake_coop.synthesis.lpv`).
     """
     if congruence:
         if rate_terms:
@@ -293,7 +293,7 @@ def controller_explicit(p, Xc: np.ndarray, backoff: float = 1e-3, level_only: bo
     just ``gamma_K`` (inf if none).
 
     Measured: the central solution reaches the level but is a high-gain controller (largest
-    |A_K| entry 1.5e6 against 4e3-1e4 for the most strictly feasible SDP solution at the same
+    ``|A_K|`` entry 1.5e6 against 4e3-1e4 for the most strictly feasible SDP solution at the same
     level, on the cooperative F-16 agents), and such a K_nom was not robust at all under the IQC
     analysis (gamma inf / 169 against 7.79 / 8.54): it is not the default of the LMI path. On the
     Riccati path of :func:`~drake_coop.synthesis.hinf.hinf_synthesis` (storage from the Riccati

@@ -5,11 +5,13 @@ For a plant ``G`` with the uncertainty channel ``d = Delta(v)``, the performance
 ``w -> z`` and the control channel ``u -> y``, and multipliers ``Pi_k`` (an
 :class:`~drake_coop.iqc.Uncertainty`):
 
-1-2. ``lambda = (1, 0, ..., 0)`` (the norm bound first, see NOTES.md), ``gamma = 1``.
-3-4. ``Pi_lambda = sum_k lambda_k S_{1/gamma} Pi_k S_{1/gamma}`` (2.22) and its J-spectral factor
+1.   (and 2.) ``lambda = (1, 0, ..., 0)`` (the norm bound first, see NOTES.md), ``gamma = 1``.
+
+3.   (and 4.) ``Pi_lambda = sum_k lambda_k S_{1/gamma} Pi_k S_{1/gamma}`` (2.22) and its J-spectral factor
      ``Psi_J`` (``Pi_lambda = Psi_J^* J Psi_J``, J = diag(I, -I)); the output ``v_lambda`` is
      multiplied by gamma (``Psi_lambda = S_gamma Psi_J``, (2.23)), so that the IQC reads
      ``int |v_lambda|^2 / gamma^2 - |d_lambda|^2 >= 0``.
+
 5.   ``Psi+`` (2.30): the ``d <-> d_lambda`` channel swapped; inputs ``[d_lambda; v]``, outputs
      ``[v_lambda; d]``.
 6.   ``G_scl = F_u(G, Psi+)`` by name (:func:`~drake_coop.linear.append`,
