@@ -9,12 +9,15 @@ module itself. A name re-exported by a package face is documented once, in its o
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import pkgutil
 
 from docutils import nodes
 from docutils.statemachine import StringList
+from sphinx.errors import PycodeError
+from sphinx.pycode import ModuleAnalyzer
 from sphinx.util.docutils import SphinxDirective
 from sphinx.util.nodes import nested_parse_with_titles
 
@@ -30,17 +33,58 @@ def modules_of(package: str) -> list[str]:
     return names
 
 
-def _home(module, obj) -> str:
+def _assigns(module, name: str) -> bool:
+    """Whether ``module``'s source binds ``name`` at module level by an assignment or a definition
+    (not an import)."""
+    if module.__name__ not in _ASSIGNED:
+        try:
+            tree = ast.parse(inspect.getsource(module))
+        except (OSError, TypeError, SyntaxError):
+            tree = ast.Module(body=[], type_ignores=[])
+        names = set()
+        for node in tree.body:
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target] \
+                if isinstance(node, (ast.AnnAssign, ast.AugAssign)) else []
+            names |= {t.id for t in targets if isinstance(t, ast.Name)}
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                names.add(node.name)  # e.g. a pydrake template made by a decorator
+        _ASSIGNED[module.__name__] = names
+    return name in _ASSIGNED[module.__name__]
+
+
+_ASSIGNED: dict[str, set] = {}
+
+
+def _home(module, name: str) -> str:
+    """The module where ``module.<name>`` is documented: its own module for drake_coop classes and
+    functions; for other objects (numbers, dicts, type aliases, pydrake templates) the module of
+    the same top-level package that assigns it and exports it, else ``module`` itself."""
+    obj = getattr(module, name, None)
     home = getattr(obj, "__module__", None)
-    if not isinstance(home, str) or not home.startswith("drake_coop"):
-        return module.__name__  # constants (numbers, arrays, dicts) belong where they are named
-    return home
+    if (isinstance(home, str) and home.startswith("drake_coop") and not inspect.ismodule(obj)
+            and (inspect.isclass(obj) or inspect.isroutine(obj))):
+        return home
+    top = ".".join(module.__name__.split(".")[:2])
+    for sub in modules_of(top):
+        candidate = importlib.import_module(sub)
+        if (name in getattr(candidate, "__all__", ()) and getattr(candidate, name, None) is obj
+                and _assigns(candidate, name)):
+            return sub
+    return module.__name__
 
 
 def public_members(module) -> list[str]:
-    """The names of ``module.__all__`` defined in ``module`` itself (not re-exported)."""
-    return [name for name in getattr(module, "__all__", ())
-            if _home(module, getattr(module, name, None)) == module.__name__]
+    """The names of ``module.__all__`` documented in ``module`` itself (not re-exported)."""
+    return [name for name in getattr(module, "__all__", ()) if _home(module, name) == module.__name__]
+
+
+def _data_doc(module, name) -> bool:
+    """Whether ``name`` has a doc comment (``#:``) or docstring in its module's source."""
+    try:
+        docs = ModuleAnalyzer.for_module(module.__name__).find_attr_docs()
+    except PycodeError:
+        return False
+    return ("", name) in docs
 
 
 def _directive(module, name) -> list[str]:
@@ -51,14 +95,14 @@ def _directive(module, name) -> list[str]:
         return [f".. auto{kind}:: {target}", "   :members:", ""]
     if inspect.isroutine(obj):
         return [f".. autofunction:: {target}", ""]
-    if callable(obj):  # pydrake TemplateClass / TemplateFunction instances
-        return [f".. py:data:: {target}", "", "   " + _first_line(obj), ""]
-    return [f".. autodata:: {target}", "   :no-value:", ""]
-
-
-def _first_line(obj) -> str:
-    doc = inspect.getdoc(obj) or ""
-    return doc.strip().splitlines()[0] if doc.strip() else type(obj).__name__
+    if type(obj).__module__.startswith("pydrake"):  # TemplateClass / TemplateSystem instances
+        return [f".. py:data:: {target}", "", f"   A pydrake ``{type(obj).__name__}``: the scalar-templated class "
+                f"``{name}[T]`` (``T`` = float, AutoDiffXd, Expression).", ""]
+    if _data_doc(module, name):
+        return [f".. autodata:: {target}", "   :no-value:", ""]
+    value = repr(obj)  # an undocumented constant: its value, never its type's docstring
+    value = value if len(value) <= 90 and "\n" not in value else f"<{type(obj).__name__}>"
+    return [f".. py:data:: {target}", f"   :value: {value}", ""]
 
 
 def _exports(module) -> list[str]:
@@ -67,7 +111,7 @@ def _exports(module) -> list[str]:
     for name in getattr(module, "__all__", ()):
         obj = getattr(module, name, None)
         role = "class" if inspect.isclass(obj) else "func" if inspect.isroutine(obj) else "data"
-        refs.append(f":py:{role}:`~{_home(module, obj)}.{name}`")
+        refs.append(f":py:{role}:`~{_home(module, name)}.{name}`")
     return refs
 
 
