@@ -1,4 +1,5 @@
-"""Drake runs of the nested cooperative F-16 system (drake_coop.systems.nested_flight).
+"""Drake runs of the nested cooperative F-16 system (drake_coop.systems.nested_flight, its Diagram in
+drake_coop.systems.nested_flight_diagram, the scheduled plant in drake_coop.systems.f16_scheduled).
 
 Checked independently: the Drake Diagram (delays 0, constant Mach, linear) against scipy's
 ``lsim`` of the closed loop assembled from the synthesis StateSpaces (``g_hat`` closed by the
@@ -16,35 +17,38 @@ from scipy import signal
 from drake_coop.errors import DimensionError, EnvelopeError, GroupError, OptionError
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.plants.f16 import f16_short_period
+from drake_coop.plants import f16_cooperative as f16c
 from drake_coop.plants.f16_weights import F16_WEIGHTS, f16_weighted_plant
-from drake_coop.synthesis import cooperative as co
+from drake_coop.synthesis.coop_plants import g_hat, spatial_plant
 from drake_coop.synthesis.robust import nominal_synthesis
 from drake_coop.studies.nested.single import single_agent_uncertainty
 from drake_coop.studies.nested.table24 import table_graph
+from drake_coop.systems import f16_scheduled
 from drake_coop.systems import nested_flight as nf
+from drake_coop.systems.nested_flight_diagram import MakeNestedFlightDiagram, NestedFlightDiagram
 
 logging.getLogger("drake").setLevel(logging.WARNING)
 
 H_FT, MACH = 15000.0, 0.6
-DESIGN = co.CooperativeDesign()
+DESIGN = f16c.F16CooperativeDesign()
 
 
 @pytest.fixture(scope="module")
 def case():
     """DP with N = 3: inner K_nom, agents as the synthesis models them, distributed K^i_nom."""
     Ks = nominal_synthesis(f16_weighted_plant(H_FT, MACH), single_agent_uncertainty(), backoff=1e-2).controller
-    T = co.inner_loop(f16_short_period(H_FT, MACH), Ks)
-    A = co.edge_weights(table_graph("DP", 3), DESIGN.edge_weight)
-    agents = [co.cooperative_agent(T, float(A[i].sum()), DESIGN) for i in range(3)]
+    T = f16c.inner_loop(f16_short_period(H_FT, MACH), Ks)
+    A = f16c.edge_weights(table_graph("DP", 3), DESIGN.edge_weight)
+    agents = [f16c.cooperative_agent(T, float(A[i].sum()), DESIGN) for i in range(3)]
     from drake_coop.iqc.distributed import kappa
 
-    kap, unc = kappa(A, 1), co.edge_uncertainty(DESIGN)
+    kap, unc = kappa(A, 1), f16c.edge_uncertainty(DESIGN)
     by_row_sum = {}
     K = []
     for i, G in enumerate(agents):  # agents with equal row sums are identical: one synthesis each
         s = float(A[i].sum())
         if s not in by_row_sum:
-            by_row_sum[s] = nominal_synthesis(co._spatial_output(G, kap), unc, backoff=1e-2).controller
+            by_row_sum[s] = nominal_synthesis(spatial_plant(G, kap), unc, backoff=1e-2).controller
         K.append(by_row_sum[s])
     return {"Ks": Ks, "A": A, "agents": agents, "K": K}
 
@@ -60,7 +64,7 @@ def _lumped_from(K, N):
 
 def _reference(agents, A, K_lumped, t):
     """lsim of g_hat closed by K (w1 = [r0 = 1, n = 0] per agent): alpha, t_i and u_i per agent."""
-    Gh = co.g_hat(agents, A)
+    Gh = g_hat(agents, A)
     iy = Gh.output_index("y")
     G2 = StateSpace(Gh.A, Gh.B, np.vstack([Gh.C, Gh.C[iy]]), np.vstack([Gh.D, Gh.D[iy]]),
                     inputs=dict(Gh.inputs), outputs=list(Gh.outputs.items()) + [("ym", len(iy))])
@@ -77,7 +81,7 @@ def _reference(agents, A, K_lumped, t):
 
 
 def test_plant_polynomial_is_the_f16_model():
-    (A0, A1, A2), B, C = nf.f16_plant_polynomial(H_FT)
+    (A0, A1, A2), B, C = f16_scheduled.f16_plant_polynomial(H_FT)
     for m in (0.4, 0.47, 0.63, 0.8):
         P = f16_short_period(H_FT, m)
         assert np.allclose(A0 + m * A1 + m * m * A2, P.A, rtol=1e-12, atol=1e-12)
@@ -168,7 +172,11 @@ def test_step_metrics():
 
 def test_bad_inputs_raise(case):
     A, Ks, K = case["A"], case["Ks"], case["K"]
-    make = nf.MakeNestedFlightDiagram
+    make = MakeNestedFlightDiagram
+    built = make(A, Ks, K, delays=nf.paper_delays(3))
+    assert isinstance(built, NestedFlightDiagram) and set(built.logs) == {
+        "alpha", "reference", "mach", "elevator", "target", "received", "u_coop"}
+    assert built.info["delays_s"] == [0.25, 0.5, 0.75] and built.alpha_port.size() == 3
     with pytest.raises(DimensionError, match="one cooperative controller per agent"):
         make(A, Ks, K[:2])
     with pytest.raises(DimensionError, match="inner controllers for N = 3"):

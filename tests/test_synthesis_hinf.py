@@ -112,8 +112,8 @@ def test_explicit_reconstruction_matches_the_sdp_one(seed):
     reconstruction SDP, and the closed-form controller (central solution) reaches it: every
     variant's closed loop is certified there."""
     from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
-    from drake_coop.synthesis.reconstruct import (balance_states, balanced, certify_closed_loop,
-                                                  controller_from_lyapunov)
+    from drake_coop.linear import balance_states, balanced
+    from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_from_lyapunov
 
     G, _ = regular_plant(seed)
     Gb = balanced(G, balance_states([(G.A, G.B, G.C)]))
@@ -144,8 +144,8 @@ def test_projection_basis_lmi_is_the_omega_lmi(seed):
     returned Omega the normalized bounded-real matrix has largest eigenvalue -t, the SDP's margin,
     and its constraint matrix is far sparser."""
     from drake_coop.synthesis.hinf import closed_loop_lyapunov, plant_parts, solve_xy
-    from drake_coop.synthesis.reconstruct import (_controller_lmi, _projection_data, balance_states, balanced,
-                                                  controller_explicit)
+    from drake_coop.linear import balance_states, balanced
+    from drake_coop.synthesis.reconstruct import _controller_lmi, _projection_data, controller_explicit
 
     G, _ = regular_plant(seed)
     p = plant_parts(balanced(G, balance_states([(G.A, G.B, G.C)])))
@@ -165,3 +165,19 @@ def test_projection_basis_lmi_is_the_omega_lmi(seed):
     prob_min, _, _ = _controller_lmi(p, Xc)
     assert float(prob_min.solve().values["gamma"]) == pytest.approx(level / 1.001, rel=1e-5)
     assert res.info["nnz"] < 0.5 * F.shape[0] * (F.shape[0] + 1) / 2 * Om.size
+
+
+@pytest.mark.parametrize("method", ["lmi", "riccati"])
+def test_certificate_is_for_the_reported_closed_loop(method):
+    """The synthesis works in balanced (and, on the Riccati path, contragredient) coordinates and
+    checks its LMI where the storage is the identity; the certificate holds the reported closed
+    loop itself and the similarity into those coordinates, and a different loop fails it."""
+    import dataclasses
+
+    G, _ = regular_plant(1)
+    G = G.copy(A=G.A * np.array([1.0, 30.0, 1.0, 0.05])[:, None])  # badly scaled states: balancing acts
+    r = hinf_synthesis(G, "u", "y", method=method)
+    c, cl = r.certificate, r.closed_loop
+    assert all(np.array_equal(a, b) for a, b in ((c.A, cl.A), (c.B, cl.B), (c.C, cl.C), (c.D, cl.D)))
+    assert c.T is not None and c.verify() and hinf_norm(cl) <= r.gamma
+    assert not dataclasses.replace(c, B=1.5 * c.B).verify()
