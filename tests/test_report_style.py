@@ -62,6 +62,29 @@ def test_subplot_labels_kept_apart_by_the_layout():
     assert overlapping_labels(draw(new_figure(8.0, 4.0))) == []  # ... and the shared style avoids it
 
 
+def test_long_x_tick_labels_are_thinned_out_not_overlapped():
+    """The walk study's contact_swing_steps case: matplotlib spaces x ticks by about three label
+    heights, too close for labels like -0.015 (found colliding there by overlapping_labels)."""
+    from matplotlib.ticker import MaxNLocator
+
+    def draw(locator):
+        fig = new_figure(9.0, 4.0)
+        for k in range(2):
+            ax = fig.add_subplot(1, 2, k + 1)
+            x = np.linspace(-0.015, 0.005, 20)
+            ax.plot(x, x**2, ".-")
+            ax.set_xlabel("x rel. CoM [m]")
+            if locator:
+                ax.xaxis.set_major_locator(locator())
+        return fig
+
+    plain = draw(lambda: MaxNLocator(nbins="auto", steps=[1, 2, 2.5, 5, 10]))  # matplotlib's default
+    assert any("xtick" in a and "xtick" in b for a, b in overlapping_labels(plain))
+    styled = draw(None)
+    assert overlapping_labels(styled) == []
+    assert all(len([t for t in ax.get_xticklabels() if t.get_text()]) >= 4 for ax in styled.axes)
+
+
 @pytest.mark.parametrize("lo, hi, width", [(2.0, 3.0, 7.0), (2.0, 6.0, 7.0), (2.0, 50.0, 7.0), (0.9, 2000.0, 7.0),
                                            (2.0, 9.0, 3.0), (20.0, 90.0, 3.0), (2.0, 12.0, 3.0)])
 def test_tidy_log_axis_labels_do_not_collide(lo, hi, width):

@@ -16,11 +16,15 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
+import re
+
 import matplotlib
 from matplotlib.axes import Axes
+from matplotlib.axis import XAxis
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
-__all__ = ["STYLE", "StyledFigure", "style_context", "tidy_log_axis", "overlapping_labels"]
+__all__ = ["STYLE", "StyledFigure", "ReadableLocator", "style_context", "tidy_log_axis", "overlapping_labels"]
 
 #: The rc parameters of every figure. Font sizes: title 11, axis labels 10, tick labels and
 #: legends 9 (points); a light major grid below the data; lines 1.5 pt, markers 5 pt. The base
@@ -57,10 +61,56 @@ def style_context():
         yield
 
 
+class ReadableLocator(MaxNLocator):
+    """matplotlib's default tick locator (``MaxNLocator``, ``nbins="auto"``, steps 1-2-2.5-5-10),
+    with fewer ticks on an x axis where their labels would not fit side by side.
+
+    matplotlib spaces x ticks by about three label heights, which long labels such as
+    ``-0.025`` exceed; this locator formats the candidate ticks, estimates their widths
+    (0.62 em per character, 0.8 em between labels) and drops to fewer intervals until they fit.
+    """
+
+    def __init__(self):
+        super().__init__(nbins="auto", steps=[1, 2, 2.5, 5, 10])
+
+    def __call__(self):
+        vmin, vmax = self.axis.get_view_interval()
+        locs = self.tick_values(vmin, vmax)
+        if not isinstance(self.axis, XAxis) or self.axis.axes is None:
+            return locs
+        room = self.axis.axes.bbox.width * 72.0 / self.axis.axes.get_figure(root=True).dpi
+        nbins = len(locs) - 1
+        while nbins > 2 and not self._fits(locs, vmin, vmax, room):
+            nbins -= 1
+            self.set_params(nbins=nbins)
+            locs = self.tick_values(vmin, vmax)
+        self.set_params(nbins="auto")
+        return locs
+
+    def _fits(self, locs, vmin, vmax, room: float) -> bool:
+        """Whether neighbouring labels inside the view keep 0.8 em apart on ``room`` points."""
+        lo, hi = min(vmin, vmax), max(vmin, vmax)
+        if not hi > lo:
+            return True
+        shown = [x for x in locs if lo - 1e-9 * (hi - lo) <= x <= hi + 1e-9 * (hi - lo)]
+        if len(shown) < 2:
+            return True
+        fmt = self.axis.get_major_formatter()
+        fmt.set_locs(locs)
+        size = self.axis.get_major_ticks(1)[0].label1.get_fontsize()
+        widths = [0.62 * size * len(re.sub(r"\\mathdefault|[${}]", "", fmt(x, k))) for k, x in enumerate(shown)]
+        per_unit = room / (hi - lo)
+        return all((widths[k] + widths[k + 1]) / 2 + 0.8 * size <= (shown[k + 1] - shown[k]) * per_unit
+                   for k in range(len(shown) - 1))
+
+
 def _style_axes(ax) -> None:
     # tick labels are created lazily (often while drawing): fix their size on the axes now
     ax.tick_params(axis="x", which="both", labelsize=STYLE["xtick.labelsize"])
     ax.tick_params(axis="y", which="both", labelsize=STYLE["ytick.labelsize"])
+    if ax.name == "rectilinear" and ax.xaxis.get_scale() == "linear":
+        ax.xaxis.set_major_locator(ReadableLocator())
+        ax.xaxis.isDefault_majloc = True  # still replaced by unit converters (dates) as the default is
 
 
 def _under_style(cls, base_name, names):
@@ -167,6 +217,8 @@ def _texts(fig, renderer):
     """(owner, kind, text, bbox) of every visible, non-empty text a reader sees."""
     out = []
     for k, ax in enumerate(fig.axes):
+        if ax.name != "rectilinear" and ax.name != "polar":
+            continue  # 3-D axes place their labels by projection; their boxes tell nothing
         for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y")):
             lo, hi = sorted(axis.get_view_interval())
             span = max(abs(hi - lo), 1e-300)
@@ -197,7 +249,8 @@ def overlapping_labels(fig, pad: float = 0.5) -> list:
     every axes are compared with each other, within one axes and across axes; a tick label and
     its own axis' label, two labels of one axis, a title and a neighbour's tick labels all count.
     A text of one axes that runs into the plotting area of another (not its twin, inset or
-    parent) is reported against ``"<index>:axes"``.
+    parent) is reported against ``"<index>:axes"``. Axes of other projections (3-D) are skipped:
+    their labels sit where the projection puts them, and their boxes do not show overlaps.
 
     Parameters
     ----------
@@ -234,6 +287,8 @@ def overlapping_labels(fig, pad: float = 0.5) -> list:
     for ka, kind, text, box in texts:
         for j, area in enumerate(areas):
             if ka < 0 or j == ka or _nested(areas[ka], area) or not fig.axes[j].get_visible():
+                continue
+            if fig.axes[j].name not in ("rectilinear", "polar"):
                 continue
             if hit(box, area):
                 out.append((f"{ka}:{kind}:{text}", f"{j}:axes"))

@@ -3,7 +3,7 @@ with the compositional analysis (the compositional variant of Table 2.2).
 
 The compositional certificate (:mod:`drake_coop.iqc.compositional`) of the closed loop gives every
 agent a supply rate ``Q_i`` on ``[zeta_i; z_i; w1_i]``, weights ``lambda_i`` of its IQCs and the
-level gamma. Holding them, agent ``i`` alone has to satisfy its local dissipation inequality
+level gamma. Holding them, agent ``i`` alone has to satisfy its local dissipation inequality::
 
     V_i' + |v_J|^2 - |d_J|^2  <=  s_i(u_p, y_p),   u_p = [zeta_i; w1_i],  y_p = [z_i; z1_i],
 

@@ -70,7 +70,7 @@ def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = ""
     """Add the two projected LMIs of (2.49) for plant ``p`` (R, S, g: variables or constants).
 
     ``s_rates``: terms added to the S-side state block, one S-side LMI per term (the vertices
-    ``sum_i +-nu_i dS/drho_i`` of a parameter-dependent S with rate bounds, :mod:`.lpv`);
+    ``sum_i +-nu_i dS/drho_i`` of a parameter-dependent S with rate bounds, :mod:`~drake_coop.synthesis.lpv`);
     None or empty: one LMI without."""
     n, nw, nu, nz, ny = p.sizes
     NR = _kernel(np.hstack([p.B2.T, p.D12.T]))
@@ -95,7 +95,7 @@ def add_elimination_lmis(prob: LmiProblem, p: PlantParts, R, S, g, tag: str = ""
 def closed_loop_lyapunov(R: np.ndarray, S: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
     """``X_cl`` with ``X_cl = [[S, N], [N', *]]`` and ``X_cl^-1 = [[R, M], [M', *]]``, ``M N' = I - R S``:
     M and N' the balanced halves of an SVD of ``I - R S``, or ``N' = M^-1 (I - R S)`` for a given M
-    (one M for several S, as a parameter-dependent storage needs, :mod:`.lpv`)."""
+    (one M for several S, as a parameter-dependent storage needs, :mod:`~drake_coop.synthesis.lpv`)."""
     n = R.shape[0]
     U, sig, Vt = np.linalg.svd(np.eye(n) - R @ S)
     if sig.size and sig[-1] <= 1e-12 * max(1.0, sig[0]):
@@ -165,7 +165,7 @@ def rate_vertices(dS, nu):
 def solve_xy_storage(parts_list, storage=None, options=None, gamma_fixed: float | None = None, tag="",
                      bound: float = 1e5, scale: float | None = None, coupling: float = 1e-6):
     """:func:`solve_xy` with a parameter-dependent storage ``storage = (F, dF, nu)``
-    (:mod:`.lpv`): ``S = sum_k F[j, k] S_k`` at plant j, its S-side LMI at every rate vertex
+    (:mod:`~drake_coop.synthesis.lpv`): ``S = sum_k F[j, k] S_k`` at plant j, its S-side LMI at every rate vertex
     (``dF[j, k, i]``: derivatives in parameter i, ``nu``: rate bounds), coupling and bound at every
     plant; R constant, or ``sum_k F[j, k] R_k`` too when no parameter moves (all ``nu`` zero).
     None: one (R, S) for all plants. Returns ``([R per plant], [S per plant], [[dS/drho_i per

@@ -2,7 +2,7 @@
 
 For the closed loop ``H = F_l(G-bar^i, K^i)`` (inputs ``d, p = [w1; w]``, outputs
 ``v, q = [z1; kappa z]``), the *mixed-level* supply puts the performance channel at level gamma
-and the spatial channel at level one:
+and the spatial channel at level one::
 
     V' + IQC(v / gamma, d) + |z1|^2 / gamma^2 + |kappa z|^2 - |w1|^2 - |w|^2 < 0.
 
