@@ -146,6 +146,17 @@ class _StyledAxes(Axes):
 _under_style(_StyledAxes, "Axes", _AXES_METHODS)
 
 
+def _styled_axes(make, args, kwargs):
+    """``make(*args, **kwargs)`` (an add_subplot / add_axes) under STYLE, plain 2-D axes as
+    :class:`_StyledAxes`."""
+    if not {"projection", "polar", "axes_class"} & set(kwargs):
+        kwargs["axes_class"] = _StyledAxes
+    with style_context():
+        ax = make(*args, **kwargs)
+    _style_axes(ax)
+    return ax
+
+
 class StyledFigure(Figure):
     """A matplotlib Figure in the package's style (:data:`STYLE`, constrained layout).
 
@@ -162,21 +173,11 @@ class StyledFigure(Figure):
 
     def add_subplot(self, *args, **kwargs):
         """matplotlib's ``Figure.add_subplot``, the axes made under :data:`STYLE`."""
-        if not {"projection", "polar", "axes_class"} & set(kwargs):
-            kwargs["axes_class"] = _StyledAxes
-        with style_context():
-            ax = super().add_subplot(*args, **kwargs)
-        _style_axes(ax)
-        return ax
+        return _styled_axes(super().add_subplot, args, kwargs)
 
     def add_axes(self, *args, **kwargs):
         """matplotlib's ``Figure.add_axes``, the axes made under :data:`STYLE`."""
-        if not {"projection", "polar", "axes_class"} & set(kwargs):
-            kwargs["axes_class"] = _StyledAxes
-        with style_context():
-            ax = super().add_axes(*args, **kwargs)
-        _style_axes(ax)
-        return ax
+        return _styled_axes(super().add_axes, args, kwargs)
 
     def draw(self, renderer):
         """Draw under :data:`STYLE` (ticks and their labels are made while drawing)."""
