@@ -135,7 +135,7 @@ def run_robust(scenario, out_dir="results/edges-robust", source: str = ""):
     from drake_coop.iqc import robust_performance
     from drake_coop.network import CooperativeSystem
     from drake_coop.plants import chapter3_adjacency
-    from drake_coop.report import new_figure, write_results
+    from drake_coop.report import new_figure, progress, write_results
 
     fc = scenario.flight_condition
     agents = robust_agents(scenario.uncertainty, fc.h_ft, fc.mach)
@@ -149,7 +149,7 @@ def run_robust(scenario, out_dir="results/edges-robust", source: str = ""):
     n_atoms = len(res.lambdas)
     unit = [1.0 if name.startswith("norm_bound") else 0.0 for name in res.lambdas]
     fixed, optimized, nominal = [], [], []
-    for a in grid:
+    for a in progress(grid, "robust sweep"):
         A = param.at([a])
         try:
             fixed.append(robust_gamma_fixed_lambda(coop, A, unc, unit))
@@ -253,7 +253,7 @@ def run_envelope(scenario, out_dir="results/edges-envelope", source: str = ""):
     the grid may change) and computes the rest.
     """
     from drake_coop.parallel import from_spec
-    from drake_coop.report import new_figure, write_results
+    from drake_coop.report import ProgressExecutor, new_figure, write_results
     from drake_coop.report.checkpoint import CHECKPOINT_FILE, checkpoint_key, load_checkpoint, save_checkpoint
 
     out = Path(out_dir)
@@ -271,7 +271,8 @@ def run_envelope(scenario, out_dir="results/edges-envelope", source: str = ""):
 
     t0 = time.perf_counter()
     if todo:
-        with from_spec(scenario.executor) as ex:
+        with ProgressExecutor(from_spec(scenario.executor), "envelope points",
+                              describe=lambda k, job: f"h = {job[0]:.0f} ft, M = {job[1]:.2f}") as ex:
             ex.map(_envelope_point, todo, on_result=record)
     wall = time.perf_counter() - t0
     points = [{k: (math.nan if v is None else v) for k, v in done[_point_tag(j)].items()} for j in jobs]

@@ -68,6 +68,7 @@ _RUN_ONLY = ("runs", "executor", "resume", "name", "description", "disturbances"
 def _runs(sc, starts, ex, out: Path) -> tuple[list, int]:
     """The random runs, each checkpointed to ``checkpoint.json`` as it finishes; with ``resume``
     the runs already there are taken. Returns ``(rows in run order, how many were resumed)``."""
+    from drake_coop.report import ProgressExecutor
     from drake_coop.report.checkpoint import CHECKPOINT_FILE, checkpoint_key, load_checkpoint, save_checkpoint
 
     ck_path = out / CHECKPOINT_FILE
@@ -80,7 +81,8 @@ def _runs(sc, starts, ex, out: Path) -> tuple[list, int]:
         done[str(todo[j])] = row
         save_checkpoint(ck_path, {"key": key, "runs": done})
 
-    ex.map(_run_item, [(starts[k], params) for k in todo], on_result=record)
+    runs = ProgressExecutor(ex, "random runs", describe=lambda j, item: f"run {todo[j] + 1}")
+    runs.map(_run_item, [(starts[k], params) for k in todo], on_result=record)
     return [done[str(k)] for k in range(len(starts))], len(starts) - len(todo)
 
 
