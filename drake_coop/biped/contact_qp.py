@@ -38,12 +38,19 @@ from drake_coop.errors import DimensionError, InfeasibleError
 __all__ = ["ContactQP", "ContactPlan", "lipm_matrices"]
 
 
-def lipm_matrices(omega0: float, dt: float):
-    """(A_lipm, Phi = I + dt A_lipm) of (6.30)-(6.31)."""
+def lipm_matrices(omega0: float, dt: float, discretization: str = "euler"):
+    """(A_lipm, Phi) of (6.30)-(6.31): ``Phi = I + dt A_lipm`` (Euler, (6.31)) or ``expm(dt A_lipm)``
+    (``"exact"``: the zero-order-hold transition of the continuous LIPM)."""
     A = np.zeros((4, 4))
     A[0:2, 2:4] = np.eye(2)
     A[2:4, 0:2] = omega0 ** 2 * np.eye(2)
-    return A, np.eye(4) + dt * A
+    if discretization == "euler":
+        return A, np.eye(4) + dt * A
+    if discretization == "exact":
+        c, s = np.cosh(omega0 * dt), np.sinh(omega0 * dt)
+        Phi = np.block([[c * np.eye(2), s / omega0 * np.eye(2)], [omega0 * s * np.eye(2), c * np.eye(2)]])
+        return A, Phi
+    raise ValueError(f"lipm_matrices: discretization must be 'euler' or 'exact', got {discretization!r}")
 
 
 @dataclass(frozen=True)
@@ -102,11 +109,20 @@ class ContactQP:
         component ``dr_z + dr_z_dot / omega0`` (the foot relative to the capture point) lies on
         the stance leg's side by at least this margin [m]: the foot lands outside the capture
         point and the stance turns the sideways motion back towards the other leg.
+    discretization : "euler" or "exact"
+        (6.31)'s Euler step ``I + dt A`` or the exact transition ``expm(dt A)`` (ours; at
+        dt = 0.05 s, omega0 dt = 0.27 and Euler's unstable mode grows 1.27 instead of 1.31 per
+        step, so a planned phase of 5 steps under-predicts the sway by 15 %).
+    friction : float, optional
+        Ours (None: off). The friction pyramid (6.55) mapped into the LIPM: the contact force of a
+        pendulum of height h points from the foot to the CoM, so ``|f_t| / f_n = |dr_x| / h`` and
+        ``|f_s| / f_n = |dr_z| / h``; every planned contact point keeps ``|dr_x|, |dr_z| <=
+        0.707 mu h`` (the bounds are intersected with this box).
     """
 
     def __init__(self, omega0: float, dt: float, n_n: int, n_p: int, q_s: float, q_p: float, bounds: dict,
                  n_min: int = 3, second_term: str = "position", n_future: int | None = None,
-                 capture_margin: float | None = None):
+                 capture_margin: float | None = None, discretization: str = "euler", friction: float | None = None):
         from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
@@ -120,7 +136,12 @@ class ContactQP:
         self.n_n = n_n
         self.q_s, self.q_p, self.second_term = q_s, q_p, second_term
         self.bounds = {k: (np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in bounds.items()}
-        _, self.Phi = lipm_matrices(omega0, dt)
+        if friction is not None:
+            from drake_coop.biped.force_qp import FRICTION_SCALE
+
+            c = FRICTION_SCALE * float(friction) * 9.81 / omega0 ** 2
+            self.bounds = {k: (np.maximum(lo, -c), np.minimum(hi, c)) for k, (lo, hi) in self.bounds.items()}
+        _, self.Phi = lipm_matrices(omega0, dt, discretization)
         self.powers = [np.linalg.matrix_power(self.Phi, k) for k in range(max(n_n, self.n_max) + 1)]
         self.prog = MathematicalProgram()
         nz = 4 * (n_p - 1)

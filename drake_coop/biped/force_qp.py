@@ -76,6 +76,7 @@ class ForceWeights:
     q_u: float = 100.0
     q_w: float = 5.0
     q_omega: float = 1000.0
+    q_yaw: float | None = None
     q_vy: float = 1e5
     q_force: float = 1e-3
     q_swing: float = 1000.0
@@ -128,6 +129,9 @@ class ForceQP:
                  eliminate: bool = True, osqp_options: dict | None = None):
         self.dt, self.mu, self.fix_swing, self.eliminate = dt, mu, fix_swing, bool(eliminate)
         self.w = ForceWeights() if weights is None else weights
+        w = self.w
+        #: per-axis weights of the base angular velocity (roll, yaw, pitch: F_B x, y, z)
+        self._qw = np.array([w.q_omega, w.q_omega if w.q_yaw is None else w.q_yaw, w.q_omega])
         self.osqp_options = dict(OSQP_OPTIONS if osqp_options is None else osqp_options)
         self._progs = {}
 
@@ -187,7 +191,7 @@ class ForceQP:
         nx, nu = 24 * n, 21 * (n - 1)
         w, dt = self.w, self.dt
         d = np.zeros(24)
-        d[[0, 2]], d[1], d[3:6], d[21:24] = 2 * w.q_u, 2 * w.q_vy, 2 * w.q_omega, 2 * w.q_swing
+        d[[0, 2]], d[1], d[3:6], d[21:24] = 2 * w.q_u, 2 * w.q_vy, 2 * self._qw, 2 * w.q_swing
         H = np.zeros((nx + nu, nx + nu))
         H[:nx, :nx] = np.diag(np.tile(d, n))
         D = np.zeros((6 * (n - 1), nx))                                   # (6.59)-(6.60)
@@ -275,7 +279,7 @@ class ForceQP:
             o = 24 * k
             lin[o + 0] -= 2 * w.q_u * u_ref_xz[0]
             lin[o + 2] -= 2 * w.q_u * u_ref_xz[1]
-            lin[o + 3:o + 6] -= 2 * w.q_omega * wref[k]
+            lin[o + 3:o + 6] -= 2 * self._qw * wref[k]
             lin[o + 21:o + 24] -= 2 * w.q_swing * x0[k, 21:24]
         lin[e["nx"]:] -= 2 * w.q_force * u0.ravel()
         lr = e["P"].T @ lin + (e["PtH0"] @ x0[0] if k0 else 0.0)

@@ -75,6 +75,9 @@ class WalkSettings:
     n_future: int | None = None
     attitude_tau: float | None = None
     capture_margin: float | None = None
+    lipm_discretization: str = "euler"
+    lipm_friction: bool = False
+    yaw_tau: float | None = None
     weights: ForceWeights = field(default_factory=ForceWeights)
 
 
@@ -126,6 +129,9 @@ class PhasePlan:
     th_c: np.ndarray
     th_s: np.ndarray
     omega_ref: np.ndarray | None
+    com: np.ndarray | None = None
+    u_ref: np.ndarray | None = None
+    heading: tuple | None = None
 
 
 class PhasePlanner:
@@ -150,29 +156,37 @@ class PhasePlanner:
         self.omega0 = np.sqrt(GRAVITY / self.h)
         self.cqp = ContactQP(self.omega0, s.dt, s.n_n, s.n_p, s.q_s, s.q_p, {leg: _bounds(s, leg) for leg in "RL"},
                              n_min=s.n_min, second_term=s.second_term, n_future=s.n_future,
-                             capture_margin=s.capture_margin)
+                             capture_margin=s.capture_margin, discretization=s.lipm_discretization,
+                             friction=s.mu if s.lipm_friction else None)
         self.sqp = SwingQP(s.n_b, s.dt, s.q_0, s.q_f, s.q_t)
         self.fqp = ForceQP(s.dt, s.mu, s.weights)
         self.u_ref = np.asarray(s.u_ref, float)
 
-    def plan(self, contact: str, th: dict, v_B, w_B, r_B, R_IB, lipm_state=None) -> PhasePlan:
+    def plan(self, contact: str, th: dict, v_B, w_B, r_B, R_IB, lipm_state=None, com=None, u_ref=None,
+             heading=None) -> PhasePlan:
         """Plan the phase with ``contact`` in stance from the state (joints ``th`` per leg, base
         velocity ``v_B``, ``w_B`` in F_B, pose ``r_B``, ``R_IB`` in F_I).
 
         ``lipm_state``: the contact QP's initial state ``[dr_x, dr_z, dr_x_dot, dr_z_dot]`` if not
-        the default (contact foot relative to the CoM in F_B, ``-v_B``).
+        the default (contact foot relative to the CoM in F_B, ``-v_B``); ``com``: the CoM in F_B
+        the plan is made about (default: the fixed one of the initial posture); ``u_ref``: the
+        body-frame velocity reference of this phase (default ``settings.u_ref``); ``heading``:
+        ``(psi_ref, psi_dot_ref)``, the heading the force QP's yaw term tracks (default: the
+        attitude term alone, which drives the whole rotation, yaw included, to the identity).
 
         Raises
         ------
         InfeasibleError, KinematicsError
         """
-        s, dyn, com, ground_y = self.s, self.dyn, self.com, self.ground_y
+        s, dyn, ground_y = self.s, self.dyn, self.ground_y
+        com = self.com if com is None else np.asarray(com, float)
         v_B, w_B = np.asarray(v_B, float), np.asarray(w_B, float)
         swing = _OTHER[contact]
         kc, ks = dyn.legs[contact], dyn.legs[swing]
         rc, rs = kc.fk(th[contact]), ks.fk(th[swing])
         x0 = np.r_[rc[[0, 2]] - com[[0, 2]], -v_B[[0, 2]]] if lipm_state is None else np.asarray(lipm_state, float)
-        cplan = self.cqp.solve(x0, contact, self.u_ref[[0, 2]])
+        u_ref = self.u_ref if u_ref is None else np.asarray(u_ref, float)
+        cplan = self.cqp.solve(x0, contact, u_ref[[0, 2]])
         n1 = cplan.n1
         lo, hi = _bounds(s, swing)
         goal = np.array([cplan.next_foothold[0], ground_y - com[1], cplan.next_foothold[1]])
@@ -200,11 +214,34 @@ class PhasePlanner:
             terms.append((agent_terms(dyn, 1, qk, base), agent_terms(dyn, _AGENT[contact], qk, np.r_[base, dtc]),
                           agent_terms(dyn, _AGENT[swing], qk, np.r_[base, dts])))
             r_c.append(rck), r_s.append(rsk), th_c.append(tc), th_s.append(ts)
-        wref = None if s.attitude_tau is None else -_rotvec(R_IB) / s.attitude_tau
+        wref = self.omega_ref(R_IB, heading)
         nominal = np.array(nominal)
-        fplan = self.fqp.solve(terms, nominal, self.u_ref[[0, 2]], wref)
+        fplan = self.fqp.solve(terms, nominal, u_ref[[0, 2]], wref)
         return PhasePlan(contact, swing, n1, cplan, splan, fplan, nominal, terms, np.array(r_c), np.array(r_s),
-                         np.array(th_c), np.array(th_s), wref)
+                         np.array(th_c), np.array(th_s), wref, com, u_ref, heading)
+
+    def omega_ref(self, R_IB, heading=None):
+        """Reference of the force QP's base angular velocity (F_B) at the attitude ``R_IB``.
+
+        ``-log(R_IB) / attitude_tau`` without a heading; with ``heading = (psi_ref, psi_dot_ref)``
+        the tilt part ``-log(R_tilt) / attitude_tau`` plus, about the body y axis,
+        ``psi_dot_ref - (psi - psi_ref) / yaw_tau`` (``settings.yaw_tau``, default attitude_tau).
+        None when ``attitude_tau`` is None and no heading is given.
+        """
+        s = self.s
+        if heading is None:
+            return None if s.attitude_tau is None else -_rotvec(R_IB) / s.attitude_tau
+        from drake_coop.biped.heading import wrap_angle
+
+        R_IB = np.asarray(R_IB, float)
+        psi = float(np.arctan2(-R_IB[2, 0], R_IB[0, 0]))
+        c, sn = np.cos(psi), np.sin(psi)
+        R_tilt = np.array([[c, 0.0, -sn], [0.0, 1.0, 0.0], [sn, 0.0, c]]) @ R_IB
+        tau = s.attitude_tau if s.attitude_tau is not None else 0.3
+        tau_yaw = s.yaw_tau if s.yaw_tau is not None else tau
+        w = -_rotvec(R_tilt) / tau if s.attitude_tau is not None else np.zeros(3)
+        w[1] += float(heading[1]) - wrap_angle(psi - float(heading[0])) / tau_yaw
+        return w
 
     def replan_force(self, plan: PhasePlan, k: int, th: dict, th_dot: dict, v_B, w_B, r_B, R_IB):
         """Re-solve the force QP over the rest of ``plan`` (samples k..n1) from a measured state.
@@ -223,8 +260,8 @@ class PhasePlanner:
         qk = {"base": base_configuration(r_B, _quat(R_IB)), c: np.asarray(th[c], float), sw: np.asarray(th[sw], float)}
         terms = [(agent_terms(dyn, 1, qk, base), agent_terms(dyn, _AGENT[c], qk, np.r_[base, dtc]),
                   agent_terms(dyn, _AGENT[sw], qk, np.r_[base, dts]))] + list(plan.terms[k + 1:])
-        wref = None if self.s.attitude_tau is None else -_rotvec(R_IB) / self.s.attitude_tau
-        return self.fqp.solve(terms, nominal, self.u_ref[[0, 2]], wref)
+        u_ref = self.u_ref if plan.u_ref is None else plan.u_ref
+        return self.fqp.solve(terms, nominal, u_ref[[0, 2]], self.omega_ref(R_IB, plan.heading))
 
 
 def walk(settings: WalkSettings | None = None, dyn: AslbDynamics | None = None, progress=None) -> WalkLog:

@@ -21,7 +21,8 @@ import numpy as np
 from drake_coop.plants.aslb import JOINTS, LEGS, AslbParameters, aslb_urdf
 
 __all__ = ["make_aslb_plant", "R_WI", "set_aslb_state", "foot_positions_in_base", "loop_closure_errors",
-           "drake_to_pinocchio_velocity_map", "play_back"]
+           "drake_to_pinocchio_velocity_map", "play_back", "level_frame", "measure_state", "com_in_base",
+           "contact_forces", "base_push"]
 
 #: rotation of the y-up inertial frame F_I into Drake's z-up world: x -> x, y -> z, z -> -y
 R_WI = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
@@ -137,6 +138,74 @@ def set_aslb_state(plant, context, base_position_I=(0, 0, 0), R_IB=None, joints=
     for leg, rates in (joint_rates or {}).items():
         for name, value in zip(JOINTS, rates):
             plant.GetJointByName(f"{name}_{leg}").set_angular_rate(context, float(value))
+
+
+def level_frame(R_IB):
+    """Split ``R_IB = R_yaw R_tilt`` (yaw about the F_I y axis: the heading of the body x axis; the
+    tilt R_tilt = R_z(pitch) R_x(roll) keeps x in the x-y plane); returns (yaw [rad], R_tilt)."""
+    R_IB = np.asarray(R_IB, float)
+    yaw = float(np.arctan2(-R_IB[2, 0], R_IB[0, 0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    R_yaw = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return yaw, R_yaw.T @ R_IB
+
+
+def measure_state(plant, context) -> dict:
+    """The planner's state from a plant context: base pose in F_I, body-frame velocities, joints.
+
+    Returns ``r_B`` (F_I), ``R_IB``, ``v_B``, ``w_B`` (F_B), ``th`` / ``th_dot`` (actuated joints per
+    leg, theta_0, theta_1, theta_3) and ``full`` (all five joints per leg).
+    """
+    base = plant.GetBodyByName("base")
+    X = base.EvalPoseInWorld(context)
+    V = base.EvalSpatialVelocityInWorld(context)
+    R_WB = X.rotation().matrix()
+    out = {"r_B": R_WI.T @ X.translation(), "R_IB": R_WI.T @ R_WB, "v_B": R_WB.T @ V.translational(),
+           "w_B": R_WB.T @ V.rotational(), "th": {}, "th_dot": {}, "full": {}}
+    for leg in LEGS:
+        js = [plant.GetJointByName(f"{j}_{leg}") for j in JOINTS]
+        out["full"][leg] = np.array([j.get_angle(context) for j in js])
+        rates = np.array([j.get_angular_rate(context) for j in js])
+        out["th"][leg] = out["full"][leg][[0, 1, 3]]
+        out["th_dot"][leg] = rates[[0, 1, 3]]
+    return out
+
+
+def com_in_base(plant, context, state: dict) -> tuple:
+    """The robot's centre of mass in F_B and its velocity (in F_I, expressed in F_B axes).
+
+    ``state``: the :func:`measure_state` of the same context (its ``r_B`` and ``R_IB``).
+    """
+    p = R_WI.T @ plant.CalcCenterOfMassPositionInWorld(context)
+    v = R_WI.T @ plant.CalcCenterOfMassTranslationalVelocityInWorld(context)
+    return state["R_IB"].T @ (p - state["r_B"]), state["R_IB"].T @ v
+
+
+def contact_forces(plant, contact_results) -> dict:
+    """Contact force [N] on each foot, in F_I (zero when the foot is in the air)."""
+    out = {leg: np.zeros(3) for leg in LEGS}
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        a, b = (plant.get_body(info.bodyA_index()).name(), plant.get_body(info.bodyB_index()).name())
+        f = R_WI.T @ info.contact_force()     # on body B, minus on body A
+        for leg in LEGS:
+            if b == f"foot_{leg}":
+                out[leg] += f
+            elif a == f"foot_{leg}":
+                out[leg] -= f
+    return out
+
+
+def base_push(plant, force_I) -> list:
+    """An applied-spatial-force list pushing the base at its origin with ``force_I`` (F_I) [N]."""
+    from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+    f = ExternallyAppliedSpatialForce()
+    f.body_index = plant.GetBodyByName("base").index()
+    f.p_BoBq_B = np.zeros(3)
+    f.F_Bq_W = SpatialForce(np.zeros(3), R_WI @ np.asarray(force_I, float))
+    return [f]
 
 
 def foot_positions_in_base(plant, context) -> dict:
