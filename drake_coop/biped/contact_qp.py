@@ -72,6 +72,8 @@ class ContactPlan:
     solve_ms : float
         Wall time of all QP solves of this call.
     n_solves : int
+    relaxed : bool
+        No plan met phase 1's bounds: the shortest recovery phase was taken (``recovery_min``).
     """
 
     n1: int
@@ -81,6 +83,7 @@ class ContactPlan:
     costs: dict
     solve_ms: float
     n_solves: int
+    relaxed: bool = False
 
 
 class ContactQP:
@@ -118,11 +121,16 @@ class ContactQP:
         pendulum of height h points from the foot to the CoM, so ``|f_t| / f_n = |dr_x| / h`` and
         ``|f_s| / f_n = |dr_z| / h``; every planned contact point keeps ``|dr_x|, |dr_z| <=
         0.707 mu h`` (the bounds are intersected with this box).
+    recovery_min : int, optional
+        Ours (None: off). When the measured phase 1 leaves its bounds for every horizon (after a
+        push), take the shortest horizon from ``recovery_min`` up for which the later phases can
+        be planned (phase 1 unchecked; then also without the capture margin) instead of failing.
     """
 
     def __init__(self, omega0: float, dt: float, n_n: int, n_p: int, q_s: float, q_p: float, bounds: dict,
                  n_min: int = 3, second_term: str = "position", n_future: int | None = None,
-                 capture_margin: float | None = None, discretization: str = "euler", friction: float | None = None):
+                 capture_margin: float | None = None, discretization: str = "euler", friction: float | None = None,
+                 recovery_min: int | None = None):
         from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
@@ -136,6 +144,7 @@ class ContactQP:
         self.n_n = n_n
         self.q_s, self.q_p, self.second_term = q_s, q_p, second_term
         self.bounds = {k: (np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in bounds.items()}
+        self.recovery_min = None if recovery_min is None else max(1, int(recovery_min))
         if friction is not None:
             from drake_coop.biped.force_qp import FRICTION_SCALE
 
@@ -189,10 +198,12 @@ class ContactQP:
         v, s = traj[:, 2:4], (traj[:, 0:2] if self.second_term == "position" else traj[:, 2:4])
         return float(self.q_s * np.sum((u + v) ** 2) + self.q_p * np.sum(s ** 2))
 
-    def solve(self, x0, contact_leg: str, u_ref_xz) -> ContactPlan:
+    def solve(self, x0, contact_leg: str, u_ref_xz, n1: int | None = None) -> ContactPlan:
         """Plan the phases from the measured LIPM state ``x0`` of the leg in contact.
 
-        If no horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one is taken
+        ``n1``: a fixed first-phase horizon (ours: the rest of a phase under way, replanned from the
+        state measured during it; phase 1's bounds are then not checked, it is under way). If no
+        horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one is taken
         (``ContactPlan.n1 < n_min`` tells).
 
         Raises
@@ -222,11 +233,11 @@ class ContactQP:
         t0 = time.perf_counter()
         best, costs, n_solves = None, {}, 0
         beq = np.zeros(2 * (self.n_p - 1))
-        def search(candidates, stop_on_exit):
+        def search(candidates, stop_on_exit, check_phase1=True):
             nonlocal best, n_solves
             for n1 in candidates:
                 traj1, end1 = self._phase1(x0, n1, u)
-                if np.any(traj1[:, 0:2] < lo1 - 1e-9) or np.any(traj1[:, 0:2] > hi1 + 1e-9):
+                if check_phase1 and (np.any(traj1[:, 0:2] < lo1 - 1e-9) or np.any(traj1[:, 0:2] > hi1 + 1e-9)):
                     if stop_on_exit:
                         break  # every longer phase 1 contains this prefix, so it is infeasible too
                     continue
@@ -241,12 +252,39 @@ class ContactQP:
                 if best is None or total < best[0] - 1e-12:
                     best = (total, n1, res.GetSolution(self.z), traj1)
 
-        search(range(self.n_min, self.n_max + 1), True)
+        if n1 is not None:
+            search([int(n1)], False, check_phase1=False)
+            if best is None and self.cap is not None:
+                lo_c, hi_c = self.cap.evaluator().lower_bound(), self.cap.evaluator().upper_bound()
+                self.cap.evaluator().set_bounds(-np.inf * np.ones(lo_c.size), np.inf * np.ones(hi_c.size))
+                search([int(n1)], False, check_phase1=False)
+                self.cap.evaluator().set_bounds(lo_c, hi_c)
+            if best is None:
+                raise InfeasibleError(f"ContactQP: no plan with the first phase fixed to {n1} samples from "
+                                      f"x0 = {np.round(x0, 4)} (leg {contact_leg})")
+        else:
+            search(range(self.n_min, self.n_max + 1), True)
         if best is None:   # fall back to the longest feasible phase shorter than n_min
             for n1 in range(self.n_min - 1, 0, -1):
                 search([n1], False)
                 if best is not None:
                     break
+        relaxed = best is None and self.recovery_min is not None
+        if relaxed:
+            # ours: the measured phase 1 leaves its box (a push, a slip): step as soon as a plan of
+            # the later phases exists, then without the capture margin
+            for n1 in range(self.recovery_min, self.n_min + 1):
+                search([n1], False, check_phase1=False)
+                if best is not None:
+                    break
+            if best is None and self.cap is not None:
+                lo_c, hi_c = self.cap.evaluator().lower_bound(), self.cap.evaluator().upper_bound()
+                self.cap.evaluator().set_bounds(-np.inf * np.ones(lo_c.size), np.inf * np.ones(hi_c.size))
+                for n1 in range(self.recovery_min, self.n_min + 1):
+                    search([n1], False, check_phase1=False)
+                    if best is not None:
+                        break
+                self.cap.evaluator().set_bounds(lo_c, hi_c)
         solve_ms = 1e3 * (time.perf_counter() - t0)
         if best is None:
             raise InfeasibleError(f"ContactQP: no feasible first-phase horizon in [1, {self.n_max}] "
@@ -254,4 +292,4 @@ class ContactQP:
         total, n1, z, traj1 = best
         phases = [traj1] + [np.array([self.powers[k] @ z[4 * p:4 * p + 4] for k in range(self.n_n)])
                             for p in range(self.n_p - 1)]
-        return ContactPlan(n1, phases, z[0:2].copy(), total, costs, solve_ms, n_solves)
+        return ContactPlan(n1, phases, z[0:2].copy(), total, costs, solve_ms, n_solves, relaxed)

@@ -9,7 +9,9 @@ returns a :class:`GaitMetrics`. Definitions (F_I: x forward, y up, z to the righ
   F_I x velocity; on a circle: the speed along it);
 - ``heading_error_deg``: the largest ``|psi - psi_ref|`` over the walk (after ``settle_s``);
 - ``lateral_drift_m_per_step``: change of the cross-track error of the base from the reference
-  path between the first and the last sample, per step walked;
+  path over the second half of the walk, per step walked in it (the start-up transient, where the
+  dissertation's initial posture puts the CoM 9 cm beside the feet's centre line, is excluded;
+  ``max_cross_track_m`` covers the whole walk);
 - ``max_foot_slip_m``: horizontal travel of a loaded foot (normal force above 10 % of the
   weight in two consecutive samples), summed over each stance, the largest stance.
 
@@ -21,6 +23,8 @@ Examples
 ...                  steps_walked=8)
 >>> round(m.velocity_second_half_mps, 6), round(m.lateral_drift_m_per_step, 6)
 (0.1, 0.00025)
+>>> round(m.max_cross_track_m, 6)
+0.002
 """
 
 from __future__ import annotations
@@ -136,8 +140,8 @@ def gait_metrics(t, base_position, yaw, psi_ref, cross_track, steps_walked: int,
         if weight is None:
             raise ValueError("gait_metrics: weight is needed with normal_force")
         slip = foot_slip(normal_force, feet, weight)
-    steps = max(int(steps_walked), 1)
+    half_steps = max(int(steps_walked), 1) * (t[-1] - t[h]) / T
     return GaitMetrics(T, int(steps_walked), float(along.sum() / T), v2,
                        float(err[ok].max()) if ok.any() else 0.0, float(err[-1]),
-                       float((e[-1] - e[0]) / steps), float(np.abs(e).max()), slip,
+                       float((e[-1] - e[h]) / half_steps), float(np.abs(e).max()), slip,
                        float((np.unwrap(yaw)[-1] - np.unwrap(yaw)[h]) / (t[-1] - t[h])))

@@ -77,6 +77,7 @@ class WalkSettings:
     capture_margin: float | None = None
     lipm_discretization: str = "euler"
     lipm_friction: bool = False
+    recovery_min: int | None = None
     yaw_tau: float | None = None
     weights: ForceWeights = field(default_factory=ForceWeights)
 
@@ -157,7 +158,7 @@ class PhasePlanner:
         self.cqp = ContactQP(self.omega0, s.dt, s.n_n, s.n_p, s.q_s, s.q_p, {leg: _bounds(s, leg) for leg in "RL"},
                              n_min=s.n_min, second_term=s.second_term, n_future=s.n_future,
                              capture_margin=s.capture_margin, discretization=s.lipm_discretization,
-                             friction=s.mu if s.lipm_friction else None)
+                             friction=s.mu if s.lipm_friction else None, recovery_min=s.recovery_min)
         self.sqp = SwingQP(s.n_b, s.dt, s.q_0, s.q_f, s.q_t)
         self.fqp = ForceQP(s.dt, s.mu, s.weights)
         self.u_ref = np.asarray(s.u_ref, float)
@@ -194,6 +195,9 @@ class PhasePlanner:
                                [hi[0], ground_y - com[1] + s.swing_height, hi[1]])
         # nominal trajectories of the N = n1 + 1 samples
         lipm = np.vstack([cplan.phases[0], self.cqp.powers[n1] @ x0])
+        if cplan.relaxed:   # a recovery phase: its contact trajectory may leave the box; keep the nominal in it
+            lo_c, hi_c = self.cqp.bounds[contact]
+            lipm[1:, 0:2] = np.clip(lipm[1:, 0:2], lo_c, hi_c)
         nominal, terms, r_c, r_s, th_c, th_s = [], [], [], [], [], []
         for k in range(n1 + 1):
             vB = np.array([-lipm[k, 2], 0.0, -lipm[k, 3]])
@@ -242,6 +246,19 @@ class PhasePlanner:
         w = -_rotvec(R_tilt) / tau if s.attitude_tau is not None else np.zeros(3)
         w[1] += float(heading[1]) - wrap_angle(psi - float(heading[0])) / tau_yaw
         return w
+
+    def replan_foothold(self, plan: PhasePlan, k: int, lipm_state, u_ref=None) -> np.ndarray:
+        """The next foothold (x, z relative to the CoM, level F_B) replanned at sample ``k`` of ``plan``
+        from a measured LIPM state, the rest of the phase (``n1 - k`` samples) kept (ours).
+
+        Raises
+        ------
+        InfeasibleError
+        """
+        if not 1 <= k <= plan.n1 - 1:
+            raise ValueError(f"replan_foothold: sample k must be in [1, {plan.n1 - 1}], got {k}")
+        u = (self.u_ref if plan.u_ref is None else plan.u_ref) if u_ref is None else np.asarray(u_ref, float)
+        return self.cqp.solve(lipm_state, plan.contact, u[[0, 2]], n1=plan.n1 - k).next_foothold
 
     def replan_force(self, plan: PhasePlan, k: int, th: dict, th_dot: dict, v_B, w_B, r_B, R_IB):
         """Re-solve the force QP over the rest of ``plan`` (samples k..n1) from a measured state.

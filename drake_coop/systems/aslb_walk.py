@@ -78,9 +78,12 @@ class ClosedLoopOptions:
     prediction, the open-loop gait); ``feedforward``: apply the force QP's torques;
     ``measured_com``: the LIPM state from the measured CoM (False: the CoM fixed in F_B);
     ``heading_control``: the outer loop, the yaw servo and the force QP's heading term (False: the
-    planner's fixed ``u_ref``, no heading feedback); ``yaw_gain``, ``yaw_rate_gain`` [s]: the yaw
-    servo (rotation of the stance target per rad of heading error); ``yaw_servo_limit`` [rad]: its
-    largest rotation; ``pushes``: :class:`Push` events.
+    planner's fixed ``u_ref``, no heading feedback); ``yaw_gain``, ``yaw_rate_gain`` [s],
+    ``yaw_integral_gain`` [1/s]: the yaw servo (rotation of the stance target per rad of heading
+    error ``e + yaw_rate_gain e_dot + yaw_integral_gain int e``); ``yaw_servo_limit`` [rad]: its
+    largest rotation (the integral is clamped to it); ``foothold_replan``: re-solve the contact QP every dt from the measured state
+    with the rest of the phase fixed and move the swing target's end to the new foothold (needs
+    ``measured_com``); ``pushes``: :class:`Push` events.
     """
 
     time_step: float = 1e-3
@@ -98,7 +101,9 @@ class ClosedLoopOptions:
     heading_control: bool = True
     yaw_gain: float = 1.0
     yaw_rate_gain: float = 0.0
+    yaw_integral_gain: float = 0.5
     yaw_servo_limit: float = 0.3
+    foothold_replan: bool = True
     pushes: tuple = ()
 
     def __post_init__(self):
@@ -216,11 +221,15 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
     set_aslb_state(plant, pc, base_position_I=[0.0, h0, 0.0], joints={leg: dyn.legs[leg].full(planner.th0[leg]) for leg in LEGS})
     S.command({leg: planner.th0[leg] for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS})
     m = measure_state(plant, pc)
-    tracker = HeadingTracker(cmd, S.com_I(m)[[0, 2]], level_frame(m["R_IB"])[0])
+    feet0 = [m["r_B"] + m["R_IB"] @ dyn.legs[leg].fk(m["th"][leg]) for leg in LEGS]
+    start = np.array([S.com_I(m)[0], 0.5 * (feet0[0][2] + feet0[1][2])])    # the CoM's x, the feet's mid z
+    tracker = HeadingTracker(cmd, start, level_frame(m["R_IB"])[0])
     if S.vis is not None:
         S.vis.StartRecording()
     rec = WalkRecorder(plant, pc, S.cr_port, tracker, sample_dt)
-    stats = {"force_replans": 0, "force_failures": 0, "plan_ms": [], "force_ms": [], "phases": []}
+    stats = {"force_replans": 0, "force_failures": 0, "plan_ms": [], "force_ms": [], "phases": [],
+             "foothold_ms": [], "foothold_failures": 0, "yaw_servo_saturated": 0, "yaw_servo_steps": 0}
+    yaw_int = 0.0
     # the open-loop gait: the planner's own prediction (replan_phase=False)
     pred = {"th": {leg: planner.th0[leg].copy() for leg in LEGS}, "v": np.zeros(3), "w": np.zeros(3),
             "r": np.zeros(3), "R": np.eye(3)}
@@ -261,6 +270,17 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
             m = measure_state(plant, pc)
             tau = {contact: fplan.tau_C[k], swing: fplan.tau_S[k]}
             rates = {contact: fplan.x_C[k, 6:9], swing: fplan.x_S[k, 6:9]}
+            if o.foothold_replan and o.replan_phase and k > 0:
+                com_B, vcom_B = com_in_base(plant, pc, m) if o.measured_com else (com, m["v_B"])
+                _, R_tilt = level_frame(m["R_IB"])
+                d, v = R_tilt @ (dyn.legs[contact].fk(m["th"][contact]) - com_B), R_tilt @ vcom_B
+                t0 = time.perf_counter()
+                try:
+                    fh = planner.replan_foothold(plan, k, [d[0], d[2], -v[0], -v[2]])
+                    ctrl[-1] = [fh[0] + com_B[0], ctrl[-1][1], fh[1] + com_B[2]]
+                except InfeasibleError:
+                    stats["foothold_failures"] += 1
+                stats["foothold_ms"].append(1e3 * (time.perf_counter() - t0))
             if o.replan_force and k > 0:
                 t0 = time.perf_counter()
                 try:
@@ -289,8 +309,14 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
                 R_att = _rot(o.attitude_gain * _rotvec(R_tilt)) if o.attitude_gain else np.eye(3)
                 if heading is not None and o.yaw_gain:
                     psi_ref, psi_dot = tracker.heading(t)
-                    e = wrap_angle(yaw_m - psi_ref) + o.yaw_rate_gain * (m["w_B"][1] - psi_dot)
-                    R_att = R_att @ _rot([0.0, float(np.clip(o.yaw_gain * e, -o.yaw_servo_limit, o.yaw_servo_limit)), 0.0])
+                    e = wrap_angle(yaw_m - psi_ref)
+                    if o.yaw_integral_gain:
+                        lim = o.yaw_servo_limit / (o.yaw_gain * o.yaw_integral_gain)
+                        yaw_int = float(np.clip(yaw_int + e * s.dt / n_ctrl, -lim, lim))
+                    u_yaw = o.yaw_gain * (e + o.yaw_rate_gain * (m["w_B"][1] - psi_dot) + o.yaw_integral_gain * yaw_int)
+                    stats["yaw_servo_saturated"] += int(abs(u_yaw) >= o.yaw_servo_limit)
+                    stats["yaw_servo_steps"] += 1
+                    R_att = R_att @ _rot([0.0, float(np.clip(u_yaw, -o.yaw_servo_limit, o.yaw_servo_limit)), 0.0])
                 # swing: Bezier point as a level-frame offset from the base, on the measured ground
                 sb = min(sk / plan.n1, 1.0)
                 r_s = _bezier(ctrl, sb)

@@ -112,6 +112,10 @@ class WalkRecorder:
         out["force_qp"] = {"replans": stats["force_replans"], "failures": stats["force_failures"],
                            "median_ms": float(np.median(stats["force_ms"])) if stats["force_ms"] else None,
                            "p95_ms": float(np.percentile(stats["force_ms"], 95)) if stats["force_ms"] else None}
+        out["foothold_qp"] = {"replans": len(stats.get("foothold_ms", [])), "failures": stats.get("foothold_failures", 0),
+                              "median_ms": float(np.median(stats["foothold_ms"])) if stats.get("foothold_ms") else None}
+        out["yaw_servo_saturated_fraction"] = (stats["yaw_servo_saturated"] / stats["yaw_servo_steps"]
+                                               if stats.get("yaw_servo_steps") else 0.0)
         out["phase_plan_ms_median"] = float(np.median(stats["plan_ms"])) if stats["plan_ms"] else None
         out["n1_per_step"] = [ph["n1"] for ph in stats["phases"]]
         out["phase_log"] = stats["phases"]
