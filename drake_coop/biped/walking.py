@@ -25,6 +25,7 @@ from drake_coop.biped.agents import agent_terms
 from drake_coop.biped.contact_qp import ContactQP
 from drake_coop.biped.dynamics import GRAVITY, AslbDynamics, base_configuration, skew
 from drake_coop.biped.force_qp import ForceQP, ForceWeights, friction_margin
+from drake_coop.biped.rotations import matrix_to_quat_xyzw, matrix_to_rotvec
 from drake_coop.biped.swing_qp import SwingQP
 
 __all__ = ["WalkSettings", "WalkLog", "PhasePlan", "PhasePlanner", "walk"]
@@ -346,13 +347,5 @@ def walk(settings: WalkSettings | None = None, dyn: AslbDynamics | None = None, 
     return log
 
 
-def _quat(R) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_quat()  # x, y, z, w
-
-
-def _rotvec(R) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
+_quat = matrix_to_quat_xyzw
+_rotvec = matrix_to_rotvec

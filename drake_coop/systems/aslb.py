@@ -21,7 +21,7 @@ import numpy as np
 from drake_coop.plants.aslb import JOINTS, LEGS, AslbParameters, aslb_urdf
 
 __all__ = ["make_aslb_plant", "R_WI", "set_aslb_state", "foot_positions_in_base", "loop_closure_errors",
-           "drake_to_pinocchio_velocity_map", "play_back", "level_frame", "measure_state", "com_in_base",
+           "drake_to_pinocchio_velocity_map", "play_back", "level_frame", "measure_state", "joint_index", "com_in_base",
            "contact_forces", "base_push"]
 
 #: rotation of the y-up inertial frame F_I into Drake's z-up world: x -> x, y -> z, z -> -y
@@ -150,11 +150,21 @@ def level_frame(R_IB):
     return yaw, R_yaw.T @ R_IB
 
 
-def measure_state(plant, context) -> dict:
+def joint_index(plant) -> dict:
+    """Per leg, the plant's position and velocity indices of theta_0..theta_4 (for :func:`measure_state`)."""
+    out = {}
+    for leg in LEGS:
+        js = [plant.GetJointByName(f"{j}_{leg}") for j in JOINTS]
+        out[leg] = (np.array([j.position_start() for j in js]), np.array([j.velocity_start() for j in js]))
+    return out
+
+
+def measure_state(plant, context, index: dict | None = None) -> dict:
     """The planner's state from a plant context: base pose in F_I, body-frame velocities, joints.
 
     Returns ``r_B`` (F_I), ``R_IB``, ``v_B``, ``w_B`` (F_B), ``th`` / ``th_dot`` (actuated joints per
-    leg, theta_0, theta_1, theta_3) and ``full`` (all five joints per leg).
+    leg, theta_0, theta_1, theta_3) and ``full`` (all five joints per leg). ``index``: the
+    :func:`joint_index` of the plant (computed if not given).
     """
     base = plant.GetBodyByName("base")
     X = base.EvalPoseInWorld(context)
@@ -162,12 +172,11 @@ def measure_state(plant, context) -> dict:
     R_WB = X.rotation().matrix()
     out = {"r_B": R_WI.T @ X.translation(), "R_IB": R_WI.T @ R_WB, "v_B": R_WB.T @ V.translational(),
            "w_B": R_WB.T @ V.rotational(), "th": {}, "th_dot": {}, "full": {}}
-    for leg in LEGS:
-        js = [plant.GetJointByName(f"{j}_{leg}") for j in JOINTS]
-        out["full"][leg] = np.array([j.get_angle(context) for j in js])
-        rates = np.array([j.get_angular_rate(context) for j in js])
-        out["th"][leg] = out["full"][leg][[0, 1, 3]]
-        out["th_dot"][leg] = rates[[0, 1, 3]]
+    q, v = plant.GetPositions(context), plant.GetVelocities(context)
+    for leg, (iq, iv) in (joint_index(plant) if index is None else index).items():
+        out["full"][leg] = q[iq]
+        out["th"][leg] = q[iq[[0, 1, 3]]]
+        out["th_dot"][leg] = v[iv[[0, 1, 3]]]
     return out
 
 

@@ -39,9 +39,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_coop.biped.rotations import matrix_to_rotvec, rotvec_to_matrix
 from drake_coop.plants.aslb import LEGS, AslbParameters
-from drake_coop.systems.aslb import (R_WI, base_push, com_in_base, contact_forces, level_frame, loop_closure_errors,
-                                     make_aslb_plant, measure_state, set_aslb_state)
+from drake_coop.systems.aslb import (base_push, com_in_base, joint_index, level_frame, make_aslb_plant, measure_state,
+                                     set_aslb_state)
 
 __all__ = ["ClosedLoopOptions", "Push", "walk_on_plant", "measure_state", "level_frame"]
 
@@ -116,16 +117,8 @@ class ClosedLoopOptions:
             raise ValueError("ClosedLoopOptions.pushes: expected a tuple of Push")
 
 
-def _rot(rotvec) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec(rotvec).as_matrix()
-
-
-def _rotvec(R) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_rotvec()
+_rot = rotvec_to_matrix
+_rotvec = matrix_to_rotvec
 
 
 def _bezier(ctrl, s: float) -> np.ndarray:
@@ -162,7 +155,11 @@ class _Sim:
         self.cr_port = plant.get_contact_results_output_port()
         self.f_port = plant.get_applied_spatial_force_input_port()
         self.feedforward = o.feedforward
+        self.index = joint_index(plant)
         self.push(np.zeros(3))
+
+    def measure(self) -> dict:
+        return measure_state(self.plant, self.pc, self.index)
 
     def command(self, th_des, rate_des, tau):
         ai = self.act_idx
@@ -220,13 +217,13 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
     h0 = -ground_y + p.foot_radius
     set_aslb_state(plant, pc, base_position_I=[0.0, h0, 0.0], joints={leg: dyn.legs[leg].full(planner.th0[leg]) for leg in LEGS})
     S.command({leg: planner.th0[leg] for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS})
-    m = measure_state(plant, pc)
+    m = S.measure()
     feet0 = [m["r_B"] + m["R_IB"] @ dyn.legs[leg].fk(m["th"][leg]) for leg in LEGS]
     start = np.array([S.com_I(m)[0], 0.5 * (feet0[0][2] + feet0[1][2])])    # the CoM's x, the feet's mid z
     tracker = HeadingTracker(cmd, start, level_frame(m["R_IB"])[0])
     if S.vis is not None:
         S.vis.StartRecording()
-    rec = WalkRecorder(plant, pc, S.cr_port, tracker, sample_dt)
+    rec = WalkRecorder(plant, pc, S.cr_port, tracker, sample_dt, S.index)
     stats = {"force_replans": 0, "force_failures": 0, "plan_ms": [], "force_ms": [], "phases": [],
              "foothold_ms": [], "foothold_failures": 0, "yaw_servo_saturated": 0, "yaw_servo_steps": 0}
     yaw_int = 0.0
@@ -237,7 +234,7 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
     n_ctrl = max(1, int(round(s.dt / o.control_dt)))
     completed = 0
     for step in range(s.steps):
-        m = measure_state(plant, pc)
+        m = S.measure()
         yaw, R_tilt = level_frame(m["R_IB"])
         t0 = time.perf_counter()
         ref, heading = None, None
@@ -267,7 +264,7 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
         ctrl = plan.splan.control_points + plan.com    # swing Bezier in F_B
         t_push = [(t + 0.5 * plan.n1 * s.dt - 0.5 * pu.duration_s, pu) for pu in o.pushes if pu.step == step + 1]
         for k in range(plan.n1):
-            m = measure_state(plant, pc)
+            m = S.measure()
             tau = {contact: fplan.tau_C[k], swing: fplan.tau_S[k]}
             rates = {contact: fplan.x_C[k, 6:9], swing: fplan.x_S[k, 6:9]}
             if o.foothold_replan and o.replan_phase and k > 0:
@@ -299,7 +296,7 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
             pred["v"], pred["w"] = fplan.x_B[k + 1, 0:3].copy(), fplan.x_B[k + 1, 3:6].copy()
             for j in range(n_ctrl):
                 sk = k + (j + 1) / n_ctrl                          # target at the end of this control period
-                m = measure_state(plant, pc)
+                m = S.measure()
                 yaw_m, R_tilt = level_frame(m["R_IB"])
                 # stance: planned foot (level F_B), rotated by the measured tilt (attitude servo) and heading error
                 i0 = min(int(sk), plan.n1 - 1)

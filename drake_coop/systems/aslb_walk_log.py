@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_coop.biped.rotations import matrix_to_rotvec
 from drake_coop.plants.aslb import LEGS
-from drake_coop.systems.aslb import R_WI, contact_forces, level_frame, loop_closure_errors, measure_state
+from drake_coop.systems.aslb import R_WI, contact_forces, joint_index, level_frame, loop_closure_errors, measure_state
 
 __all__ = ["WalkRecorder"]
 
@@ -32,12 +33,15 @@ class WalkRecorder:
         The walk's reference (heading and path).
     sample_dt : float
         Period of the samples [s].
+    index : dict, optional
+        The plant's :func:`~drake_coop.systems.aslb.joint_index`.
     """
 
     KEYS = ("t", "r", "com", "tilt", "roll", "pitch", "yaw", "psi_ref", "cross", "F", "foot", "loop", "qerr", "stance")
 
-    def __init__(self, plant, context, contact_port, tracker, sample_dt: float = 0.01):
+    def __init__(self, plant, context, contact_port, tracker, sample_dt: float = 0.01, index=None):
         self.plant, self.pc, self.cr_port, self.tracker, self.dt = plant, context, contact_port, tracker, sample_dt
+        self.index = joint_index(plant) if index is None else index
         self.log = {k: [] for k in self.KEYS}
         self.next_t = sample_dt
         self.fall_time = None
@@ -47,14 +51,12 @@ class WalkRecorder:
         if t < self.next_t - 1e-9:
             return False
         self.next_t += self.dt
-        from scipy.spatial.transform import Rotation
-
         plant, pc, log = self.plant, self.pc, self.log
-        m = measure_state(plant, pc)
+        m = measure_state(plant, pc, self.index)
         R_IB, r_I = m["R_IB"], m["r_B"]
         up = R_IB[:, 1]
         yaw, R_tilt = level_frame(R_IB)
-        tilt_rv = Rotation.from_matrix(R_tilt).as_rotvec()
+        tilt_rv = matrix_to_rotvec(R_tilt)
         psi_ref = self.tracker.commanded_heading(t)
         log["t"].append(t), log["r"].append(r_I), log["tilt"].append(np.degrees(np.arccos(np.clip(up[1], -1, 1))))
         log["com"].append(R_WI.T @ plant.CalcCenterOfMassPositionInWorld(pc))
