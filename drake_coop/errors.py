@@ -17,6 +17,7 @@ __all__ = [
     "NotWellPosedError",
     "EnvelopeError",
     "GraphError",
+    "OptionError",
 ]
 
 
@@ -33,6 +34,11 @@ class GroupError(DrakeCoopError, KeyError):
 
     def __str__(self):  # KeyError quotes its argument; keep messages readable
         return str(self.args[0]) if self.args else ""
+
+
+class OptionError(DrakeCoopError, ValueError):
+    """An option, or a part of a problem handed to a backend, is not one of the allowed kinds: the
+    message names the option (or the offending part) and what is allowed."""
 
 
 class ScenarioError(DrakeCoopError, ValueError):

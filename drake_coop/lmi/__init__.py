@@ -9,6 +9,7 @@ quasi-convex level problems.
 from drake_coop.lmi.affine import AffineMatrix, bmat, he, sym_bmat
 from drake_coop.lmi.bisection import BisectionResult, bisect, margin_level_search, secant_level_search
 from drake_coop.lmi.hinf import HinfBound, HinfCertificate, bounded_real_matrix, hinf_bound
+from drake_coop.lmi.osqp_workspace import OsqpResult, OsqpSettings, OsqpWorkspace
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.sequential import (Bmi, Formulation, Iterate, SequentialResult, sequential_lmi, solve_fixed,
                                       split_quadratic)
@@ -19,5 +20,6 @@ __all__ = [
     "AffineMatrix", "bmat", "he", "sym_bmat", "BisectionResult", "bisect", "margin_level_search", "secant_level_search", "HinfBound", "HinfCertificate",
     "bounded_real_matrix", "hinf_bound", "LmiProblem", "BACKENDS", "Certificate", "LmiResult",
     "SolveOptions", "SolveStatus", "available_backends", "require_verified", "solve",
+    "OsqpResult", "OsqpSettings", "OsqpWorkspace",
     "Bmi", "Formulation", "Iterate", "SequentialResult", "sequential_lmi", "solve_fixed", "split_quadratic",
 ]

@@ -1,0 +1,213 @@
+"""The QP data of a MathematicalProgram on fixed sparsity patterns, read from its bindings.
+
+A program whose costs are quadratic or linear and whose constraints are linear (inequalities,
+equalities, bounding boxes) over continuous variables is the QP
+
+    min 0.5 x^T P x + q^T x + const    s.t.  l <= A x <= u
+
+with ``P`` the sum of the quadratic costs' Hessians (upper triangle, CSC), and ``A`` the linear
+constraints' rows (``linear_constraints()``, then ``linear_equality_constraints()``) followed by
+one identity row per variable that a bounding box bounds (the tightest of the boxes' bounds).
+:class:`QpData` fixes the patterns of ``P`` and ``A`` once and maps every binding's coefficients
+onto them, so :meth:`QpData.read` gathers the current values (after ``UpdateCoefficients``,
+``set_bounds`` ...) without rebuilding anything. Anything else is refused with an
+:class:`~drake_coop.errors.OptionError` naming the binding.
+
+Examples
+--------
+>>> import numpy as np
+>>> from pydrake.solvers import MathematicalProgram
+>>> prog = MathematicalProgram()
+>>> x = prog.NewContinuousVariables(2, "x")
+>>> _ = prog.AddQuadraticCost(np.array([[2.0, 1.0], [1.0, 2.0]]), np.ones(2), x, is_convex=True)
+>>> _ = prog.AddBoundingBoxConstraint(0.0, 1.0, x[1])
+>>> qp = QpData(prog)
+>>> v = qp.read()
+>>> qp.P_pattern.nnz, v.P.tolist(), qp.m, v.l.tolist(), v.u.tolist()
+(3, [2.0, 1.0, 2.0], 1, [0.0], [1.0])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from drake_coop.errors import DimensionError, OptionError
+
+__all__ = ["QpData", "QpValues"]
+
+
+@dataclass(frozen=True)
+class QpValues:
+    """The values of a :class:`QpData`'s QP: ``P`` and ``A`` as data arrays on its patterns."""
+
+    P: np.ndarray
+    q: np.ndarray
+    constant: float
+    A: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+
+
+class QpData:
+    """The QP structure of ``prog``: its bindings and the fixed patterns of ``P`` and ``A``.
+
+    Parameters
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+    hessian_pattern : {"dense", "nonzero"}
+        Drake stores a quadratic cost's Hessian dense: ``"dense"`` puts every entry of its upper
+        triangle in ``P``'s pattern, ``"nonzero"`` only the entries nonzero now.
+
+    Attributes
+    ----------
+    n, m : int
+        Variables and rows of ``A``.
+    P_pattern, A_pattern : scipy.sparse.csc_matrix
+        The patterns (values 1).
+    counts : tuple
+        ``(variables, costs, constraints)`` of the program when read (:meth:`structure_counts`).
+    """
+
+    def __init__(self, prog, hessian_pattern: Literal["dense", "nonzero"] = "dense"):
+        from pydrake.solvers import LinearConstraint, LinearCost, QuadraticCost
+        from pydrake.symbolic import Variable
+
+        if hessian_pattern not in ("dense", "nonzero"):
+            raise OptionError(f"QpData: hessian_pattern = {hessian_pattern!r}, expected 'dense' or 'nonzero'")
+        _refuse_non_qp(prog, Variable, (QuadraticCost, LinearCost), LinearConstraint)
+        self.n = n = prog.num_vars()
+        self._quad = list(prog.quadratic_costs())
+        self._lin = list(prog.linear_costs())
+        self._cons = list(prog.linear_constraints()) + list(prog.linear_equality_constraints())
+        self._boxes = list(prog.bounding_box_constraints())
+        self.counts = self.structure_counts(prog)
+        idx = lambda b: np.asarray(prog.FindDecisionVariableIndices(b.variables()), int)
+        # P: each quadratic cost's upper-triangle entries (local a <= c) -> global (min, max);
+        # weight 2 for a < c on a repeated variable (both ordered pairs land on its diagonal)
+        rows, cols, self._p_src, self._p_w = [], [], [], []
+        for b in self._quad:
+            v, Q = idx(b), b.evaluator().Q()
+            a, c = np.triu_indices(v.size)
+            if hessian_pattern == "nonzero":
+                keep = Q[a, c] != 0
+                a, c = a[keep], c[keep]
+            rows.append(np.minimum(v[a], v[c]))
+            cols.append(np.maximum(v[a], v[c]))
+            self._p_src.append(a * v.size + c)
+            self._p_w.append(np.where((a != c) & (v[a] == v[c]), 2.0, 1.0))
+        self.P_pattern, self._p_dest = _pattern(rows, cols, n, n)
+        # A: the constraints' stored sparse entries, then one row per variable bounded by a box
+        rows, cols, self._a_key = [], [], []
+        r0 = 0
+        for b in self._cons:
+            v, S = idx(b), b.evaluator().get_sparse_A()
+            self._a_key.append(_csc_key(S))
+            S = S.tocoo()
+            rows.append(r0 + S.row)
+            cols.append(v[S.col])
+            r0 += S.shape[0]
+        box_vars = [idx(b) for b in self._boxes]
+        bounded = np.unique(np.concatenate(box_vars)) if box_vars else np.zeros(0, int)
+        self._box_rows = [r0 + np.searchsorted(bounded, v) for v in box_vars]
+        self.m = r0 + bounded.size
+        rows.append(np.arange(r0, self.m))
+        cols.append(bounded)
+        self.A_pattern, self._a_dest = _pattern(rows, cols, self.m, n)
+        self._a_box = self._a_dest.pop()                      # the boxes' entries: constant 1
+        self._var_idx = [[idx(b) for b in group] for group in (self._quad, self._lin)]
+
+    @staticmethod
+    def structure_counts(prog) -> tuple:
+        """``(variables, costs, constraints)`` of ``prog``: a change needs a new :class:`QpData`."""
+        return prog.num_vars(), len(prog.GetAllCosts()), len(prog.GetAllConstraints())
+
+    def read(self) -> QpValues:
+        """The bindings' current values on the fixed patterns.
+
+        Raises
+        ------
+        DimensionError
+            A linear constraint's stored pattern (or its number of rows) differs from the one read
+            at construction.
+        """
+        P = np.zeros(self.P_pattern.nnz)
+        q, const = np.zeros(self.n), 0.0
+        for b, v, src, w, dest in zip(self._quad, self._var_idx[0], self._p_src, self._p_w, self._p_dest):
+            e = b.evaluator()
+            P += np.bincount(dest, w * e.Q().ravel()[src], minlength=P.size)
+            np.add.at(q, v, e.b())
+            const += e.c()
+        for b, v in zip(self._lin, self._var_idx[1]):
+            e = b.evaluator()
+            np.add.at(q, v, e.a())
+            const += e.b()
+        A = np.zeros(self.A_pattern.nnz)
+        A[self._a_box] = 1.0
+        lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
+        r0 = 0
+        for k, (b, dest) in enumerate(zip(self._cons, self._a_dest)):
+            e = b.evaluator()
+            S = e.get_sparse_A()
+            if _csc_key(S) != self._a_key[k]:
+                raise DimensionError(f"QpData: the sparsity pattern of linear constraint {k} "
+                                     f"({e.get_description() or type(e).__name__}) changed since it was read")
+            A += np.bincount(dest, S.data, minlength=A.size)
+            r1 = r0 + S.shape[0]
+            lo[r0:r1], hi[r0:r1] = e.lower_bound(), e.upper_bound()
+            r0 = r1
+        for b, rows in zip(self._boxes, self._box_rows):
+            e = b.evaluator()
+            np.maximum.at(lo, rows, e.lower_bound())
+            np.minimum.at(hi, rows, e.upper_bound())
+        return QpValues(P, q, const, A, lo, hi)
+
+    def hessian_outside_pattern(self) -> bool:
+        """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``)."""
+        for b, src in zip(self._quad, self._p_src):
+            Q = b.evaluator().Q()
+            inside = np.zeros(Q.size, bool)
+            inside[src] = True
+            if np.any(np.triu(Q).ravel()[~inside] != 0):
+                return True
+        return False
+
+
+def _csc_key(S) -> tuple:
+    S = S.tocsc()
+    return S.shape, S.indptr.tobytes(), S.indices.tobytes()
+
+
+def _pattern(rows, cols, m, n):
+    """The CSC pattern (sorted, unique) of all ``(rows, cols)`` pairs and, for each group, the
+    position of each of its pairs in the pattern's data array."""
+    import scipy.sparse
+
+    r = np.concatenate(rows) if rows else np.zeros(0, int)
+    c = np.concatenate(cols) if cols else np.zeros(0, int)
+    uniq = np.unique(c.astype(np.int64) * m + r)           # CSC order: by column, then row
+    M = scipy.sparse.csc_matrix((np.ones(uniq.size), (uniq % max(m, 1), uniq // max(m, 1))), shape=(m, n))
+    M.sort_indices()
+    dest = [np.searchsorted(uniq, cc.astype(np.int64) * m + rr) for rr, cc in zip(rows, cols)]
+    return M, dest
+
+
+def _refuse_non_qp(prog, Variable, costs, linear) -> None:
+    for b in prog.GetAllCosts():
+        e = b.evaluator()
+        if not isinstance(e, costs):
+            raise OptionError(f"QpData: cost {type(e).__name__} ({e.get_description() or b}) is not a quadratic or "
+                              f"linear cost; a QP takes QuadraticCost and LinearCost only")
+        if hasattr(e, "is_convex") and not e.is_convex():
+            raise OptionError(f"QpData: quadratic cost {e.get_description() or b} is not convex")
+    for b in prog.GetAllConstraints():
+        e = b.evaluator()
+        if not isinstance(e, linear):           # LinearEqualityConstraint and BoundingBoxConstraint derive from it
+            raise OptionError(f"QpData: constraint {type(e).__name__} ({e.get_description() or b}) is not linear; a "
+                              f"QP takes LinearConstraint, LinearEqualityConstraint and BoundingBoxConstraint only")
+    kinds = {v.get_type() for v in prog.decision_variables()}
+    if kinds - {Variable.Type.CONTINUOUS}:
+        raise OptionError(f"QpData: the program has {sorted(str(k) for k in kinds)} variables; a QP takes continuous "
+                          f"variables only")

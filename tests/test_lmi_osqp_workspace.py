@@ -1,0 +1,200 @@
+"""OsqpWorkspace: the persistent OSQP backend behind a MathematicalProgram, against Drake's
+OsqpSolver (and Clarabel) on random QPs, in-place updates against fresh solves, warm starts and
+the refusal of what is not a convex QP."""
+
+import numpy as np
+import pytest
+import scipy.sparse
+from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
+
+from drake_coop.errors import DimensionError, OptionError
+from drake_coop.lmi import OsqpSettings, OsqpWorkspace
+
+TIGHT = OsqpSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, polishing=True)
+
+
+def _random_qp(seed, n=12, m_in=8, m_eq=2):
+    """A feasible, strictly convex QP spread over several bindings: two quadratic costs on
+    overlapping variable subsets (one given in permuted order), a linear cost, a sparse inequality
+    and an equality constraint, two overlapping bounding boxes (one on a subset)."""
+    rng = np.random.default_rng(seed)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(n, "x")
+    x_feas = rng.uniform(-0.5, 0.5, n)
+    L = rng.standard_normal((n, n))
+    perm = rng.permutation(n)
+    k = n // 2
+    sub = perm[:k]
+    L2 = rng.standard_normal((k, k))
+    costs = [prog.AddQuadraticCost(L @ L.T + 0.1 * np.eye(n), rng.standard_normal(n), 0.3, x, is_convex=True),
+             prog.AddQuadraticCost(L2 @ L2.T, rng.standard_normal(k), -0.1, x[sub], is_convex=True),
+             prog.AddLinearCost(rng.standard_normal(n), 0.7, x)]
+    A = scipy.sparse.random(m_in, n, density=0.4, random_state=seed, format="csc") + scipy.sparse.eye(m_in, n)
+    A = A.tocsc()
+    r = A @ x_feas
+    lin = prog.AddLinearConstraint(A, r - rng.uniform(0.0, 0.3, m_in), r + rng.uniform(0.0, 0.3, m_in), x)
+    Ae = rng.standard_normal((m_eq, n))
+    eq = prog.AddLinearEqualityConstraint(Ae, Ae @ x_feas, x)
+    box = prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
+    box2 = prog.AddBoundingBoxConstraint(x_feas[perm[:3]] - 0.2, np.full(3, np.inf), x[perm[:3]])
+    return prog, x, {"costs": costs, "lin": lin, "eq": eq, "box": box, "box2": box2, "x_feas": x_feas, "A": A}
+
+
+def _drake(prog, solver=None, eps=1e-9):
+    solver = OsqpSolver() if solver is None else solver
+    opts = SolverOptions()
+    if isinstance(solver, OsqpSolver):
+        for k, v in (("eps_abs", eps), ("eps_rel", eps), ("max_iter", 200000), ("polishing", 1)):
+            opts.SetOption(OsqpSolver.id(), k, v)
+    r = solver.Solve(prog, None, opts)
+    assert r.is_success()
+    return r
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_qps_match_drakes_osqp_and_clarabel(seed):
+    prog, x, _ = _random_qp(seed)
+    res = OsqpWorkspace(prog, TIGHT).solve()
+    assert res.success and res.status == "solved"
+    drake, clarabel = _drake(prog), _drake(prog, ClarabelSolver())
+    scale = 1.0 + np.abs(clarabel.GetSolution(x)).max()
+    np.testing.assert_allclose(res.value(x), drake.GetSolution(x), atol=1e-6 * scale)
+    np.testing.assert_allclose(res.value(x), clarabel.GetSolution(x), atol=1e-6 * scale)
+    assert res.objective == pytest.approx(clarabel.get_optimal_cost(), rel=1e-6, abs=1e-6)
+    # the reported objective is the program's own cost at x (constants included)
+    direct = sum(b.evaluator().Eval(res.value(b.variables()))[0] for b in prog.GetAllCosts())
+    assert res.objective == pytest.approx(direct, rel=1e-7, abs=1e-7)
+
+
+def test_in_place_updates_equal_a_fresh_solve():
+    prog, x, h = _random_qp(11)
+    ws = OsqpWorkspace(prog, TIGHT)
+    ws.solve()
+    rng = np.random.default_rng(5)
+    for _ in range(3):                                  # change every kind of data, same pattern
+        e = h["costs"][0].evaluator()
+        L = rng.standard_normal((12, 12))
+        e.UpdateCoefficients(L @ L.T + 0.1 * np.eye(12), rng.standard_normal(12), 1.5, True)
+        h["costs"][2].evaluator().UpdateCoefficients(rng.standard_normal(12), -0.2)
+        A = h["A"].copy()
+        A.data = A.data * rng.uniform(0.5, 1.5, A.nnz)
+        r = A @ h["x_feas"]
+        h["lin"].evaluator().UpdateCoefficients(A, r - 0.2, r + 0.2)
+        lo = rng.uniform(-1.5, -0.8, 12)
+        h["box"].evaluator().set_bounds(lo, -lo)
+        used = ws.solve()
+        fresh = OsqpWorkspace(prog, TIGHT).solve()
+        assert used.success and fresh.success and not used.rebuilt
+        np.testing.assert_allclose(used.x, fresh.x, atol=1e-6)
+        np.testing.assert_allclose(used.value(x), _drake(prog).GetSolution(x), atol=1e-6)
+        assert used.objective == pytest.approx(fresh.objective, rel=1e-7, abs=1e-7)
+    assert ws.n_setups == 1
+
+
+def test_warm_start_reduces_iterations():
+    """A sequence of slightly perturbed QPs (as in MPC): started from the previous primal and dual
+    solution, OSQP needs fewer iterations than started from zero each time."""
+    settings = OsqpSettings(eps_abs=1e-6, eps_rel=1e-6, polishing=False)
+    iters = {}
+    for warm in (True, False):
+        prog, x, h = _random_qp(3, n=30, m_in=20)
+        ws = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "warm_start": warm}))
+        ws.solve()
+        q0 = h["costs"][0].evaluator().b()
+        Q0 = h["costs"][0].evaluator().Q()
+        rng = np.random.default_rng(0)
+        its, sols = [], []
+        for _ in range(8):
+            h["costs"][0].evaluator().UpdateCoefficients(Q0, q0 + 0.01 * rng.standard_normal(q0.size), 0.3, True)
+            r = ws.solve()
+            assert r.success
+            its.append(r.iterations)
+            sols.append(r.x)
+        iters[warm] = (np.array(its), np.array(sols))
+    np.testing.assert_allclose(iters[True][1], iters[False][1], atol=1e-4)
+    assert iters[True][0].sum() < 0.7 * iters[False][0].sum()
+    # an explicit primal-dual start at the solution converges at the first termination test
+    prog, x, h = _random_qp(3, n=30, m_in=20)
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1}))
+    first = ws.solve()
+    again = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1})).solve(first.x, first.y)
+    assert again.iterations < max(3, first.iterations // 5)
+
+
+def test_variable_scale_and_a_binding_with_a_repeated_variable():
+    prog, x, _ = _random_qp(7)
+    y = prog.NewContinuousVariables(1, "y")[0]
+    # 0.5 [x0 x0 y] Q [x0 x0 y]^T: the repeated x0 sums its entries
+    Q = np.array([[2.0, 1.0, 0.5], [1.0, 3.0, 0.0], [0.5, 0.0, 1.0]])
+    prog.AddQuadraticCost(Q, np.array([1.0, 0.0, -1.0]), [x[0], x[0], y], is_convex=True)
+    prog.AddBoundingBoxConstraint(-3.0, 3.0, y)
+    ref = _drake(prog, ClarabelSolver())
+    s = np.geomspace(1e-2, 1e2, prog.num_vars())
+    for scale in (None, s):
+        r = OsqpWorkspace(prog, TIGHT, variable_scale=scale).solve()
+        assert r.success
+        np.testing.assert_allclose(r.x, ref.GetSolution(prog.decision_variables()), atol=1e-6)
+    with pytest.raises(DimensionError):
+        OsqpWorkspace(prog, TIGHT, variable_scale=-s)
+
+
+def test_non_qps_and_bad_settings_are_refused():
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(3, "x")
+    prog.AddQuadraticCost(np.eye(3), np.zeros(3), x, is_convex=True)
+    prog.AddLorentzConeConstraint(x)
+    with pytest.raises(OptionError, match="LorentzConeConstraint"):
+        OsqpWorkspace(prog)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2, "x")
+    prog.AddQuadraticCost(np.diag([1.0, -1.0]), np.zeros(2), x)
+    with pytest.raises(OptionError, match="not convex"):
+        OsqpWorkspace(prog)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2, "x")
+    prog.AddL2NormCost(np.eye(2), np.zeros(2), x)
+    with pytest.raises(OptionError, match="L2NormCost"):
+        OsqpWorkspace(prog)
+    prog = MathematicalProgram()
+    prog.NewBinaryVariables(2, "b")
+    with pytest.raises(OptionError, match="continuous"):
+        OsqpWorkspace(prog)
+    with pytest.raises(OptionError, match="on_pattern_change"):
+        OsqpSettings(on_pattern_change="ignore")
+    with pytest.raises(OptionError, match="hessian_pattern"):
+        OsqpSettings(hessian_pattern="diagonal")
+
+
+def test_pattern_and_structure_changes_are_refused_or_rebuilt():
+    prog, x, h = _random_qp(2)
+    ws = OsqpWorkspace(prog, TIGHT)
+    ws.solve()
+    A = h["A"].tolil()
+    A[0, 11] = A[0, 11] + 0.3 if A[0, 11] == 0 else 0.0   # a new (or removed) entry
+    A = A.tocsc()
+    A.eliminate_zeros()
+    r = A @ h["x_feas"]
+    h["lin"].evaluator().UpdateCoefficients(A, r - 0.2, r + 0.2)
+    with pytest.raises(DimensionError, match="pattern"):
+        ws.solve()
+    rebuilding = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "on_pattern_change": "rebuild"}))
+    res = rebuilding.solve()
+    assert not res.rebuilt
+    h["lin"].evaluator().UpdateCoefficients(h["A"], r - 0.2, r + 0.2)        # back to the set-up pattern
+    res = rebuilding.solve()
+    assert res.rebuilt and res.setup_s > 0 and rebuilding.n_setups == 2
+    np.testing.assert_allclose(res.value(x), _drake(prog).GetSolution(x), atol=1e-6)
+    prog.AddLinearCost(np.ones(12), x)                  # a new binding
+    with pytest.raises(DimensionError, match="rebuild"):
+        ws.solve()
+    ws.rebuild()
+    np.testing.assert_allclose(ws.solve().value(x), _drake(prog).GetSolution(x), atol=1e-6)
+    # a Hessian nonzero outside a "nonzero" pattern
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2, "x")
+    c = prog.AddQuadraticCost(np.eye(2), np.ones(2), x, is_convex=True)
+    ws = OsqpWorkspace(prog, OsqpSettings(hessian_pattern="nonzero"))
+    ws.solve()
+    c.evaluator().UpdateCoefficients(np.array([[2.0, 0.5], [0.5, 2.0]]), np.ones(2), 0.0, True)
+    with pytest.raises(DimensionError, match="Hessian pattern"):
+        ws.solve()
