@@ -81,9 +81,9 @@ def test_eliminated_force_qp_equals_the_full_program(monkeypatch):
     calls = []
     orig = force_qp.ForceQP.solve
 
-    def capture(self, terms, x0, u, omega_ref=None):
+    def capture(self, terms, x0, u, omega_ref=None, slot=None):
         calls.append((terms, x0, u))
-        return orig(self, terms, x0, u, omega_ref)
+        return orig(self, terms, x0, u, omega_ref, slot)
 
     monkeypatch.setattr(force_qp.ForceQP, "solve", capture)
     walk(WalkSettings(steps=1))

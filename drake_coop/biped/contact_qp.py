@@ -125,13 +125,18 @@ class ContactQP:
         Ours (None: off). When the measured phase 1 leaves its bounds for every horizon (after a
         push), take the shortest horizon from ``recovery_min`` up for which the later phases can
         be planned (phase 1 unchecked; then also without the capture margin) instead of failing.
+    backend : {"workspace", "drake"}
+        How the QP is solved (:mod:`drake_coop.biped.qp_backend`; the workspace warm-starts each
+        candidate N_1 from the last solve on the same leg).
     """
 
     def __init__(self, omega0: float, dt: float, n_n: int, n_p: int, q_s: float, q_p: float, bounds: dict,
                  n_min: int = 3, second_term: str = "position", n_future: int | None = None,
                  capture_margin: float | None = None, discretization: str = "euler", friction: float | None = None,
-                 recovery_min: int | None = None):
-        from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+                 recovery_min: int | None = None, backend: str = "workspace"):
+        from pydrake.solvers import MathematicalProgram
+
+        from drake_coop.biped.qp_backend import QpSolver
 
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
             raise ValueError(f"ContactQP: need n_p >= 2, n_n >= 2, 1 <= n_min <= n_n; got {n_p}, {n_n}, {n_min}")
@@ -185,10 +190,10 @@ class ContactQP:
         if capture_margin is not None:
             Ae = np.kron(np.eye(n_p - 1), np.array([[0.0, 1.0, 0.0, 1.0 / omega0]]))
             self.cap = self.prog.AddLinearConstraint(Ae, -np.ones(n_p - 1), np.ones(n_p - 1), self.z)
-        self.solver = OsqpSolver()
-        self.options = SolverOptions()
-        for k, v in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("max_iter", 20000), ("polishing", 1)):
-            self.options.SetOption(self.solver.solver_id(), k, v)
+        self.qp = QpSolver(self.prog, self.z, {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": 1},
+                           backend, n_p)
+        #: one QpTiming per solve (every candidate N_1)
+        self.timings = []
 
     def _phase1(self, x0, n1, u):
         traj = np.array([self.powers[k] @ x0 for k in range(n1)])
@@ -243,14 +248,14 @@ class ContactQP:
                     continue
                 beq[0:2] = end1[2:4]
                 self.cont.evaluator().UpdateCoefficients(self.cont.evaluator().GetDenseA(), beq)
-                res = self.solver.Solve(self.prog, None, self.options)
+                res = self.qp.solve(contact_leg, self.timings)
                 n_solves += 1
-                if not res.is_success():
+                if not res.success:
                     continue
-                total = (res.get_optimal_cost() + self._stage(traj1, u)) / (n1 + (self.n_p - 1) * self.n_n)
+                total = (res.objective + self._stage(traj1, u)) / (n1 + (self.n_p - 1) * self.n_n)
                 costs[n1] = total
                 if best is None or total < best[0] - 1e-12:
-                    best = (total, n1, res.GetSolution(self.z), traj1)
+                    best = (total, n1, res.x, traj1)
 
         if n1 is not None:
             search([int(n1)], False, check_phase1=False)

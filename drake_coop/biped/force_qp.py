@@ -40,7 +40,6 @@ polishing another 0.3 ms); a warm start from the nominal trajectory did not redu
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +105,26 @@ class ForcePlan:
     solve_cpu_ms: float = 0.0
 
 
+class _Ones:
+    """Agent terms with every structurally possible entry 1 (for the sparsity patterns)."""
+
+    def __init__(self, n: int = 6):
+        self.M = self.C = np.ones((n, n))
+        self.G = np.ones(n)
+        self.Jc = np.ones((3, n))
+
+    def leg(self):
+        return _Ones(9)
+
+
+def _on_pattern(A: np.ndarray, mask):
+    """``A`` as a CSC matrix on the fixed pattern ``mask`` (row, column index arrays), zeros stored."""
+    import scipy.sparse as sp
+
+    r, c = mask
+    return sp.csc_matrix((A[r, c], (r, c)), shape=A.shape)
+
+
 class ForceQP:
     """The cooperative force QP for horizons up to ``n_max`` (one program per N, built on first use).
 
@@ -123,10 +142,18 @@ class ForceQP:
         instead of 24 state variables per step (see the module docstring).
     osqp_options : dict, optional
         OSQP settings (default :data:`OSQP_OPTIONS`).
+    backend : {"workspace", "drake"}
+        A persistent OSQP workspace per horizon and warm-start slot (default), or Drake's
+        OsqpSolver set up on every solve (:mod:`drake_coop.biped.qp_backend`).
+
+    Attributes
+    ----------
+    timings : list of QpTiming
+        One entry per solve (size: the horizon N).
     """
 
     def __init__(self, dt: float, mu: float, weights: ForceWeights | None = None, fix_swing: bool = True,
-                 eliminate: bool = True, osqp_options: dict | None = None):
+                 eliminate: bool = True, osqp_options: dict | None = None, backend: str = "workspace"):
         self.dt, self.mu, self.fix_swing, self.eliminate = dt, mu, fix_swing, bool(eliminate)
         self.w = ForceWeights() if weights is None else weights
         w = self.w
@@ -134,11 +161,15 @@ class ForceQP:
         self._qw = np.array([w.q_omega, w.q_omega if w.q_yaw is None else w.q_yaw, w.q_omega])
         self.osqp_options = dict(OSQP_OPTIONS if osqp_options is None else osqp_options)
         self._progs = {}
+        self.backend = backend
+        self.timings = []
 
     # full variables of step k: x_B 0:6, x_C 6:15, x_S 15:24 | (k < N) W_C 24:30, W_S 30:36, F 36:39, tau_C 39:42,
     # tau_S 42:45. Eliminated: z_k = [x_B, theta_C_dot, theta_S_dot] for k >= 1, x_k = _T z_k, x_0 given.
     def _program(self, n: int):
-        from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+        from pydrake.solvers import MathematicalProgram
+
+        from drake_coop.biped.qp_backend import QpSolver
 
         if n in self._progs:
             return self._progs[n]
@@ -178,11 +209,22 @@ class ForceQP:
         H = self._hessian(n)
         allv = np.concatenate([Z[k] for k in range(k0, n)] + U)
         cost = prog.AddQuadraticCost(P.T @ H @ P, np.zeros(nr), allv, is_convex=True)
-        solver, opts = OsqpSolver(), SolverOptions()
-        for key, val in self.osqp_options.items():
-            opts.SetOption(solver.solver_id(), key, val)
+        # fixed sparsity patterns of the updated constraint matrices (explicit zeros kept): the
+        # structural nonzeros of the agents' blocks, whatever the values at a state (zero
+        # velocities zero the Coriolis terms, theta_0 = 0 zeros Jacobian entries)
+        ones = _Ones()
+        A1 = np.abs(self._blocks(ones, ones.leg(), ones.leg())[0]) > 0
+        T1 = np.abs(T) > 0
+        dyn_mask = {}
+        for k in range(n - 1):
+            Ab = [(A1[:, 24:48].astype(float) @ T1) > 0, A1[:, 48:]]
+            if k >= k0:
+                Ab.insert(0, (A1[:, :24].astype(float) @ T1) > 0)
+            dyn_mask[k] = np.nonzero(np.hstack(Ab))
         e = dict(prog=prog, dyn=dyn, contact=contact, init=init, swing=swing, cost=cost, Hr=P.T @ H @ P, P=P,
-                 PtH0=P.T @ H[:, :24], allv=allv, nx=nx, nu=nu, T=T, k0=k0, solver=solver, opts=opts)
+                 dyn_mask=dyn_mask, contact_mask=np.nonzero(np.ones((3, 9))),
+                 PtH0=P.T @ H[:, :24], allv=allv, nx=nx, nu=nu, T=T, k0=k0,
+                 qp=QpSolver(prog, allv, self.osqp_options, self.backend, n))
         self._progs[n] = e
         return e
 
@@ -232,7 +274,7 @@ class ForceQP:
             out.append(np.linalg.lstsq(A[:, 48:], r, rcond=None)[0])
         return np.array(out)
 
-    def solve(self, terms, x0, u_ref_xz, omega_ref=None) -> ForcePlan:
+    def solve(self, terms, x0, u_ref_xz, omega_ref=None, slot=None) -> ForcePlan:
         """Solve over the horizon N = len(terms).
 
         Parameters
@@ -245,6 +287,8 @@ class ForceQP:
         omega_ref : array (3,) or (N, 3), optional
             Reference of the ``q_omega`` term (default 0, the dissertation's velocity level): the
             walking loop's attitude feedback.
+        slot : hashable, optional
+            Warm-start slot of the workspace backend (the walking loop: the stance leg).
 
         Raises
         ------
@@ -263,9 +307,9 @@ class ForceQP:
                 Ab.insert(0, A[:, :24] @ T)
             else:
                 b = b - A[:, :24] @ x0[0]              # x_0 is the measured state
-            e["dyn"][k].evaluator().UpdateCoefficients(np.hstack(Ab), b)
+            e["dyn"][k].evaluator().UpdateCoefficients(_on_pattern(np.hstack(Ab), e["dyn_mask"][k]), b)
         for k, con in e["contact"].items():
-            con.evaluator().UpdateCoefficients(terms[k][1].Jc, np.zeros(3))
+            con.evaluator().UpdateCoefficients(_on_pattern(terms[k][1].Jc, e["contact_mask"]), np.zeros(3))
         if e["init"] is not None:
             e["init"].evaluator().set_bounds(x0[0], x0[0])
         for k, con in e["swing"].items():
@@ -284,12 +328,10 @@ class ForceQP:
         lin[e["nx"]:] -= 2 * w.q_force * u0.ravel()
         lr = e["P"].T @ lin + (e["PtH0"] @ x0[0] if k0 else 0.0)
         e["cost"].evaluator().UpdateCoefficients(e["Hr"], lr, 0.0, True)
-        t0, c0 = time.perf_counter(), time.thread_time()
-        res = e["solver"].Solve(e["prog"], None, e["opts"])
-        ms, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
-        if not res.is_success():
-            raise InfeasibleError(f"ForceQP: {res.get_solution_result()} (N = {n})", status=str(res.get_solution_result()))
-        y = e["P"] @ res.GetSolution(e["allv"])
+        r = e["qp"].solve(slot, self.timings)
+        if not r.success:
+            raise InfeasibleError(f"ForceQP: {r.status} (N = {n})", status=r.status)
+        y = e["P"] @ r.x
         if k0:
             y[:24] = x0[0]
         X = y[:e["nx"]].reshape(n, 24)
@@ -297,4 +339,4 @@ class ForceQP:
         resid = max(float(np.max(np.abs(A @ np.r_[X[k], X[k + 1], U[k]] - b))) for k, (A, b) in enumerate(blocks))
         coop = float(np.max(np.abs(np.r_[X[:, 0:6] - X[:, 6:12], X[:, 0:6] - X[:, 15:21]])))
         return ForcePlan(X[:, 0:6], X[:, 6:15], X[:, 15:24], U[:, 12:15], U[:, 0:6], U[:, 6:12], U[:, 15:18],
-                         U[:, 18:21], u0[:, 12:15], resid, ms, coop, int(res.get_solver_details().iter), cpu)
+                         U[:, 18:21], u0[:, 12:15], resid, r.timing.wall_ms, coop, r.iterations, r.timing.cpu_ms)

@@ -23,7 +23,6 @@ True
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from math import comb
 
@@ -68,16 +67,24 @@ class SwingQP:
     dt : float
     q_0, q_f, q_t : float
         Weights of (6.42).
+    backend : {"workspace", "drake"}
+        How the QP is solved (:mod:`drake_coop.biped.qp_backend`).
     """
 
-    def __init__(self, n_b: int = 6, dt: float = 0.05, q_0: float = 12.5, q_f: float = 12.5, q_t: float = 30.0):
+    def __init__(self, n_b: int = 6, dt: float = 0.05, q_0: float = 12.5, q_f: float = 12.5, q_t: float = 30.0,
+                 backend: str = "workspace"):
         if n_b < 3:
             raise ValueError(f"SwingQP: n_b must be >= 3, got {n_b}")
         self.n_b, self.dt, self.q_0, self.q_f, self.q_t = n_b, dt, q_0, q_f, q_t
         self._progs = {}
+        self.backend = backend
+        #: one QpTiming per solve
+        self.timings = []
 
     def _program(self, n: int):
-        from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+        from pydrake.solvers import MathematicalProgram
+
+        from drake_coop.biped.qp_backend import QpSolver
 
         if n in self._progs:
             return self._progs[n]
@@ -97,11 +104,9 @@ class SwingQP:
         lim = prog.AddLinearConstraint(Jv[inner], -np.ones(3 * (n - 2)), np.ones(3 * (n - 2)), v)
         # no polishing: the bounds are rarely active here (OSQP then prints "Polishing not needed" to
         # stdout on every solve, whatever its verbose setting) and eps 1e-7 is far below the mm scale
-        solver, opts = OsqpSolver(), SolverOptions()
-        for k, val in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("polishing", 0), ("max_iter", 20000)):
-            opts.SetOption(solver.solver_id(), k, val)
+        qp = QpSolver(prog, v, {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": 0, "max_iter": 20000}, self.backend, n)
         entry = dict(prog=prog, v=v, cost=cost, lim=lim, Jc=Jc, Jv=Jv, dJc=dJc, dJv=dJv, H=H, T=T,
-                     s=np.linspace(0, 1, n), solver=solver, opts=opts, inner=inner)
+                     s=np.linspace(0, 1, n), qp=qp, inner=inner)
         self._progs[n] = entry
         return entry
 
@@ -136,14 +141,12 @@ class SwingQP:
         lo = np.tile(np.asarray(lower, float), n - 2) - (e["Jc"] @ cb)[inner]        # (6.41)
         hi = np.tile(np.asarray(upper, float), n - 2) - (e["Jc"] @ cb)[inner]
         e["lim"].evaluator().UpdateCoefficients(e["Jv"][inner], lo, hi)
-        t0 = time.perf_counter()
-        res = e["solver"].Solve(e["prog"], None, e["opts"])
-        ms = 1e3 * (time.perf_counter() - t0)
-        if not res.is_success():
-            raise InfeasibleError(f"SwingQP: {res.get_solution_result()} (start {np.round(start, 3)}, "
-                                  f"goal {np.round(goal, 3)})", status=str(res.get_solution_result()))
-        vb = res.GetSolution(e["v"])
+        res = e["qp"].solve(None, self.timings)
+        if not res.success:
+            raise InfeasibleError(f"SwingQP: {res.status} (start {np.round(start, 3)}, goal {np.round(goal, 3)})",
+                                  status=res.status)
+        vb = res.x
         pts = (e["Jc"] @ cb + e["Jv"] @ vb).reshape(n, 3)
         vel = (e["dJc"] @ cb + e["dJv"] @ vb).reshape(n, 3)
         ctrl = np.vstack([start, vb.reshape(-1, 3), goal])
-        return SwingPlan(pts, vel, ctrl, float(res.get_optimal_cost()), ms)
+        return SwingPlan(pts, vel, ctrl, float(res.objective), res.timing.wall_ms)

@@ -79,6 +79,7 @@ class WalkSettings:
     lipm_discretization: str = "euler"
     lipm_friction: bool = False
     recovery_min: int | None = None
+    qp_backend: str = "workspace"
     yaw_tau: float | None = None
     weights: ForceWeights = field(default_factory=ForceWeights)
 
@@ -159,9 +160,10 @@ class PhasePlanner:
         self.cqp = ContactQP(self.omega0, s.dt, s.n_n, s.n_p, s.q_s, s.q_p, {leg: _bounds(s, leg) for leg in "RL"},
                              n_min=s.n_min, second_term=s.second_term, n_future=s.n_future,
                              capture_margin=s.capture_margin, discretization=s.lipm_discretization,
-                             friction=s.mu if s.lipm_friction else None, recovery_min=s.recovery_min)
-        self.sqp = SwingQP(s.n_b, s.dt, s.q_0, s.q_f, s.q_t)
-        self.fqp = ForceQP(s.dt, s.mu, s.weights)
+                             friction=s.mu if s.lipm_friction else None, recovery_min=s.recovery_min,
+                             backend=s.qp_backend)
+        self.sqp = SwingQP(s.n_b, s.dt, s.q_0, s.q_f, s.q_t, backend=s.qp_backend)
+        self.fqp = ForceQP(s.dt, s.mu, s.weights, backend=s.qp_backend)
         self.u_ref = np.asarray(s.u_ref, float)
 
     def plan(self, contact: str, th: dict, v_B, w_B, r_B, R_IB, lipm_state=None, com=None, u_ref=None,
@@ -221,7 +223,7 @@ class PhasePlanner:
             r_c.append(rck), r_s.append(rsk), th_c.append(tc), th_s.append(ts)
         wref = self.omega_ref(R_IB, heading)
         nominal = np.array(nominal)
-        fplan = self.fqp.solve(terms, nominal, u_ref[[0, 2]], wref)
+        fplan = self.fqp.solve(terms, nominal, u_ref[[0, 2]], wref, slot=contact)
         return PhasePlan(contact, swing, n1, cplan, splan, fplan, nominal, terms, np.array(r_c), np.array(r_s),
                          np.array(th_c), np.array(th_s), wref, com, u_ref, heading)
 
@@ -279,7 +281,7 @@ class PhasePlanner:
         terms = [(agent_terms(dyn, 1, qk, base), agent_terms(dyn, _AGENT[c], qk, np.r_[base, dtc]),
                   agent_terms(dyn, _AGENT[sw], qk, np.r_[base, dts]))] + list(plan.terms[k + 1:])
         u_ref = self.u_ref if plan.u_ref is None else plan.u_ref
-        return self.fqp.solve(terms, nominal, u_ref[[0, 2]], self.omega_ref(R_IB, plan.heading))
+        return self.fqp.solve(terms, nominal, u_ref[[0, 2]], self.omega_ref(R_IB, plan.heading), slot=c)
 
 
 def walk(settings: WalkSettings | None = None, dyn: AslbDynamics | None = None, progress=None) -> WalkLog:

@@ -1,0 +1,125 @@
+"""How the biped's QPs are solved: a persistent OSQP workspace per program, or Drake's OsqpSolver.
+
+The contact, swing and force QPs of 6.3 are MathematicalPrograms built once and updated in place
+(``UpdateCoefficients``, ``set_bounds``). :class:`QpSolver` solves one such program either
+
+- ``"workspace"`` (default): through :class:`drake_coop.lmi.osqp_workspace.OsqpWorkspace`, OSQP set
+  up once and updated in place (q, l, u, matrix values), warm-started primal and dual from the
+  previous solve of the same *slot* (the force QP keeps one slot per stance leg, so a step
+  warm-starts from the last step on the same leg, whose agent matrices it shares); or
+- ``"drake"``: Drake's ``OsqpSolver``, which converts the program and sets OSQP up anew on every
+  ``Solve`` and warm-starts the primal only (the path before the workspace; kept for comparison).
+
+The workspace keeps only the Hessian's nonzeros (``hessian_pattern="nonzero"``): the three QPs'
+Hessians are fixed once their program is built (only linear terms and constraint values change),
+and Drake stores a quadratic cost's Hessian dense, so the default pattern would hand OSQP all
+13695 upper-triangle entries of the force QP at N = 6 instead of its 189 nonzeros (OSQP's
+polishing factorization then dominates the solve).
+
+Every solve appends a :class:`QpTiming` to ``timings`` (wall and thread-CPU time of the call, the
+solver's own time, iterations), which the walking benchmark reads.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["QpSolver", "QpSolve", "QpTiming", "QP_BACKENDS"]
+
+QP_BACKENDS = ("workspace", "drake")
+
+
+@dataclass(frozen=True)
+class QpTiming:
+    """One solve: ``size`` (a horizon or another label of the program), ``wall_ms`` and ``cpu_ms`` of
+    the call, ``solver_ms`` (OSQP's solve with polishing; Drake: the whole ``Solve``),
+    ``update_ms`` (reading the bindings and updating the workspace; 0 for Drake), ``iterations``."""
+
+    size: int
+    wall_ms: float
+    cpu_ms: float
+    solver_ms: float
+    update_ms: float
+    iterations: int
+
+
+@dataclass(frozen=True)
+class QpSolve:
+    """Outcome of :meth:`QpSolver.solve`: the solution of the solver's variables and its status."""
+
+    x: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    objective: float
+    timing: QpTiming
+
+
+class QpSolver:
+    """Solve one MathematicalProgram (a convex QP) repeatedly (see the module docstring).
+
+    Parameters
+    ----------
+    prog : MathematicalProgram
+    variables : array of Variables
+        The variables whose values :meth:`solve` returns, in this order.
+    options : dict
+        OSQP settings by OSQP's names: ``eps_abs``, ``eps_rel``, ``max_iter``, ``polishing``,
+        ``adaptive_rho_interval``.
+    backend : {"workspace", "drake"}
+    size : int
+        Label recorded in the timings (the program's horizon).
+    """
+
+    def __init__(self, prog, variables, options: dict, backend: str = "workspace", size: int = 0):
+        if backend not in QP_BACKENDS:
+            raise ValueError(f"QpSolver: backend must be one of {QP_BACKENDS}, got {backend!r}")
+        self.prog, self.variables, self.backend, self.size = prog, variables, backend, int(size)
+        self.options = dict(options)
+        self._slots = {}
+        self._idx = prog.FindDecisionVariableIndices(list(np.asarray(variables).ravel()))
+        if backend == "drake":
+            from pydrake.solvers import OsqpSolver, SolverOptions
+
+            self._solver, self._opts = OsqpSolver(), SolverOptions()
+            for k, v in self.options.items():
+                self._opts.SetOption(self._solver.solver_id(), k, v)
+
+    def _workspace(self, slot):
+        ws = self._slots.get(slot)
+        if ws is None:
+            from drake_coop.lmi.osqp_workspace import OsqpSettings, OsqpWorkspace
+
+            o = self.options
+            settings = OsqpSettings(eps_abs=o.get("eps_abs", 1e-3), eps_rel=o.get("eps_rel", 1e-3),
+                                    max_iter=int(o.get("max_iter", 10000)), polishing=bool(o.get("polishing", True)),
+                                    adaptive_rho_interval=int(o.get("adaptive_rho_interval", 0)),
+                                    hessian_pattern="nonzero")
+            ws = self._slots[slot] = OsqpWorkspace(self.prog, settings)
+        return ws
+
+    def solve(self, slot=None, timings: list | None = None) -> QpSolve:
+        """Solve the program as its bindings are now; ``slot`` names the warm start (workspace backend).
+        The :class:`QpTiming` is appended to ``timings`` if given."""
+        t0, c0 = time.perf_counter(), time.thread_time()
+        if self.backend == "drake":
+            res = self._solver.Solve(self.prog, None, self._opts)
+            wall, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
+            ok = bool(res.is_success())
+            x = np.asarray(res.GetSolution(self.variables), float)
+            status, iters = str(res.get_solution_result()), int(res.get_solver_details().iter)
+            objective = float(res.get_optimal_cost()) if ok else float("nan")
+            timing = QpTiming(self.size, wall, cpu, wall, 0.0, iters)
+        else:
+            ws = self._workspace(slot)
+            r = ws.solve()
+            wall, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
+            ok, status, iters, objective = r.success, r.status, r.iterations, r.objective
+            x = r.x[self._idx]
+            timing = QpTiming(self.size, wall, cpu, 1e3 * r.solve_s, 1e3 * r.update_s, iters)
+        if timings is not None:
+            timings.append(timing)
+        return QpSolve(x, ok, status, iters, objective, timing)
