@@ -34,7 +34,7 @@ def _random_qp(seed, n=12, m_in=8, m_eq=2):
     r = A @ x_feas
     lin = prog.AddLinearConstraint(A, r - rng.uniform(0.0, 0.3, m_in), r + rng.uniform(0.0, 0.3, m_in), x)
     Ae = rng.standard_normal((m_eq, n))
-    eq = prog.AddLinearEqualityConstraint(Ae, Ae @ x_feas, x)
+    eq = prog.AddLinearEqualityConstraint(Ae, Ae @ x_feas, x) if m_eq else None
     box = prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
     box2 = prog.AddBoundingBoxConstraint(x_feas[perm[:3]] - 0.2, np.full(3, np.inf), x[perm[:3]])
     return prog, x, {"costs": costs, "lin": lin, "eq": eq, "box": box, "box2": box2, "x_feas": x_feas, "A": A}
@@ -53,7 +53,7 @@ def _drake(prog, solver=None, eps=1e-9):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_random_qps_match_drakes_osqp_and_clarabel(seed):
-    prog, x, _ = _random_qp(seed)
+    prog, x, _ = _random_qp(seed, m_eq=2 if seed % 2 else 0)     # several constraints, or one
     res = OsqpWorkspace(prog, TIGHT).solve()
     assert res.success and res.status == "solved"
     drake, clarabel = _drake(prog), _drake(prog, ClarabelSolver())
@@ -66,8 +66,9 @@ def test_random_qps_match_drakes_osqp_and_clarabel(seed):
     assert res.objective == pytest.approx(direct, rel=1e-7, abs=1e-7)
 
 
-def test_in_place_updates_equal_a_fresh_solve():
-    prog, x, h = _random_qp(11)
+@pytest.mark.parametrize("m_eq", [2, 0])
+def test_in_place_updates_equal_a_fresh_solve(m_eq):
+    prog, x, h = _random_qp(11, m_eq=m_eq)
     ws = OsqpWorkspace(prog, TIGHT)
     ws.solve()
     rng = np.random.default_rng(5)
@@ -115,10 +116,16 @@ def test_warm_start_reduces_iterations():
     assert iters[True][0].sum() < 0.7 * iters[False][0].sum()
     # an explicit primal-dual start at the solution converges at the first termination test
     prog, x, h = _random_qp(3, n=30, m_in=20)
-    ws = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1}))
+    one = OsqpSettings(**{**settings.__dict__, "check_termination": 1})
+    ws = OsqpWorkspace(prog, one)
     first = ws.solve()
-    again = OsqpWorkspace(prog, OsqpSettings(**{**settings.__dict__, "check_termination": 1})).solve(first.x, first.y)
+    again = OsqpWorkspace(prog, one).solve(first.x, first.y)
     assert again.iterations < max(3, first.iterations // 5)
+    assert ws.solve().iterations < max(3, first.iterations // 5)      # its own previous solution
+    ws.reset_warm_start()                               # from zero again (rho keeps its adaptation)
+    cold = ws.solve()
+    assert cold.iterations > 2 * again.iterations
+    np.testing.assert_allclose(cold.x, first.x, atol=1e-4)
 
 
 def test_variable_scale_and_a_binding_with_a_repeated_variable():
@@ -163,6 +170,8 @@ def test_non_qps_and_bad_settings_are_refused():
         OsqpSettings(on_pattern_change="ignore")
     with pytest.raises(OptionError, match="hessian_pattern"):
         OsqpSettings(hessian_pattern="diagonal")
+    with pytest.raises(OptionError, match="retry_factor"):
+        OsqpSettings(polish_retries=2, retry_factor=2.0)
 
 
 def test_pattern_and_structure_changes_are_refused_or_rebuilt():
@@ -170,17 +179,28 @@ def test_pattern_and_structure_changes_are_refused_or_rebuilt():
     ws = OsqpWorkspace(prog, TIGHT)
     ws.solve()
     A = h["A"].tolil()
-    A[0, 11] = A[0, 11] + 0.3 if A[0, 11] == 0 else 0.0   # a new (or removed) entry
+    i, j = np.argwhere(h["A"].toarray() == 0)[0]
+    A[i, j] = 0.3                                       # a new entry
     A = A.tocsc()
-    A.eliminate_zeros()
     r = A @ h["x_feas"]
     h["lin"].evaluator().UpdateCoefficients(A, r - 0.2, r + 0.2)
     with pytest.raises(DimensionError, match="pattern"):
         ws.solve()
+    h["lin"].evaluator().UpdateCoefficients(h["A"], r - 0.2, r + 0.2)
     rebuilding = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "on_pattern_change": "rebuild"}))
     res = rebuilding.solve()
     assert not res.rebuilt
-    h["lin"].evaluator().UpdateCoefficients(h["A"], r - 0.2, r + 0.2)        # back to the set-up pattern
+    fewer = h["A"].tolil()
+    k, l_ = h["A"].nonzero()
+    fewer[k[0], l_[0]] = 0.0                            # an entry dropped: read as an explicit zero
+    fewer = fewer.tocsc()
+    fewer.eliminate_zeros()
+    r = fewer @ h["x_feas"]
+    h["lin"].evaluator().UpdateCoefficients(fewer, r - 0.2, r + 0.2)
+    res = rebuilding.solve()
+    assert not res.rebuilt
+    np.testing.assert_allclose(res.value(x), _drake(prog).GetSolution(x), atol=1e-6)
+    h["lin"].evaluator().UpdateCoefficients(A, r - 0.2, r + 0.2)   # a new entry again: rebuilt
     res = rebuilding.solve()
     assert res.rebuilt and res.setup_s > 0 and rebuilding.n_setups == 2
     np.testing.assert_allclose(res.value(x), _drake(prog).GetSolution(x), atol=1e-6)
@@ -189,6 +209,21 @@ def test_pattern_and_structure_changes_are_refused_or_rebuilt():
         ws.solve()
     ws.rebuild()
     np.testing.assert_allclose(ws.solve().value(x), _drake(prog).GetSolution(x), atol=1e-6)
+    # a large sparse constraint is read sparse: its stored pattern is compared
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(400, "x")
+    prog.AddQuadraticCost(np.eye(400), np.ones(400), x, is_convex=True)
+    S = scipy.sparse.eye(300, 400, format="csc")
+    lin = prog.AddLinearConstraint(S, -np.ones(300), np.ones(300), x)
+    ws = OsqpWorkspace(prog)
+    ws.solve()
+    S2 = S.tolil()
+    S2[0, 0] = 0.0
+    S2 = S2.tocsc()
+    S2.eliminate_zeros()
+    lin.evaluator().UpdateCoefficients(S2, -np.ones(300), np.ones(300))
+    with pytest.raises(DimensionError, match="pattern"):
+        ws.solve()
     # a Hessian nonzero outside a "nonzero" pattern
     prog = MathematicalProgram()
     x = prog.NewContinuousVariables(2, "x")

@@ -19,10 +19,13 @@ row per variable that a bounding box bounds (the tightest bounds of all boxes on
 Sparsity: the pattern of ``A`` is the stored pattern of each constraint's sparse matrix (Drake
 keeps explicit zeros); Drake stores a quadratic cost's Hessian dense, so by default every entry of
 its upper triangle is in ``P``'s pattern (``hessian_pattern="nonzero"`` keeps only the nonzeros
-at set-up). A later change of pattern (a new entry, a dropped one, another number of rows) is
-refused with a :class:`~drake_coop.errors.DimensionError` (``on_pattern_change="raise"``), or
-rebuilds the workspace, reported in the result (``"rebuild"``); :meth:`OsqpWorkspace.rebuild`
-does it explicitly. Anything but a convex QP (other costs or constraints, integer variables, a
+at set-up). A later change of pattern -- a nonzero outside it, another number of rows, and for a
+constraint read sparse also a dropped entry -- is refused with a
+:class:`~drake_coop.errors.DimensionError` (``on_pattern_change="raise"``), or rebuilds the
+workspace, reported in the result (``"rebuild"``); :meth:`OsqpWorkspace.rebuild` does it
+explicitly. (A small constraint matrix is read dense, a copy cheaper than pybind's conversion to
+scipy; an entry it no longer stores is then passed as an explicit zero: exact, and a rebuild drops
+it.) Anything but a convex QP (other costs or constraints, integer variables, a
 non-convex Hessian) is refused with an :class:`~drake_coop.errors.OptionError` naming it.
 
 Examples
@@ -91,6 +94,15 @@ class OsqpSettings:
         What a change of sparsity pattern does.
     time_limit : float
         Seconds per solve (OSQP's default: none).
+    polish_retries : int
+        When polishing fails, continue ADMM from its last iterate with the tolerances times
+        ``retry_factor`` and polish again, up to this many times (not when the residuals already
+        meet the tighter tolerance: polishing then fails only because the ADMM point is as
+        good). A warm-started solve meets the tolerance sooner, from an iterate whose guess of the
+        active set can be wrong; polishing then fails and the ADMM point is returned, as
+        inaccurate as the tolerance allows.
+    retry_factor : float
+        Tolerance factor of each retry, in (0, 1).
     """
 
     eps_abs: float = 1e-3
@@ -108,11 +120,16 @@ class OsqpSettings:
     hessian_pattern: HessianPattern = "dense"
     on_pattern_change: PatternPolicy = "raise"
     time_limit: float = 1e10
+    polish_retries: int = 0
+    retry_factor: float = 0.1
 
     def __post_init__(self):
         for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):
             if getattr(self, name) not in get_args(kind):
                 raise OptionError(f"OsqpSettings.{name} = {getattr(self, name)!r}: expected one of {get_args(kind)}")
+        if not (0 < self.retry_factor < 1 and self.polish_retries >= 0):
+            raise OptionError(f"OsqpSettings: retry_factor must be in (0, 1) and polish_retries >= 0, got "
+                              f"{self.retry_factor}, {self.polish_retries}")
         if not (self.eps_abs >= 0 and self.eps_rel >= 0 and self.max_iter >= 1):
             raise OptionError(f"OsqpSettings: eps_abs, eps_rel must be >= 0 and max_iter >= 1, got "
                               f"{self.eps_abs}, {self.eps_rel}, {self.max_iter}")
@@ -147,9 +164,14 @@ class OsqpResult:
         The program's cost at ``x``, constant terms included.
     polished : bool
         Polishing succeeded.
+    polish_status : int
+        OSQP's polishing status: 1 succeeded, 0 not performed (e.g. no active constraint), < 0
+        failed.
     solve_s, setup_s, update_s : float
-        Wall time of OSQP's solve (polishing included), of a (re)build in this call (0 if none) and
-        of reading the bindings and updating the workspace.
+        Wall time of OSQP's solve (polishing and retries included), of a (re)build in this call (0
+        if none) and of reading the bindings and updating the workspace.
+    osqp_update_s : float
+        The part of ``update_s`` inside OSQP (its update calls: rescaling and refactorization).
     rebuilt : bool
         The workspace was rebuilt in this call (a pattern change under ``"rebuild"``).
     """
@@ -161,9 +183,11 @@ class OsqpResult:
     iterations: int
     objective: float
     polished: bool
+    polish_status: int
     solve_s: float
     setup_s: float
     update_s: float
+    osqp_update_s: float
     rebuilt: bool
     _prog: object = None
 
@@ -171,6 +195,12 @@ class OsqpResult:
         """The solution of ``variables`` (a Variable or an array of them), in their shape."""
         v = np.asarray(variables, dtype=object)
         return self.x[self._prog.FindDecisionVariableIndices(v.ravel())].reshape(v.shape)
+
+
+def _same(a, b) -> bool:
+    """Bitwise equal arrays of the same size (a memory comparison that stops at the first
+    difference; a -0.0 for a 0.0 counts as a change, which only costs an update)."""
+    return a.tobytes() == b.tobytes()
 
 
 class _Silent:
@@ -234,10 +264,11 @@ class OsqpWorkspace:
         s = self.variable_scale
         self._p_fac = s[qp.P_pattern.indices] * np.repeat(s, np.diff(qp.P_pattern.indptr))
         self._a_fac = np.repeat(s, np.diff(qp.A_pattern.indptr))
+        self._unit = bool(np.all(s == 1.0))
         self._data = d = qp.read()
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
-        self._solver = self._osqp.OSQP()
+        self._solver = self._osqp.OSQP(algebra="builtin")   # QDLDL on the CPU (no probing for others)
         self._solver.setup(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
@@ -245,6 +276,10 @@ class OsqpWorkspace:
         if self._y is not None and self._y.size != qp.m:
             self._y = None
         return time.perf_counter() - t0
+
+    def reset_warm_start(self) -> None:
+        """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
+        self._x, self._y = np.zeros(self._qp.n), np.zeros(self._qp.m)
 
     @property
     def num_rows(self) -> int:
@@ -262,7 +297,7 @@ class OsqpWorkspace:
             Dual warm start (default: the previous dual solution).
         """
         t0 = time.perf_counter()
-        rebuilt, setup_s = False, 0.0
+        rebuilt, setup_s, self._osqp_update_s = False, 0.0, 0.0
         if QpData.structure_counts(self.prog) != self._qp.counts:
             if self.settings.on_pattern_change == "raise":
                 raise DimensionError("OsqpWorkspace: costs, constraints or variables were added to the program "
@@ -276,8 +311,7 @@ class OsqpWorkspace:
                 self._update(values)
         self._warm_start(x0, y0)
         t2 = time.perf_counter()
-        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
-            res = self._solver.solve(raise_error=False)
+        res, iterations, retries = self._run()
         solve_s = time.perf_counter() - t2
         info = res.info
         s = self.variable_scale
@@ -286,8 +320,29 @@ class OsqpWorkspace:
         if ok:
             self._x, self._y = x.copy(), y.copy()
         objective = float(info.obj_val) + self._data.constant if ok else float("nan")
-        return OsqpResult(x, y, str(info.status), bool(ok), int(info.iter), objective, info.status_polish == 1,
-                          solve_s, setup_s, t2 - t0 - setup_s, rebuilt, self.prog)
+        return OsqpResult(x, y, str(info.status), bool(ok), iterations, objective, info.status_polish == 1,
+                          int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s,
+                          self._osqp_update_s, rebuilt, self.prog)
+
+    def _run(self):
+        """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
+        (``settings.polish_retries``); ``(result, total iterations, retries)``."""
+        st = self.settings
+        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
+            res = self._solver.solve(raise_error=False)
+            iterations, k = int(res.info.iter), 0
+            while st.polishing and res.info.status_polish < 0 and k < st.polish_retries:
+                f = st.retry_factor ** (k + 1)
+                if max(res.info.prim_res, res.info.dual_res) <= st.eps_abs * f:
+                    break                               # as accurate as a retry would stop at
+                k += 1
+                self._solver.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
+                self._solver.warm_start(x=np.array(res.x), y=np.array(res.y))
+                res = self._solver.solve(raise_error=False)
+                iterations += int(res.info.iter)
+            if k:
+                self._solver.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+        return res, iterations, k
 
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's
@@ -305,17 +360,19 @@ class OsqpWorkspace:
 
     def _update(self, d) -> None:
         """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern)."""
-        d0, s, kw = self._data, self.variable_scale, {}
-        if not np.array_equal(d.q, d0.q):
-            kw["q"] = d.q * s
-        if not (np.array_equal(d.l, d0.l) and np.array_equal(d.u, d0.u)):
+        d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
+        if not _same(d.q, d0.q):
+            kw["q"] = d.q if unit else d.q * s
+        if not (_same(d.l, d0.l) and _same(d.u, d0.u)):
             kw["l"], kw["u"] = d.l, d.u
-        if not np.array_equal(d.P, d0.P):
-            kw["Px"] = d.P * self._p_fac
-        if not np.array_equal(d.A, d0.A):
-            kw["Ax"] = d.A * self._a_fac
+        if not _same(d.P, d0.P):
+            kw["Px"] = d.P if unit else d.P * self._p_fac
+        if not _same(d.A, d0.A):
+            kw["Ax"] = d.A if unit else d.A * self._a_fac
         if kw:
+            t0 = time.perf_counter()
             self._solver.update(**kw)
+            self._osqp_update_s = time.perf_counter() - t0
         self._data = d
 
     def _warm_start(self, x0, y0) -> None:

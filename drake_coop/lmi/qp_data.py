@@ -83,6 +83,9 @@ class QpData:
         self._lin = list(prog.linear_costs())
         self._cons = list(prog.linear_constraints()) + list(prog.linear_equality_constraints())
         self._boxes = list(prog.bounding_box_constraints())
+        # the evaluators, held once (UpdateCoefficients / set_bounds change these same objects)
+        self._quad_e, self._lin_e, self._cons_e, self._boxes_e = (
+            [b.evaluator() for b in g] for g in (self._quad, self._lin, self._cons, self._boxes))
         self.counts = self.structure_counts(prog)
         idx = lambda b: np.asarray(prog.FindDecisionVariableIndices(b.variables()), int)
         # P: each quadratic cost's upper-triangle entries (local a <= c) -> global (min, max);
@@ -96,28 +99,54 @@ class QpData:
                 a, c = a[keep], c[keep]
             rows.append(np.minimum(v[a], v[c]))
             cols.append(np.maximum(v[a], v[c]))
-            self._p_src.append(a * v.size + c)
+            self._p_src.append(c * v.size + a)          # Q(a, c) in column-major order (Eigen's)
             self._p_w.append(np.where((a != c) & (v[a] == v[c]), 2.0, 1.0))
         self.P_pattern, self._p_dest = _pattern(rows, cols, n, n)
         # A: the constraints' stored sparse entries, then one row per variable bounded by a box
-        rows, cols, self._a_key = [], [], []
+        rows, cols, self._a_key, self._a_flat = [], [], [], []
         r0 = 0
         for b in self._cons:
             v, S = idx(b), b.evaluator().get_sparse_A()
             self._a_key.append(_csc_key(S))
             S = S.tocoo()
+            self._a_flat.append((S.shape, S.col.astype(np.int64) * S.shape[0] + S.row))   # column-major
             rows.append(r0 + S.row)
             cols.append(v[S.col])
             r0 += S.shape[0]
         box_vars = [idx(b) for b in self._boxes]
-        bounded = np.unique(np.concatenate(box_vars)) if box_vars else np.zeros(0, int)
+        bounded = np.flatnonzero(np.bincount(np.concatenate(box_vars), minlength=n)) if box_vars else np.zeros(0, int)
         self._box_rows = [r0 + np.searchsorted(bounded, v) for v in box_vars]
         self.m = r0 + bounded.size
         rows.append(np.arange(r0, self.m))
         cols.append(bounded)
         self.A_pattern, self._a_dest = _pattern(rows, cols, self.m, n)
         self._a_box = self._a_dest.pop()                      # the boxes' entries: constant 1
+        self._nnz = (self.P_pattern.nnz, self.A_pattern.nnz)
         self._var_idx = [[idx(b) for b in group] for group in (self._quad, self._lin)]
+        # fast paths of read(): plain indexing where no index repeats, constraint matrices read
+        # dense where that is small (pybind's scipy conversion costs more than the copy then)
+        self._unique = [[_distinct(v) for v in g] for g in self._var_idx]
+        self._p_plain = [_distinct(d) and bool(np.all(w == 1.0)) for d, w in zip(self._p_dest, self._p_w)]
+        # every cost writes its own entries of P: assign instead of accumulating
+        self._p_disjoint = _distinct(np.concatenate(self._p_dest)) if self._p_dest else True
+        self._box_plain = [_distinct(r) for r in self._box_rows]
+        self._a_dense = [self._dense_reader(S, d) for S, d in zip(self._a_flat, self._a_dest)]
+        # one dense constraint (the usual condensed MPC): A's values in one gather from a buffer
+        # holding its dense matrix and a 1 for the boxes' entries
+        self._one = None
+        if len(self._cons) == 1 and self._a_dense[0] is not None:
+            shape, flat = self._a_dense[0]
+            gidx = np.full(self.A_pattern.nnz, shape[0] * shape[1], np.int64)
+            gidx[self._a_dest[0]] = flat
+            self._one = (np.ones(shape[0] * shape[1] + 1), gidx, self._a_box.size)
+
+    @staticmethod
+    def _dense_reader(shape_flat, dest):
+        """``(shape, flat indices)`` for reading a constraint's matrix dense (a copy cheaper than
+        pybind's scipy conversion when the matrix is small), or None."""
+        shape, flat = shape_flat
+        small = shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096
+        return (shape, flat) if small and _distinct(dest) else None
 
     @staticmethod
     def structure_counts(prog) -> tuple:
@@ -130,39 +159,77 @@ class QpData:
         Raises
         ------
         DimensionError
-            A linear constraint's stored pattern (or its number of rows) differs from the one read
-            at construction.
+            A linear constraint's matrix left its pattern: a nonzero outside it, another number of
+            rows, or (read sparse) another stored pattern. An entry no longer stored is read as an
+            explicit zero where the matrix is read dense (exact; a new :class:`QpData` drops it).
         """
-        P = np.zeros(self.P_pattern.nnz)
+        P = np.zeros(self._nnz[0])
         q, const = np.zeros(self.n), 0.0
-        for b, v, src, w, dest in zip(self._quad, self._var_idx[0], self._p_src, self._p_w, self._p_dest):
-            e = b.evaluator()
-            P += np.bincount(dest, w * e.Q().ravel()[src], minlength=P.size)
-            np.add.at(q, v, e.b())
+        for e, v, u, src, w, dest, plain in zip(self._quad_e, self._var_idx[0], self._unique[0], self._p_src,
+                                                 self._p_w, self._p_dest, self._p_plain):
+            if plain and self._p_disjoint:
+                P[dest] = e.Q().ravel(order="F")[src]
+            elif plain:
+                P[dest] += e.Q().ravel(order="F")[src]
+            else:
+                P += np.bincount(dest, w * e.Q().ravel(order="F")[src], minlength=P.size)
+            _add(q, v, u, e.b())
             const += e.c()
-        for b, v in zip(self._lin, self._var_idx[1]):
-            e = b.evaluator()
-            np.add.at(q, v, e.a())
+        for e, v, u in zip(self._lin_e, self._var_idx[1], self._unique[1]):
+            _add(q, v, u, e.a())
             const += e.b()
-        A = np.zeros(self.A_pattern.nnz)
-        A[self._a_box] = 1.0
         lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
+        if self._one is not None:
+            A = self._read_one(lo, hi)
+        else:
+            A = self._read_all(lo, hi)
+        for e, rows, plain in zip(self._boxes_e, self._box_rows, self._box_plain):
+            if plain:
+                lo[rows] = np.maximum(lo[rows], e.lower_bound())
+                hi[rows] = np.minimum(hi[rows], e.upper_bound())
+            else:
+                np.maximum.at(lo, rows, e.lower_bound())
+                np.minimum.at(hi, rows, e.upper_bound())
+        return QpValues(P, q, const, A, lo, hi)
+
+    def _read_one(self, lo, hi) -> np.ndarray:
+        buf, gidx, n_box = self._one
+        e = self._cons_e[0]
+        D = e.GetDenseA()
+        if D.shape != self._a_dense[0][0]:
+            self._pattern_changed(0, e)
+        buf[:-1] = D.ravel(order="F")
+        A = buf[gidx]
+        if np.count_nonzero(A) - n_box != np.count_nonzero(D):
+            self._pattern_changed(0, e)
+        lo[:D.shape[0]], hi[:D.shape[0]] = e.lower_bound(), e.upper_bound()
+        return A
+
+    def _read_all(self, lo, hi) -> np.ndarray:
+        A = np.zeros(self._nnz[1])
+        A[self._a_box] = 1.0
         r0 = 0
-        for k, (b, dest) in enumerate(zip(self._cons, self._a_dest)):
-            e = b.evaluator()
-            S = e.get_sparse_A()
-            if _csc_key(S) != self._a_key[k]:
-                raise DimensionError(f"QpData: the sparsity pattern of linear constraint {k} "
-                                     f"({e.get_description() or type(e).__name__}) changed since it was read")
-            A += np.bincount(dest, S.data, minlength=A.size)
-            r1 = r0 + S.shape[0]
+        for k, (e, dest, dense) in enumerate(zip(self._cons_e, self._a_dest, self._a_dense)):
+            if dense is not None:
+                D = e.GetDenseA()
+                vals = D.ravel(order="F")[dense[1]]
+                if D.shape != dense[0] or np.count_nonzero(vals) != np.count_nonzero(D):
+                    self._pattern_changed(k, e)
+                A[dest] += vals
+            else:
+                S = e.get_sparse_A()
+                if _csc_key(S) != self._a_key[k]:
+                    self._pattern_changed(k, e)
+                A += np.bincount(dest, S.data, minlength=A.size)
+            r1 = r0 + self._a_key[k][0][0]
             lo[r0:r1], hi[r0:r1] = e.lower_bound(), e.upper_bound()
             r0 = r1
-        for b, rows in zip(self._boxes, self._box_rows):
-            e = b.evaluator()
-            np.maximum.at(lo, rows, e.lower_bound())
-            np.minimum.at(hi, rows, e.upper_bound())
-        return QpValues(P, q, const, A, lo, hi)
+        return A
+
+    @staticmethod
+    def _pattern_changed(k, e):
+        raise DimensionError(f"QpData: the sparsity pattern of linear constraint {k} "
+                             f"({e.get_description() or type(e).__name__}) changed since it was read")
 
     def hessian_outside_pattern(self) -> bool:
         """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``)."""
@@ -170,9 +237,21 @@ class QpData:
             Q = b.evaluator().Q()
             inside = np.zeros(Q.size, bool)
             inside[src] = True
-            if np.any(np.triu(Q).ravel()[~inside] != 0):
+            if np.any(np.triu(Q).ravel(order="F")[~inside] != 0):
                 return True
         return False
+
+
+def _distinct(a) -> bool:
+    """No entry of the non-negative integer array ``a`` repeats."""
+    return a.size == 0 or int(np.bincount(a).max()) <= 1
+
+
+def _add(q, v, unique: bool, values) -> None:
+    if unique:
+        q[v] += values
+    else:
+        np.add.at(q, v, values)
 
 
 def _csc_key(S) -> tuple:
@@ -187,9 +266,11 @@ def _pattern(rows, cols, m, n):
 
     r = np.concatenate(rows) if rows else np.zeros(0, int)
     c = np.concatenate(cols) if cols else np.zeros(0, int)
-    uniq = np.unique(c.astype(np.int64) * m + r)           # CSC order: by column, then row
-    M = scipy.sparse.csc_matrix((np.ones(uniq.size), (uniq % max(m, 1), uniq // max(m, 1))), shape=(m, n))
-    M.sort_indices()
+    key = np.sort(c.astype(np.int64) * m + r)              # CSC order: by column, then row
+    uniq = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
+    col = uniq // max(m, 1)
+    indptr = np.searchsorted(col, np.arange(n + 1))
+    M = scipy.sparse.csc_matrix((np.ones(uniq.size), (uniq % max(m, 1)).astype(np.int32), indptr), shape=(m, n))
     dest = [np.searchsorted(uniq, cc.astype(np.int64) * m + rr) for rr, cc in zip(rows, cols)]
     return M, dest
 
