@@ -1,59 +1,185 @@
-"""Benchmark of the ASLB walking planner: per-QP solve times, velocity tracking, drift, physics playback.
+"""Benchmark of the biped's QPs in the CLOSED loop on MultibodyPlant, Drake's OsqpSolver against the workspace.
 
-Runs the walk of 6.4 (u_B,ref = [0.1, 0, 0]) with the dissertation's future-phase horizon (N_n = 20),
-with ours (6) at the velocity level, and with ours plus the lateral capture margin and the attitude
-feedback (the walk study's settings), plays each back on MultibodyPlant, and writes
-``benchmarks/results/biped_qp.json`` with the issue's targets beside the measurements
-(every QP < 5 ms median; mean forward velocity within 20 % of the command). The force QP's CPU
-time (``qp_ms.force_cpu``) is reported beside its wall time, which on a shared machine includes
-waiting for a core.
+1. Walks ASLB on the plant (``drake_coop.systems.aslb_walk.walk_on_plant``, the walk study's
+   settings) for ``--steps`` steps with the QPs on the persistent OSQP workspace
+   (``drake_coop.biped.qp_backend``), recording every contact, swing and force QP call the closed
+   loop makes (its inputs and its live timing).
+2. Replays the recorded calls, in the loop's order, through fresh QP objects on both backends --
+   Drake's ``OsqpSolver`` (set up on every solve, primal warm start only: the path before) and the
+   workspace -- ``--repeats`` times, the backends interleaved so that both see the same load.
+   Every call's wall and thread-CPU time, OSQP's own time, the time reading the program and
+   updating the workspace, and the iterations are kept; the two backends' solutions are compared.
+3. Writes ``benchmarks/results/biped_qp.json``: per QP and backend the median and p95 of wall and
+   CPU time, where the p95 comes from (the slowest 5 % of the calls by horizon, iterations, time
+   waiting for a core, set-up and polishing), the largest difference between the backends'
+   solutions, the machine's load average, and the issue's targets beside the numbers
+   (force QP p95 <= 2 ms, contact and swing medians <= 1 ms).
 
-Run ``/tmp/venv/bin/python benchmarks/biped_qp.py [--steps 12] [--out FILE]``.
+Run ``PYTHONPATH=. python benchmarks/biped_qp.py [--steps 24] [--repeats 3] [--out FILE]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
 
+import numpy as np
+
+
+def _record(calls: list):
+    """Wrap the three QP classes' solve methods to record each call's inputs and live timing."""
+    from drake_coop.biped import contact_qp, force_qp, swing_qp
+
+    originals = {}
+
+    def wrap(cls, kind):
+        orig = cls.solve
+        originals[cls] = orig
+
+        def solve(self, *args, **kw):
+            out = orig(self, *args, **kw)
+            calls.append((kind, args, kw, list(self.timings[-(out.n_solves if kind == "contact" else 1):])))
+            return out
+
+        cls.solve = solve
+
+    wrap(force_qp.ForceQP, "force")
+    wrap(contact_qp.ContactQP, "contact")
+    wrap(swing_qp.SwingQP, "swing")
+    return originals
+
+
+def _restore(originals):
+    for cls, fn in originals.items():
+        cls.solve = fn
+
+
+def _fresh(settings, backend):
+    """New contact, swing and force QPs of a PhasePlanner with ``backend``."""
+    from dataclasses import replace
+
+    from drake_coop.biped.walking import PhasePlanner
+
+    pl = PhasePlanner(replace(settings, qp_backend=backend))
+    return {"contact": pl.cqp, "swing": pl.sqp, "force": pl.fqp}
+
+
+def _replay(calls, qps) -> dict:
+    """Solve the recorded calls in order; per kind the timings and the solutions."""
+    out = {k: {"timings": [], "solutions": []} for k in qps}
+    for kind, args, kw, _ in calls:
+        q = qps[kind]
+        n0 = len(q.timings)
+        res = q.solve(*args, **kw)
+        out[kind]["timings"].extend(q.timings[n0:])
+        if kind == "force":
+            out[kind]["solutions"].append(np.r_[res.F.ravel(), res.tau_C.ravel(), res.tau_S.ravel()])
+        elif kind == "contact":
+            out[kind]["solutions"].append(np.r_[res.next_foothold, res.n1])
+        else:
+            out[kind]["solutions"].append(res.control_points.ravel())
+    return out
+
+
+def _stats(timings) -> dict:
+    if not timings:
+        return {"n": 0}
+    wall = np.array([t.wall_ms for t in timings])
+    cpu = np.array([t.cpu_ms for t in timings])
+    return {"n": int(wall.size), "wall_median_ms": float(np.median(wall)), "wall_p95_ms": float(np.percentile(wall, 95)),
+            "cpu_median_ms": float(np.median(cpu)), "cpu_p95_ms": float(np.percentile(cpu, 95)),
+            "solver_median_ms": float(np.median([t.solver_ms for t in timings])),
+            "update_median_ms": float(np.median([t.update_ms for t in timings])),
+            "iterations_median": float(np.median([t.iterations for t in timings]))}
+
+
+def _tail(timings) -> dict:
+    """Where the slowest 5 % (by wall time) of the calls come from."""
+    if len(timings) < 20:
+        return {}
+    wall = np.array([t.wall_ms for t in timings])
+    cut = np.percentile(wall, 95)
+    slow = [t for t in timings if t.wall_ms >= cut]
+    rest = [t for t in timings if t.wall_ms < cut]
+
+    def share(ts, f):
+        return float(np.mean([f(t) for t in ts])) if ts else None
+
+    sizes = sorted({t.size for t in timings})
+    return {"p95_ms": float(cut),
+            "slow_calls": len(slow),
+            "slow_wait_share": share(slow, lambda t: max(t.wall_ms - t.cpu_ms, 0.0) / t.wall_ms),
+            "rest_wait_share": share(rest, lambda t: max(t.wall_ms - t.cpu_ms, 0.0) / t.wall_ms),
+            "slow_iterations_median": float(np.median([t.iterations for t in slow])),
+            "rest_iterations_median": float(np.median([t.iterations for t in rest])),
+            "slow_cpu_median_ms": float(np.median([t.cpu_ms for t in slow])),
+            "rest_cpu_median_ms": float(np.median([t.cpu_ms for t in rest])),
+            "slow_update_median_ms": float(np.median([t.update_ms for t in slow])),
+            "slow_share_by_size": {int(n): sum(t.size == n for t in slow) / len(slow) for n in sizes},
+            "all_share_by_size": {int(n): sum(t.size == n for t in timings) / len(timings) for n in sizes},
+            "cpu_p95_by_size_ms": {int(n): float(np.percentile([t.cpu_ms for t in timings if t.size == n], 95))
+                                   for n in sizes}}
+
 
 def main(argv=None) -> dict:
-    from drake_coop.biped.walking import WalkSettings, walk
     from drake_coop.report import dumps
-    from drake_coop.studies.walk import summarize
-    from drake_coop.systems.aslb import play_back
+    from drake_coop.studies.walk import WalkScenario, closed_loop_options, gait_command, planner_settings
+    from drake_coop.systems.aslb_walk import walk_on_plant
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument("--steps", type=int, default=24)
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "biped_qp.json"))
     args = ap.parse_args(argv)
-    runs = {}
-    variants = {"dissertation_horizon": dict(n_future=None),
-                "n_future_6_velocity_level": dict(n_future=6),
-                "ours": dict(n_future=6, capture_margin=0.04, attitude_tau=0.3)}
-    for name, kw in variants.items():
-        t0 = time.perf_counter()
-        log = walk(WalkSettings(steps=args.steps, **kw))
-        s = summarize(log, (0.1, 0, 0))
-        s["wall_s"] = time.perf_counter() - t0
-        if log.joint_rates:
-            ends = [ph["t0"] + ph["n1"] * 0.05 for ph in log.phases]
-            ph = play_back(log.t, log.joints, log.joint_rates, log.torques, phase_times=ends)
-            s["physics"] = {k: ph[k] for k in ("steps_walked", "fell", "fall_time", "mean_forward_velocity_mps",
-                                               "max_loop_closure_error_m")}
-        s["targets"] = {"qp_median_under_5ms": {k: (v["median"] is not None and v["median"] < 5.0)
-                                                for k, v in s["qp_ms"].items()},
-                        "velocity_within_20pct": abs(s["mean_forward_velocity_mps"] - 0.1) <= 0.02}
-        runs[name] = s
+    sc = WalkScenario()
+    settings = planner_settings(sc.planner, steps=args.steps)
+    load0 = os.getloadavg()
+    calls: list = []
+    originals = _record(calls)
+    t0 = time.perf_counter()
+    try:
+        live = walk_on_plant(settings, closed_loop_options(sc), command=gait_command(sc))
+    finally:
+        _restore(originals)
+    loop_s = time.perf_counter() - t0
+    live_t = {k: [t for kind, _, _, ts in calls if kind == k for t in ts] for k in ("contact", "swing", "force")}
+    reps = {"drake": [], "workspace": []}
+    for _ in range(args.repeats):
+        for backend in ("drake", "workspace"):
+            reps[backend].append(_replay(calls, _fresh(settings, backend)))
+    qps = {}
+    for kind in ("contact", "swing", "force"):
+        entry = {"live_closed_loop_workspace": _stats(live_t[kind])}
+        for backend, runs in reps.items():
+            ts = [t for r in runs for t in r[kind]["timings"]]
+            entry[backend] = {**_stats(ts), "tail": _tail(ts)}
+        a = reps["drake"][0][kind]["solutions"]
+        b = reps["workspace"][0][kind]["solutions"]
+        entry["max_solution_difference"] = float(max((np.max(np.abs(x - y)) for x, y in zip(a, b)), default=0.0))
+        qps[kind] = entry
+    per_plan = [sum(t.wall_ms for t in ts) for kind, _, _, ts in calls if kind == "contact"]
+    qps["contact"]["workspace_per_plan_wall_median_ms"] = float(np.median(per_plan)) if per_plan else None
+    w = {k: qps[k]["workspace"] for k in ("contact", "swing", "force")}
     doc = {"benchmark": "biped_qp", "python": platform.python_version(), "machine": platform.machine(),
-           "runs": runs}
+           "cpus": os.cpu_count(), "load_average_start": list(load0), "load_average_end": list(os.getloadavg()),
+           "steps": args.steps, "repeats": args.repeats, "closed_loop_wall_s": loop_s,
+           "closed_loop": {k: live[k] for k in ("steps_walked", "fell", "forward_velocity_second_half_mps",
+                                                "heading_error_deg", "lateral_drift_m_per_step")},
+           "calls": {k: sum(kind == k for kind, _, _, _ in calls) for k in ("contact", "swing", "force")},
+           "qp": qps,
+           "targets": {"force_p95_wall_le_2ms": w["force"]["wall_p95_ms"] <= 2.0,
+                       "force_p95_cpu_le_2ms": w["force"]["cpu_p95_ms"] <= 2.0,
+                       "contact_median_wall_le_1ms": w["contact"]["wall_median_ms"] <= 1.0,
+                       "swing_median_wall_le_1ms": w["swing"]["wall_median_ms"] <= 1.0}}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(dumps(doc), encoding="utf-8")
-    print(json.dumps({k: {"v": v["mean_forward_velocity_mps"], "steps": v["steps_planned"], "qp": v["qp_ms"],
-                          "physics": v.get("physics")} for k, v in runs.items()}, indent=1, default=str))
+    short = {k: {b: {m: round(v[b][m], 3) for m in ("wall_median_ms", "wall_p95_ms", "cpu_median_ms", "cpu_p95_ms")}
+                 for b in ("drake", "workspace")} for k, v in qps.items()}
+    print(json.dumps({"load": doc["load_average_start"], "qp": short, "targets": doc["targets"]}, indent=1))
     return doc
 
 

@@ -246,20 +246,24 @@ def _add_study_commands(sub) -> None:
     """One subcommand per registered study with a ``command`` path: ``drake-coop dock proximity``."""
     from drake_coop.scenario import studies, study_info
 
+    infos = [study_info(name) for name in studies()]
+    leaves = {i.command[0]: i for i in infos if len(i.command) == 1}     # a head that is a study itself
+    heads: dict = {}
     groups: dict = {}
-    for name in studies():
-        info = study_info(name)
+    for info in infos:
         if not info.command:
             continue
         head, *rest = info.command
+        if head not in heads:
+            heads[head] = sub.add_parser(head, help=leaves[head].summary if head in leaves else f"{head} studies")
         if not rest:
-            s = sub.add_parser(head, help=info.summary)
+            s = heads[head]
         else:
-            if head not in groups:
-                g = sub.add_parser(head, help=f"{head} studies")
-                groups[head] = g.add_subparsers(dest="case", metavar="CASE")
-                groups[head].required = True
+            if head not in groups:   # ``walk`` and ``walk sweep``: the case is optional under a study
+                groups[head] = heads[head].add_subparsers(dest="case", metavar="CASE")
+                groups[head].required = head not in leaves
             s = groups[head].add_parser(rest[0], help=info.summary)
+        name = info.name
         s.add_argument("--out", metavar="DIR", help=f"results folder (default: results/{name})")
         s.add_argument("--scenario", metavar="FILE", help="scenario YAML (default: the bundled one)")
         for opt in info.options:

@@ -9,7 +9,7 @@ from drake_coop.biped.agents import agent_terms
 from drake_coop.biped.dynamics import AslbDynamics, base_configuration
 from drake_coop.plants.aslb import JOINTS
 from drake_coop.systems.aslb import R_WI, make_aslb_plant, set_aslb_state
-from drake_coop.systems.aslb_walk import ClosedLoopOptions, level_frame, measure_state, walk_on_plant
+from drake_coop.systems.aslb_walk import ClosedLoopOptions, Push, level_frame, measure_state, walk_on_plant
 
 
 def _static_drift(tau_R, F_B, q):
@@ -106,3 +106,21 @@ def test_closed_loop_walks_three_steps_level_with_closed_loops():
     assert r["joint_tracking_error_rad"]["rms"] < 0.1
     assert r["force_qp"]["replans"] > 0 and r["force_qp"]["failures"] == 0
     assert r["t"][-1] == pytest.approx(sum(r["n1_per_step"]) * s.dt, abs=0.011)
+
+
+def test_closed_loop_recovers_a_lateral_push_with_replanned_footholds():
+    """A 1.5 N s lateral push at the base in the stance of step 3 (0.25 m/s): the footholds replanned
+    every dt from the measured state catch it (six steps, no fall); with the footholds fixed at the
+    phase start the planner runs out of the leg's workspace before the sixth step."""
+    from drake_coop.biped.heading import GaitCommand
+    from drake_coop.biped.walking import WalkSettings
+
+    s = WalkSettings(steps=6, n_future=5, capture_margin=0.04, attitude_tau=0.3, lipm_discretization="exact",
+                     lipm_friction=True, recovery_min=2)
+    push = (Push(3, (0.0, 0.0, 1.5)),)
+    r = walk_on_plant(s, ClosedLoopOptions(pushes=push), command=GaitCommand(0.1))
+    assert not r["fell"] and r["steps_walked"] == 6 and not r["planner_stopped"]
+    assert r["foothold_qp"]["replans"] > 0          # (an infeasible replan keeps the previous foothold)
+    assert r["pushes"] == [{"step": 3, "impulse_N_s": [0.0, 0.0, 1.5], "duration_s": 0.1}]
+    fixed = walk_on_plant(s, ClosedLoopOptions(pushes=push, foothold_replan=False), command=GaitCommand(0.1))
+    assert fixed["fell"] or fixed["steps_walked"] < 6

@@ -25,7 +25,9 @@ def test_walk_study_results_keys(tmp_path):
     # the closed loop walks the two steps; its diagnostics and the open-loop playback are reported
     assert doc["physics"]["steps_walked"] == 2 and doc["physics"]["fell"] is False
     for key in ("max_tilt_deg", "base_height_range_m", "max_foot_slip_m", "joint_tracking_error_rad",
-                "stance_unloaded_fraction", "swing_loaded_fraction", "forward_velocity_second_half_mps"):
+                "stance_unloaded_fraction", "swing_loaded_fraction", "forward_velocity_second_half_mps",
+                "heading_error_deg", "lateral_drift_m_per_step", "max_friction_ratio", "force_qp"):
         assert key in doc["physics"]
+    assert doc["physics"]["force_qp"]["replans"] > 0 and doc["physics"]["force_qp"]["failures"] == 0
     assert set(doc["physics_open_loop"]) >= {"steps_walked", "fell", "mean_forward_velocity_mps"}
-    assert (tmp_path / "index.html").is_file() and list(tmp_path.glob("*.png"))
+    assert (tmp_path / "index.html").is_file() and (tmp_path / "physics_closed_loop.png").is_file()

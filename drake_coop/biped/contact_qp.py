@@ -149,7 +149,7 @@ class ContactQP:
         self.n_n = n_n
         self.q_s, self.q_p, self.second_term = q_s, q_p, second_term
         self.bounds = {k: (np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in bounds.items()}
-        self.recovery_min = None if recovery_min is None else max(1, int(recovery_min))
+        self.recovery_min = None if recovery_min is None else max(2, int(recovery_min))
         if friction is not None:
             from drake_coop.biped.force_qp import FRICTION_SCALE
 
@@ -208,7 +208,7 @@ class ContactQP:
 
         ``n1``: a fixed first-phase horizon (ours: the rest of a phase under way, replanned from the
         state measured during it; phase 1's bounds are then not checked, it is under way). If no
-        horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one is taken
+        horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one (>= 2) is taken
         (``ContactPlan.n1 < n_min`` tells).
 
         Raises
@@ -270,7 +270,7 @@ class ContactQP:
         else:
             search(range(self.n_min, self.n_max + 1), True)
         if best is None:   # fall back to the longest feasible phase shorter than n_min
-            for n1 in range(self.n_min - 1, 0, -1):
+            for n1 in range(self.n_min - 1, 1, -1):      # >= 2: a swing needs 3 samples
                 search([n1], False)
                 if best is not None:
                     break
@@ -292,7 +292,7 @@ class ContactQP:
                 self.cap.evaluator().set_bounds(lo_c, hi_c)
         solve_ms = 1e3 * (time.perf_counter() - t0)
         if best is None:
-            raise InfeasibleError(f"ContactQP: no feasible first-phase horizon in [1, {self.n_max}] "
+            raise InfeasibleError(f"ContactQP: no feasible first-phase horizon in [2, {self.n_max}] "
                                   f"from x0 = {np.round(x0, 4)} (leg {contact_leg})")
         total, n1, z, traj1 = best
         phases = [traj1] + [np.array([self.powers[k] @ z[4 * p:4 * p + 4] for k in range(self.n_n)])

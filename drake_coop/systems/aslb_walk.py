@@ -255,7 +255,9 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
             stopped = f"phase {step + 1}: {exc}"
             break
         stats["plan_ms"].append(1e3 * (time.perf_counter() - t0))
-        stats["phases"].append({"t0": t, "contact": contact, "n1": plan.n1, "yaw": yaw,
+        x0 = np.r_[d[0], d[2], -v[0], -v[2]] if o.replan_phase else None
+        stats["phases"].append({"t0": t, "contact": contact, "n1": plan.n1, "yaw": yaw, "lipm_state": x0,
+                                "lipm_predicted_end": None if x0 is None else planner.cqp.powers[plan.n1] @ x0,
                                 "foothold": plan.cplan.next_foothold.copy(),
                                 "u_ref": None if ref is None else ref.u_body.copy(),
                                 "cross_track_m": None if ref is None else ref.cross_track_m,

@@ -1,0 +1,111 @@
+"""The biped's QPs on the persistent OSQP workspace against Drake's OsqpSolver, and the contact QP's additions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from drake_coop.biped.contact_qp import ContactQP, lipm_matrices
+from drake_coop.biped.force_qp import FRICTION_SCALE, ForceQP
+from drake_coop.biped.swing_qp import SwingQP
+from drake_coop.biped.walking import PhasePlanner, WalkSettings
+from drake_coop.errors import InfeasibleError
+
+W0 = np.sqrt(9.81 / 0.33)
+BOUNDS = {"R": (np.array([-0.1, 0.0]), np.array([0.1, 0.25])), "L": (np.array([-0.1, -0.25]), np.array([0.1, 0.0]))}
+
+
+def _cqp(**kw):
+    return ContactQP(W0, 0.05, 20, 4, 5.0, 2.0, BOUNDS, n_min=5, n_future=5, capture_margin=0.04, **kw)
+
+
+def test_exact_lipm_transition_is_the_matrix_exponential():
+    A, Phi = lipm_matrices(W0, 0.05, "exact")
+    np.testing.assert_allclose(Phi, expm(0.05 * A), atol=1e-13)
+    A, Phi = lipm_matrices(W0, 0.05, "euler")
+    np.testing.assert_allclose(Phi, np.eye(4) + 0.05 * A)
+    with pytest.raises(ValueError, match="discretization"):
+        lipm_matrices(W0, 0.05, "rk4")
+
+
+def test_friction_box_keeps_every_planned_contact_point_inside_the_pyramid():
+    """With mu = 0.5 every planned foot (relative to the CoM) is within 0.707 mu h on each axis: the
+    contact force of the pendulum then meets (6.55)."""
+    mu, h = 0.5, 9.81 / W0 ** 2
+    q = _cqp(friction=mu)
+    plan = q.solve([0.01, 0.066, -0.1, 0.2], "R", [0.1, 0.0])
+    c = FRICTION_SCALE * mu * h
+    for ph in plan.phases[1:]:
+        assert np.all(np.abs(ph[:, 0:2]) <= c + 1e-6)
+    wide = _cqp().solve([0.01, 0.066, -0.1, 0.2], "R", [0.1, 0.0])
+    assert max(np.abs(ph[:, 0:2]).max() for ph in wide.phases[1:]) > c      # the box is active here
+
+
+def test_recovery_phase_when_the_measured_state_leaves_the_box():
+    """A measured foot outside its box: without recovery the contact QP fails, with it a short step is taken."""
+    x0 = [-0.13, 0.08, -0.4, -0.1]          # the foot far behind the CoM after a forward push
+    with pytest.raises(InfeasibleError):
+        _cqp().solve(x0, "R", [0.1, 0.0])
+    plan = _cqp(recovery_min=2).solve(x0, "R", [0.1, 0.0])
+    assert plan.relaxed and 2 <= plan.n1 <= 5
+    assert plan.next_foothold[0] > 0.0        # the next foot lands ahead of the CoM
+
+
+def test_fixed_first_phase_replans_the_foothold():
+    q = _cqp()
+    full = q.solve([0.012, 0.1, -0.11, -0.3], "R", [0.1, 0.0])
+    fixed = q.solve([0.012, 0.1, -0.11, -0.3], "R", [0.1, 0.0], n1=full.n1)
+    np.testing.assert_allclose(fixed.next_foothold, full.next_foothold, atol=1e-6)
+    faster = q.solve([0.012, 0.1, -0.2, -0.3], "R", [0.1, 0.0], n1=full.n1)
+    assert faster.next_foothold[0] > fixed.next_foothold[0]     # a faster CoM: the foot lands further ahead
+
+
+def _plan(backend):
+    s = WalkSettings(steps=2, n_future=5, capture_margin=0.04, attitude_tau=0.3, qp_backend=backend)
+    pl = PhasePlanner(s)
+    th = {leg: pl.th0[leg].copy() for leg in "RL"}
+    return pl, pl.plan("R", th, np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3))
+
+
+def test_workspace_and_drake_backends_give_the_same_plans():
+    """Same contact plan, swing curve and force plan (polished) on both backends; the workspace
+    keeps one workspace per horizon and warm-starts a repeated solve."""
+    pa, a = _plan("drake")
+    pb, b = _plan("workspace")
+    assert a.n1 == b.n1
+    np.testing.assert_allclose(a.cplan.next_foothold, b.cplan.next_foothold, atol=1e-6)
+    np.testing.assert_allclose(a.splan.control_points, b.splan.control_points, atol=1e-6)
+    for name in ("F", "tau_C", "tau_S", "x_B"):
+        np.testing.assert_allclose(getattr(a.fplan, name), getattr(b.fplan, name), atol=1e-6)
+    assert b.fplan.dynamics_residual < 1e-8
+    again = pb.fqp.solve(b.terms, b.nominal, np.array([0.1, 0.0]), b.omega_ref, slot="R")
+    assert again.iterations < pb.fqp.timings[0].iterations or again.iterations <= 25
+    np.testing.assert_allclose(again.F, b.fplan.F, atol=1e-6)
+
+
+def test_force_qp_patterns_survive_a_state_with_new_nonzeros():
+    """From rest (zero Coriolis terms) to a moving state: the workspace's fixed sparsity patterns hold
+    (Drake would drop the zeros of the first matrices and the pattern would change)."""
+    pl, plan = _plan("workspace")
+    q = ForceQP(0.05, 0.7, backend="workspace")
+    q.solve(plan.terms, plan.nominal, np.array([0.1, 0.0]), slot="R")
+    th = {leg: pl.th0[leg].copy() for leg in "RL"}
+    moving = pl.plan("R", th, np.array([0.1, 0.01, -0.05]), np.array([0.05, -0.1, 0.02]), np.zeros(3), np.eye(3))
+    r = q.solve(moving.terms, moving.nominal, np.array([0.1, 0.0]), slot="R")
+    ref = ForceQP(0.05, 0.7, backend="drake").solve(moving.terms, moving.nominal, np.array([0.1, 0.0]))
+    np.testing.assert_allclose(r.F, ref.F, atol=1e-6)
+
+
+def test_swing_qp_backends_agree_and_record_timings():
+    for backend in ("workspace", "drake"):
+        qp = SwingQP(6, 0.05, backend=backend)
+        p = qp.solve([0.0, -0.33, 0.15], [0.05, -0.33, 0.12], 6, [-0.2, -0.33, 0.0], [0.2, -0.23, 0.3])
+        assert len(qp.timings) == 1 and qp.timings[0].size == 6
+        if backend == "workspace":
+            ctrl = p.control_points
+        else:
+            np.testing.assert_allclose(p.control_points, ctrl, atol=1e-6)
+    with pytest.raises(ValueError, match="backend"):
+        SwingQP(6, 0.05, backend="gurobi").solve([0.0, -0.33, 0.15], [0.05, -0.33, 0.12], 6,
+                                                 [-0.2, -0.33, 0.0], [0.2, -0.23, 0.3])
