@@ -31,11 +31,18 @@ reduced variables ``z_k = [x_B, theta_C_dot, theta_S_dot]`` (k >= 1), ``x_k = T 
 cooperation constraints hold by construction (``ForcePlan.cooperation_residual`` is exactly 0), the
 dynamics, contact and friction rows are the same rows with ``x_k`` substituted, and the cost is the
 full cost restricted to the map (165 variables, 185 rows at N = 6; the tests check that both forms
-give the same solution). OSQP: eps 1e-5 with polishing (the polished solution meets the
-dynamics to round-off; the tests check the residual) and the rho update every 25 iterations
-(OSQP's default times it by the setup time, which on a loaded machine changes the iteration
-count). Drake's OsqpSolver sets OSQP up anew in every ``Solve`` (0.3 ms of ~1.2 ms at N = 6,
-polishing another 0.3 ms); a warm start from the nominal trajectory did not reduce the iterations.
+give the same solution).
+
+Solving (:mod:`drake_coop.biped.qp_backend`). Every kind of row is one binding over all steps (the
+dynamics, the contact, the friction pyramid, the swing boxes), the Hessian (fixed per N, no
+state-input terms) one cost on the states and one per step on the inputs, and the updated
+matrices keep a fixed sparsity pattern. By default the QP runs on a persistent OSQP workspace per N
+and stance leg, warm-started from the previous dt's solution moved one step on; OSQP: eps 1e-3
+with polishing (the polished solution is the active-set solution: the same as at eps 1e-5, to
+round-off, on every call of a recorded closed loop; should polishing fail, ADMM continues at 1e-4
+and 1e-5 and polishes again) and the rho update every 25 iterations (OSQP's default times it by
+the setup time, which on a loaded machine changes the iteration count). At eps 1e-5 the phase's
+first solve (N = 6, from the LIPM's nominal) took up to 400 iterations and set the p95.
 """
 
 from __future__ import annotations
@@ -52,7 +59,8 @@ __all__ = ["ForceQP", "ForcePlan", "ForceWeights", "friction_margin", "FRICTION_
 FRICTION_SCALE = 0.707
 
 #: OSQP settings of the force QP
-OSQP_OPTIONS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "polishing": 1, "adaptive_rho_interval": 25, "max_iter": 40000}
+OSQP_OPTIONS = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": 1, "polish_retries": 2, "adaptive_rho_interval": 25,
+                "max_iter": 40000}
 
 #: x_k (24) = _T z_k with z_k = [x_B (6), theta_C_dot (3), theta_S_dot (3)]: the base parts of x_C, x_S are x_B
 _T = np.zeros((24, 12))
@@ -117,12 +125,12 @@ class _Ones:
         return _Ones(9)
 
 
-def _on_pattern(A: np.ndarray, mask):
-    """``A`` as a CSC matrix on the fixed pattern ``mask`` (row, column index arrays), zeros stored."""
+def _on_pattern(values: np.ndarray, pattern):
+    """A CSC matrix of ``values`` on the fixed ``pattern`` ``(rows, columns, shape)``, zeros stored."""
     import scipy.sparse as sp
 
-    r, c = mask
-    return sp.csc_matrix((A[r, c], (r, c)), shape=A.shape)
+    r, c, shape = pattern
+    return sp.csc_matrix((values, (r, c)), shape=shape)
 
 
 class ForceQP:
@@ -145,6 +153,10 @@ class ForceQP:
     backend : {"workspace", "drake"}
         A persistent OSQP workspace per horizon and warm-start slot (default), or Drake's
         OsqpSolver set up on every solve (:mod:`drake_coop.biped.qp_backend`).
+    warm_start : {"shift", "slot"}
+        Workspace backend: start from the last solution moved one step on when the last solve was
+        the next-longer horizon of the same slot (the previous dt of the phase), else from the
+        slot's last solution ("slot": always the slot's last solution).
 
     Attributes
     ----------
@@ -153,7 +165,8 @@ class ForceQP:
     """
 
     def __init__(self, dt: float, mu: float, weights: ForceWeights | None = None, fix_swing: bool = True,
-                 eliminate: bool = True, osqp_options: dict | None = None, backend: str = "workspace"):
+                 eliminate: bool = True, osqp_options: dict | None = None, backend: str = "workspace",
+                 warm_start: str = "shift"):
         self.dt, self.mu, self.fix_swing, self.eliminate = dt, mu, fix_swing, bool(eliminate)
         self.w = ForceWeights() if weights is None else weights
         w = self.w
@@ -163,6 +176,10 @@ class ForceQP:
         self._progs = {}
         self.backend = backend
         self.timings = []
+        if warm_start not in ("shift", "slot"):
+            raise ValueError(f"ForceQP: warm_start must be 'shift' or 'slot', got {warm_start!r}")
+        self.warm = warm_start
+        self._last = None
 
     # full variables of step k: x_B 0:6, x_C 6:15, x_S 15:24 | (k < N) W_C 24:30, W_S 30:36, F 36:39, tau_C 39:42,
     # tau_S 42:45. Eliminated: z_k = [x_B, theta_C_dot, theta_S_dot] for k >= 1, x_k = _T z_k, x_0 given.
@@ -181,10 +198,13 @@ class ForceQP:
         prog = MathematicalProgram()
         Z = {k: prog.NewContinuousVariables(nzs, f"z{k}") for k in range(k0, n)}
         U = [prog.NewContinuousVariables(21, f"u{k}") for k in range(n - 1)]
-        dyn = []
-        for k in range(n - 1):
-            v = np.concatenate(([Z[k]] if k in Z else []) + [Z[k + 1], U[k]])
-            dyn.append(prog.AddLinearEqualityConstraint(np.zeros((24, v.size)), np.zeros(24), v))
+        allv = np.concatenate([Z[k] for k in range(k0, n)] + U)
+        nu_all = 21 * (n - 1)
+        nr = nzs * (n - k0) + nu_all
+        zoff = {k: nzs * (k - k0) for k in Z}
+        uoff = [nzs * (n - k0) + 21 * k for k in range(n - 1)]
+        # one binding per kind over all steps (the workspace reads each binding on every solve)
+        dyn = prog.AddLinearEqualityConstraint(np.zeros((24 * (n - 1), nr)), np.zeros(24 * (n - 1)), allv)
         init = None
         if not elim:
             coop = np.hstack([np.vstack([np.eye(6), np.eye(6)]),
@@ -192,41 +212,72 @@ class ForceQP:
             for k in range(n):
                 prog.AddLinearEqualityConstraint(coop, np.zeros(12), Z[k])
             init = prog.AddBoundingBoxConstraint(np.zeros(24), np.zeros(24), Z[0])
-        contact = {k: prog.AddLinearEqualityConstraint(np.zeros((3, 9)), np.zeros(3), Z[k][cidx]) for k in Z}
+        csteps = sorted(Z)
+        ccols = np.concatenate([zoff[k] + np.arange(cidx.start, cidx.stop) for k in csteps])
+        contact = prog.AddLinearEqualityConstraint(np.zeros((3 * len(csteps), ccols.size)), np.zeros(3 * len(csteps)),
+                                                   allv[ccols])
         c = FRICTION_SCALE * self.mu
         Af = np.array([[1, -c, 0], [-1, -c, 0], [0, -c, 1], [0, -c, -1], [1, -2 * c, 1], [-1, -2 * c, -1],
                        [0, -1, 0]], float)
-        for k in range(n - 1):
-            prog.AddLinearConstraint(Af, -np.inf * np.ones(7), np.zeros(7), U[k][12:15])
-        swing = {k: prog.AddBoundingBoxConstraint(np.zeros(3), np.zeros(3), Z[k][sidx]) for k in range(1, n)}
+        prog.AddLinearConstraint(np.kron(np.eye(n - 1), Af), -np.inf * np.ones(7 * (n - 1)), np.zeros(7 * (n - 1)),
+                                 np.concatenate([U[k][12:15] for k in range(n - 1)]))
+        swing = prog.AddBoundingBoxConstraint(np.zeros(3 * (n - 1)), np.zeros(3 * (n - 1)),
+                                              np.concatenate([Z[k][sidx] for k in range(1, n)]))
         # reduced -> full map y = P r + c(x_0); the cost is the full one of (6.57) restricted to it
-        nx, nu = 24 * n, 21 * (n - 1)
-        nr = nzs * (n - k0) + nu
+        nx, nu = 24 * n, nu_all
         P = np.zeros((nx + nu, nr))
         for i, k in enumerate(range(k0, n)):
             P[24 * k:24 * k + 24, nzs * i:nzs * i + nzs] = T
         P[nx:, nzs * (n - k0):] = np.eye(nu)
         H = self._hessian(n)
-        allv = np.concatenate([Z[k] for k in range(k0, n)] + U)
-        cost = prog.AddQuadraticCost(P.T @ H @ P, np.zeros(nr), allv, is_convex=True)
+        Hr = P.T @ H @ P
+        # the Hessian has no state-input terms: one cost on the states, one per step on its inputs
+        # (Drake stores a cost's Hessian dense and the workspace reads it on every solve)
+        nzv = nzs * (n - k0)
+        if np.any(Hr[:nzv, nzv:]):
+            raise AssertionError("ForceQP: the reduced Hessian couples states and inputs")   # pragma: no cover
+        blocks_c = [(slice(0, nzv), prog.AddQuadraticCost(Hr[:nzv, :nzv], np.zeros(nzv), allv[:nzv], is_convex=True))]
+        for k in range(n - 1):
+            sl = slice(nzv + 21 * k, nzv + 21 * k + 21)
+            blocks_c.append((sl, prog.AddQuadraticCost(Hr[sl, sl], np.zeros(21), allv[sl], is_convex=True)))
+        cost = blocks_c
         # fixed sparsity patterns of the updated constraint matrices (explicit zeros kept): the
         # structural nonzeros of the agents' blocks, whatever the values at a state (zero
         # velocities zero the Coriolis terms, theta_0 = 0 zeros Jacobian entries)
         ones = _Ones()
         A1 = np.abs(self._blocks(ones, ones.leg(), ones.leg())[0]) > 0
         T1 = np.abs(T) > 0
-        dyn_mask = {}
+        dyn_local, rows, cols = [], [], []
         for k in range(n - 1):
             Ab = [(A1[:, 24:48].astype(float) @ T1) > 0, A1[:, 48:]]
+            colmap = [zoff[k + 1] + np.arange(nzs), uoff[k] + np.arange(21)]
             if k >= k0:
                 Ab.insert(0, (A1[:, :24].astype(float) @ T1) > 0)
-            dyn_mask[k] = np.nonzero(np.hstack(Ab))
-        e = dict(prog=prog, dyn=dyn, contact=contact, init=init, swing=swing, cost=cost, Hr=P.T @ H @ P, P=P,
-                 dyn_mask=dyn_mask, contact_mask=np.nonzero(np.ones((3, 9))),
+                colmap.insert(0, zoff[k] + np.arange(nzs))
+            r, cc = np.nonzero(np.hstack(Ab))
+            dyn_local.append((r, cc))
+            rows.append(24 * k + r), cols.append(np.concatenate(colmap)[cc])
+        dyn_pattern = (np.concatenate(rows), np.concatenate(cols), (24 * (n - 1), nr))
+        cr, cc = np.nonzero(np.ones((3, 9)))
+        contact_pattern = (np.concatenate([3 * i + cr for i in range(len(csteps))]),
+                           np.concatenate([9 * i + cc for i in range(len(csteps))]), (3 * len(csteps), ccols.size))
+        e = dict(prog=prog, dyn=dyn, contact=contact, init=init, swing=swing, cost=cost, Hr=Hr, P=P,
+                 dyn_local=dyn_local, dyn_pattern=dyn_pattern, contact_pattern=contact_pattern, csteps=csteps,
+                 cmask=(cr, cc),
                  PtH0=P.T @ H[:, :24], allv=allv, nx=nx, nu=nu, T=T, k0=k0,
                  qp=QpSolver(prog, allv, self.osqp_options, self.backend, n))
         self._progs[n] = e
         return e
+
+    def _shifted_start(self, n: int, slot):
+        """The last solution moved one step on (its steps 2.. as steps 1..), when the last solve was the
+        horizon n + 1 of the same slot (the next dt of a phase); else None."""
+        if self._last is None or self._last[0] != n + 1 or self._last[1] != slot or not self.eliminate:
+            return None
+        old = self._last[2]
+        nz, nu = 12, 21
+        z_old, u_old = old[:nz * n].reshape(n, nz), old[nz * n:].reshape(n, nu)       # old: n z-blocks, n u-blocks
+        return np.r_[z_old[1:].ravel(), u_old[1:].ravel()]
 
     def _hessian(self, n: int) -> np.ndarray:
         """Hessian of (6.57)-(6.60) and our regularization over the full variables of horizon n."""
@@ -301,20 +352,24 @@ class ForceQP:
         e = self._program(n)
         T, k0 = e["T"], e["k0"]
         blocks = [self._blocks(*terms[k]) for k in range(n - 1)]
+        vals, rhs = [], []
         for k, (A, b) in enumerate(blocks):
             Ab = [A[:, 24:48] @ T, A[:, 48:]]
             if k >= k0:
                 Ab.insert(0, A[:, :24] @ T)
             else:
                 b = b - A[:, :24] @ x0[0]              # x_0 is the measured state
-            e["dyn"][k].evaluator().UpdateCoefficients(_on_pattern(np.hstack(Ab), e["dyn_mask"][k]), b)
-        for k, con in e["contact"].items():
-            con.evaluator().UpdateCoefficients(_on_pattern(terms[k][1].Jc, e["contact_mask"]), np.zeros(3))
+            r, c = e["dyn_local"][k]
+            vals.append(np.hstack(Ab)[r, c]), rhs.append(b)
+        e["dyn"].evaluator().UpdateCoefficients(_on_pattern(np.concatenate(vals), e["dyn_pattern"]), np.concatenate(rhs))
+        cr, cc = e["cmask"]
+        cvals = np.concatenate([terms[k][1].Jc[cr, cc] for k in e["csteps"]])
+        e["contact"].evaluator().UpdateCoefficients(_on_pattern(cvals, e["contact_pattern"]),
+                                                   np.zeros(3 * len(e["csteps"])))
         if e["init"] is not None:
             e["init"].evaluator().set_bounds(x0[0], x0[0])
-        for k, con in e["swing"].items():
-            con.evaluator().set_bounds(*((x0[k, 21:24], x0[k, 21:24]) if self.fix_swing else
-                                         (-np.inf * np.ones(3), np.inf * np.ones(3))))
+        sw = np.concatenate([x0[k, 21:24] for k in range(1, n)])
+        e["swing"].evaluator().set_bounds(*((sw, sw) if self.fix_swing else (-np.inf * np.ones(sw.size), np.inf * np.ones(sw.size))))
         u0 = self.nominal_inputs(blocks, x0)
         w = self.w
         lin = np.zeros(e["nx"] + e["nu"])
@@ -327,8 +382,11 @@ class ForceQP:
             lin[o + 21:o + 24] -= 2 * w.q_swing * x0[k, 21:24]
         lin[e["nx"]:] -= 2 * w.q_force * u0.ravel()
         lr = e["P"].T @ lin + (e["PtH0"] @ x0[0] if k0 else 0.0)
-        e["cost"].evaluator().UpdateCoefficients(e["Hr"], lr, 0.0, True)
-        r = e["qp"].solve(slot, self.timings)
+        for sl, cost in e["cost"]:
+            cost.evaluator().UpdateCoefficients(e["Hr"][sl, sl], lr[sl], 0.0, True)
+        x_start = self._shifted_start(n, slot) if self.warm == "shift" else None
+        r = e["qp"].solve(slot, self.timings, x0=x_start)
+        self._last = (n, slot, r.x.copy())
         if not r.success:
             raise InfeasibleError(f"ForceQP: {r.status} (N = {n})", status=r.status)
         y = e["P"] @ r.x

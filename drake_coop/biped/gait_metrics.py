@@ -7,7 +7,10 @@ returns a :class:`GaitMetrics`. Definitions (F_I: x forward, y up, z to the righ
 - ``velocity_second_half_mps``: base displacement along the reference heading ``h(psi_ref)``
   over the second half of the time walked, divided by that time (for a straight walk: the mean
   F_I x velocity; on a circle: the speed along it);
-- ``heading_error_deg``: the largest ``|psi - psi_ref|`` over the walk (after ``settle_s``);
+- ``heading_error_deg``: the largest ``|psi - psi_ref|`` over the walk; ``heading_error_after_start_deg``
+  the same after ``start_s`` (the dissertation's initial posture puts the CoM 6.6 cm inside the
+  first stance foot and 23.6 cm from the other: the first steps' sway yaws the body by up to
+  ~6 deg at kp = 60 before the yaw servo brings it back);
 - ``lateral_drift_m_per_step``: change of the cross-track error of the base from the reference
   path over the second half of the walk, per step walked in it (the start-up transient, where the
   dissertation's initial posture puts the CoM 9 cm beside the feet's centre line, is excluded;
@@ -51,6 +54,8 @@ class GaitMetrics:
         Along the reference heading, over the whole walk and over its second half.
     heading_error_deg, final_heading_error_deg : float
         Largest and last ``|psi - psi_ref|``.
+    heading_error_after_start_deg : float
+        Largest ``|psi - psi_ref|`` after ``start_s``.
     lateral_drift_m_per_step : float
     max_cross_track_m : float
         Largest distance of the base from the reference path.
@@ -70,6 +75,7 @@ class GaitMetrics:
     max_cross_track_m: float
     max_foot_slip_m: float | None
     mean_yaw_rate_radps: float
+    heading_error_after_start_deg: float = 0.0
 
 
 def foot_slip(normal_force: dict, feet: dict, weight: float) -> float:
@@ -97,7 +103,7 @@ def foot_slip(normal_force: dict, feet: dict, weight: float) -> float:
 
 
 def gait_metrics(t, base_position, yaw, psi_ref, cross_track, steps_walked: int, normal_force=None, feet=None,
-                 weight: float | None = None, settle_s: float = 0.0) -> GaitMetrics:
+                 weight: float | None = None, start_s: float = 1.0) -> GaitMetrics:
     """The :class:`GaitMetrics` of logged samples.
 
     Parameters
@@ -115,8 +121,8 @@ def gait_metrics(t, base_position, yaw, psi_ref, cross_track, steps_walked: int,
         Per leg, normal force (n,) and foot position in F_I (n, 3), for the foot slip.
     weight : float, optional
         The robot's weight [N] (needed with ``normal_force``).
-    settle_s : float
-        Samples before this time do not count for the heading error.
+    start_s : float
+        Samples before this time do not count for ``heading_error_after_start_deg``.
     """
     t = np.asarray(t, float).reshape(-1)
     n = t.size
@@ -134,14 +140,14 @@ def gait_metrics(t, base_position, yaw, psi_ref, cross_track, steps_walked: int,
     h = min(h, n - 2)
     v2 = float(along[h:].sum() / (t[-1] - t[h]))
     err = np.degrees(np.abs((yaw - psi_ref + np.pi) % (2 * np.pi) - np.pi))
-    ok = t >= t[0] + settle_s
+    ok = t >= t[0] + start_s
     slip = None
     if normal_force is not None and feet is not None:
         if weight is None:
             raise ValueError("gait_metrics: weight is needed with normal_force")
         slip = foot_slip(normal_force, feet, weight)
     half_steps = max(int(steps_walked), 1) * (t[-1] - t[h]) / T
-    return GaitMetrics(T, int(steps_walked), float(along.sum() / T), v2,
-                       float(err[ok].max()) if ok.any() else 0.0, float(err[-1]),
+    return GaitMetrics(T, int(steps_walked), float(along.sum() / T), v2, float(err.max()), float(err[-1]),
                        float((e[-1] - e[h]) / half_steps), float(np.abs(e).max()), slip,
-                       float((np.unwrap(yaw)[-1] - np.unwrap(yaw)[h]) / (t[-1] - t[h])))
+                       float((np.unwrap(yaw)[-1] - np.unwrap(yaw)[h]) / (t[-1] - t[h])),
+                       float(err[ok].max()) if ok.any() else 0.0)

@@ -30,13 +30,18 @@ import numpy as np
 __all__ = ["QpSolver", "QpSolve", "QpTiming", "QP_BACKENDS"]
 
 QP_BACKENDS = ("workspace", "drake")
+#: options of the workspace that Drake's OsqpSolver does not have
+_WORKSPACE_ONLY = ("polish_retries",)
 
 
 @dataclass(frozen=True)
 class QpTiming:
     """One solve: ``size`` (a horizon or another label of the program), ``wall_ms`` and ``cpu_ms`` of
     the call, ``solver_ms`` (OSQP's solve with polishing; Drake: the whole ``Solve``),
-    ``update_ms`` (reading the bindings and updating the workspace; 0 for Drake), ``iterations``."""
+    ``update_ms`` (reading the bindings and updating the workspace; 0 for Drake), ``iterations``,
+    ``setup_ms``: the part of ``wall_ms`` spent building the slot's workspace (its first solve: the
+    program's QP data read and OSQP set up; 0 afterwards and for Drake, which sets up inside every
+    solve)."""
 
     size: int
     wall_ms: float
@@ -44,6 +49,7 @@ class QpTiming:
     solver_ms: float
     update_ms: float
     iterations: int
+    setup_ms: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -68,25 +74,32 @@ class QpSolver:
         The variables whose values :meth:`solve` returns, in this order.
     options : dict
         OSQP settings by OSQP's names: ``eps_abs``, ``eps_rel``, ``max_iter``, ``polishing``,
-        ``adaptive_rho_interval``.
+        ``adaptive_rho_interval``, ``rho``, ``scaling``, ``check_termination``, ``polish_refine_iter``;
+        ``polish_retries`` (workspace only: when polishing fails, ADMM continues at 10x tighter
+        tolerances and polishes again, up to this many times).
     backend : {"workspace", "drake"}
     size : int
         Label recorded in the timings (the program's horizon).
+    variable_scale : array (len(variables),), optional
+        The workspace solves in ``variables / variable_scale`` (OSQP's data rescaled exactly).
     """
 
-    def __init__(self, prog, variables, options: dict, backend: str = "workspace", size: int = 0):
+    def __init__(self, prog, variables, options: dict, backend: str = "workspace", size: int = 0, variable_scale=None):
         if backend not in QP_BACKENDS:
             raise ValueError(f"QpSolver: backend must be one of {QP_BACKENDS}, got {backend!r}")
         self.prog, self.variables, self.backend, self.size = prog, variables, backend, int(size)
         self.options = dict(options)
+        self.variable_scale = variable_scale
         self._slots = {}
         self._idx = prog.FindDecisionVariableIndices(list(np.asarray(variables).ravel()))
+        self._idx = np.asarray(self._idx)
         if backend == "drake":
             from pydrake.solvers import OsqpSolver, SolverOptions
 
             self._solver, self._opts = OsqpSolver(), SolverOptions()
             for k, v in self.options.items():
-                self._opts.SetOption(self._solver.solver_id(), k, v)
+                if k not in _WORKSPACE_ONLY:
+                    self._opts.SetOption(self._solver.solver_id(), k, v)
 
     def _workspace(self, slot):
         ws = self._slots.get(slot)
@@ -97,13 +110,21 @@ class QpSolver:
             settings = OsqpSettings(eps_abs=o.get("eps_abs", 1e-3), eps_rel=o.get("eps_rel", 1e-3),
                                     max_iter=int(o.get("max_iter", 10000)), polishing=bool(o.get("polishing", True)),
                                     adaptive_rho_interval=int(o.get("adaptive_rho_interval", 0)),
-                                    hessian_pattern="nonzero")
-            ws = self._slots[slot] = OsqpWorkspace(self.prog, settings)
+                                    rho=float(o.get("rho", 0.1)), scaling=int(o.get("scaling", 10)),
+                                    check_termination=int(o.get("check_termination", 25)),
+                                    polish_refine_iter=int(o.get("polish_refine_iter", 3)),
+                                    polish_retries=int(o.get("polish_retries", 0)), hessian_pattern="nonzero")
+            scale = None
+            if self.variable_scale is not None:
+                scale = np.ones(self.prog.num_vars())
+                scale[self._idx] = self.variable_scale
+            ws = self._slots[slot] = OsqpWorkspace(self.prog, settings, variable_scale=scale)
         return ws
 
-    def solve(self, slot=None, timings: list | None = None) -> QpSolve:
+    def solve(self, slot=None, timings: list | None = None, x0=None) -> QpSolve:
         """Solve the program as its bindings are now; ``slot`` names the warm start (workspace backend).
-        The :class:`QpTiming` is appended to ``timings`` if given."""
+        ``x0``: a primal warm start for ``variables`` (the others and the dual start from zero)
+        instead of the slot's last solution. The :class:`QpTiming` is appended to ``timings`` if given."""
         t0, c0 = time.perf_counter(), time.thread_time()
         if self.backend == "drake":
             res = self._solver.Solve(self.prog, None, self._opts)
@@ -114,12 +135,19 @@ class QpSolver:
             objective = float(res.get_optimal_cost()) if ok else float("nan")
             timing = QpTiming(self.size, wall, cpu, wall, 0.0, iters)
         else:
+            new = slot not in self._slots
             ws = self._workspace(slot)
-            r = ws.solve()
+            setup = 1e3 * (time.perf_counter() - t0) if new else 0.0
+            if x0 is None:
+                r = ws.solve()
+            else:
+                x = np.zeros(self.prog.num_vars())
+                x[self._idx] = np.asarray(x0, float).ravel()
+                r = ws.solve(x0=x, y0=np.zeros(ws.num_rows))
             wall, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
             ok, status, iters, objective = r.success, r.status, r.iterations, r.objective
             x = r.x[self._idx]
-            timing = QpTiming(self.size, wall, cpu, 1e3 * r.solve_s, 1e3 * r.update_s, iters)
+            timing = QpTiming(self.size, wall, cpu, 1e3 * r.solve_s, 1e3 * r.update_s, iters, setup)
         if timings is not None:
             timings.append(timing)
         return QpSolve(x, ok, status, iters, objective, timing)

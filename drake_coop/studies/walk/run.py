@@ -24,6 +24,7 @@ __all__ = ["run_walk", "summarize"]
 #: the closed loop's numbers kept in results.json (the samples are kept apart, see run_walk)
 _PHYSICS_KEYS = ("fell", "fall_time", "steps_walked", "steps_planned", "planner_stopped", "wall_s", "command", "pushes",
                  "time_walked_s", "mean_velocity_mps", "velocity_second_half_mps", "heading_error_deg",
+                 "heading_error_after_start_deg",
                  "final_heading_error_deg", "lateral_drift_m_per_step", "max_cross_track_m", "max_foot_slip_m",
                  "mean_yaw_rate_radps", "mean_forward_velocity_mps", "forward_velocity_second_half_mps",
                  "mean_lateral_velocity_mps", "max_loop_closure_error_m", "base_height_range_m", "roll_range_deg",

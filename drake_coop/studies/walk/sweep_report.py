@@ -55,6 +55,8 @@ def sweep_summary(sc, runs: list) -> tuple[dict, dict]:
                      "largest_recovered_N_s": {d: largest_recovered(runs, d) for d in sc.push_ladder.directions},
                      "ladder_N_s": list(sc.push_ladder.impulses_N_s)}
     ans["heading"] = {"worst_heading_error_deg_unpushed": _worst([r["heading_error_deg"] for r in still]),
+                      "worst_heading_error_after_start_deg_unpushed": _worst([r["heading_error_after_start_deg"]
+                                                                             for r in still]),
                       "worst_lateral_drift_m_per_step_unpushed": _worst([r["lateral_drift_m_per_step"] for r in still]),
                       "worst_heading_error_deg_pushed": _worst([r["heading_error_deg"] for r in pushed]),
                       "worst_lateral_drift_m_per_step_pushed": _worst([r["lateral_drift_m_per_step"] for r in pushed])}
@@ -90,7 +92,9 @@ def sweep_summary(sc, runs: list) -> tuple[dict, dict]:
                   for m, a in ans["friction"].items()},
                "pushed grid runs completed": f"{ans['pushes']['grid_pushed_completed']} / {ans['pushes']['grid_pushed_runs']}",
                **{f"largest impulse recovered, {d} [N s]": v for d, v in ans["pushes"]["largest_recovered_N_s"].items()},
-               "worst heading error, unpushed [deg]": ans["heading"]["worst_heading_error_deg_unpushed"],
+               "worst heading error, unpushed: whole walk / after the first second [deg]":
+                   [ans["heading"]["worst_heading_error_deg_unpushed"],
+                    ans["heading"]["worst_heading_error_after_start_deg_unpushed"]],
                "worst lateral drift, unpushed [m/step]": ans["heading"]["worst_lateral_drift_m_per_step_unpushed"],
                "largest turning rate reached [rad/s]": reached, "next turning rate": why or "-",
                "gain runs completed": f"{ans['gains']['completed']} / {ans['gains']['checked']}"}
