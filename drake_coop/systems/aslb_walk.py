@@ -173,6 +173,17 @@ class _Sim:
         return m["r_B"] + m["R_IB"] @ com_in_base(self.plant, self.pc, m)[0]
 
 
+def _timing_stats(timings) -> dict:
+    """Median and p95 of the QP solves' wall and CPU times [ms], the workspaces' set-ups apart."""
+    steady = [t for t in timings if t.setup_ms == 0]
+    if not steady:
+        return {"n": 0}
+    w, c = np.array([t.wall_ms for t in steady]), np.array([t.cpu_ms for t in steady])
+    return {"n": len(steady), "wall_median": float(np.median(w)), "wall_p95": float(np.percentile(w, 95)),
+            "cpu_median": float(np.median(c)), "cpu_p95": float(np.percentile(c, 95)),
+            "setups": len(timings) - len(steady)}
+
+
 def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, params: AslbParameters | None = None,
                   meshcat_html=None, sample_dt: float = 0.01, command=None) -> dict:
     """Walk ASLB on the MultibodyPlant with the planner in the loop (module docstring).
@@ -347,6 +358,8 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
 
         Path(meshcat_html).write_text(S.meshcat.StaticHtml(), encoding="utf-8")
     out = rec.diagnostics(stats, s, p, completed)
+    out["qp_solve_ms"] = {k: _timing_stats(q.timings) for k, q in (("contact", planner.cqp), ("swing", planner.sqp),
+                                                                    ("force", planner.fqp))}
     out.update({"fell": fell, "fall_time": rec.fall_time, "steps_walked": completed, "steps_planned": s.steps,
                 "planner_stopped": stopped, "wall_s": time.perf_counter() - t_wall,
                 "command": {"speed_mps": cmd.speed, "yaw_rate_radps": cmd.yaw_rate},

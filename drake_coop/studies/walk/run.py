@@ -30,7 +30,7 @@ _PHYSICS_KEYS = ("fell", "fall_time", "steps_walked", "steps_planned", "planner_
                  "mean_lateral_velocity_mps", "max_loop_closure_error_m", "base_height_range_m", "roll_range_deg",
                  "pitch_range_deg", "max_tilt_deg", "joint_tracking_error_rad", "stance_unloaded_fraction",
                  "swing_loaded_fraction", "max_friction_ratio", "force_qp", "foothold_qp",
-                 "yaw_servo_saturated_fraction", "phase_plan_ms_median", "n1_per_step")
+                 "yaw_servo_saturated_fraction", "phase_plan_ms_median", "n1_per_step", "qp_solve_ms")
 
 
 def _stats(v) -> dict:
@@ -131,7 +131,10 @@ def run_walk(scenario: WalkScenario | None = None, out_dir="results/walk", sourc
         summary.update({"physics lateral drift, second half [m/step]": phys.get("lateral_drift_m_per_step"),
                         "physics largest heading error [deg]": phys.get("heading_error_deg"),
                         "physics largest distance from the path [m]": phys.get("max_cross_track_m"),
-                        "physics force QP median / p95 [ms]": [phys["force_qp"]["median_ms"], phys["force_qp"]["p95_ms"]],
+                        "physics force QP re-solve (terms and solve), median / p95 [ms]":
+                            [phys["force_qp"]["median_ms"], phys["force_qp"]["p95_ms"]],
+                        **{f"physics {k} QP solve, CPU median / p95 [ms]": [v.get("cpu_median"), v.get("cpu_p95")]
+                           for k, v in phys["qp_solve_ms"].items()},
                         "physics max tilt [deg]": phys.get("max_tilt_deg"),
                         "physics base height range [m]": phys.get("base_height_range_m"),
                         "physics max foot slip [m]": phys.get("max_foot_slip_m"),
