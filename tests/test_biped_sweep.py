@@ -99,3 +99,24 @@ def test_gain_check_names_are_the_ranged_gains():
     assert {f.name for f in GainCheck.__dataclass_fields__.values()} == {"name", "value"}
     with pytest.raises(ScenarioError, match="outside its working range"):
         scenario_from_dict({"study": "walk-sweep", "gain_checks": [{"name": "kd", "value": 5.0}]})
+
+
+def test_planner_and_sweep_figures_have_no_overlapping_labels():
+    from drake_coop.biped.walking import WalkSettings, walk
+    from drake_coop.studies.walk.figures import planner_figures
+    from drake_coop.studies.walk.sweep_report import sweep_figures
+
+    log = walk(WalkSettings(steps=2, n_future=5, capture_margin=0.04, attitude_tau=0.3))
+    for name, fig in planner_figures(log, 0.1).items():
+        assert label_overlaps(fig) == [], name
+    rng = np.random.default_rng(1)
+    runs = [{"kind": "grid", "command_mps": v, "mu": mu, "push_direction": d, "push_Ns": 0.6 if d != "none" else 0.0,
+             "velocity_error_pct": rng.normal(), "heading_error_deg": 3 * rng.random(),
+             "lateral_drift_m_per_step": 1e-3 * rng.normal(), "max_foot_slip_m": 5e-3 * rng.random(), "completed": True}
+            for v in (0.05, 0.1, 0.15) for mu in (0.5, 0.6, 0.8, 1.0) for d in ("none", "forward", "lateral")]
+    runs += [{"kind": "push_ladder", "push_direction": d, "push_Ns": j, "completed": j < 2.0}
+             for d in ("forward", "left") for j in (0.6, 1.2, 1.8, 2.4)]
+    runs += [{"kind": "turn", "yaw_rate_cmd_radps": w, "yaw_rate_radps": 0.9 * w, "completed": w < 0.5,
+              "heading_error_deg": 10 * w} for w in (0.1, 0.3, 0.6)]
+    for name, fig in sweep_figures(runs).items():
+        assert label_overlaps(fig) == [], name

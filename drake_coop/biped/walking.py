@@ -52,6 +52,13 @@ class WalkSettings:
     back; ``attitude_tau`` [s]: the force QP's ``q_omega`` term tracks ``-log(R_IB) / tau`` instead
     of 0, so the base attitude that (6.57) leaves free is driven back to level (a tilt of the body
     frame puts a sideways component of gravity into the body-frame LIPM).
+
+    Ours, for the closed loop on the plant (:mod:`drake_coop.systems.aslb_walk`):
+    ``lipm_discretization``: ``"euler"`` ((6.31), the default) or ``"exact"`` (``expm(dt A)``);
+    ``lipm_friction``: keep the planned contact points inside the friction pyramid (6.55) mapped
+    into the LIPM at ``mu``; ``recovery_min``: after a push, the shortest recovery step instead of
+    no plan (None: off); ``yaw_tau``: time constant of the force QP's heading term (default
+    ``attitude_tau``); ``qp_backend``: ``"workspace"`` (persistent OSQP workspaces) or ``"drake"``.
     """
 
     dt: float = 0.05
