@@ -39,7 +39,7 @@ physics:               # closed loop on MultibodyPlant: replanning from the meas
   enabled: true
   time_step: 1.0e-3    # SAP discrete step [s]
   kp: 40.0             # implicit PD gains of the actuated joints; working range [30, 60] Nm/rad
-  kd: 1.0              # working range [1, 2] Nm s/rad
+  kd: null             # [Nm s/rad]; null: 0.025 s x kp; working range [0.02, 0.0333] s x kp
   control_dt: 0.005    # period of the joint targets [s]
   attitude_gain: 1.0   # ours: stance target rotated by this times the measured tilt; range [0.5, 1.5]
   swing_clearance: 0.0     # ours: lift added mid-swing to the swing target [m]

@@ -22,10 +22,10 @@ mu: [0.5, 0.6, 0.8, 1.0]        # the ground's and the feet's coefficient, and t
 push_N_s: 0.6                   # pushes of the grid: this impulse at the base (about 0.1 m/s) ...
 push_directions: [forward, lateral]
 push_every: 10                  # ... mid-stance every this many steps
-kp: [30.0, 60.0]                # the ends of kp's working range
+kp: [30.0, 60.0]                # the ends of kp's working range (kd: 0.025 s x kp)
 gain_checks:                    # the other gains at the ends of their working ranges (kp 40, mu 0.7)
-  - {name: kd, value: 1.0}
-  - {name: kd, value: 2.0}
+  - {name: kd, value: 0.8}      # 0.02 s x kp
+  - {name: kd, value: 1.3333}   # 0.0333 s x kp
   - {name: attitude_gain, value: 0.5}
   - {name: attitude_gain, value: 1.5}
   - {name: yaw_gain, value: 0.5}

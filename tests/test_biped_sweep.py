@@ -16,13 +16,23 @@ from drake_coop.studies.walk.sweep import GainCheck, PushLadder, TurnSweep, run_
 from drake_coop.studies.walk.sweep_report import largest_recovered
 
 
-@pytest.mark.parametrize("key,value", [("kp", 25.0), ("kp", 61.0), ("kd", 0.5), ("attitude_gain", 0.0),
-                                       ("yaw_gain", 3.0)])
+@pytest.mark.parametrize("key,value", [("kp", 25.0), ("kp", 61.0), ("attitude_gain", 0.0), ("yaw_gain", 3.0)])
 def test_a_gain_outside_its_working_range_is_refused_with_the_range(key, value):
     lo, hi = GAIN_RANGES[key]
     with pytest.raises(ScenarioError, match=rf"\[{lo:g}, {hi:g}\]"):
         scenario_from_dict({"study": "walk", "physics": {key: value}})
     WalkPhysics(**{key: lo}), WalkPhysics(**{key: hi})                    # the ends are accepted
+
+
+def test_kd_is_checked_against_kp():
+    """kd's working range is a damping time kd / kp: kd = 1 is refused at kp = 60 (its range is
+    [1.2, 2.0]), accepted at kp = 40; null takes 0.025 s x kp."""
+    from drake_coop.studies.walk import kd_of
+
+    with pytest.raises(ScenarioError, match=r"\[1.2, 2\] Nm s/rad at kp = 60"):
+        scenario_from_dict({"study": "walk", "physics": {"kp": 60.0, "kd": 1.0}})
+    assert scenario_from_dict({"study": "walk", "physics": {"kp": 40.0, "kd": 1.0}}).physics.kd == 1.0
+    assert kd_of(WalkPhysics(kp=60.0)) == pytest.approx(1.5)
     with pytest.raises(ScenarioError, match="kp"):
         scenario_from_dict({"study": "walk-sweep", "kp": [30.0, 70.0]})
 
@@ -36,6 +46,7 @@ def test_sweep_runs_cover_the_grid_with_unique_ids():
     pushed = [s for s in grid if s.push_N_s]
     assert all(s.push_steps == tuple(range(sc.push_every, sc.steps + 1, sc.push_every)) for s in pushed)
     assert {g.name for g in sc.gain_checks} == {"kd", "attitude_gain", "yaw_gain"}
+    assert sorted(g.value for g in sc.gain_checks if g.name == "kd") == pytest.approx([0.8, 40 / 30], abs=1e-3)
 
 
 def test_largest_recovered_impulse_stops_at_the_first_failure():
@@ -99,6 +110,8 @@ def test_gain_check_names_are_the_ranged_gains():
     assert {f.name for f in GainCheck.__dataclass_fields__.values()} == {"name", "value"}
     with pytest.raises(ScenarioError, match="outside its working range"):
         scenario_from_dict({"study": "walk-sweep", "gain_checks": [{"name": "kd", "value": 5.0}]})
+    with pytest.raises(ScenarioError, match="outside its working range"):
+        scenario_from_dict({"study": "walk-sweep", "gain_checks": [{"name": "yaw_gain", "value": 0.1}]})
 
 
 def test_planner_and_sweep_figures_have_no_overlapping_labels():

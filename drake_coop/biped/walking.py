@@ -56,7 +56,8 @@ class WalkSettings:
     Ours, for the closed loop on the plant (:mod:`drake_coop.systems.aslb_walk`):
     ``lipm_discretization``: ``"euler"`` ((6.31), the default) or ``"exact"`` (``expm(dt A)``);
     ``lipm_friction``: keep the planned contact points inside the friction pyramid (6.55) mapped
-    into the LIPM at ``mu``; ``recovery_min``: after a push, the shortest recovery step instead of
+    into the LIPM at ``mu`` times ``lipm_friction_margin`` (the normal force dips to ~0.7 m g after a
+    touchdown, when the lateral force is largest); ``recovery_min``: after a push, the shortest recovery step instead of
     no plan (None: off); ``yaw_tau``: time constant of the force QP's heading term (default
     ``attitude_tau``); ``qp_backend``: ``"workspace"`` (persistent OSQP workspaces) or ``"drake"``.
     """
@@ -85,6 +86,7 @@ class WalkSettings:
     capture_margin: float | None = None
     lipm_discretization: str = "euler"
     lipm_friction: bool = False
+    lipm_friction_margin: float = 1.0
     recovery_min: int | None = None
     qp_backend: str = "workspace"
     yaw_tau: float | None = None
@@ -167,7 +169,8 @@ class PhasePlanner:
         self.cqp = ContactQP(self.omega0, s.dt, s.n_n, s.n_p, s.q_s, s.q_p, {leg: _bounds(s, leg) for leg in "RL"},
                              n_min=s.n_min, second_term=s.second_term, n_future=s.n_future,
                              capture_margin=s.capture_margin, discretization=s.lipm_discretization,
-                             friction=s.mu if s.lipm_friction else None, recovery_min=s.recovery_min,
+                             friction=s.mu * s.lipm_friction_margin if s.lipm_friction else None,
+                             recovery_min=s.recovery_min,
                              backend=s.qp_backend)
         self.sqp = SwingQP(s.n_b, s.dt, s.q_0, s.q_f, s.q_t, backend=s.qp_backend)
         self.fqp = ForceQP(s.dt, s.mu, s.weights, backend=s.qp_backend)

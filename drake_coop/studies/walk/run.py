@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_coop.scenario import scenario_to_dict
-from drake_coop.studies.walk.scenario import WalkScenario, closed_loop_options, gait_command, planner_settings
+from drake_coop.studies.walk.scenario import WalkScenario, closed_loop_options, gait_command, kd_of, planner_settings
 
 __all__ = ["run_walk", "summarize"]
 
@@ -102,7 +102,7 @@ def run_walk(scenario: WalkScenario | None = None, out_dir="results/walk", sourc
         if ph.open_loop:
             ends = [p["t0"] + p["n1"] * scenario.planner.dt for p in log.phases]
             t1 = time.perf_counter()
-            ol = play_back(log.t, log.joints, log.joint_rates, log.torques, time_step=ph.time_step, kp=ph.kp, kd=ph.kd,
+            ol = play_back(log.t, log.joints, log.joint_rates, log.torques, time_step=ph.time_step, kp=ph.kp, kd=kd_of(ph),
                            friction=scenario.planner.mu, phase_times=ends)
             open_loop = {"mode": "open loop (the planned gait, joint PD + feed-forward, no replanning)",
                          "steps_walked": ol["steps_walked"], "fell": ol["fell"], "fall_time_s": ol["fall_time"],

@@ -17,11 +17,16 @@ from typing import Literal, Optional
 
 from drake_coop.scenario import _require, register_study
 
-__all__ = ["WalkPlanner", "WalkPhysics", "WalkCommand", "WalkPush", "WalkScenario", "GAIN_RANGES",
-           "planner_settings", "closed_loop_options", "gait_command"]
+__all__ = ["WalkPlanner", "WalkPhysics", "WalkCommand", "WalkPush", "WalkScenario", "GAIN_RANGES", "KD_PER_KP",
+           "kd_of", "planner_settings", "closed_loop_options", "gait_command"]
 
-#: the working range of each closed-loop gain, as verified by the walk sweep (closed intervals)
-GAIN_RANGES = {"kp": (30.0, 60.0), "kd": (1.0, 2.0), "attitude_gain": (0.5, 1.5), "yaw_gain": (0.5, 2.0)}
+#: the working range of each closed-loop gain, as verified by the walk sweep (closed intervals);
+#: ``kd_per_kp`` [s] is the joint PD's damping time kd / kp (kd = 0.025 kp by default): at mu = 0.5,
+#: kp = 60 with kd = 1 (0.017 s) and kp = 30 with kd = 1.5 (0.05 s) slip and fall in the first steps
+GAIN_RANGES = {"kp": (30.0, 60.0), "kd_per_kp": (0.02, 1.0 / 30.0), "attitude_gain": (0.5, 1.5),
+               "yaw_gain": (0.5, 2.0)}
+#: the damping time kd / kp when kd is not given [s]
+KD_PER_KP = 0.025
 
 
 def _in_range(name: str, value: float, unit: str) -> None:
@@ -98,7 +103,8 @@ class WalkPhysics:
 
     The closed loop (reported as ``physics``): every phase planned from the measured state (the
     LIPM state from the measured CoM), the foothold and the force QP re-solved every dt; the
-    actuated joints track the planned joint trajectories with SAP's implicit PD (``kp``, ``kd``)
+    actuated joints track the planned joint trajectories with SAP's implicit PD (``kp``, ``kd``;
+    ``kd`` null: :data:`KD_PER_KP` times kp)
     and the force QP's torques as feed-forward; the stance target is rotated by ``attitude_gain``
     times the measured tilt and by the yaw servo (``yaw_gain`` ...) against the heading error; the
     swing target lies on the measured ground with ``swing_clearance``. ``steps``: phases walked on
@@ -109,7 +115,7 @@ class WalkPhysics:
     enabled: bool = True
     time_step: float = 1e-3
     kp: float = 40.0
-    kd: float = 1.0
+    kd: Optional[float] = None
     control_dt: float = 0.005
     attitude_gain: float = 1.0
     swing_clearance: float = 0.0
@@ -130,7 +136,12 @@ class WalkPhysics:
     def __post_init__(self):
         _require(self.time_step > 0, "time_step", f"must be > 0, got {self.time_step}")
         _in_range("kp", self.kp, "Nm/rad")
-        _in_range("kd", self.kd, "Nm s/rad")
+        if self.kd is not None:
+            lo, hi = GAIN_RANGES["kd_per_kp"]
+            _require(lo * self.kp - 1e-9 <= self.kd <= hi * self.kp + 1e-9, "kd",
+                     f"{self.kd:g} Nm s/rad is outside the working range [{lo:g}, {hi:.4g}] s x kp = "
+                     f"[{lo * self.kp:.4g}, {hi * self.kp:.4g}] Nm s/rad at kp = {self.kp:g} (the range the closed "
+                     f"loop is verified over by 'drake-coop walk sweep'; null: {KD_PER_KP:g} s x kp)")
         _in_range("attitude_gain", self.attitude_gain, "")
         _in_range("yaw_gain", self.yaw_gain, "")
         _require(self.steps is None or self.steps >= 1, "steps", f"must be null or >= 1, got {self.steps}")
@@ -195,6 +206,11 @@ def planner_settings(pl: WalkPlanner, **overrides):
                         weights=ForceWeights(q_u=pl.q_u, q_w=pl.q_w))
 
 
+def kd_of(physics: WalkPhysics) -> float:
+    """The PD's derivative gain of a :class:`WalkPhysics`: ``kd``, or :data:`KD_PER_KP` times ``kp``."""
+    return KD_PER_KP * physics.kp if physics.kd is None else float(physics.kd)
+
+
 def closed_loop_options(scenario: WalkScenario, pushes=None):
     """The :class:`~drake_coop.systems.aslb_walk.ClosedLoopOptions` of a walk scenario (friction: the
     planner's ``mu``); ``pushes`` (a list of WalkPush) replaces the scenario's."""
@@ -202,7 +218,7 @@ def closed_loop_options(scenario: WalkScenario, pushes=None):
 
     ph = scenario.physics
     pushes = ph.pushes if pushes is None else pushes
-    return ClosedLoopOptions(time_step=ph.time_step, kp=ph.kp, kd=ph.kd, friction=scenario.planner.mu,
+    return ClosedLoopOptions(time_step=ph.time_step, kp=ph.kp, kd=kd_of(ph), friction=scenario.planner.mu,
                              control_dt=ph.control_dt, attitude_gain=ph.attitude_gain,
                              swing_clearance=ph.swing_clearance, touchdown_depth=ph.touchdown_depth,
                              replan_force=ph.replan_force, measured_com=ph.measured_com,

@@ -44,7 +44,8 @@ Direction = Literal["forward", "backward", "lateral", "right", "left"]
 
 @dataclass(frozen=True)
 class GainCheck:
-    """One gain set to ``value`` (the others at their defaults)."""
+    """One gain set to ``value`` (the others at their defaults; the runs are at kp = 40, so a ``kd``
+    check is within ``GAIN_RANGES["kd_per_kp"]`` times 40)."""
 
     name: Literal["kp", "kd", "attitude_gain", "yaw_gain"]
     value: float
@@ -92,7 +93,8 @@ class WalkSweepScenario:
     push_every: int = 10
     kp: list[float] = field(default_factory=lambda: [30.0, 60.0])
     gain_checks: list[GainCheck] = field(default_factory=lambda: [
-        GainCheck(n, v) for n in ("kd", "attitude_gain", "yaw_gain") for v in GAIN_RANGES[n]])
+        GainCheck("kd", 40.0 * v) for v in GAIN_RANGES["kd_per_kp"]] + [
+        GainCheck(n, v) for n in ("attitude_gain", "yaw_gain") for v in GAIN_RANGES[n]])
     push_ladder: PushLadder = field(default_factory=PushLadder)
     turning: TurnSweep = field(default_factory=TurnSweep)
     meshcat_pushed_run: bool = True
@@ -105,9 +107,12 @@ class WalkSweepScenario:
         _require(self.push_N_s >= 0, "push_N_s", f"must be >= 0, got {self.push_N_s}")
         _require(all(m > 0 for m in self.mu), "mu", f"must be > 0, got {self.mu}")
         for g in self.gain_checks:
-            lo, hi = GAIN_RANGES[g.name]
-            _require(lo <= g.value <= hi, "gain_checks",
-                     f"{g.name} = {g.value:g} is outside its working range [{lo:g}, {hi:g}]")
+            if g.name == "kd":
+                lo, hi = (40.0 * v for v in GAIN_RANGES["kd_per_kp"])     # the checks run at kp = 40
+            else:
+                lo, hi = GAIN_RANGES[g.name]
+            _require(lo - 1e-9 <= g.value <= hi + 1e-9, "gain_checks",
+                     f"{g.name} = {g.value:g} is outside its working range [{lo:.4g}, {hi:.4g}]")
         for kp in self.kp:
             lo, hi = GAIN_RANGES["kp"]
             _require(lo <= kp <= hi, "kp", f"{kp:g} is outside the working range [{lo:g}, {hi:g}] Nm/rad")
@@ -144,7 +149,7 @@ def run_specs(sc: WalkSweepScenario) -> list:
     out = [RunSpec("grid", v, mu, p, d, every if p else (), kp, sc.steps)
            for v, mu, (p, d), kp in itertools.product(sc.commands_mps, sc.mu, pushes, sc.kp)]
     v0 = float(sc.planner.u_ref[0])
-    out += [RunSpec("gain", v0, base_mu, 0.0, "none", (), g.value if g.name == "kp" else base_kp, sc.steps,
+    out += [RunSpec("gain", v0, base_mu, 0.0, "none", (), g.value if g.name == "kp" else 40.0, sc.steps,
                     () if g.name == "kp" else (g.name, g.value)) for g in sc.gain_checks]
     lad = sc.push_ladder
     out += [RunSpec("push_ladder", v0, base_mu, j, d, (lad.push_step,), base_kp, lad.steps)
