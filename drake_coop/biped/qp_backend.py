@@ -31,7 +31,7 @@ __all__ = ["QpSolver", "QpSolve", "QpTiming", "QP_BACKENDS"]
 
 QP_BACKENDS = ("workspace", "drake")
 #: options of the workspace that Drake's OsqpSolver does not have
-_WORKSPACE_ONLY = ("polish_retries",)
+_WORKSPACE_ONLY = ("polish_retries", "hessian_pattern")
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,8 @@ class QpSolver:
                                     rho=float(o.get("rho", 0.1)), scaling=int(o.get("scaling", 10)),
                                     check_termination=int(o.get("check_termination", 25)),
                                     polish_refine_iter=int(o.get("polish_refine_iter", 3)),
-                                    polish_retries=int(o.get("polish_retries", 0)), hessian_pattern="nonzero")
+                                    polish_retries=int(o.get("polish_retries", 0)),
+                                    hessian_pattern=o.get("hessian_pattern", "nonzero"))
             scale = None
             if self.variable_scale is not None:
                 scale = np.ones(self.prog.num_vars())
