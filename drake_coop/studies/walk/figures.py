@@ -106,25 +106,25 @@ def closed_loop_figure(phys: dict, command_mps: float):
 
 
 def label_overlaps(fig) -> list:
-    """Pairs of overlapping texts (axis labels, titles, tick labels of different axes, legends) on the
-    drawn figure: a list of ``(text_a, text_b)``; empty when the figure reads cleanly."""
+    """Pairs of overlapping texts (axis labels, titles, tick labels of different axes) on the drawn
+    figure: a list of ``(text_a, text_b)``; empty when the figure reads cleanly. Tick labels of one
+    axes are not compared with each other."""
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
-    boxes = []
+    boxes = []          # (axes index, is tick, text, extent)
     for i, ax in enumerate(fig.axes):
-        items = [ax.xaxis.label, ax.yaxis.label, ax.title] + _drawn_ticks(ax)
-        for it in items:
+        for it in (ax.xaxis.label, ax.yaxis.label, ax.title):
             if it.get_visible() and it.get_text():
-                boxes.append((i, it.get_text(), it.get_window_extent(renderer)))
+                boxes.append((i, False, it.get_text(), it.get_window_extent(renderer)))
+        boxes += [(i, True, t.get_text(), t.get_window_extent(renderer)) for t in _drawn_ticks(ax)]
     out = []
     for a in range(len(boxes)):
+        ia, ta_tick, ta, ba = boxes[a]
         for b in range(a + 1, len(boxes)):
-            ia, ta, ba = boxes[a]
-            ib, tb, bb = boxes[b]
-            same_axis_ticks = ia == ib and _is_tick(fig.axes[ia], ta) and _is_tick(fig.axes[ib], tb)
-            if same_axis_ticks:
+            ib, tb_tick, tb, bb = boxes[b]
+            if ia == ib and ta_tick and tb_tick:
                 continue
-            if ba.overlaps(bb) and ba.width > 0 and bb.width > 0:
+            if ba.width > 0 and bb.width > 0 and ba.overlaps(bb):
                 out.append((ta, tb))
     return out
 
@@ -138,7 +138,3 @@ def _drawn_ticks(ax) -> list:
         out += [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()
                 and lo - eps <= t.get_position()[i] <= hi + eps]
     return out
-
-
-def _is_tick(ax, text: str) -> bool:
-    return text in {t.get_text() for t in _drawn_ticks(ax)}
