@@ -34,6 +34,8 @@ def test_steering_turns_back_towards_the_path_and_is_limited():
     assert ref.psi_ref == pytest.approx(0.01) and ref.psi_cmd == 0.0
     assert heading_vector(ref.psi_ref) @ lateral_vector(0.0) < 0
     assert HeadingTracker(c).update(0.0, [0.0, -1.0], 0.0).psi_ref == pytest.approx(-0.05)   # limited
+    ref = HeadingTracker(c).update(0.0, [0.0, 0.03], 0.0, line_xz=[0.0, 0.004])     # steered on the feet's line
+    assert ref.cross_track_m == pytest.approx(0.004) and ref.psi_ref == pytest.approx(0.002)
     # the body-frame reference: the speed along the target heading, seen from the measured yaw
     ref = HeadingTracker(GaitCommand(speed=0.1, steer_gain=0.0)).update(0.0, [0.0, 0.0], 0.3)
     assert ref.u_body[0] == pytest.approx(0.1 * np.cos(0.3)) and ref.u_body[2] == pytest.approx(0.1 * np.sin(0.3))

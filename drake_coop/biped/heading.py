@@ -171,8 +171,13 @@ class HeadingTracker:
         """Signed distance of ``com_xz`` from the reference path at time t, along ``n(psi_ref)``."""
         return float((_xz(com_xz, "com_xz") - self.reference_position(t)) @ lateral_vector(self.commanded_heading(t)))
 
-    def update(self, t: float, com_xz, psi: float) -> PhaseReference:
-        """The velocity reference of the phase starting at ``t`` from the measured CoM and yaw."""
+    def update(self, t: float, com_xz, psi: float, line_xz=None) -> PhaseReference:
+        """The velocity reference of the phase starting at ``t`` from the measured CoM and yaw.
+
+        ``line_xz``: the point whose cross-track error steers (default the CoM). The walking loop
+        passes the midpoint of the two feet at touchdown: the CoM sways +-2-3 cm about the walking
+        line every step, and steering on it would turn the heading back and forth with the sway.
+        """
         com = _xz(com_xz, "com_xz")
         c = self.c
         psi_cmd, psi_dot = self.commanded_heading(t), c.yaw_rate
@@ -185,7 +190,7 @@ class HeadingTracker:
                 self._integral = float(np.clip(self._integral + (c.speed - measured), -lim, lim))
         self._last = (float(t), com, psi_cmd)
         corr = c.speed_integral_gain * self._integral
-        e = self.cross_track(t, com)
+        e = self.cross_track(t, com if line_xz is None else _xz(line_xz, "line_xz"))
         self._steer = float(np.clip(c.steer_gain * e, -c.steer_limit, c.steer_limit))
         psi_ref = psi_cmd + self._steer
         u_lat = float(np.clip(-c.lateral_gain * e, -c.lateral_limit, c.lateral_limit))

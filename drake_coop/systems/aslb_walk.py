@@ -84,7 +84,8 @@ class ClosedLoopOptions:
     error ``e + yaw_rate_gain e_dot + yaw_integral_gain int e``); ``yaw_servo_limit`` [rad]: its
     largest rotation (the integral is clamped to it); ``foothold_replan``: re-solve the contact QP every dt from the measured state
     with the rest of the phase fixed and move the swing target's end to the new foothold (needs
-    ``measured_com``); ``pushes``: :class:`Push` events.
+    ``measured_com``); ``steer_on_feet``: the path is steered on the midpoint of the feet at each
+    touchdown (False: on the CoM, which sways); ``pushes``: :class:`Push` events.
     """
 
     time_step: float = 1e-3
@@ -105,6 +106,7 @@ class ClosedLoopOptions:
     yaw_integral_gain: float = 0.5
     yaw_servo_limit: float = 0.3
     foothold_replan: bool = True
+    steer_on_feet: bool = True
     pushes: tuple = ()
 
     def __post_init__(self):
@@ -255,7 +257,10 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
                 com_B, vcom_B = com_in_base(plant, pc, m) if o.measured_com else (com, m["v_B"])
                 d, v = R_tilt @ (rc - com_B), R_tilt @ vcom_B
                 if o.heading_control:
-                    ref = tracker.update(t, (m["r_B"] + m["R_IB"] @ com_B)[[0, 2]], yaw)
+                    feet = [m["r_B"] + m["R_IB"] @ dyn.legs[leg].fk(m["th"][leg]) for leg in LEGS]
+                    line = 0.5 * (feet[0] + feet[1])           # both feet are down at a phase start
+                    ref = tracker.update(t, (m["r_B"] + m["R_IB"] @ com_B)[[0, 2]], yaw,
+                                         line[[0, 2]] if o.steer_on_feet else None)
                     heading = (ref.psi_ref, ref.psi_dot_ref)
                 plan = planner.plan(contact, m["th"], m["v_B"], m["w_B"], m["r_B"], m["R_IB"],
                                     lipm_state=[d[0], d[2], -v[0], -v[2]], com=com_B,

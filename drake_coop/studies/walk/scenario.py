@@ -128,6 +128,7 @@ class WalkPhysics:
     yaw_integral_gain: float = 0.5
     yaw_servo_limit: float = 0.3
     foothold_replan: bool = True
+    steer_on_feet: bool = True
     pushes: list[WalkPush] = field(default_factory=list)
     steps: Optional[int] = 24
     open_loop: bool = True
@@ -224,7 +225,7 @@ def closed_loop_options(scenario: WalkScenario, pushes=None):
                              replan_force=ph.replan_force, measured_com=ph.measured_com,
                              heading_control=ph.heading_control, yaw_gain=ph.yaw_gain, yaw_rate_gain=ph.yaw_rate_gain,
                              yaw_integral_gain=ph.yaw_integral_gain, yaw_servo_limit=ph.yaw_servo_limit,
-                             foothold_replan=ph.foothold_replan,
+                             foothold_replan=ph.foothold_replan, steer_on_feet=ph.steer_on_feet,
                              pushes=tuple(Push(p.step, tuple(p.impulse_N_s), p.duration_s) for p in pushes))
 
 
