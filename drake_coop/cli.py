@@ -344,26 +344,26 @@ def _add_study_commands(sub) -> None:
     """One subcommand per registered study with a ``command`` path: ``drake-coop dock proximity``."""
     from drake_coop.studies.registry import studies, study_info
 
-    groups: dict = {}
-    for name in studies():
-        info = study_info(name)
-        if not info.command:
-            continue
+    infos = [study_info(name) for name in studies()]
+    leaves = {i.command[0]: i for i in infos if len(i.command) == 1}     # a head that is a study itself
+    heads, groups = {}, {}
+    for info in (i for i in infos if i.command):
         head, *rest = info.command
+        if head not in heads:
+            heads[head] = sub.add_parser(head, help=leaves[head].summary if head in leaves else f"{head} studies")
         if not rest:
-            s = sub.add_parser(head, help=info.summary)
+            s = heads[head]
         else:
-            if head not in groups:
-                g = sub.add_parser(head, help=f"{head} studies")
-                groups[head] = g.add_subparsers(dest="case", metavar="CASE")
-                groups[head].required = True
+            if head not in groups:   # ``walk`` and ``walk sweep``: the case is optional under a study
+                groups[head] = heads[head].add_subparsers(dest="case", metavar="CASE")
+                groups[head].required = head not in leaves
             s = groups[head].add_parser(rest[0], help=info.summary)
-        s.add_argument("--out", metavar="DIR", help=f"results folder (default: results/{name})")
+        s.add_argument("--out", metavar="DIR", help=f"results folder (default: results/{info.name})")
         s.add_argument("--scenario", metavar="FILE", help="scenario YAML (default: the bundled one)")
         for opt in info.options:
             s.add_argument(f"--{opt.replace('_', '-')}", dest=f"opt_{opt}", metavar="VALUE",
                            help=_OPTION_HELP.get(opt, f"override the scenario's {opt!r} (comma-separated for a list)"))
-        s.set_defaults(func=cmd_study, study=name, overrides={o: True for o in info.options})
+        s.set_defaults(func=cmd_study, study=info.name, overrides={o: True for o in info.options})
 
 
 def _one_line(exc: BaseException) -> str:

@@ -38,12 +38,19 @@ from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 __all__ = ["ContactQP", "ContactPlan", "lipm_matrices"]
 
 
-def lipm_matrices(omega0: float, dt: float):
-    """(A_lipm, Phi = I + dt A_lipm) of (6.30)-(6.31)."""
+def lipm_matrices(omega0: float, dt: float, discretization: str = "euler"):
+    """(A_lipm, Phi) of (6.30)-(6.31): ``Phi = I + dt A_lipm`` (Euler, (6.31)) or ``expm(dt A_lipm)``
+    (``"exact"``: the zero-order-hold transition of the continuous LIPM)."""
     A = np.zeros((4, 4))
     A[0:2, 2:4] = np.eye(2)
     A[2:4, 0:2] = omega0 ** 2 * np.eye(2)
-    return A, np.eye(4) + dt * A
+    if discretization == "euler":
+        return A, np.eye(4) + dt * A
+    if discretization == "exact":
+        c, s = np.cosh(omega0 * dt), np.sinh(omega0 * dt)
+        Phi = np.block([[c * np.eye(2), s / omega0 * np.eye(2)], [omega0 * s * np.eye(2), c * np.eye(2)]])
+        return A, Phi
+    raise ValueError(f"lipm_matrices: discretization must be 'euler' or 'exact', got {discretization!r}")
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,8 @@ class ContactPlan:
     solve_ms : float
         Wall time of all QP solves of this call.
     n_solves : int
+    relaxed : bool
+        No plan met phase 1's bounds: the shortest recovery phase was taken (``recovery_min``).
     """
 
     n1: int
@@ -74,6 +83,7 @@ class ContactPlan:
     costs: dict
     solve_ms: float
     n_solves: int
+    relaxed: bool = False
 
 
 class ContactQP:
@@ -102,12 +112,31 @@ class ContactQP:
         component ``dr_z + dr_z_dot / omega0`` (the foot relative to the capture point) lies on
         the stance leg's side by at least this margin [m]: the foot lands outside the capture
         point and the stance turns the sideways motion back towards the other leg.
+    discretization : "euler" or "exact"
+        (6.31)'s Euler step ``I + dt A`` or the exact transition ``expm(dt A)`` (ours; at
+        dt = 0.05 s, omega0 dt = 0.27 and Euler's unstable mode grows 1.27 instead of 1.31 per
+        step, so a planned phase of 5 steps under-predicts the sway by 15 %).
+    friction : float, optional
+        Ours (None: off). The friction pyramid (6.55) mapped into the LIPM: the contact force of a
+        pendulum of height h points from the foot to the CoM, so ``|f_t| / f_n = |dr_x| / h`` and
+        ``|f_s| / f_n = |dr_z| / h``; every planned contact point keeps ``|dr_x|, |dr_z| <=
+        0.707 mu h`` (the bounds are intersected with this box).
+    recovery_min : int, optional
+        Ours (None: off). When the measured phase 1 leaves its bounds for every horizon (after a
+        push), take the shortest horizon from ``recovery_min`` up for which the later phases can
+        be planned (phase 1 unchecked; then also without the capture margin) instead of failing.
+    backend : {"workspace", "drake"}
+        How the QP is solved (:mod:`drake_coop.biped.qp_backend`; the workspace warm-starts each
+        candidate N_1 from the last solve on the same leg).
     """
 
     def __init__(self, omega0: float, dt: float, n_n: int, n_p: int, q_s: float, q_p: float, bounds: dict,
                  n_min: int = 3, second_term: str = "position", n_future: int | None = None,
-                 capture_margin: float | None = None):
-        from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+                 capture_margin: float | None = None, discretization: str = "euler", friction: float | None = None,
+                 recovery_min: int | None = None, backend: str = "workspace"):
+        from pydrake.solvers import MathematicalProgram
+
+        from drake_coop.biped.qp_backend import QpSolver
 
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
             raise ValueError(f"ContactQP: need n_p >= 2, n_n >= 2, 1 <= n_min <= n_n; got {n_p}, {n_n}, {n_min}")
@@ -120,7 +149,13 @@ class ContactQP:
         self.n_n = n_n
         self.q_s, self.q_p, self.second_term = q_s, q_p, second_term
         self.bounds = {k: (np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in bounds.items()}
-        _, self.Phi = lipm_matrices(omega0, dt)
+        self.recovery_min = None if recovery_min is None else max(2, int(recovery_min))
+        if friction is not None:
+            from drake_coop.biped.force_qp import FRICTION_SCALE
+
+            c = FRICTION_SCALE * float(friction) * 9.81 / omega0 ** 2
+            self.bounds = {k: (np.maximum(lo, -c), np.minimum(hi, c)) for k, (lo, hi) in self.bounds.items()}
+        _, self.Phi = lipm_matrices(omega0, dt, discretization)
         self.powers = [np.linalg.matrix_power(self.Phi, k) for k in range(max(n_n, self.n_max) + 1)]
         self.prog = MathematicalProgram()
         nz = 4 * (n_p - 1)
@@ -155,10 +190,10 @@ class ContactQP:
         if capture_margin is not None:
             Ae = np.kron(np.eye(n_p - 1), np.array([[0.0, 1.0, 0.0, 1.0 / omega0]]))
             self.cap = self.prog.AddLinearConstraint(Ae, -np.ones(n_p - 1), np.ones(n_p - 1), self.z)
-        self.solver = OsqpSolver()
-        self.options = SolverOptions()
-        for k, v in (("eps_abs", 1e-7), ("eps_rel", 1e-7), ("max_iter", 20000), ("polishing", 1)):
-            self.options.SetOption(self.solver.solver_id(), k, v)
+        self.qp = QpSolver(self.prog, self.z, {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": 1},
+                           backend, n_p)
+        #: one QpTiming per solve (every candidate N_1)
+        self.timings = []
 
     def _phase1(self, x0, n1, u):
         traj = np.array([self.powers[k] @ x0 for k in range(n1)])
@@ -168,10 +203,12 @@ class ContactQP:
         v, s = traj[:, 2:4], (traj[:, 0:2] if self.second_term == "position" else traj[:, 2:4])
         return float(self.q_s * np.sum((u + v) ** 2) + self.q_p * np.sum(s ** 2))
 
-    def solve(self, x0, contact_leg: str, u_ref_xz) -> ContactPlan:
+    def solve(self, x0, contact_leg: str, u_ref_xz, n1: int | None = None) -> ContactPlan:
         """Plan the phases from the measured LIPM state ``x0`` of the leg in contact.
 
-        If no horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one is taken
+        ``n1``: a fixed first-phase horizon (ours: the rest of a phase under way, replanned from the
+        state measured during it; phase 1's bounds are then not checked, it is under way). If no
+        horizon in ``[n_min, N_n]`` is feasible, the longest feasible shorter one (>= 2) is taken
         (``ContactPlan.n1 < n_min`` tells).
 
         Raises
@@ -201,36 +238,63 @@ class ContactQP:
         t0 = time.perf_counter()
         best, costs, n_solves = None, {}, 0
         beq = np.zeros(2 * (self.n_p - 1))
-        def search(candidates, stop_on_exit):
+        def search(candidates, stop_on_exit, check_phase1=True):
             nonlocal best, n_solves
             for n1 in candidates:
                 traj1, end1 = self._phase1(x0, n1, u)
-                if np.any(traj1[:, 0:2] < lo1 - 1e-9) or np.any(traj1[:, 0:2] > hi1 + 1e-9):
+                if check_phase1 and (np.any(traj1[:, 0:2] < lo1 - 1e-9) or np.any(traj1[:, 0:2] > hi1 + 1e-9)):
                     if stop_on_exit:
                         break  # every longer phase 1 contains this prefix, so it is infeasible too
                     continue
                 beq[0:2] = end1[2:4]
                 self.cont.evaluator().UpdateCoefficients(self.cont.evaluator().GetDenseA(), beq)
-                res = self.solver.Solve(self.prog, None, self.options)
+                res = self.qp.solve(contact_leg, self.timings)
                 n_solves += 1
-                if not res.is_success():
+                if not res.success:
                     continue
-                total = (res.get_optimal_cost() + self._stage(traj1, u)) / (n1 + (self.n_p - 1) * self.n_n)
+                total = (res.objective + self._stage(traj1, u)) / (n1 + (self.n_p - 1) * self.n_n)
                 costs[n1] = total
                 if best is None or total < best[0] - 1e-12:
-                    best = (total, n1, res.GetSolution(self.z), traj1)
+                    best = (total, n1, res.x, traj1)
 
-        search(range(self.n_min, self.n_max + 1), True)
+        if n1 is not None:
+            search([int(n1)], False, check_phase1=False)
+            if best is None and self.cap is not None:
+                lo_c, hi_c = self.cap.evaluator().lower_bound(), self.cap.evaluator().upper_bound()
+                self.cap.evaluator().set_bounds(-np.inf * np.ones(lo_c.size), np.inf * np.ones(hi_c.size))
+                search([int(n1)], False, check_phase1=False)
+                self.cap.evaluator().set_bounds(lo_c, hi_c)
+            if best is None:
+                raise InfeasibleError(f"ContactQP: no plan with the first phase fixed to {n1} samples from "
+                                      f"x0 = {np.round(x0, 4)} (leg {contact_leg})")
+        else:
+            search(range(self.n_min, self.n_max + 1), True)
         if best is None:   # fall back to the longest feasible phase shorter than n_min
-            for n1 in range(self.n_min - 1, 0, -1):
+            for n1 in range(self.n_min - 1, 1, -1):      # >= 2: a swing needs 3 samples
                 search([n1], False)
                 if best is not None:
                     break
+        relaxed = best is None and self.recovery_min is not None
+        if relaxed:
+            # ours: the measured phase 1 leaves its box (a push, a slip): step as soon as a plan of
+            # the later phases exists, then without the capture margin
+            for n1 in range(self.recovery_min, self.n_min + 1):
+                search([n1], False, check_phase1=False)
+                if best is not None:
+                    break
+            if best is None and self.cap is not None:
+                lo_c, hi_c = self.cap.evaluator().lower_bound(), self.cap.evaluator().upper_bound()
+                self.cap.evaluator().set_bounds(-np.inf * np.ones(lo_c.size), np.inf * np.ones(hi_c.size))
+                for n1 in range(self.recovery_min, self.n_min + 1):
+                    search([n1], False, check_phase1=False)
+                    if best is not None:
+                        break
+                self.cap.evaluator().set_bounds(lo_c, hi_c)
         solve_ms = 1e3 * (time.perf_counter() - t0)
         if best is None:
-            raise InfeasibleError(f"ContactQP: no feasible first-phase horizon in [1, {self.n_max}] "
+            raise InfeasibleError(f"ContactQP: no feasible first-phase horizon in [2, {self.n_max}] "
                                   f"from x0 = {np.round(x0, 4)} (leg {contact_leg})")
         total, n1, z, traj1 = best
         phases = [traj1] + [np.array([self.powers[k] @ z[4 * p:4 * p + 4] for k in range(self.n_n)])
                             for p in range(self.n_p - 1)]
-        return ContactPlan(n1, phases, z[0:2].copy(), total, costs, solve_ms, n_solves)
+        return ContactPlan(n1, phases, z[0:2].copy(), total, costs, solve_ms, n_solves, relaxed)

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import List, Literal
 
 from drake_coop.scenario import require
+from drake_coop.studies.common import require_executor
 from drake_coop.studies.registry import register_study
 
 __all__ = ["NestedScaleScenario", "MAX_SCALE_AGENTS"]
@@ -107,16 +108,5 @@ class NestedScaleScenario:
                 f"must be in [0, {MAX_SCALE_AGENTS}], got {self.admm_max_agents}")
         require(0 <= self.lumped_max_agents <= 8, "lumped_max_agents",
                 f"must be in [0, 8] (the lumped LMI grows with N^2 states), got {self.lumped_max_agents}")
-        require(_executor_spec_ok(self.executor), "executor",
-                f"must be 'inline', 'process:N', 'dask:N' or 'tcp://host:port', got {self.executor!r}")
+        require_executor(self.executor)
 
-
-def _executor_spec_ok(spec: str) -> bool:
-    text = spec.strip()
-    if text.startswith("tcp://"):
-        host, _, port = text[6:].rpartition(":")
-        return bool(host) and port.isdigit() and 0 < int(port) < 65536
-    kind, sep, count = text.partition(":")
-    if kind not in ("inline", "process", "dask"):
-        return False
-    return not sep or (count.isdigit() and 1 <= int(count) <= 256)
