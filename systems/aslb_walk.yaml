@@ -52,7 +52,7 @@ physics:               # closed loop on MultibodyPlant: replanning from the meas
   yaw_integral_gain: 0.5   # [1/s]
   yaw_servo_limit: 0.3     # largest rotation of the stance target [rad]
   foothold_replan: true    # ours: the next foothold re-solved every dt from the measured state
-  steer_on_feet: true      # ours: the path steered on the feet's midpoint at touchdown (false: on the swaying CoM)
+  steer_on_feet: false     # ours, off: steering on the feet's midpoint at touchdown (not on the swaying CoM) cuts the heading error by 0.1-0.6 deg over 100 steps but loses the 1.5 N s lateral push at step 5
   pushes: []           # e.g. [{step: 10, impulse_N_s: [0.6, 0.0, 0.0], duration_s: 0.1}] (F_I: x forward, z right)
   steps: 24            # phases walked on the plant (null: planner.steps)
   open_loop: true      # also play the planner's own gait back open loop (physics_open_loop)

@@ -85,7 +85,10 @@ class ClosedLoopOptions:
     largest rotation (the integral is clamped to it); ``foothold_replan``: re-solve the contact QP every dt from the measured state
     with the rest of the phase fixed and move the swing target's end to the new foothold (needs
     ``measured_com``); ``steer_on_feet``: the path is steered on the midpoint of the feet at each
-    touchdown (False: on the CoM, which sways); ``pushes``: :class:`Push` events.
+    touchdown instead of the CoM, which sways 2-3 cm about the walking line every step (off by
+    default: over 100 steps at mu = 0.5 it lowers the largest heading error by only 0.1-0.6 deg,
+    and a 1.5 N s lateral push at step 3 then ends in a fall at step 5); ``pushes``: :class:`Push`
+    events.
     """
 
     time_step: float = 1e-3
@@ -106,7 +109,7 @@ class ClosedLoopOptions:
     yaw_integral_gain: float = 0.5
     yaw_servo_limit: float = 0.3
     foothold_replan: bool = True
-    steer_on_feet: bool = True
+    steer_on_feet: bool = False
     pushes: tuple = ()
 
     def __post_init__(self):

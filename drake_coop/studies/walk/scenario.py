@@ -148,7 +148,7 @@ class WalkPhysics:
     yaw_integral_gain: float = 0.5
     yaw_servo_limit: float = 0.3
     foothold_replan: bool = True
-    steer_on_feet: bool = True
+    steer_on_feet: bool = False
     pushes: list[WalkPush] = field(default_factory=list)
     steps: Optional[int] = 24
     open_loop: bool = True
