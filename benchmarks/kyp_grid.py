@@ -3,8 +3,9 @@
 The loop: ``F_l(G-hat, K_nom)`` of row 1 (directed path, N = 2, the robust single-agent K_rob
 inside each agent, Mach 0.6), balanced, with the edge uncertainty of the lumped analysis; its
 extended system at the scaled-set level ``gamma`` has 58 states and 8 channel inputs. It is
-generated once (single-agent and lumped nominal synthesis, about a minute) and stored with
-pickle in ``--loop`` (a temporary file; never committed).
+generated once (single-agent and lumped nominal synthesis, about a minute) and stored as JSON
+(:mod:`drake_coop.linear.serialize`) in ``--loop`` (a temporary file; never committed); each tree
+rebuilds the uncertainty (the defaults of Table 2.3) itself.
 
 For each source tree (``--trees``: this checkout, and e.g. a ``git archive`` of the commit before
 the change, so that before and after run in the same run, same moment) a subprocess times, on
@@ -28,8 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import pickle
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -39,25 +38,35 @@ from pathlib import Path
 LEVELS = (0.2, 0.12)
 
 
-def make_loop(path: Path) -> None:
-    """Row 1's lumped closed loop with K_nom, balanced, and its uncertainty, pickled to ``path``."""
-    from drake_coop.scenario import default_scenario
-    from drake_coop.synthesis import table24
-    from drake_coop.synthesis.cooperative import edge_uncertainty, edge_weights, g_hat
-    from drake_coop.synthesis.robust import nominal_synthesis
+def _uncertainty():
+    """The lumped edge uncertainty of row 1 (two agents, Table 2.3's defaults), built by the tree run."""
     from drake_coop.iqc.distributed import StackedUncertainty
+    try:
+        from drake_coop.plants.f16_cooperative import edge_uncertainty
+    except ImportError:  # a tree before the layout issue
+        from drake_coop.synthesis.cooperative import edge_uncertainty
+
+    return StackedUncertainty([(edge_uncertainty(), 2, 2)] * 2, channel=("d", "v"))
+
+
+def make_loop(path: Path) -> None:
+    """Row 1's lumped closed loop with K_nom to ``path`` (JSON of the state-space model)."""
+    from drake_coop.linear.serialize import system_to_dict
+    from drake_coop.plants.f16_cooperative import edge_weights
+    from drake_coop.studies.nested import table24
+    from drake_coop.studies.registry import default_scenario
+    from drake_coop.synthesis.coop_plants import g_hat
+    from drake_coop.synthesis.robust import nominal_synthesis
 
     sc = default_scenario("nested-table24")
     Ks, _ = table24.single_agent_controller(sc)
     A = edge_weights(table24.table_graph("DP", 2, 1), sc.edge_weight)
-    design = table24._design(sc)
-    plant = g_hat(table24.build_agents(sc, Ks, A)[0], A)
-    unc = StackedUncertainty([(edge_uncertainty(design), 2, 2)] * 2, channel=("d", "v"))
-    K = nominal_synthesis(plant, unc, backoff=design.backoff, reduction=design.synthesis_reduction).controller
+    design = table24.design_of(sc)
+    plant = g_hat(table24.build_agents(sc, Ks, A), A)
+    K = nominal_synthesis(plant, _uncertainty(), backoff=design.backoff,
+                          reduction=design.synthesis_reduction).controller
     H = plant.lft_lower(K, inputs="u", outputs="y")
-    data = {"A": H.A, "B": H.B, "C": H.C, "D": H.D, "inputs": list(H.inputs.items()),
-            "outputs": list(H.outputs.items()), "unc": unc}
-    path.write_bytes(pickle.dumps(data))
+    path.write_text(json.dumps(system_to_dict(H)))
 
 
 def _measure(loop: Path, repeat: int) -> dict:
@@ -80,9 +89,10 @@ def _measure(loop: Path, repeat: int) -> dict:
         def balanced(G):
             return _bal(G, balance_states([(G.A, G.B, G.C)]))
 
-    d = pickle.loads(loop.read_bytes())
-    H = balanced(StateSpace(d["A"], d["B"], d["C"], d["D"], inputs=d["inputs"], outputs=d["outputs"]))
-    unc = d["unc"]
+    d = json.loads(loop.read_text())
+    H = balanced(StateSpace(d["A"], d["B"], d["C"], d["D"], inputs=[tuple(g) for g in d["inputs"]],
+                            outputs=[tuple(g) for g in d["outputs"]]))
+    unc = _uncertainty()
     fast = SolveOptions(backend="clarabel", fallback=False)
     tally = {"sdps": 0, "program_s": 0.0, "extract_s": 0.0, "solve_s": 0.0, "iterations": 0}
     orig = problem.LmiProblem.solve
@@ -135,7 +145,7 @@ def _measure(loop: Path, repeat: int) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trees", default=".", help="comma-separated source trees (each holding drake_coop/)")
-    ap.add_argument("--loop", default=str(Path(tempfile.gettempdir()) / "kyp_grid_row1_loop.pkl"))
+    ap.add_argument("--loop", default=str(Path(tempfile.gettempdir()) / "kyp_grid_row1_loop.json"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "kyp_grid.json"))
     ap.add_argument("--measure", help=argparse.SUPPRESS)  # internal: run in one tree, print JSON

@@ -37,11 +37,6 @@ class GroupError(DrakeCoopError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-class OptionError(DrakeCoopError, ValueError):
-    """An option, or a part of a problem handed to a backend, is not one of the allowed kinds: the
-    message names the option (or the offending part) and what is allowed."""
-
-
 class ScenarioError(DrakeCoopError, ValueError):
     """A scenario file is malformed: names the file, the key and what was expected."""
 
@@ -80,5 +75,6 @@ class GraphError(DrakeCoopError, ValueError):
 
 
 class OptionError(DrakeCoopError, ValueError):
-    """An option (a string choice or a setting) not among the allowed ones; the message names the
-    option, the value given and the allowed values."""
+    """An option (a string choice or a setting), or a part of a problem handed to a backend, is not
+    among the allowed ones; the message names the option (or the offending part), the value given
+    and the allowed values."""

@@ -12,7 +12,7 @@ from drake_coop.errors import DimensionError, GraphError, GroupError, OptionErro
 from drake_coop.iqc import Uncertainty, robust_performance
 from drake_coop.iqc.compositional import compositional_performance, kappa_performance
 from drake_coop.iqc.compositional.admm import AdmmOptions
-from drake_coop.iqc.compositional.coupling import chordal_cliques, coupling_structure
+from drake_coop.iqc.compositional.coupling import chordal_cliques
 from drake_coop.iqc.distributed import distributed_robust_performance
 from drake_coop.iqc.edges import network_uncertainty
 from drake_coop.iqc.norm_bound import NormBound

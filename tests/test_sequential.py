@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from drake_coop.errors import DimensionError
-from drake_coop.linear import StateSpace, hinf_norm
-from drake_coop.lmi import Bmi, Formulation, bmat, he, sequential_lmi, solve_fixed, sym_bmat
+from drake_coop.lmi import Bmi, Formulation, he, sequential_lmi, solve_fixed
 
 
 def sof_formulation(A, B, C, margin=1e-8):

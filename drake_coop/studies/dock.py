@@ -20,6 +20,7 @@ from typing import Literal
 
 import numpy as np
 
+from drake_coop.report.atomic import atomic_write_text
 from drake_coop.scenario import require, require_size, scenario_to_dict
 from drake_coop.studies.common import require_ranges
 from drake_coop.studies.registry import register_study
@@ -368,10 +369,9 @@ def run_dock(scenario, out_dir="results/dock", source: str = ""):
                   "dissertation_switch_time_s": scenario.reference.transition_time_s if scenario.nmpc.enabled else None}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rec = None
-    if meshcat is not None:
-        rec = out / "meshcat_recording.html"
-        rec.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    rec = out / "meshcat_recording.html" if meshcat is not None else None
+    if rec is not None:
+        atomic_write_text(rec, meshcat.StaticHtml())
     res = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
            "docked": bool(docked_in_time), **m,
            "lmpc_step_ms": percentiles_ms(ctl.log["lmpc_ms"]), "nmpc_step_ms": percentiles_ms(ctl.log["nmpc_ms"]),
@@ -395,5 +395,6 @@ def run_dock(scenario, out_dir="results/dock", source: str = ""):
                "NMPC -> LMPC switch [s] (dissertation ~41 s, case 2)": ctl.log["switch_time"],
                "real-time factor": res["real_time_factor"], "constraint violations": violations}
     figures = docking_figures(sim, res, scenario)
-    write_results(out, res, figures, summary, title=f"dock: {scenario.name}", description=scenario.description)
+    write_results(out, res, figures, summary, title=f"dock: {scenario.name}", description=scenario.description,
+                  extra_files=[rec.name] if rec is not None else ())
     return res

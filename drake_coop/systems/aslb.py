@@ -86,7 +86,7 @@ def make_aslb_plant(time_step: float = 1e-3, params: AslbParameters | None = Non
         plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(), "ground", props)
         # the feet get the same friction: Drake combines mu_1, mu_2 as 2 mu_1 mu_2 / (mu_1 + mu_2), and the
         # parser's default of 1.0 on the feet would make the effective coefficient 0.82 for mu = 0.7
-        from pydrake.geometry import Role, RoleAssign
+        from pydrake.geometry import RoleAssign
 
         inspector = scene.model_inspector()
         for leg in LEGS:
@@ -333,9 +333,9 @@ def play_back(times, joints, joint_rates, torques, params: AslbParameters | None
     if meshcat is not None:
         vis.StopRecording()
         vis.PublishRecording()
-        from pathlib import Path
+        from drake_coop.report.atomic import atomic_write_text
 
-        Path(meshcat_html).write_text(meshcat.StaticHtml(), encoding="utf-8")
+        atomic_write_text(meshcat_html, meshcat.StaticHtml())
     pos = np.array(pos)
     t_stop = out_t[-1] if out_t else 0.0
     walked = int(sum(1 for te in phase_times if te <= t_stop + 1e-9)) if not fell else \

@@ -362,9 +362,9 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
     if S.vis is not None:
         S.vis.StopRecording()
         S.vis.PublishRecording()
-        from pathlib import Path
+        from drake_coop.report.atomic import atomic_write_text
 
-        Path(meshcat_html).write_text(S.meshcat.StaticHtml(), encoding="utf-8")
+        atomic_write_text(meshcat_html, S.meshcat.StaticHtml())
     out = rec.diagnostics(stats, s, p, completed)
     out["qp_solve_ms"] = {k: _timing_stats(q.timings) for k, q in (("contact", planner.cqp), ("swing", planner.sqp),
                                                                     ("force", planner.fqp))}

@@ -51,6 +51,7 @@ def local_final(item) -> dict:
     agent picks its own ``Q_i`` (and storage, weights) for the least ``g_i`` -- the localization
     of the coupling. ``item`` = ``(agent, S_i, options)``. The local LMI's strictness margin grows
     until the solution is strictly negative by the certificate's own test."""
+    from drake_coop.iqc.compositional.fixed import solve_with_growing_margin
     from drake_coop.iqc.compositional.local import local_matrix, strict_margin, values_of
 
     agent, S_fixed, options = item
@@ -63,29 +64,26 @@ def local_final(item) -> dict:
             Sm[v, u] += x
     P = np.zeros((m, m))
     P[np.arange(m), agent.perm] = 1.0
-    status = ""
-    for boost in (1.0, 10.0, 100.0, 1000.0):
+
+    def build(boost):
         prob = LmiProblem(f"admm final, agent {lmi.index}")
         Q = prob.symmetric(lmi.n_supply, "Q")
         g = prob.scalar("g")
         add_local_lmi(prob, lmi, Q, g, margin=boost * LOCAL_MARGIN, tag="")
         prob.add_lmi(P @ Q @ P.T + Sm, "<=", margin=boost * CLIQUE_MARGIN, name="clique")
         prob.minimize(g)
-        try:
-            res = prob.solve(options)
-        except InfeasibleError as exc:
-            status = f"infeasible ({exc})"
-            break
-        if not res.feasible:
-            status = res.status.value
-            break
+        return prob
+
+    def accept(res):
         X, lam = values_of(res, "", lmi)
         Qv = 0.5 * (res.values["Q"] + res.values["Q"].T)
         g2 = max(float(res.values["g"]), 0.0)
         T = P @ Qv @ P.T + Sm
         if strict_margin(local_matrix(lmi, X, lam, Qv, g2)) > 0 and strict_margin(T) > 0:
             return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "Q": Qv, "T": T}
-    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
+        return None
+
+    return solve_with_growing_margin(build, accept, options, lmi.index)
 
 
 def repair(agents, Qs, st, options):

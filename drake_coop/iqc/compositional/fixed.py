@@ -15,7 +15,7 @@ from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.local import add_local_lmi, local_matrix, strict_margin, values_of
 from drake_coop.lmi import LmiProblem, margin_level_search
 
-__all__ = ["certify_agent", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
+__all__ = ["certify_agent", "solve_with_growing_margin", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
 
 #: strictness of the local LMIs (relative to each one's scale)
 LOCAL_MARGIN = 1e-7
@@ -29,25 +29,41 @@ def certify_agent(item) -> dict:
     lmi, Q, options = item[:3]
     times_g = len(item) > 3 and bool(item[3])   # the supply is g Q (the mixed level of 2.3.2)
     Q = np.asarray(Q, float)
-    status = ""
-    for margin in (LOCAL_MARGIN, 10 * LOCAL_MARGIN, 100 * LOCAL_MARGIN, 1000 * LOCAL_MARGIN):
+    Qg = (lambda g: g * Q) if times_g else (lambda g: Q)
+
+    def build(boost):
         prob = LmiProblem(f"certify agent {lmi.index}")
         g = prob.scalar("g")
-        add_local_lmi(prob, lmi, g * Q if times_g else Q, g, margin=margin, tag="")
+        add_local_lmi(prob, lmi, g * Q if times_g else Q, g, margin=boost * LOCAL_MARGIN, tag="")
         prob.minimize(g)
-        try:
-            res = prob.solve(options)
-        except InfeasibleError as exc:
-            status = f"infeasible ({exc})"
-            break
-        if not res.feasible:
-            status = res.status.value
-            break
+        return prob
+
+    def accept(res):
         X, lam = values_of(res, "", lmi)
         g2 = max(float(res.values["g"]), 0.0)
-        if strict_margin(local_matrix(lmi, X, lam, g2 * Q if times_g else Q, g2)) > 0:
+        if strict_margin(local_matrix(lmi, X, lam, Qg(g2), g2)) > 0:
             return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "solve_s": res.solve_s}
-    return {"ok": False, "index": lmi.index, "status": status or "not strictly feasible"}
+        return None
+
+    return solve_with_growing_margin(build, accept, options, lmi.index)
+
+
+def solve_with_growing_margin(build, accept, options, index) -> dict:
+    """Solve ``build(boost)`` (an LmiProblem whose strictness margins are ``boost`` times the
+    nominal ones) for boost 1, 10, 100, 1000 until ``accept(result)`` returns a record (the solution
+    is strictly feasible by the certificate's own test); ``{"ok": False, "index", "status"}`` when
+    the problem is infeasible, the solver fails, or no boost gives a strictly feasible solution."""
+    for boost in (1.0, 10.0, 100.0, 1000.0):
+        try:
+            res = build(boost).solve(options)
+        except InfeasibleError as exc:
+            return {"ok": False, "index": index, "status": f"infeasible ({exc})"}
+        if not res.feasible:
+            return {"ok": False, "index": index, "status": res.status.value}
+        out = accept(res)
+        if out is not None:
+            return out
+    return {"ok": False, "index": index, "status": "not strictly feasible"}
 
 
 def clique_matrices(agents, Qs, splits) -> list:

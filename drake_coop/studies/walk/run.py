@@ -152,5 +152,7 @@ def run_walk(scenario: WalkScenario | None = None, out_dir="results/walk", sourc
     figs = planner_figures(log, float(scenario.planner.u_ref[0]), phys)
     if phys is not None and len(phys.get("t", ())):
         figs["physics_closed_loop"] = closed_loop_figure(phys, float(scenario.planner.u_ref[0]))
-    write_results(out, res, figs, summary, title=f"walk: {scenario.name}", description=scenario.description)
+    recordings = [physics["meshcat_html"]] if physics.get("meshcat_html") else []
+    write_results(out, res, figs, summary, title=f"walk: {scenario.name}", description=scenario.description,
+                  extra_files=recordings)
     return res

@@ -290,5 +290,6 @@ def run_walk_sweep(scenario: WalkSweepScenario | None = None, out_dir="results/w
     res = {"study": sc.study, "scenario": scenario_to_dict(sc), "scenario_source": source, "runs": runs,
            "answers": answers, "meshcat": meshcat, "wall_s": time.perf_counter() - t0,
            "runs_this_call": len(todo), "executor": sc.executor}
-    write_results(out, res, sweep_figures(runs), summary, title=f"walk sweep: {sc.name}", description=sc.description)
+    write_results(out, res, sweep_figures(runs), summary, title=f"walk sweep: {sc.name}", description=sc.description,
+                  extra_files=[meshcat["file"]] if meshcat else ())
     return res
