@@ -4,12 +4,15 @@ Variables: every agent's storage ``X_i``, multiplier weights ``lambda_i`` and su
 ``Q_i``, the split variables of the coupling decomposition and ``g2 = gamma^2``. Constraints:
 the local LMIs (:mod:`~drake_coop.iqc.compositional.local`) and ``T_c <= 0`` for every clique of
 the coupling decomposition (:mod:`~drake_coop.iqc.compositional.coupling`). Fixed set: minimize
-``g2`` (the LMIs are linear in it). Scaled set: each probed level maximizes the LMIs' margin (a
-level counts as certified when the margin is positive and the certificate verifies); a coarse
-bracket by halving or doubling from ``start``, then bisection inside it to ``rel_tol``. (Regula
-falsi on the margin, as the lumped searches use, needed 27 probes from 1.0 on the Table 2.4 row-1
-team; the margin there is far from linear in the level, and a solver failure inside the
-bracket stopped it 3 % high once.)
+``g2`` (the LMIs are linear in it). Scaled set: each probed level is a feasibility problem with
+the strictness margins of the fixed set (a level counts as certified when the solution verifies);
+a coarse bracket by halving or doubling from ``start``, then bisection inside it to ``rel_tol``.
+(Maximizing one common margin ``t`` per level instead, as the lumped searches do, ends on
+inaccurate points here: on four Table 2.4 F-16 agents on a path clarabel returned ``t = -0.003``
+as optimal at levels where the supply rates of 2.3.2 alone give ``t = 0``, and the bound came out
+2.4x above the kappa certificate and 12x above the lumped level. Regula falsi on that margin
+needed 27 probes from 1.0 on the row-1 team and a solver failure inside the bracket stopped it
+3 % high once.)
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from drake_coop.errors import CertificateError, InfeasibleError
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
 from drake_coop.iqc.compositional.local import add_local_lmi, values_of
-from drake_coop.lmi import LmiProblem, SolveOptions, bisect
+from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect
 
 __all__ = ["central_fixed", "central_scaled", "LOCAL_MARGIN", "COUPLING_MARGIN"]
 
@@ -113,27 +116,32 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
     history = [] if history is None else history
 
     def probe(gamma):
+        """``(answer, certificate)``: answer 1 (certified), -1 (the solver proves the level
+        infeasible) or NaN (it failed: says nothing about the level)."""
         t0 = time.perf_counter()
         datas = datas_at(gamma)
-        prob = _build(datas, st, 1.0, local_margin=0.0, coupling_margin=0.0, margin_var=True)
         stats["build_s"] += time.perf_counter() - t0
-        try:
-            res = prob.solve(options)
-        except InfeasibleError:
-            history.append((gamma, math.nan))
-            return math.nan, None
-        stats["build_s"] += res.build_s
-        stats["solve_s"] += res.solve_s
-        stats["backend"] = res.backend
-        if not res.feasible:
-            history.append((gamma, math.nan))
-            return math.nan, None
-        t = float(res.values["t"])
-        history.append((gamma, t))
-        if t <= 0:
-            return t, None
-        cert = _certificate(res, datas, st, gamma, 1.0, nominal)
-        return (t, cert) if cert.verify() else (t, None)
+        for boost in (1.0, 10.0):   # strictness margins grown once when the solution does not verify
+            t0 = time.perf_counter()
+            prob = _build(datas, st, 1.0, local_margin=boost * LOCAL_MARGIN, coupling_margin=boost * COUPLING_MARGIN)
+            stats["build_s"] += time.perf_counter() - t0
+            try:
+                res = prob.solve(options)
+            except InfeasibleError as exc:
+                if exc.result is not None:
+                    stats["solve_s"] += exc.result.solve_s
+                answer = -1.0 if exc.status is SolveStatus.INFEASIBLE else math.nan
+                history.append((gamma, answer))
+                return answer, None
+            stats["build_s"] += res.build_s
+            stats["solve_s"] += res.solve_s
+            stats["backend"] = res.backend
+            cert = _certificate(res, datas, st, gamma, 1.0, nominal)
+            if cert.verify():
+                history.append((gamma, 1.0))
+                return 1.0, cert
+        history.append((gamma, math.nan))
+        return math.nan, None
 
     # a coarse bracket by halving / doubling first (the margin's secant is slow far from the level), then
     # regula falsi on the margin inside it
@@ -163,8 +171,8 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
 
     def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
         t, cert = known.pop(g) if g in known else probe(g)
-        if cert is None and not (t <= 0):   # a solver failure (NaN) or a positive margin that did not
-            t, cert = probe(g * (1 + 0.25 * rel_tol))   # verify says nothing: one retry a hair above
+        if cert is None and not (t <= 0):   # a solver failure (NaN) says nothing: one retry a hair above
+            t, cert = probe(g * (1 + 0.25 * rel_tol))
         return cert
 
     out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=0)
