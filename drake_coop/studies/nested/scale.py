@@ -23,7 +23,7 @@ MAX_SCALE_AGENTS = 5000
                 default_file="nested_scale.yaml",
                 summary="compositional vs kappa vs lumped certificates, N = 10 .. 1000 agents with edge delays",
                 command=("nested", "scale"),
-                options=("agents", "graphs", "executor", "resume", "admm_max_agents", "lumped_max_agents"))
+                options=("agents", "graphs", "f16_agents", "executor", "resume", "admm_max_agents", "lumped_max_agents"))
 @dataclass(frozen=True)
 class NestedScaleScenario:
     """Teams of heterogeneous small agents on a directed path and a seeded random sparse digraph, with
@@ -62,6 +62,13 @@ class NestedScaleScenario:
         Rows with at most this many agents also run the lumped IQC analysis (at most 8).
     kappa : bool
         Also the certificate of 2.3.2.
+    f16_agents : list of int
+        Team sizes with the Table 2.4 F-16 agents instead of the small ones (on every graph of
+        ``graphs``; :mod:`~drake_coop.studies.nested.scale_f16`), each in ``[2, 1000]``; empty: none.
+    f16_mach : list of float
+        Agent i flies at ``f16_mach[i % len(f16_mach)]`` (each in [0.4, 0.8], the grid of (2.52)).
+    f16_inner : {"K_rob", "K_nom"}
+        The single-agent controller inside each F-16 agent (as the nested table-2.4 study's ``inner``).
     executor : str
         Where the per-agent work runs: ``inline``, ``process:N``, ``dask:N`` or ``tcp://host:port``.
     resume : bool
@@ -87,6 +94,9 @@ class NestedScaleScenario:
     admm_max_agents: int = 6
     lumped_max_agents: int = 6
     kappa: bool = True
+    f16_agents: List[int] = field(default_factory=lambda: [50, 200])
+    f16_mach: List[float] = field(default_factory=lambda: [0.4, 0.6, 0.8])
+    f16_inner: Literal["K_rob", "K_nom"] = "K_rob"
     executor: str = "inline"
     resume: bool = True
 
@@ -108,5 +118,11 @@ class NestedScaleScenario:
                 f"must be in [0, {MAX_SCALE_AGENTS}], got {self.admm_max_agents}")
         require(0 <= self.lumped_max_agents <= 8, "lumped_max_agents",
                 f"must be in [0, 8] (the lumped LMI grows with N^2 states), got {self.lumped_max_agents}")
+        require(all(isinstance(n, int) and 2 <= n <= 1000 for n in self.f16_agents)
+                and len(set(self.f16_agents)) == len(self.f16_agents), "f16_agents",
+                f"need distinct team sizes in [2, 1000] (or none), got {self.f16_agents}")
+        require(bool(self.f16_mach) and len(self.f16_mach) <= 5 and len(set(self.f16_mach)) == len(self.f16_mach)
+                and all(math.isfinite(m) and 0.4 <= m <= 0.8 for m in self.f16_mach), "f16_mach",
+                f"need 1 to 5 distinct Mach numbers in [0.4, 0.8], got {self.f16_mach}")
         require_executor(self.executor)
 

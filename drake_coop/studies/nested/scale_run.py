@@ -8,6 +8,13 @@ lumped IQC analysis of the same uncertain system where N <= ``lumped_max_agents`
 ``resume`` skips the rows already there. ``peak_memory_mb`` is the process's peak resident set
 size after the row (a high-water mark of the run so far; the benchmark runs each size in its own
 process).
+
+Rows of F-16 agents (``f16_agents``; :mod:`~drake_coop.studies.nested.scale_f16`) use the graphs
+with edge weight :data:`F16_EDGE_WEIGHT` and the scaled set of (2.20), Table 2.4's notion: with the
+delay bound of Table 2.3 (1 s) the fixed-set LMI of these agents is not solved (clarabel stops with
+NumericalError at N = 4), as the single agent's fixed-set level is infinite in ``nested single``.
+A row whose compositional LMI is not solved at all is kept with ``verified: false`` and the reason
+in ``notes``.
 """
 
 from __future__ import annotations
@@ -22,11 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_coop.errors import DrakeCoopError
 from drake_coop.scenario import scenario_to_dict
 
 __all__ = ["run_scale", "scale_graph", "scale_system", "run_scale_row"]
 
 CHECKPOINT = "checkpoint.json"
+#: the edge weight of the F-16 rows' graphs (Table 2.4's; every in-degree's row sum stays below one)
+F16_EDGE_WEIGHT = 0.25
 
 
 def scale_graph(kind: str, N: int, *, edge_weight: float, max_in_degree: int, seed: int) -> np.ndarray:
@@ -69,19 +79,37 @@ def _finite(x):
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def run_scale_row(scenario, kind: str, N: int, executor=None) -> dict:
-    """One row of the study (module docstring); plain data."""
+def run_scale_row(scenario, kind: str, N: int, executor=None, inner=None) -> dict:
+    """One row of the study (module docstring); plain data. ``inner``: the single-agent controllers
+    of the F-16 agents (:func:`~drake_coop.studies.nested.scale_f16.inner_controllers`) for a row of
+    F-16 agents; None: the scenario's small agents."""
     from drake_coop.iqc.compositional import compositional_performance, kappa_performance
     from drake_coop.iqc.compositional.admm import AdmmOptions
     from drake_coop.lmi import SolveOptions
 
     fast = SolveOptions(backend="clarabel", fallback=False)
-    coop = scale_system(scenario, kind, N)
-    row = {"n_agents": N, "agents": scenario.family, "graph": kind, "edges": len(coop.edges),
-           "notion": "scaled" if scenario.scaled else "fixed"}
+    t_model = time.perf_counter()
+    if inner is None:
+        coop, unc, extra = scale_system(scenario, kind, N), None, {}
+        family = scenario.family
+    else:
+        from drake_coop.studies.nested.scale_f16 import f16_system
+
+        A = scale_graph(kind, N, edge_weight=F16_EDGE_WEIGHT, max_in_degree=scenario.max_in_degree, seed=scenario.seed)
+        coop, unc, extra = f16_system(scenario, A, inner, executor)
+        family = "f16"
+    scaled = scenario.scaled or inner is not None     # the F-16 rows: Table 2.4's notion (module docstring)
+    row = {"n_agents": N, "agents": family, "graph": kind, "edges": len(coop.edges),
+           "notion": "scaled" if scaled else "fixed", "system_s": time.perf_counter() - t_model, **extra}
     t0 = time.perf_counter()
-    comp = compositional_performance(coop, method=scenario.method, executor=executor, scaled=scenario.scaled,
-                                     options=fast)
+    try:
+        comp = compositional_performance(coop, unc, method=scenario.method, executor=executor, scaled=scaled,
+                                         options=fast)
+    except DrakeCoopError as exc:     # no certificate at all: the row says so, the study goes on
+        row.update(time_s=time.perf_counter() - t0, bound_compositional=None, verified=False, bound_kappa=None,
+                   bound_lumped=None, notes=[f"compositional: {' '.join(str(exc).split())[:300]}"],
+                   peak_memory_mb=_peak_mb())
+        return row
     row["time_s"] = time.perf_counter() - t0
     row.update(bound_compositional=_finite(comp.gamma), verified=comp.verified, method=comp.method,
                decomposition=comp.decomposition, storage_psd=comp.storage_psd,
@@ -89,19 +117,19 @@ def run_scale_row(scenario, kind: str, N: int, executor=None) -> dict:
                admm_iterations=comp.iterations if comp.method == "admm" else None, notes=list(comp.notes))
     if scenario.method == "central" and N <= scenario.admm_max_agents:
         ta = time.perf_counter()
-        adm = compositional_performance(coop, method="admm", executor=executor, scaled=scenario.scaled,
+        adm = compositional_performance(coop, unc, method="admm", executor=executor, scaled=scaled,
                                         admm=AdmmOptions())
         row.update(bound_admm=_finite(adm.gamma), admm_verified=adm.verified, admm_iterations=adm.iterations,
                    admm_converged=adm.admm.get("converged"), admm_time_s=time.perf_counter() - ta)
     if scenario.kappa:
         tk = time.perf_counter()
-        kap = kappa_performance(coop, executor=executor, scaled=scenario.scaled, options=fast)
+        kap = kappa_performance(coop, unc, executor=executor, scaled=scaled, options=fast)
         row.update(bound_kappa=_finite(kap.gamma), kappa_verified=kap.verified, kappa=kap.admm.get("kappa"),
                    kappa_time_s=time.perf_counter() - tk, kappa_notes=list(kap.notes))
     else:
         row["bound_kappa"] = None
     row["bound_lumped"] = None
-    if N <= scenario.lumped_max_agents:
+    if N <= scenario.lumped_max_agents and inner is None:
         from drake_coop.iqc import robust_performance
         from drake_coop.iqc.edges import network_uncertainty
         from drake_coop.network import uncertain_lumped
@@ -110,6 +138,8 @@ def run_scale_row(scenario, kind: str, N: int, executor=None) -> dict:
         H, models = uncertain_lumped(coop)
         rp = robust_performance(H, network_uncertainty(models), ("w1", "z1"), scaled=scenario.scaled, options=fast)
         row.update(bound_lumped=_finite(rp.gamma), lumped_time_s=time.perf_counter() - tl)
+    elif inner is not None:
+        row["notes"].append("lumped: not run for F-16 agents (Table 2.4's lumped rows stop at N = 3)")
     row["peak_memory_mb"] = _peak_mb()
     return row
 
@@ -158,10 +188,13 @@ def _figures(rows, new_figure):
     fig = new_figure(7.0, 4.5)
     ax = fig.add_subplot(111)
     for g, mk in (("path", "o"), ("random", "s")):
-        pts = sorted((r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g)
+        pts = sorted((r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g and r["agents"] != "f16")
         if pts:
             sl = _slope(pts)
             ax.loglog(*zip(*pts), mk + "-", label=f"{g}" + (f" (slope {sl:.2f} from N = 50)" if sl else ""))
+        pts = sorted((r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g and r["agents"] == "f16")
+        if pts:
+            ax.loglog(*zip(*pts), mk + ":", label=f"{g}, F-16 agents")
     _plain_log_ticks(ax, [r["n_agents"] for r in rows])
     ax.set_xlabel("number of agents N")
     ax.set_ylabel("time to certify [s]")
@@ -174,7 +207,11 @@ def _figures(rows, new_figure):
     fig = new_figure(4.5 * max(len(graphs), 1), 4.0)
     for k, g in enumerate(graphs):
         ax = fig.add_subplot(1, len(graphs), k + 1)
-        rs = sorted((r for r in rows if r["graph"] == g), key=lambda r: r["n_agents"])
+        rs = sorted((r for r in rows if r["graph"] == g and r["agents"] != "f16"), key=lambda r: r["n_agents"])
+        f16 = sorted(((r["n_agents"], r["bound_compositional"]) for r in rows if r["graph"] == g and
+                      r["agents"] == "f16" and r["bound_compositional"] is not None))
+        if f16:
+            ax.semilogx(*zip(*f16), "D-.", label="compositional, F-16 agents")
         for key, mk, lab in (("bound_compositional", "o-", "compositional"), ("bound_kappa", "s--", "kappa (2.3.2)"),
                              ("bound_lumped", "^:", "lumped IQC")):
             pts = [(r["n_agents"], r[key]) for r in rs if r.get(key) is not None]
@@ -209,26 +246,35 @@ def run_scale(scenario, out_dir="results/nested-scale", source: str = ""):
     ck = _load(ck_path, key) if scenario.resume else {}
     ck.setdefault("key", key)
     rows_done = {k: from_jsonable(v) for k, v in ck.get("rows", {}).items()}
-    todo = [(g, N) for g in scenario.graphs for N in sorted(scenario.agents)]
+    todo = [(g, N, f"{g}/{N}") for g in scenario.graphs for N in sorted(scenario.agents)]
+    todo += [(g, N, f"f16/{g}/{N}") for g in scenario.graphs for N in sorted(scenario.f16_agents)]
     executor, owned = as_executor(scenario.executor)
     try:
         from tqdm import tqdm
 
+        inner = None
+        if any(tag not in rows_done for _, _, tag in todo if tag.startswith("f16/")):
+            print("nested scale: the single-agent controllers of the F-16 agents", file=sys.stderr, flush=True)
+            from drake_coop.studies.nested.scale_f16 import inner_controllers
+
+            inner = inner_controllers(scenario, ck)
+            atomic_write_text(ck_path, dumps(ck))
         bar = tqdm(todo, desc="nested scale", unit="row", disable=not sys.stderr.isatty(), file=sys.stderr)
-        for g, N in bar:
-            tag = f"{g}/{N}"
+        for g, N, tag in bar:
             bar.set_postfix_str(tag)
             if tag in rows_done:
                 continue
-            print(f"nested scale: {g} graph, N = {N}", file=sys.stderr, flush=True)
-            rows_done[tag] = run_scale_row(scenario, g, N, executor)
+            f16 = tag.startswith("f16/")
+            print(f"nested scale: {g} graph, N = {N}{', F-16 agents' if f16 else ''}", file=sys.stderr, flush=True)
+            rows_done[tag] = run_scale_row(scenario, g, N, executor, inner=inner if f16 else None)
             ck["rows"] = rows_done
             atomic_write_text(ck_path, dumps(ck))
     finally:
         if owned:
             executor.close()
-    rows = [rows_done[f"{g}/{N}"] for g, N in todo]
-    slopes = {g: _slope([(r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g]) for g in scenario.graphs}
+    rows = [rows_done[tag] for _, _, tag in todo]
+    slopes = {g: _slope([(r["n_agents"], r["time_s"]) for r in rows if r["graph"] == g and r["agents"] != "f16"])
+              for g in scenario.graphs}
     results = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
                "rows": rows, "time_slope_from_50": slopes,
                "notes": ["bound_*: certified robust performance levels from every w1 to every z1 "
@@ -240,7 +286,7 @@ def run_scale(scenario, out_dir="results/nested-scale", source: str = ""):
                          "peak_memory_mb: the process's peak resident set size after the row (high-water mark)"]}
     summary = {}
     for r in rows:
-        lab = f"{r['graph']} N={r['n_agents']}"
+        lab = f"{r['graph']} N={r['n_agents']}" + (" F-16" if r["agents"] == "f16" else "")
         parts = [f"compositional {r['bound_compositional']:.4g}" if r["bound_compositional"] is not None
                  else "compositional: not verified",
                  f"kappa {r['bound_kappa']:.4g}" if r.get("bound_kappa") is not None else "kappa: none",
