@@ -62,6 +62,8 @@ command:               # what the closed loop is commanded (speed: planner.u_ref
   yaw_rate: 0.0        # [rad/s]; a circle of radius speed / yaw_rate
   steer_gain: 0.5      # cross-track error -> heading correction [rad/m]
   steer_limit: 0.05    # [rad]
+  lateral_gain: 0.5    # cross-track error -> lateral velocity [1/s] (halves the drift after lateral pushes)
+  lateral_limit: 0.05  # [m/s]
   speed_integral_gain: 0.5     # per step
   speed_integral_limit: 0.1    # [m/s]
 

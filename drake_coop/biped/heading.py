@@ -11,7 +11,9 @@ measured state (CoM position, yaw) into
   walk back towards the path (the contact QP cannot walk sideways: its capture margin makes
   every step reverse the sway, so the path is held through the heading);
 - the planner's body-frame velocity reference: the speed along ``h(psi_target)``, plus an optional
-  lateral velocity ``-lateral_gain * e``, rotated into the level frame of the measured yaw;
+  lateral velocity ``-lateral_gain * e``, rotated into the level frame of the measured yaw (the
+  walk studies use 0.5 /s: the steps do not follow it directly, but after lateral pushes the drift
+  per step is halved);
 - an integral correction of the speed (ours): the LIPM of the contact QP is not the robot (the swing
   leg's momentum, the body's rotation), so the speed the planner achieves differs from the one it
   plans; the measured mean velocity of the last step along the path corrects the reference by
