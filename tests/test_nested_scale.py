@@ -69,3 +69,28 @@ def test_f16_rows_close_each_class_once_and_bound_the_nominal_norm():
     assert np.isfinite(nominal) and res.gamma >= nominal * (1 - 1e-6)
     with pytest.raises(Exception, match="f16_mach"):
         replace(sc, f16_mach=[0.3])
+
+
+def test_f16_team_keeps_the_blocks_of_its_stacked_uncertainty_and_stays_above_lumped():
+    """Table 2.3's edge uncertainty is stacked (the weight's block, the delay's block): each block
+    keeps its own multipliers (flattened, every multiplier landed on both channels, a smaller set,
+    and the bound fell below the lumped level)."""
+    from drake_coop.iqc import robust_performance
+    from drake_coop.iqc.compositional import compositional_performance
+    from drake_coop.lmi import SolveOptions
+    from drake_coop.studies.nested.scale_f16 import f16_system, inner_controllers
+    from drake_coop.synthesis.coop_plants import lumped_uncertainty
+
+    fast = SolveOptions(backend="clarabel", fallback=False)
+    sc = replace(default_scenario("nested-scale"), f16_inner="K_nom", f16_mach=[0.6])
+    A = scale_run.scale_graph("path", 2, edge_weight=scale_run.F16_EDGE_WEIGHT, max_in_degree=3, seed=0)
+    coop, unc, _ = f16_system(sc, A, inner_controllers(sc, {}))
+    res = compositional_performance(coop, unc, scaled=True, options=fast, rel_tol=1e-2)
+    for d in res.certificate.datas:
+        assert sorted(lab.split("@")[0] for lab in d.labels) == ["delay", "norm_bound", "norm_bound<=2",
+                                                                 "slowly_varying"]
+        assert all(lab.endswith("[1]") for lab in d.labels[:2]) and all(lab.endswith("[2]") for lab in d.labels[2:])
+    H = coop.lumped(keep=["d", "v", "w1", "z1"])       # groups d[i], v[i], w1[i], z1[i]: families
+    lumped = robust_performance(H, lumped_uncertainty(unc, list(coop.agents), ("d", "v")), ("w1", "z1"),
+                                scaled=True, options=fast, rel_tol=1e-3)
+    assert res.gamma >= lumped.gamma * (1 - 1e-2)

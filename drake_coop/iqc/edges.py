@@ -86,13 +86,30 @@ def local_uncertainty(model, own: Uncertainty | None = None, delay_order: int = 
         raise DimensionError(f"local_uncertainty: agent {model.index} has an own uncertainty channel but no "
                              "Uncertainty was given for it")
     if own is not None and (nv or nd):
-        blocks.append((own.with_multipliers(own.multipliers), nv, nd, f"agent({model.index})"))
+        blocks += _own_blocks(own, nv, nd, f"agent({model.index})")
     for ch in model.channels:
         unc = Uncertainty(("d", "v"), channel_multipliers(ch, delay_order))
         blocks.append((unc, ch.size, ch.size, f"edge({ch.edge[0]},{ch.edge[1]})"))
     if not blocks:
         return None
     return LabelledUncertainty(blocks, channel=("d", "v"))
+
+
+def _own_blocks(own: Uncertainty, nv: int, nd: int, label: str) -> list:
+    """An agent's own uncertainty as labelled blocks. A StackedUncertainty keeps its blocks (each
+    part of the channel with its own multipliers: a delay's block is not also norm-bounded by the
+    weight's bound); flattening it would put every multiplier on every channel, a smaller and
+    wrong uncertainty set."""
+    if not isinstance(own, StackedUncertainty):
+        return [(own.with_multipliers(own.multipliers), nv, nd, label)]
+    tv, td = sum(b[1] for b in own.blocks), sum(b[2] for b in own.blocks)
+    if (tv, td) != (nv, nd):
+        raise DimensionError(f"local_uncertainty: the blocks of {label}'s uncertainty cover a {tv} x {td} channel, "
+                             f"its channel is {nv} x {nd}")
+    out = []
+    for k, (u, bv, bd) in enumerate(own.blocks, start=1):
+        out += _own_blocks(u, bv, bd, f"{label}[{k}]")
+    return out
 
 
 def network_uncertainty(models, own=None, delay_order: int = 2):
