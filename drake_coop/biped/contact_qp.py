@@ -50,7 +50,7 @@ def lipm_matrices(omega0: float, dt: float, discretization: str = "euler"):
         c, s = np.cosh(omega0 * dt), np.sinh(omega0 * dt)
         Phi = np.block([[c * np.eye(2), s / omega0 * np.eye(2)], [omega0 * s * np.eye(2), c * np.eye(2)]])
         return A, Phi
-    raise ValueError(f"lipm_matrices: discretization must be 'euler' or 'exact', got {discretization!r}")
+    raise OptionError(f"lipm_matrices: discretization must be 'euler' or 'exact', got {discretization!r}")
 
 
 @dataclass(frozen=True)
@@ -139,13 +139,13 @@ class ContactQP:
         from drake_coop.biped.qp_backend import QpSolver
 
         if n_p < 2 or n_n < 2 or not 1 <= n_min <= n_n:
-            raise ValueError(f"ContactQP: need n_p >= 2, n_n >= 2, 1 <= n_min <= n_n; got {n_p}, {n_n}, {n_min}")
+            raise DimensionError(f"ContactQP: need n_p >= 2, n_n >= 2, 1 <= n_min <= n_n; got {n_p}, {n_n}, {n_min}")
         if second_term not in ("position", "velocity"):
             raise OptionError(f"ContactQP: second_term must be 'position' or 'velocity', got {second_term!r}")
         self.dt, self.n_max, self.n_p, self.n_min = dt, n_n, n_p, n_min
         n_n = n_n if n_future is None else int(n_future)
         if n_n < 2:
-            raise ValueError(f"ContactQP: n_future must be >= 2, got {n_n}")
+            raise DimensionError(f"ContactQP: n_future must be >= 2, got {n_n}")
         self.n_n = n_n
         self.q_s, self.q_p, self.second_term = q_s, q_p, second_term
         self.bounds = {k: (np.asarray(v[0], float), np.asarray(v[1], float)) for k, v in bounds.items()}

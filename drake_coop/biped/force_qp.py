@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 
 __all__ = ["ForceQP", "ForcePlan", "ForceWeights", "friction_margin", "FRICTION_SCALE", "OSQP_OPTIONS"]
 
@@ -177,7 +177,7 @@ class ForceQP:
         self.backend = backend
         self.timings = []
         if warm_start not in ("shift", "slot"):
-            raise ValueError(f"ForceQP: warm_start must be 'shift' or 'slot', got {warm_start!r}")
+            raise OptionError(f"ForceQP: warm_start must be 'shift' or 'slot', got {warm_start!r}")
         self.warm = warm_start
         self._last = None
 
@@ -191,7 +191,7 @@ class ForceQP:
         if n in self._progs:
             return self._progs[n]
         if n < 2:
-            raise ValueError(f"ForceQP: horizon must be >= 2, got {n}")
+            raise DimensionError(f"ForceQP: horizon must be >= 2, got {n}")
         elim = self.eliminate
         nzs, k0, T = (12, 1, _T) if elim else (24, 0, np.eye(24))
         cidx, sidx = (slice(0, 9), slice(9, 12)) if elim else (slice(6, 15), slice(21, 24))

@@ -144,7 +144,7 @@ def gait_metrics(t, base_position, yaw, psi_ref, cross_track, steps_walked: int,
     slip = None
     if normal_force is not None and feet is not None:
         if weight is None:
-            raise ValueError("gait_metrics: weight is needed with normal_force")
+            raise DimensionError("gait_metrics: weight is needed with normal_force")
         slip = foot_slip(normal_force, feet, weight)
     half_steps = max(int(steps_walked), 1) * (t[-1] - t[h]) / T
     return GaitMetrics(T, int(steps_walked), float(along.sum() / T), v2, float(err.max()), float(err[-1]),

@@ -97,7 +97,7 @@ class GaitCommand:
         for name in ("steer_gain", "steer_limit", "lateral_gain", "lateral_limit", "speed_integral_gain",
                      "speed_integral_limit"):
             if not getattr(self, name) >= 0:
-                raise ValueError(f"GaitCommand.{name}: must be >= 0, got {getattr(self, name)}")
+                raise DimensionError(f"GaitCommand.{name}: must be >= 0, got {getattr(self, name)}")
 
     @property
     def radius(self) -> float:

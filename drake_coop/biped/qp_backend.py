@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_coop.errors import OptionError
+
 __all__ = ["QpSolver", "QpSolve", "QpTiming", "QP_BACKENDS"]
 
 QP_BACKENDS = ("workspace", "drake")
@@ -86,7 +88,7 @@ class QpSolver:
 
     def __init__(self, prog, variables, options: dict, backend: str = "workspace", size: int = 0, variable_scale=None):
         if backend not in QP_BACKENDS:
-            raise ValueError(f"QpSolver: backend must be one of {QP_BACKENDS}, got {backend!r}")
+            raise OptionError(f"QpSolver: backend must be one of {QP_BACKENDS}, got {backend!r}")
         self.prog, self.variables, self.backend, self.size = prog, variables, backend, int(size)
         self.options = dict(options)
         self.variable_scale = variable_scale

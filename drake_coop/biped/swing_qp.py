@@ -74,7 +74,7 @@ class SwingQP:
     def __init__(self, n_b: int = 6, dt: float = 0.05, q_0: float = 12.5, q_f: float = 12.5, q_t: float = 30.0,
                  backend: str = "workspace"):
         if n_b < 3:
-            raise ValueError(f"SwingQP: n_b must be >= 3, got {n_b}")
+            raise DimensionError(f"SwingQP: n_b must be >= 3, got {n_b}")
         self.n_b, self.dt, self.q_0, self.q_f, self.q_t = n_b, dt, q_0, q_f, q_t
         self._progs = {}
         self.backend = backend
@@ -122,7 +122,7 @@ class SwingQP:
         if start.size != 3 or goal.size != 3:
             raise DimensionError(f"SwingQP.solve: start and goal need 3 entries, got {start.size}, {goal.size}")
         if n < 3:
-            raise ValueError(f"SwingQP.solve: n must be >= 3, got {n}")
+            raise DimensionError(f"SwingQP.solve: n must be >= 3, got {n}")
         e = self._program(n)
         cb = np.r_[start, goal]
         L = goal - start

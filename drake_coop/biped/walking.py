@@ -19,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from drake_coop.errors import DimensionError
 from scipy.linalg import expm
 
 from drake_coop.biped.agents import agent_terms
@@ -269,7 +271,7 @@ class PhasePlanner:
         InfeasibleError
         """
         if not 1 <= k <= plan.n1 - 1:
-            raise ValueError(f"replan_foothold: sample k must be in [1, {plan.n1 - 1}], got {k}")
+            raise DimensionError(f"replan_foothold: sample k must be in [1, {plan.n1 - 1}], got {k}")
         u = (self.u_ref if plan.u_ref is None else plan.u_ref) if u_ref is None else np.asarray(u_ref, float)
         return self.cqp.solve(lipm_state, plan.contact, u[[0, 2]], n1=plan.n1 - k).next_foothold
 
@@ -281,7 +283,7 @@ class PhasePlanner:
         ``k <= n1 - 1`` (a horizon of at least 2 samples).
         """
         if not 0 <= k <= plan.n1 - 1:
-            raise ValueError(f"replan_force: sample k must be in [0, {plan.n1 - 1}], got {k}")
+            raise DimensionError(f"replan_force: sample k must be in [0, {plan.n1 - 1}], got {k}")
         dyn, c, sw = self.dyn, plan.contact, plan.swing
         base = np.r_[np.asarray(v_B, float), np.asarray(w_B, float)]
         dtc, dts = np.asarray(th_dot[c], float), np.asarray(th_dot[sw], float)

@@ -99,7 +99,7 @@ class AslbParameters:
         for name in ("a2", "a3", "a4", "a5", "a6", "base_mass", "shoulder_mass", "link_mass",
                      "foot_link_mass", "link_radius", "foot_radius"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"AslbParameters.{name}: must be > 0, got {getattr(self, name)}")
+                raise DimensionError(f"AslbParameters.{name}: must be > 0, got {getattr(self, name)}")
 
     @property
     def leg_mass(self) -> float:

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_coop.errors import DimensionError
+
 from drake_coop.plants.aslb import JOINTS, LEGS, AslbParameters, aslb_urdf
 
 __all__ = ["make_aslb_plant", "R_WI", "set_aslb_state", "foot_positions_in_base", "loop_closure_errors",
@@ -67,7 +69,7 @@ def make_aslb_plant(time_step: float = 1e-3, params: AslbParameters | None = Non
     p = AslbParameters() if params is None else params
     close = (time_step > 0) if close_loops is None else close_loops
     if close and time_step <= 0:
-        raise ValueError("make_aslb_plant: the loop constraints need a discrete plant (time_step > 0, SAP)")
+        raise DimensionError("make_aslb_plant: the loop constraints need a discrete plant (time_step > 0, SAP)")
     if builder is not None:
         plant, scene = AddMultibodyPlantSceneGraph(builder, time_step)
     elif ground:

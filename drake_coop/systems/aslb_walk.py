@@ -39,6 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_coop.errors import DimensionError
+
 from drake_coop.biped.rotations import matrix_to_rotvec, rotvec_to_matrix
 from drake_coop.plants.aslb import LEGS, AslbParameters
 from drake_coop.systems.aslb import (base_push, com_in_base, joint_index, level_frame, make_aslb_plant, measure_state,
@@ -61,7 +63,7 @@ class Push:
 
     def __post_init__(self):
         if self.step < 1 or len(self.impulse_N_s) != 3 or not self.duration_s > 0:
-            raise ValueError(f"Push: need step >= 1, a 3-vector impulse and duration > 0, got {self}")
+            raise DimensionError(f"Push: need step >= 1, a 3-vector impulse and duration > 0, got {self}")
 
 
 @dataclass(frozen=True)
@@ -115,11 +117,11 @@ class ClosedLoopOptions:
     def __post_init__(self):
         for name in ("time_step", "control_dt", "friction"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"ClosedLoopOptions.{name}: must be > 0, got {getattr(self, name)}")
+                raise DimensionError(f"ClosedLoopOptions.{name}: must be > 0, got {getattr(self, name)}")
         if self.kp < 0 or self.kd < 0:
-            raise ValueError(f"ClosedLoopOptions: gains must be >= 0, got kp={self.kp}, kd={self.kd}")
+            raise DimensionError(f"ClosedLoopOptions: gains must be >= 0, got kp={self.kp}, kd={self.kd}")
         if any(not isinstance(pu, Push) for pu in self.pushes):
-            raise ValueError("ClosedLoopOptions.pushes: expected a tuple of Push")
+            raise DimensionError("ClosedLoopOptions.pushes: expected a tuple of Push")
 
 
 _rot = rotvec_to_matrix
