@@ -4,7 +4,6 @@ items whose worker died (shared by the process-pool and dask executors)."""
 from __future__ import annotations
 
 import inspect
-import pickle
 from abc import ABC, abstractmethod
 from typing import Any, Callable, Iterable
 
@@ -48,9 +47,12 @@ def tag_item(exc: BaseException, index: int) -> BaseException:
 
 
 def check_picklable(fn, what: str):
-    """An ExecutorError unless ``fn`` can be pickled (by reference) for a worker process."""
+    """An ExecutorError unless ``fn`` can be pickled (by reference) for a worker process: the
+    check serializes it with the pickler multiprocessing sends tasks with (nothing is loaded)."""
+    from multiprocessing.reduction import ForkingPickler
+
     try:
-        pickle.dumps(fn)
+        ForkingPickler.dumps(fn)
     except Exception as err:
         raise ExecutorError(f"{what}: the function {getattr(fn, '__qualname__', fn)!r} cannot be sent to a "
                             f"worker process ({err}); define it at module level in an importable module") from None
