@@ -165,14 +165,17 @@ class QpData:
         """
         P = np.zeros(self._nnz[0])
         q, const = np.zeros(self.n), 0.0
+        self._q_now = []
         for e, v, u, src, w, dest, plain in zip(self._quad_e, self._var_idx[0], self._unique[0], self._p_src,
                                                  self._p_w, self._p_dest, self._p_plain):
+            Q = e.Q()
+            self._q_now.append(Q)
             if plain and self._p_disjoint:
-                P[dest] = e.Q().ravel(order="F")[src]
+                P[dest] = Q.ravel(order="F")[src]
             elif plain:
-                P[dest] += e.Q().ravel(order="F")[src]
+                P[dest] += Q.ravel(order="F")[src]
             else:
-                P += np.bincount(dest, w * e.Q().ravel(order="F")[src], minlength=P.size)
+                P += np.bincount(dest, w * Q.ravel(order="F")[src], minlength=P.size)
             _add(q, v, u, e.b())
             const += e.c()
         for e, v, u in zip(self._lin_e, self._var_idx[1], self._unique[1]):
@@ -232,13 +235,23 @@ class QpData:
                              f"({e.get_description() or type(e).__name__}) changed since it was read")
 
     def hessian_outside_pattern(self) -> bool:
-        """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``)."""
-        for b, src in zip(self._quad, self._p_src):
-            Q = b.evaluator().Q()
+        """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``).
+
+        After :meth:`read` it checks the Hessians that read saw; a Hessian bitwise equal to one
+        checked before is not checked again (the costs whose Hessian never changes, the usual
+        case of a program updated in place, cost one memory comparison each)."""
+        now = getattr(self, "_q_now", None) or [b.evaluator().Q() for b in self._quad]
+        if not hasattr(self, "_q_checked"):
+            self._q_checked = [None] * len(self._quad)
+        for i, (Q, src) in enumerate(zip(now, self._p_src)):
+            key = Q.tobytes()
+            if key == self._q_checked[i]:
+                continue
             inside = np.zeros(Q.size, bool)
             inside[src] = True
             if np.any(np.triu(Q).ravel(order="F")[~inside] != 0):
                 return True
+            self._q_checked[i] = key
         return False
 
 
