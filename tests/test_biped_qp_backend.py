@@ -10,7 +10,7 @@ from drake_coop.biped.contact_qp import ContactQP, lipm_matrices
 from drake_coop.biped.force_qp import FRICTION_SCALE, ForceQP
 from drake_coop.biped.swing_qp import SwingQP
 from drake_coop.biped.walking import PhasePlanner, WalkSettings
-from drake_coop.errors import InfeasibleError
+from drake_coop.errors import DimensionError, InfeasibleError
 
 W0 = np.sqrt(9.81 / 0.33)
 BOUNDS = {"R": (np.array([-0.1, 0.0]), np.array([0.1, 0.25])), "L": (np.array([-0.1, -0.25]), np.array([0.1, 0.0]))}
@@ -109,3 +109,33 @@ def test_swing_qp_backends_agree_and_record_timings():
     with pytest.raises(ValueError, match="backend"):
         SwingQP(6, 0.05, backend="gurobi").solve([0.0, -0.33, 0.15], [0.05, -0.33, 0.12], 6,
                                                  [-0.2, -0.33, 0.0], [0.2, -0.23, 0.3])
+
+
+def test_force_qp_warm_starts_line_up_with_the_program_and_keep_the_solution():
+    """The shifted start's row blocks are the program's rows (friction, dynamics, contact, swing
+    boxes per step, in the workspace's order), and every warm start ends at the same polished plan."""
+    from drake_coop.biped.force_start import ROW_BLOCKS, nominal_start, shifted_start
+
+    pl, plan = _plan("workspace")
+    n = len(plan.terms)
+    u = np.array([0.1, 0.0])
+    plans = {}
+    for warm in ("nominal", "shift", "slot"):
+        q = ForceQP(0.05, 0.7, warm_start=warm)
+        first = q.solve(plan.terms, plan.nominal, u, plan.omega_ref, slot="R")
+        second = q.solve(plan.terms[1:], plan.nominal[1:], u, plan.omega_ref, slot="R")     # the next dt
+        plans[warm] = (first, second)
+        data = q._progs[n]["qp"]._slots["R"]._qp
+        rows = [b.evaluator().num_constraints() for b in data._cons] + [data.m - sum(
+            b.evaluator().num_constraints() for b in data._cons)]
+        assert rows == [b * (n - 1) for b in ROW_BLOCKS]
+    ref = ForceQP(0.05, 0.7, backend="drake")
+    r1 = ref.solve(plan.terms, plan.nominal, u, plan.omega_ref)
+    r2 = ref.solve(plan.terms[1:], plan.nominal[1:], u, plan.omega_ref)
+    for first, second in plans.values():
+        np.testing.assert_allclose(first.F, r1.F, atol=1e-6)
+        np.testing.assert_allclose(second.F, r2.F, atol=1e-6)
+    x, y = shifted_start(np.arange(3 * 33.0), np.arange(3 * 37.0), 3)      # horizon 4 -> 3
+    assert x[0] == 12.0 and x[24] == 3 * 12 + 21 and y[0] == 7.0 and y[14] == 3 * 7 + 24 and y.size == 2 * 37
+    with pytest.raises(DimensionError):
+        nominal_start(np.zeros((4, 24)), np.zeros((4, 21)))

@@ -37,12 +37,11 @@ Solving (:mod:`drake_coop.biped.qp_backend`). Every kind of row is one binding o
 dynamics, the contact, the friction pyramid, the swing boxes), the Hessian (fixed per N, no
 state-input terms) one cost on the states and one per step on the inputs, and the updated
 matrices keep a fixed sparsity pattern. By default the QP runs on a persistent OSQP workspace per N
-and stance leg, warm-started from the previous dt's solution moved one step on; OSQP: eps 1e-3
-with polishing (the polished solution is the active-set solution: the same as at eps 1e-5, to
-round-off, on every call of a recorded closed loop; should polishing fail, ADMM continues at 1e-4
-and 1e-5 and polishes again) and the rho update every 25 iterations (OSQP's default times it by
-the setup time, which on a loaded machine changes the iteration count). At eps 1e-5 the phase's
-first solve (N = 6, from the LIPM's nominal) took up to 400 iterations and set the p95.
+and stance leg, warm-started (:mod:`~drake_coop.biped.force_start`); OSQP: eps 1e-3 with polishing
+(the polished solution is the active-set one: the same as at eps 1e-5, to round-off, on every call
+of a recorded closed loop; should polishing fail, ADMM continues at 1e-4 and 1e-5 and polishes
+again) and the rho update every 25 iterations (OSQP's default times it by the setup time, which on
+a loaded machine changes the iteration count).
 """
 
 from __future__ import annotations
@@ -51,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_coop.biped.force_start import nominal_start, shifted_start
 from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 
 __all__ = ["ForceQP", "ForcePlan", "ForceWeights", "friction_margin", "FRICTION_SCALE", "OSQP_OPTIONS"]
@@ -153,10 +153,14 @@ class ForceQP:
     backend : {"workspace", "drake"}
         A persistent OSQP workspace per horizon and warm-start slot (default), or Drake's
         OsqpSolver set up on every solve (:mod:`drake_coop.biped.qp_backend`).
-    warm_start : {"shift", "slot"}
-        Workspace backend: start from the last solution moved one step on when the last solve was
-        the next-longer horizon of the same slot (the previous dt of the phase), else from the
-        slot's last solution ("slot": always the slot's last solution).
+    warm_start : {"nominal", "shift", "slot"}
+        Workspace backend: start from the last solution, primal and dual, moved one step on when
+        the last solve was the next-longer horizon of the same slot (the previous dt of the
+        phase); else ("nominal", the default) from the nominal trajectory of this solve (the
+        LIPM states, the nominal inputs) with the slot's last dual, or ("shift") from the slot's
+        last solution; "slot": always the slot's last solution. A phase's first solve has no
+        previous dt: the slot's last solution at its horizon is the phase two steps back, from
+        which ADMM needed a median of 50-75 iterations against 25 from the nominal.
 
     Attributes
     ----------
@@ -166,7 +170,7 @@ class ForceQP:
 
     def __init__(self, dt: float, mu: float, weights: ForceWeights | None = None, fix_swing: bool = True,
                  eliminate: bool = True, osqp_options: dict | None = None, backend: str = "workspace",
-                 warm_start: str = "shift"):
+                 warm_start: str = "nominal"):
         self.dt, self.mu, self.fix_swing, self.eliminate = dt, mu, fix_swing, bool(eliminate)
         self.w = ForceWeights() if weights is None else weights
         w = self.w
@@ -176,8 +180,8 @@ class ForceQP:
         self._progs = {}
         self.backend = backend
         self.timings = []
-        if warm_start not in ("shift", "slot"):
-            raise OptionError(f"ForceQP: warm_start must be 'shift' or 'slot', got {warm_start!r}")
+        if warm_start not in ("shift", "slot", "nominal"):
+            raise OptionError(f"ForceQP: warm_start must be 'shift', 'slot' or 'nominal', got {warm_start!r}")
         self.warm = warm_start
         self._last = None
 
@@ -268,16 +272,6 @@ class ForceQP:
                  qp=QpSolver(prog, allv, self.osqp_options, self.backend, n))
         self._progs[n] = e
         return e
-
-    def _shifted_start(self, n: int, slot):
-        """The last solution moved one step on (its steps 2.. as steps 1..), when the last solve was the
-        horizon n + 1 of the same slot (the next dt of a phase); else None."""
-        if self._last is None or self._last[0] != n + 1 or self._last[1] != slot or not self.eliminate:
-            return None
-        old = self._last[2]
-        nz, nu = 12, 21
-        z_old, u_old = old[:nz * n].reshape(n, nz), old[nz * n:].reshape(n, nu)       # old: n z-blocks, n u-blocks
-        return np.r_[z_old[1:].ravel(), u_old[1:].ravel()]
 
     def _hessian(self, n: int) -> np.ndarray:
         """Hessian of (6.57)-(6.60) and our regularization over the full variables of horizon n."""
@@ -384,9 +378,15 @@ class ForceQP:
         lr = e["P"].T @ lin + (e["PtH0"] @ x0[0] if k0 else 0.0)
         for sl, cost in e["cost"]:
             cost.evaluator().UpdateCoefficients(e["Hr"][sl, sl], lr[sl], 0.0, True)
-        x_start = self._shifted_start(n, slot) if self.warm == "shift" else None
-        r = e["qp"].solve(slot, self.timings, x0=x_start)
-        self._last = (n, slot, r.x.copy())
+        start = None
+        if self.warm in ("shift", "nominal") and self.eliminate and self._last is not None \
+                and self._last[:2] == (n + 1, slot):
+            start = shifted_start(self._last[2], self._last[3], n)
+        x_start, y_start = (None, None) if start is None else start
+        if start is None and self.warm == "nominal" and self.eliminate:
+            x_start, y_start = nominal_start(x0, u0), "slot"
+        r = e["qp"].solve(slot, self.timings, x0=x_start, y0=y_start)
+        self._last = (n, slot, r.x.copy(), None if r.y is None else r.y.copy())
         if not r.success:
             raise InfeasibleError(f"ForceQP: {r.status} (N = {n})", status=r.status)
         y = e["P"] @ r.x

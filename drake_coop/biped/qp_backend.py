@@ -64,6 +64,7 @@ class QpSolve:
     iterations: int
     objective: float
     timing: QpTiming
+    y: np.ndarray | None = None
 
 
 class QpSolver:
@@ -124,10 +125,12 @@ class QpSolver:
             ws = self._slots[slot] = OsqpWorkspace(self.prog, settings, variable_scale=scale)
         return ws
 
-    def solve(self, slot=None, timings: list | None = None, x0=None) -> QpSolve:
+    def solve(self, slot=None, timings: list | None = None, x0=None, y0=None) -> QpSolve:
         """Solve the program as its bindings are now; ``slot`` names the warm start (workspace backend).
-        ``x0``: a primal warm start for ``variables`` (the others and the dual start from zero)
-        instead of the slot's last solution. The :class:`QpTiming` is appended to ``timings`` if given."""
+        ``x0``: a primal warm start for ``variables`` (the other variables start from zero) instead of
+        the slot's last solution; ``y0``: with ``x0``, the dual start (OSQP's rows, as
+        ``QpSolve.y``; None: zero; ``"slot"``: the slot's last dual solution). The
+        :class:`QpTiming` is appended to ``timings`` if given."""
         t0, c0 = time.perf_counter(), time.thread_time()
         if self.backend == "drake":
             res = self._solver.Solve(self.prog, None, self._opts)
@@ -137,6 +140,7 @@ class QpSolver:
             status, iters = str(res.get_solution_result()), int(res.get_solver_details().iter)
             objective = float(res.get_optimal_cost()) if ok else float("nan")
             timing = QpTiming(self.size, wall, cpu, wall, 0.0, iters)
+            dual = None
         else:
             new = slot not in self._slots
             ws = self._workspace(slot)
@@ -146,11 +150,17 @@ class QpSolver:
             else:
                 x = np.zeros(self.prog.num_vars())
                 x[self._idx] = np.asarray(x0, float).ravel()
-                r = ws.solve(x0=x, y0=np.zeros(ws.num_rows))
+                if isinstance(y0, str):
+                    if y0 != "slot":
+                        raise OptionError(f"QpSolver.solve: y0 must be an array, None or 'slot', got {y0!r}")
+                    y = None                                # the workspace's last dual
+                else:
+                    y = np.zeros(ws.num_rows) if y0 is None else np.asarray(y0, float)
+                r = ws.solve(x0=x, y0=y)
             wall, cpu = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
             ok, status, iters, objective = r.success, r.status, r.iterations, r.objective
-            x = r.x[self._idx]
+            x, dual = r.x[self._idx], r.y
             timing = QpTiming(self.size, wall, cpu, 1e3 * r.solve_s, 1e3 * r.update_s, iters, setup)
         if timings is not None:
             timings.append(timing)
-        return QpSolve(x, ok, status, iters, objective, timing)
+        return QpSolve(x, ok, status, iters, objective, timing, dual)

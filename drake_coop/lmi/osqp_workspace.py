@@ -282,6 +282,11 @@ class OsqpWorkspace:
         self._x, self._y = np.zeros(self._qp.n), np.zeros(self._qp.m)
 
     @property
+    def last_dual(self):
+        """The dual solution of the last successful solve (None before it)."""
+        return self._y
+
+    @property
     def num_rows(self) -> int:
         """Rows of OSQP's ``A`` (linear constraints, then bounded variables)."""
         return self._qp.m
