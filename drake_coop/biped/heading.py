@@ -17,7 +17,13 @@ measured state (CoM position, yaw) into
 - an integral correction of the speed (ours): the LIPM of the contact QP is not the robot (the swing
   leg's momentum, the body's rotation), so the speed the planner achieves differs from the one it
   plans; the measured mean velocity of the last step along the path corrects the reference by
-  ``speed_integral_gain`` times the summed error (clamped to ``speed_integral_limit``).
+  ``speed_integral_gain`` times the summed error (clamped to ``speed_integral_limit``);
+- a start-up ramp (ours, ``speed_ramp_s``): the path is travelled with the arc length
+  ``s(t) = speed tau(t)``, ``tau = t^2 / (2 T)`` for ``t < T`` and ``t - T / 2`` after, so the commanded
+  speed rises linearly from rest over ``T`` and the heading turns with the arc length (the same
+  circle). From rest a full-speed command makes the first steps accelerate the body hard with a
+  point foot beside the CoM: the fore-aft and lateral forces of those steps are a yaw moment that
+  the yaw servo only damps out over several seconds.
 
 Angles: yaw ``psi`` about the F_I y axis (up); the body x axis points along
 ``h(psi) = (cos psi, -sin psi)`` in the F_I (x, z) plane and the body z axis along
@@ -82,6 +88,8 @@ class GaitCommand:
         Per-step gain of the integral speed correction (0: off).
     speed_integral_limit : float
         Largest correction of the speed [m/s].
+    speed_ramp_s : float
+        Duration of the start-up ramp of the speed [s] (0: full speed from t = 0).
     """
 
     speed: float = 0.1
@@ -92,10 +100,11 @@ class GaitCommand:
     lateral_limit: float = 0.05
     speed_integral_gain: float = 0.5
     speed_integral_limit: float = 0.1
+    speed_ramp_s: float = 0.0
 
     def __post_init__(self):
         for name in ("steer_gain", "steer_limit", "lateral_gain", "lateral_limit", "speed_integral_gain",
-                     "speed_integral_limit"):
+                     "speed_integral_limit", "speed_ramp_s"):
             if not getattr(self, name) >= 0:
                 raise DimensionError(f"GaitCommand.{name}: must be >= 0, got {getattr(self, name)}")
 
@@ -154,24 +163,42 @@ class HeadingTracker:
         self._steer = 0.0
         self._last = None          # (t, com_xz, psi_cmd) of the previous update
 
+    def ramp(self, t: float) -> tuple[float, float]:
+        """``(tau(t), tau'(t))``: the time the path has been travelled at full speed, and its rate
+        (the fraction of the commanded speed and turning rate at t; see ``speed_ramp_s``)."""
+        T, t = self.c.speed_ramp_s, float(t)
+        if T <= 0 or t >= T:
+            return t - 0.5 * T if T > 0 else t, 1.0
+        t = max(t, 0.0)
+        return t * t / (2.0 * T), t / T
+
     def commanded_heading(self, t: float) -> float:
-        """``psi_cmd(t) = psi_0 + yaw_rate t``."""
-        return self.psi0 + self.c.yaw_rate * t
+        """``psi_cmd(t) = psi_0 + yaw_rate tau(t)`` (``tau = t`` without a ramp)."""
+        return self.psi0 + self.c.yaw_rate * self.ramp(t)[0]
 
     def heading(self, t: float) -> tuple[float, float]:
         """``(psi_target(t), psi_dot_ref)``: the commanded heading plus the steering of the last update."""
-        return self.commanded_heading(t) + self._steer, self.c.yaw_rate
+        return self.commanded_heading(t) + self._steer, self.c.yaw_rate * self.ramp(t)[1]
 
     def reference_position(self, t: float) -> np.ndarray:
         """Point of the reference path at time t: the start plus the integral of ``speed h(psi_ref)``."""
         w, v, p0 = self.c.yaw_rate, self.c.speed, self.psi0
+        tau = self.ramp(t)[0]
         if abs(w) < 1e-12:
-            return self.start + v * t * heading_vector(p0)
-        return self.start + v / w * np.array([np.sin(p0 + w * t) - np.sin(p0), np.cos(p0 + w * t) - np.cos(p0)])
+            return self.start + v * tau * heading_vector(p0)
+        return self.start + v / w * np.array([np.sin(p0 + w * tau) - np.sin(p0), np.cos(p0 + w * tau) - np.cos(p0)])
 
     def cross_track(self, t: float, com_xz) -> float:
         """Signed distance of ``com_xz`` from the reference path at time t, along ``n(psi_ref)``."""
         return float((_xz(com_xz, "com_xz") - self.reference_position(t)) @ lateral_vector(self.commanded_heading(t)))
+
+    def anchor(self, t: float, xz) -> float:
+        """Move the reference path sideways (along ``n(psi_cmd(t))``) so that it passes through ``xz`` at
+        time t; returns the shift [m]. The walking loop anchors it on the feet's midpoint at the
+        first touchdown (the gait's own centre line), not on the initial posture."""
+        d = self.cross_track(t, xz)
+        self.start = self.start + d * lateral_vector(self.commanded_heading(t))
+        return d
 
     def update(self, t: float, com_xz, psi: float, line_xz=None) -> PhaseReference:
         """The velocity reference of the phase starting at ``t`` from the measured CoM and yaw.
@@ -182,21 +209,23 @@ class HeadingTracker:
         """
         com = _xz(com_xz, "com_xz")
         c = self.c
-        psi_cmd, psi_dot = self.commanded_heading(t), c.yaw_rate
+        tau, frac = self.ramp(t)
+        psi_cmd, psi_dot = self.commanded_heading(t), c.yaw_rate * frac
         measured = None
         if self._last is not None and t > self._last[0]:
             t1, com1, psi1 = self._last
             measured = float((com - com1) @ heading_vector(0.5 * (psi1 + psi_cmd)) / (t - t1))
             if c.speed_integral_gain > 0:
                 lim = c.speed_integral_limit / c.speed_integral_gain
-                self._integral = float(np.clip(self._integral + (c.speed - measured), -lim, lim))
+                v_cmd = c.speed * (tau - self.ramp(t1)[0]) / (t - t1)     # the commanded mean speed of the step
+                self._integral = float(np.clip(self._integral + (v_cmd - measured), -lim, lim))
         self._last = (float(t), com, psi_cmd)
         corr = c.speed_integral_gain * self._integral
         e = self.cross_track(t, com if line_xz is None else _xz(line_xz, "line_xz"))
         self._steer = float(np.clip(c.steer_gain * e, -c.steer_limit, c.steer_limit))
         psi_ref = psi_cmd + self._steer
         u_lat = float(np.clip(-c.lateral_gain * e, -c.lateral_limit, c.lateral_limit))
-        u_world = (c.speed + corr) * heading_vector(psi_ref) + u_lat * lateral_vector(psi_ref)
+        u_world = (c.speed * frac + corr) * heading_vector(psi_ref) + u_lat * lateral_vector(psi_ref)
         u_body = np.array([u_world @ heading_vector(psi), 0.0, u_world @ lateral_vector(psi)])
         return PhaseReference(u_body, psi_ref, psi_dot, psi_cmd, e, corr, measured)
 
