@@ -89,8 +89,13 @@ class ClosedLoopOptions:
     ``measured_com``); ``steer_on_feet``: the path is steered on the midpoint of the feet at each
     touchdown instead of the CoM, which sways 2-3 cm about the walking line every step (off by
     default: over 100 steps at mu = 0.5 it lowers the largest heading error by only 0.1-0.6 deg,
-    and a 1.5 N s lateral push at step 3 then ends in a fall at step 5); ``pushes``: :class:`Push`
-    events.
+    and a 1.5 N s lateral push at step 3 then ends in a fall at step 5); ``anchor_path``: the reference
+    path is moved sideways onto the feet's midpoint at the first touchdown (the start of phase 2),
+    the centre line the gait has set up, instead of staying where the initial posture put it (its
+    CoM is 6.6 cm inside the first stance foot and 23.5 cm from the other: the line the first step
+    walks to lies 2-6 cm from both the CoM and the feet's midpoint, depending on the speed, and the
+    path steering would otherwise hold the heading up to ``steer_limit`` off for tens of steps);
+    ``pushes``: :class:`Push` events.
     """
 
     time_step: float = 1e-3
@@ -112,6 +117,7 @@ class ClosedLoopOptions:
     yaw_servo_limit: float = 0.3
     foothold_replan: bool = True
     steer_on_feet: bool = False
+    anchor_path: bool = True
     pushes: tuple = ()
 
     def __post_init__(self):
@@ -237,7 +243,8 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
     S.command({leg: planner.th0[leg] for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS}, {leg: np.zeros(3) for leg in LEGS})
     m = S.measure()
     feet0 = [m["r_B"] + m["R_IB"] @ dyn.legs[leg].fk(m["th"][leg]) for leg in LEGS]
-    start = np.array([S.com_I(m)[0], 0.5 * (feet0[0][2] + feet0[1][2])])    # the CoM's x, the feet's mid z
+    # the path starts at the CoM (its z on the feet's midline when steering on the feet)
+    start = S.com_I(m)[[0, 2]] if not o.steer_on_feet else np.array([S.com_I(m)[0], 0.5 * (feet0[0][2] + feet0[1][2])])
     tracker = HeadingTracker(cmd, start, level_frame(m["R_IB"])[0])
     if S.vis is not None:
         S.vis.StartRecording()
@@ -264,6 +271,8 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
                 if o.heading_control:
                     feet = [m["r_B"] + m["R_IB"] @ dyn.legs[leg].fk(m["th"][leg]) for leg in LEGS]
                     line = 0.5 * (feet[0] + feet[1])           # both feet are down at a phase start
+                    if step == 1 and o.anchor_path:
+                        stats["path_anchor_m"] = tracker.anchor(t, line[[0, 2]])
                     ref = tracker.update(t, (m["r_B"] + m["R_IB"] @ com_B)[[0, 2]], yaw,
                                          line[[0, 2]] if o.steer_on_feet else None)
                     heading = (ref.psi_ref, ref.psi_dot_ref)

@@ -190,7 +190,8 @@ class WalkCommand:
     into a heading correction; ``lateral_gain`` [1/s] / ``lateral_limit`` [m/s] into a lateral
     velocity (0.5: lateral pushes of 0.6 N s every 10 steps at 0.1 m/s leave 1.7 mm/step of drift
     instead of 3.7 with 0, and 0.31 m of largest cross-track error instead of 0.48);
-    ``speed_integral_gain`` / ``speed_integral_limit`` [m/s]: the integral speed correction."""
+    ``speed_integral_gain`` / ``speed_integral_limit`` [m/s]: the integral speed correction;
+    ``speed_ramp_s`` [s]: the commanded speed rises from rest over this time (0: full speed at once)."""
 
     yaw_rate: float = 0.0
     steer_gain: float = 0.5
@@ -199,10 +200,11 @@ class WalkCommand:
     lateral_limit: float = 0.05
     speed_integral_gain: float = 0.5
     speed_integral_limit: float = 0.1
+    speed_ramp_s: float = 1.0
 
     def __post_init__(self):
         for name in ("steer_gain", "steer_limit", "lateral_gain", "lateral_limit", "speed_integral_gain",
-                     "speed_integral_limit"):
+                     "speed_integral_limit", "speed_ramp_s"):
             require(0 <= getattr(self, name) <= 1e3, name, f"must be in [0, 1e3], got {getattr(self, name)}")
         require(abs(self.yaw_rate) <= 10.0, "yaw_rate", f"must be within 10 rad/s, got {self.yaw_rate}")
 
@@ -275,4 +277,4 @@ def gait_command(scenario: WalkScenario):
     return GaitCommand(speed=float(scenario.planner.u_ref[0]), yaw_rate=c.yaw_rate, steer_gain=c.steer_gain,
                        steer_limit=c.steer_limit, lateral_gain=c.lateral_gain, lateral_limit=c.lateral_limit,
                        speed_integral_gain=c.speed_integral_gain,
-                       speed_integral_limit=c.speed_integral_limit)
+                       speed_integral_limit=c.speed_integral_limit, speed_ramp_s=c.speed_ramp_s)
