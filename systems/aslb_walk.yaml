@@ -66,7 +66,7 @@ command:               # what the closed loop is commanded (speed: planner.u_ref
   lateral_limit: 0.05  # [m/s]
   speed_integral_gain: 0.5     # per step
   speed_integral_limit: 0.1    # [m/s]
-  speed_ramp_s: 1.0    # ours: the speed rises from rest over this time [s] (0: full speed at once)
+  speed_ramp_s: 2.0    # ours: the speed rises smoothly from rest over this time [s] (0: full speed at once)
 
 compare_other_horizon: true   # also run the planner with the other n_future choice
 reference_velocity_mps: 0.28  # the dissertation's mean forward velocity (6.4)

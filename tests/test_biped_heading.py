@@ -58,18 +58,21 @@ def test_integral_speed_correction_removes_a_constant_bias():
 
 
 def test_speed_ramp_starts_from_rest_on_the_same_path():
-    """With a ramp the speed and turning rate rise linearly over T, the path is the same circle
+    """With a ramp the speed and turning rate rise smoothly over T, the path is the same circle
     travelled T / 2 later, and a walker that follows the ramped reference sees no speed error."""
     c = GaitCommand(speed=0.1, yaw_rate=0.2, speed_ramp_s=1.0, steer_gain=0.0)
     tr, full = HeadingTracker(c), HeadingTracker(GaitCommand(speed=0.1, yaw_rate=0.2))
-    assert tr.ramp(0.0) == (0.0, 0.0) and tr.ramp(0.5) == (0.125, 0.5) and tr.ramp(3.0) == (2.5, 1.0)
+    assert tr.ramp(0.0) == (0.0, 0.0) and tr.ramp(0.5) == (0.09375, 0.5) and tr.ramp(3.0) == (2.5, 1.0)
+    t = np.linspace(0.0, 1.0, 100001)                      # tau is the integral of its rate
+    rate = np.array([tr.ramp(s)[1] for s in t])
+    assert tr.ramp(1.0)[0] == pytest.approx(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t)), abs=1e-9)
     np.testing.assert_allclose(tr.reference_position(3.0), full.reference_position(2.5), atol=1e-15)
     assert tr.heading(0.5)[1] == pytest.approx(0.1) and tr.commanded_heading(3.0) == pytest.approx(0.5)
     # the reference's speed is the ramp's, and the integral correction stays at zero along it
     tr, T = HeadingTracker(GaitCommand(speed=0.1, speed_ramp_s=1.0, steer_gain=0.0)), 0.25
     for k in range(12):
         ref = tr.update(k * T, tr.reference_position(k * T), tr.commanded_heading(k * T))
-        assert ref.u_body[0] == pytest.approx(0.1 * min(k * T, 1.0), abs=1e-12)
+        assert ref.u_body[0] == pytest.approx(0.1 * tr.ramp(k * T)[1], abs=1e-12)
         assert ref.speed_correction_mps == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(DimensionError):
         GaitCommand(speed_ramp_s=-1.0)

@@ -19,9 +19,9 @@ measured state (CoM position, yaw) into
   plans; the measured mean velocity of the last step along the path corrects the reference by
   ``speed_integral_gain`` times the summed error (clamped to ``speed_integral_limit``);
 - a start-up ramp (ours, ``speed_ramp_s``): the path is travelled with the arc length
-  ``s(t) = speed tau(t)``, ``tau = t^2 / (2 T)`` for ``t < T`` and ``t - T / 2`` after, so the commanded
-  speed rises linearly from rest over ``T`` and the heading turns with the arc length (the same
-  circle). From rest a full-speed command makes the first steps accelerate the body hard with a
+  ``s(t) = speed tau(t)``, ``tau' = 3 x^2 - 2 x^3`` (``x = t / T``) for ``t < T`` and ``tau = t - T / 2``
+  after, so the commanded speed rises from rest over ``T`` with no step in the acceleration and the
+  heading turns with the arc length (the same circle). From rest a full-speed command makes the first steps accelerate the body hard with a
   point foot beside the CoM: the fore-aft and lateral forces of those steps are a yaw moment that
   the yaw servo only damps out over several seconds.
 
@@ -169,8 +169,8 @@ class HeadingTracker:
         T, t = self.c.speed_ramp_s, float(t)
         if T <= 0 or t >= T:
             return t - 0.5 * T if T > 0 else t, 1.0
-        t = max(t, 0.0)
-        return t * t / (2.0 * T), t / T
+        x = max(t, 0.0) / T
+        return T * (x ** 3 - 0.5 * x ** 4), x * x * (3.0 - 2.0 * x)
 
     def commanded_heading(self, t: float) -> float:
         """``psi_cmd(t) = psi_0 + yaw_rate tau(t)`` (``tau = t`` without a ramp)."""

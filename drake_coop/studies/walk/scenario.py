@@ -200,7 +200,7 @@ class WalkCommand:
     lateral_limit: float = 0.05
     speed_integral_gain: float = 0.5
     speed_integral_limit: float = 0.1
-    speed_ramp_s: float = 1.0
+    speed_ramp_s: float = 2.0
 
     def __post_init__(self):
         for name in ("steer_gain", "steer_limit", "lateral_gain", "lateral_limit", "speed_integral_gain",
