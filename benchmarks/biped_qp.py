@@ -16,6 +16,9 @@
    medians <= 1 ms). The workspace's set-up (its first solve per horizon and slot: a one-time cost
    of a walk) is reported apart and left out of the medians and p95s; ``drake_before`` is Drake's
    OsqpSolver with the force QP's settings before this change (eps 1e-5), ``drake`` with today's.
+   The QP timings are the solver call (``QpSolver.solve``: reading the program, updating the
+   workspace, OSQP); ``call_cpu_*`` is the whole ``solve`` of the QP class (also building the
+   program's data from the agents' terms), without the set-ups.
 
 Run ``PYTHONPATH=. python benchmarks/biped_qp.py [--steps 24] [--repeats 3] [--out FILE]``.
 """
@@ -81,12 +84,16 @@ def _fresh(settings, backend):
 
 def _replay(calls, qps) -> dict:
     """Solve the recorded calls in order; per kind the timings and the solutions."""
-    out = {k: {"timings": [], "solutions": []} for k in qps}
+    out = {k: {"timings": [], "solutions": [], "call_cpu_ms": []} for k in qps}
     for kind, args, kw, _ in calls:
         q = qps[kind]
         n0 = len(q.timings)
+        c0 = time.thread_time()
         res = q.solve(*args, **kw)
+        c1 = time.thread_time()
         out[kind]["timings"].extend(q.timings[n0:])
+        if all(t.setup_ms == 0 for t in q.timings[n0:]):
+            out[kind]["call_cpu_ms"].append(1e3 * (c1 - c0))
         if kind == "force":
             out[kind]["solutions"].append(np.r_[res.F.ravel(), res.tau_C.ravel(), res.tau_S.ravel()])
         elif kind == "contact":
@@ -174,7 +181,10 @@ def main(argv=None) -> dict:
         entry = {"live_closed_loop_workspace": _stats(live_t[kind])}
         for backend, runs in reps.items():
             ts = [t for r in runs for t in r[kind]["timings"]]
-            entry[backend] = {**_stats(ts), "tail": _tail(ts)}
+            call = [c for r in runs for c in r[kind]["call_cpu_ms"]]
+            entry[backend] = {**_stats(ts), "tail": _tail(ts),
+                              "call_cpu_median_ms": float(np.median(call)) if call else None,
+                              "call_cpu_p95_ms": float(np.percentile(call, 95)) if call else None}
         a = reps["drake_before"][0][kind]["solutions"]
         b = reps["workspace"][0][kind]["solutions"]
         entry["max_solution_difference"] = float(max((np.max(np.abs(x - y)) for x, y in zip(a, b)), default=0.0))
