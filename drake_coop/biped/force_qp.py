@@ -153,14 +153,12 @@ class ForceQP:
     backend : {"workspace", "drake"}
         A persistent OSQP workspace per horizon and warm-start slot (default), or Drake's
         OsqpSolver set up on every solve (:mod:`drake_coop.biped.qp_backend`).
-    warm_start : {"nominal", "shift", "slot"}
-        Workspace backend: start from the last solution, primal and dual, moved one step on when
-        the last solve was the next-longer horizon of the same slot (the previous dt of the
-        phase); else ("nominal", the default) from the nominal trajectory of this solve (the
-        LIPM states, the nominal inputs) with the slot's last dual, or ("shift") from the slot's
-        last solution; "slot": always the slot's last solution. A phase's first solve has no
-        previous dt: the slot's last solution at its horizon is the phase two steps back, from
-        which ADMM needed a median of 50-75 iterations against 25 from the nominal.
+    warm_start : {"shift", "nominal", "slot"}
+        Workspace backend, after the next-longer horizon of the same slot (the previous dt): its
+        solution moved one step on, primal ("shift", default) or primal and dual ("nominal");
+        otherwise the slot's last solution ("shift", "slot") or the nominal trajectory with the
+        slot's dual ("nominal"). Same polished plans; ADMM iterations mean / p95 over a recorded
+        24-step closed loop 32.7 / 50 ("shift"), 34.1 / 75 ("nominal").
 
     Attributes
     ----------
@@ -170,7 +168,7 @@ class ForceQP:
 
     def __init__(self, dt: float, mu: float, weights: ForceWeights | None = None, fix_swing: bool = True,
                  eliminate: bool = True, osqp_options: dict | None = None, backend: str = "workspace",
-                 warm_start: str = "nominal"):
+                 warm_start: str = "shift"):
         self.dt, self.mu, self.fix_swing, self.eliminate = dt, mu, fix_swing, bool(eliminate)
         self.w = ForceWeights() if weights is None else weights
         w = self.w
@@ -381,7 +379,7 @@ class ForceQP:
         start = None
         if self.warm in ("shift", "nominal") and self.eliminate and self._last is not None \
                 and self._last[:2] == (n + 1, slot):
-            start = shifted_start(self._last[2], self._last[3], n)
+            start = shifted_start(self._last[2], self._last[3] if self.warm == "nominal" else None, n)
         x_start, y_start = (None, None) if start is None else start
         if start is None and self.warm == "nominal" and self.eliminate:
             x_start, y_start = nominal_start(x0, u0), "slot"
