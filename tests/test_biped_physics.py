@@ -106,6 +106,8 @@ def test_closed_loop_walks_three_steps_level_with_closed_loops():
     assert r["joint_tracking_error_rad"]["rms"] < 0.1
     assert r["force_qp"]["replans"] > 0 and r["force_qp"]["failures"] == 0
     assert r["t"][-1] == pytest.approx(sum(r["n1_per_step"]) * s.dt, abs=0.011)
+    # the path, started at the CoM, was moved onto the feet's midpoint at the first touchdown
+    assert 0.005 < abs(r["path_anchor_m"]) < 0.12
 
 
 def test_closed_loop_recovers_a_lateral_push_with_replanned_footholds():

@@ -221,7 +221,8 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
         and ``forward_velocity_second_half_mps`` (base displacement along the reference heading, F_I x
         for a straight walk), ``max_loop_closure_error_m``, the logged samples (``t``,
         ``base_position_I``, ``tilt_deg``, ``yaw_rad``, ``psi_ref_rad``, ``normal_force_N``) and
-        the diagnostics of :func:`drake_coop.systems.aslb_walk_log.diagnostics`.
+        the diagnostics of :func:`drake_coop.systems.aslb_walk_log.diagnostics`; ``path_anchor_m``:
+        the sideways shift of the path at the first touchdown (None without ``anchor_path``).
     """
     from drake_coop.biped.heading import GaitCommand, HeadingTracker, wrap_angle
     from drake_coop.biped.kinematics import KinematicsError
@@ -381,6 +382,7 @@ def walk_on_plant(settings=None, options: ClosedLoopOptions | None = None, param
                                                                     ("force", planner.fqp))}
     out.update({"fell": fell, "fall_time": rec.fall_time, "steps_walked": completed, "steps_planned": s.steps,
                 "planner_stopped": stopped, "wall_s": time.perf_counter() - t_wall,
+                "path_anchor_m": stats.get("path_anchor_m"),
                 "command": {"speed_mps": cmd.speed, "yaw_rate_radps": cmd.yaw_rate},
                 "pushes": [{"step": pu.step, "impulse_N_s": list(pu.impulse_N_s), "duration_s": pu.duration_s}
                            for pu in o.pushes]})
