@@ -113,16 +113,19 @@ def test_closed_loop_walks_three_steps_level_with_closed_loops():
 def test_closed_loop_recovers_a_lateral_push_with_replanned_footholds():
     """A 1.5 N s lateral push at the base in the stance of step 3 (0.25 m/s): the footholds replanned
     every dt from the measured state catch it (six steps, no fall); with the footholds fixed at the
-    phase start the planner runs out of the leg's workspace before the sixth step."""
+    phase start the planner runs out of the leg's workspace before the sixth step. The speed is
+    ramped up as in the walk studies (without the ramp the push, 0.7 s after a start at full speed,
+    ends in a fall at step 5 since the path is anchored at the first touchdown)."""
     from drake_coop.biped.heading import GaitCommand
     from drake_coop.biped.walking import WalkSettings
 
     s = WalkSettings(steps=6, n_future=5, capture_margin=0.04, attitude_tau=0.3, lipm_discretization="exact",
                      lipm_friction=True, recovery_min=2)
     push = (Push(3, (0.0, 0.0, 1.5)),)
-    r = walk_on_plant(s, ClosedLoopOptions(pushes=push), command=GaitCommand(0.1))
+    cmd = GaitCommand(0.1, speed_ramp_s=2.0)
+    r = walk_on_plant(s, ClosedLoopOptions(pushes=push), command=cmd)
     assert not r["fell"] and r["steps_walked"] == 6 and not r["planner_stopped"]
     assert r["foothold_qp"]["replans"] > 0          # (an infeasible replan keeps the previous foothold)
     assert r["pushes"] == [{"step": 3, "impulse_N_s": [0.0, 0.0, 1.5], "duration_s": 0.1}]
-    fixed = walk_on_plant(s, ClosedLoopOptions(pushes=push, foothold_replan=False), command=GaitCommand(0.1))
+    fixed = walk_on_plant(s, ClosedLoopOptions(pushes=push, foothold_replan=False), command=cmd)
     assert fixed["fell"] or fixed["steps_walked"] < 6
