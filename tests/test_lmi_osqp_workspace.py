@@ -233,3 +233,65 @@ def test_pattern_and_structure_changes_are_refused_or_rebuilt():
     c.evaluator().UpdateCoefficients(np.array([[2.0, 0.5], [0.5, 2.0]]), np.ones(2), 0.0, True)
     with pytest.raises(DimensionError, match="Hessian pattern"):
         ws.solve()
+
+
+def test_updates_through_the_workspace_without_rereading():
+    """reread=False: the update methods change the program's bindings and the workspace's data
+    together (the data equal a fresh read of the program); what cannot be written in place (costs
+    sharing variables, overlapping boxes, a constraint matrix on another pattern) is read from the
+    program instead; a change made to a binding directly is not seen."""
+    rng = np.random.default_rng(5)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(6, "x")
+    y = prog.NewContinuousVariables(2, "y")
+    L = rng.standard_normal((6, 6))
+    cost = prog.AddQuadraticCost(L @ L.T + np.eye(6), rng.standard_normal(6), x, is_convex=True)
+    ycost = prog.AddQuadraticCost(np.eye(2), np.ones(2), y, is_convex=True)
+    A = scipy.sparse.random(4, 8, density=0.5, random_state=1, format="csc") + scipy.sparse.eye(4, 8)
+    A = A.tocsc()
+    A.sort_indices()
+    lin = prog.AddLinearConstraint(A, -np.ones(4), np.ones(4), np.concatenate([x, y]))
+    box = prog.AddBoundingBoxConstraint(-2.0, 2.0, np.concatenate([x, y]))
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))
+    ws.solve()
+    for k in range(3):
+        L = rng.standard_normal((6, 6))
+        ws.update_quadratic_cost(cost, L @ L.T + np.eye(6), rng.standard_normal(6), 0.0, True)
+        A.data = rng.standard_normal(A.nnz)
+        ws.update_linear_constraint(lin, A, -np.ones(4) - k, np.ones(4))
+        ws.set_bounds(box, np.full(8, -1.5), np.full(8, 1.0 + k))
+        assert not ws._need_read and ws._dirty == {"P", "q", "A", "lu"}
+        res = ws.solve()
+        fresh = ws._qp.read()
+        for name in ("P", "q", "A", "l", "u"):
+            np.testing.assert_array_equal(getattr(ws._data, name), getattr(fresh, name))
+        np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    A2 = A.tolil()
+    A2[0, :] = 0.5                                          # another pattern: read at the next solve
+    ws.update_linear_constraint(lin, A2.tocsc(), -np.ones(4), np.ones(4))
+    assert ws._need_read
+    with pytest.raises(DimensionError, match="pattern"):
+        ws.solve()
+    ws.rebuild()
+    before = ws.solve().x
+    np.testing.assert_allclose(before, _drake(prog).GetSolution(), atol=1e-6)
+    ycost.evaluator().UpdateCoefficients(4.0 * np.eye(2), -4.0 * np.ones(2), 0.0, True)   # directly
+    after = _drake(prog).GetSolution()
+    assert np.abs(after - before).max() > 0.1
+    np.testing.assert_allclose(ws.solve().x, before, atol=1e-6)                  # not seen
+    ws.update_quadratic_cost(ycost, 4.0 * np.eye(2), -4.0 * np.ones(2), 0.0, True)
+    np.testing.assert_allclose(ws.solve().x, after, atol=1e-6)
+
+
+def test_shared_entries_are_read_instead_of_written():
+    prog, x, h = _random_qp(3, m_eq=0)
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))
+    ws.solve()
+    c0 = h["costs"][0]
+    Q = c0.evaluator().Q() + np.eye(12)
+    ws.update_quadratic_cost(c0, Q, c0.evaluator().b(), 0.3, True)   # shares P and q with cost 1
+    assert ws._need_read
+    np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)
+    ws.set_bounds(h["box"], np.full(12, -0.9), np.full(12, 0.9))           # overlaps box2
+    assert ws._need_read
+    np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)

@@ -10,7 +10,8 @@ from drake_coop.lmi.affine import AffineMatrix, bmat, he, sym_bmat
 from drake_coop.lmi.certificate import acceptance_margin, definiteness, strictly_negative, strictly_positive
 from drake_coop.lmi.bisection import BisectionResult, bisect, margin_level_search, secant_level_search
 from drake_coop.lmi.hinf import HinfBound, HinfCertificate, bounded_real_matrix, hinf_bound
-from drake_coop.lmi.osqp_workspace import OsqpResult, OsqpSettings, OsqpWorkspace
+from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
+from drake_coop.lmi.osqp_workspace import OsqpWorkspace
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.sequential import (Bmi, Formulation, Iterate, SequentialResult, sequential_lmi, solve_fixed,
                                       split_quadratic)

@@ -50,152 +50,14 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass
-from typing import Literal, get_args
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, OptionError, SolverUnavailableError
+from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
 
-__all__ = ["OsqpSettings", "OsqpResult", "OsqpWorkspace"]
-
-HessianPattern = Literal["dense", "nonzero"]
-PatternPolicy = Literal["raise", "rebuild"]
-
-
-@dataclass(frozen=True)
-class OsqpSettings:
-    """OSQP settings of an :class:`OsqpWorkspace` (OSQP's own names and defaults, except polishing).
-
-    Attributes
-    ----------
-    eps_abs, eps_rel : float
-        Absolute and relative tolerance.
-    max_iter : int
-    polishing : bool
-        Polish the ADMM solution (an active-set step: the solution to the active constraints).
-    polish_refine_iter : int
-        Iterative refinement steps of the polished solution.
-    scaling : int
-        Ruiz equilibration passes.
-    adaptive_rho_interval : int
-        Iterations between rho adaptations (0: OSQP's automatic choice).
-    check_termination : int
-        Iterations between termination tests.
-    rho, sigma, alpha : float
-        ADMM step, regularization and relaxation.
-    warm_start : bool
-        Start every solve from the previous primal and dual solution (cold from zero if False).
-    hessian_pattern : {"dense", "nonzero"}
-        ``P``'s pattern: every upper-triangle entry of each quadratic cost, or its nonzeros at
-        set-up.
-    on_pattern_change : {"raise", "rebuild"}
-        What a change of sparsity pattern does.
-    time_limit : float
-        Seconds per solve (OSQP's default: none).
-    polish_retries : int
-        When polishing fails, continue ADMM from its last iterate with the tolerances times
-        ``retry_factor`` and polish again, up to this many times (not when the residuals already
-        meet the tighter tolerance: polishing then fails only because the ADMM point is as
-        good). A warm-started solve meets the tolerance sooner, from an iterate whose guess of the
-        active set can be wrong; polishing then fails and the ADMM point is returned, as
-        inaccurate as the tolerance allows.
-    retry_factor : float
-        Tolerance factor of each retry, in (0, 1).
-    """
-
-    eps_abs: float = 1e-3
-    eps_rel: float = 1e-3
-    max_iter: int = 10000
-    polishing: bool = True
-    polish_refine_iter: int = 3
-    scaling: int = 10
-    adaptive_rho_interval: int = 0
-    check_termination: int = 25
-    rho: float = 0.1
-    sigma: float = 1e-6
-    alpha: float = 1.6
-    warm_start: bool = True
-    hessian_pattern: HessianPattern = "dense"
-    on_pattern_change: PatternPolicy = "raise"
-    time_limit: float = 1e10
-    polish_retries: int = 0
-    retry_factor: float = 0.1
-
-    def __post_init__(self):
-        for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):
-            if getattr(self, name) not in get_args(kind):
-                raise OptionError(f"OsqpSettings.{name} = {getattr(self, name)!r}: expected one of {get_args(kind)}")
-        if not (0 < self.retry_factor < 1 and self.polish_retries >= 0):
-            raise OptionError(f"OsqpSettings: retry_factor must be in (0, 1) and polish_retries >= 0, got "
-                              f"{self.retry_factor}, {self.polish_retries}")
-        if not (self.eps_abs >= 0 and self.eps_rel >= 0 and self.max_iter >= 1):
-            raise OptionError(f"OsqpSettings: eps_abs, eps_rel must be >= 0 and max_iter >= 1, got "
-                              f"{self.eps_abs}, {self.eps_rel}, {self.max_iter}")
-
-    def osqp_kwargs(self) -> dict:
-        """The settings as keyword arguments of ``osqp.OSQP.setup``."""
-        return {"eps_abs": self.eps_abs, "eps_rel": self.eps_rel, "max_iter": int(self.max_iter),
-                "polishing": bool(self.polishing), "polish_refine_iter": int(self.polish_refine_iter),
-                "scaling": int(self.scaling), "adaptive_rho_interval": int(self.adaptive_rho_interval),
-                "check_termination": int(self.check_termination), "rho": self.rho, "sigma": self.sigma,
-                "alpha": self.alpha, "warm_starting": bool(self.warm_start), "time_limit": self.time_limit,
-                "verbose": False}
-
-
-@dataclass(frozen=True)
-class OsqpResult:
-    """One :meth:`OsqpWorkspace.solve`.
-
-    Attributes
-    ----------
-    x : numpy.ndarray
-        The solution in the program's decision-variable order (``value`` picks variables); OSQP's
-        last iterate when not ``success``.
-    y : numpy.ndarray
-        OSQP's dual solution, one entry per row of ``A`` (see the module docstring).
-    status : str
-        OSQP's status (``"solved"``, ``"solved inaccurate"``, ``"primal infeasible"`` ...).
-    success : bool
-        Solved (or solved inaccurate, as Drake's ``OsqpSolver`` counts it).
-    iterations : int
-    objective : float
-        The program's cost at ``x``, constant terms included.
-    polished : bool
-        Polishing succeeded.
-    polish_status : int
-        OSQP's polishing status: 1 succeeded, 0 not performed (e.g. no active constraint), < 0
-        failed.
-    solve_s, setup_s, update_s : float
-        Wall time of OSQP's solve (polishing and retries included), of a (re)build in this call (0
-        if none) and of reading the bindings and updating the workspace.
-    osqp_update_s : float
-        The part of ``update_s`` inside OSQP (its update calls: rescaling and refactorization).
-    rebuilt : bool
-        The workspace was rebuilt in this call (a pattern change under ``"rebuild"``).
-    """
-
-    x: np.ndarray
-    y: np.ndarray
-    status: str
-    success: bool
-    iterations: int
-    objective: float
-    polished: bool
-    polish_status: int
-    solve_s: float
-    setup_s: float
-    update_s: float
-    osqp_update_s: float
-    rebuilt: bool
-    _prog: object = None
-
-    def value(self, variables) -> np.ndarray:
-        """The solution of ``variables`` (a Variable or an array of them), in their shape."""
-        v = np.asarray(variables, dtype=object)
-        return self.x[self._prog.FindDecisionVariableIndices(v.ravel())].reshape(v.shape)
-
+__all__ = ["OsqpWorkspace"]
 
 def _same(a, b) -> bool:
     """Bitwise equal arrays of the same size (a memory comparison that stops at the first
@@ -266,6 +128,7 @@ class OsqpWorkspace:
         self._a_fac = np.repeat(s, np.diff(qp.A_pattern.indptr))
         self._unit = bool(np.all(s == 1.0))
         self._data = d = qp.read()
+        self._dirty, self._need_read = set(), False
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
         self._solver = self._osqp.OSQP(algebra="builtin")   # QDLDL on the CPU (no probing for others)
@@ -287,7 +150,8 @@ class OsqpWorkspace:
         return self._qp.m
 
     def solve(self, x0=None, y0=None) -> OsqpResult:
-        """Re-read the bindings, update the workspace in place and solve.
+        """Re-read the bindings (or take what the update methods wrote, ``settings.reread = False``),
+        update the workspace in place and solve.
 
         Parameters
         ----------
@@ -303,12 +167,15 @@ class OsqpWorkspace:
                 raise DimensionError("OsqpWorkspace: costs, constraints or variables were added to the program "
                                      "after the workspace was built; call rebuild()")
             setup_s, rebuilt = self.rebuild(), True
-        else:
+        elif self.settings.reread or self._need_read:
             values = self._read()
             if values is None:
                 setup_s, rebuilt = self.rebuild(), True
-            else:
-                self._update(values)
+            else:                       # after in-place writes, _data is not what OSQP holds: pass all
+                self._update(values, everything=self._need_read)
+        else:
+            self._update(self._data, self._dirty)
+        self._dirty, self._need_read = set(), False
         self._warm_start(x0, y0)
         t2 = time.perf_counter()
         res, iterations, retries = self._run()
@@ -358,22 +225,57 @@ class OsqpWorkspace:
             return None
         return values
 
-    def _update(self, d) -> None:
-        """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern)."""
+    def _update(self, d, keys=None, everything=False) -> None:
+        """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern), or
+        the parts named in ``keys`` ("q", "lu", "P", "A"), or everything."""
         d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
-        if not _same(d.q, d0.q):
+        if keys is None:
+            keys = {"q", "lu", "P", "A"} if everything else {k for k, same in (
+                ("q", _same(d.q, d0.q)), ("lu", _same(d.l, d0.l) and _same(d.u, d0.u)), ("P", _same(d.P, d0.P)),
+                ("A", _same(d.A, d0.A))) if not same}
+        if "q" in keys:
             kw["q"] = d.q if unit else d.q * s
-        if not (_same(d.l, d0.l) and _same(d.u, d0.u)):
+        if "lu" in keys:
             kw["l"], kw["u"] = d.l, d.u
-        if not _same(d.P, d0.P):
+        if "P" in keys:
             kw["Px"] = d.P if unit else d.P * self._p_fac
-        if not _same(d.A, d0.A):
+        if "A" in keys:
             kw["Ax"] = d.A if unit else d.A * self._a_fac
         if kw:
             t0 = time.perf_counter()
             self._solver.update(**kw)
             self._osqp_update_s = time.perf_counter() - t0
         self._data = d
+
+    # -------------------------------------------------- updates through the workspace
+    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:
+        """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
+        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``). ``Q`` symmetric."""
+        e = binding.evaluator()
+        same_c = e.c() == c
+        e.UpdateCoefficients(Q, b, c, is_convex)
+        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, Q, b)
+
+    def update_linear_constraint(self, binding, A, lb, ub) -> None:
+        """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
+        rows of ``A``, ``l`` and ``u`` with it. A scipy CSC ``A`` on the pattern the workspace read
+        is written directly; anything else is read from the program at the next solve."""
+        binding.evaluator().UpdateCoefficients(A, lb, ub)
+        self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
+
+    def set_bounds(self, binding, lb, ub) -> None:
+        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows."""
+        binding.evaluator().set_bounds(lb, ub)
+        self._write(self._qp.write_bounds, binding, "box", ("lu",), True, lb, ub)
+
+    def _write(self, write, binding, kind: str, keys, ok: bool, *values) -> None:
+        if self.settings.reread or self._need_read:
+            return                                          # the next solve reads the program
+        where = self._qp.locate(binding)
+        if ok and where is not None and where[0] == kind and write(self._data, where[1], *values):
+            self._dirty.update(keys)
+        else:                                               # shared entries, another pattern, ...
+            self._need_read = True
 
     def _warm_start(self, x0, y0) -> None:
         if not self.settings.warm_start and x0 is None and y0 is None:

@@ -140,6 +140,51 @@ class QpData:
             gidx[self._a_dest[0]] = flat
             self._one = (np.ones(shape[0] * shape[1] + 1), gidx, self._a_box.size)
 
+        # in-place writes (write_*): a binding whose entries of P, q and l, u are its own alone
+        nq = np.bincount(np.concatenate([v for g in self._var_idx for v in g] or [np.zeros(0, int)]), minlength=n)
+        self._q_own = [bool(np.all(nq[v] == 1)) and plain and self._p_disjoint
+                       for v, plain in zip(self._var_idx[0], self._p_plain)]
+        nb = np.bincount(np.concatenate(self._box_rows), minlength=self.m) if self._box_rows else np.zeros(self.m, int)
+        self._box_own = [plain and bool(np.all(nb[r] == 1)) for r, plain in zip(self._box_rows, self._box_plain)]
+        self._row0 = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
+        self._where = {id(e): (kind, k) for kind, group in (("quad", self._quad_e), ("cons", self._cons_e),
+                                                             ("box", self._boxes_e)) for k, e in enumerate(group)}
+
+    def locate(self, binding) -> tuple:
+        """``(kind, index)`` of ``binding`` among the program's quadratic costs (``"quad"``), linear
+        constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
+        return self._where.get(id(binding.evaluator()))
+
+    def write_quadratic_cost(self, values: QpValues, k: int, Q, b) -> bool:
+        """Write quadratic cost ``k``'s new ``Q`` and ``b`` into ``values`` (in place); False (nothing
+        written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
+        if not self._q_own[k]:
+            return False
+        values.P[self._p_dest[k]] = np.asarray(Q, float).ravel(order="F")[self._p_src[k]]
+        values.q[self._var_idx[0][k]] = b
+        return True
+
+    def write_linear_constraint(self, values: QpValues, k: int, A, lb, ub) -> bool:
+        """Write linear constraint ``k``'s new matrix (scipy CSC on the stored pattern read at set-up,
+        sorted indices) and bounds into ``values``; False when ``A`` is not on that pattern."""
+        shape, indptr, indices = self._a_key[k]
+        if (getattr(A, "format", None) != "csc" or A.shape != shape or not _equal(A.indptr, indptr)
+                or not _equal(A.indices, indices)):
+            return False
+        values.A[self._a_dest[k]] = A.data
+        r0, r1 = self._row0[k], self._row0[k + 1]
+        values.l[r0:r1], values.u[r0:r1] = lb, ub
+        return True
+
+    def write_bounds(self, values: QpValues, k: int, lb, ub) -> bool:
+        """Write bounding box ``k``'s new bounds into ``values``; False when another box bounds one of
+        its variables (the tightest bounds of both are needed: read instead)."""
+        if not self._box_own[k]:
+            return False
+        rows = self._box_rows[k]
+        values.l[rows], values.u[rows] = lb, ub
+        return True
+
     @staticmethod
     def _dense_reader(shape_flat, dest):
         """``(shape, flat indices)`` for reading a constraint's matrix dense (a copy cheaper than
@@ -257,6 +302,12 @@ def _add(q, v, unique: bool, values) -> None:
 def _csc_key(S) -> tuple:
     S = S.tocsc()
     return S.shape, S.indptr.tobytes(), S.indices.tobytes()
+
+
+def _equal(a, key: bytes) -> bool:
+    """The index array ``a`` equals the one stored as ``key`` (int32 bytes, as scipy stores it)."""
+    a = np.asarray(a)
+    return a.dtype == np.int32 and a.nbytes == len(key) and a.tobytes() == key
 
 
 def _pattern(rows, cols, m, n):
