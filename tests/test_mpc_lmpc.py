@@ -188,7 +188,8 @@ def test_structural_pattern_covers_random_states():
         u_c = P.hover_input() + rng.standard_normal(4) * 0.5
         ref = target_horizon(np.zeros(5), -0.23, mpc.options.dt, mpc.M)
         mpc.solve(x, u_c, ref, dock=ref[:, :3], warm_start=False)
-        assert not np.abs(mpc._Abuf.reshape(-1, mpc.M * 4 + 2)[~mpc._A_pattern]).any()
+        rows = mpc._tq.dense_rows()                       # [C H_1; ..; C H_M] of this step
+        assert np.abs(rows).max() > 0.1 and not np.abs(rows[~mpc._A_pattern[:, :mpc.M * 4]]).any()
 
 
 def test_prediction_pattern_covers_the_prediction_matrices():
@@ -227,8 +228,38 @@ def test_without_dock_the_approach_rows_carry_no_stored_entries():
     assert np.all(np.isinf(lin.upper_bound()[approach]))
     # the same QP with the full pattern (the approach rows' z entries stored as zeros)
     full = mpc._A_csc.copy()
-    full.data[:] = mpc._Abuf.ravel()[mpc._A_take]
+    full.data[:] = mpc._tq.constraint_values(mpc._Bf.reshape(12, Mm))[mpc._A_take]
+    cols = np.repeat(np.arange(full.shape[1]), np.diff(full.indptr))
+    full.data[approach[full.indices] & (cols < Mm)] = 0.0
     lin.UpdateCoefficients(full, lin.lower_bound(), lin.upper_bound())
     assert lin.get_sparse_A().nnz > A.nnz
     result = mpc._solver.Solve(mpc.prog, None, mpc._solver_options)
     np.testing.assert_allclose(result.GetSolution()[:Mm] * mpc._D, (sol.U - u_c).ravel(), atol=1e-7)
+
+
+def test_toeplitz_qp_data_equal_the_stacked_prediction_products():
+    """Hessian, gradient, constraint rows and predicted states from the powers A^t B alone equal
+    the products with the stacked H of prediction_matrices (random A, B, weights, horizon 6)."""
+    from drake_coop.mpc.condensed import ToeplitzQp, toeplitz_states
+
+    rng = np.random.default_rng(4)
+    n, m, M, q = 5, 2, 6, 3
+    A, B, C = 0.5 * rng.standard_normal((n, n)), rng.standard_normal((n, m)), rng.standard_normal((q, n))
+    S, Pm = (G @ G.T for G in rng.standard_normal((2, n, n)))
+    Hs1 = prediction_matrices(A, B, M).all_H[n:]
+    W = np.kron(np.diag(np.r_[np.ones(M - 1), 0.0]), S) + np.kron(np.diag(np.r_[np.zeros(M - 1), 1.0]), Pm)
+    Bs = np.array([np.linalg.matrix_power(A, t) @ B for t in range(M)])
+    Bf = Bs.transpose(1, 0, 2).reshape(n, M * m)
+    tq = ToeplitzQp(M, n, m, C)
+    hess = tq.hessian(Bf, S, Pm, np.zeros((M * m, M * m)))
+    np.testing.assert_allclose(hess, Hs1.T @ W @ Hs1, rtol=0, atol=1e-12 * np.abs(hess).max())
+    assert np.array_equal(hess, hess.T)                        # exactly symmetric
+    w = rng.standard_normal((M, n))
+    np.testing.assert_allclose(tq.gradient(Bf, w, np.zeros(M * m)), Hs1.T @ w.ravel(), atol=1e-12)
+    tq.constraint_values(Bf)
+    np.testing.assert_allclose(tq.dense_rows(), np.vstack([C @ Hs1[r * n:(r + 1) * n] for r in range(M)]), atol=1e-12)
+    dU = rng.standard_normal(M * m)
+    X = prediction_matrices(A, B, M).states(np.zeros(n), dU)
+    np.testing.assert_allclose(toeplitz_states(Bs, dU), X, atol=1e-12)
+    with pytest.raises(DimensionError):
+        toeplitz_states(Bs, dU[:-1])

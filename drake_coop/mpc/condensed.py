@@ -29,7 +29,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 
-__all__ = ["Prediction", "prediction_matrices", "prediction_pattern"]
+__all__ = ["Prediction", "ToeplitzQp", "prediction_matrices", "prediction_pattern", "toeplitz_states"]
 
 
 @dataclass(frozen=True)
@@ -121,3 +121,118 @@ def prediction_pattern(A_pattern, B_pattern, M: int) -> np.ndarray:
     lag = np.arange(M + 1)[:, None] - np.arange(M)[None, :]          # block (r, l): Zp[r - l]
     Hp = Zp[np.clip(lag, 0, M)] & (lag >= 1)[:, :, None, None]       # (M + 1, M, n, m)
     return Hp.transpose(0, 2, 1, 3).reshape(M + 1, n, M * m)
+
+
+def toeplitz_states(B, dU) -> np.ndarray:
+    """``sum_{l<r} B[r-1-l] dU[l]`` for ``r = 0..M`` as an (M + 1, n) array: ``H dU`` of (5.11)-(5.12)
+    from the powers ``B[t] = A^t B`` (an (M, n, m) array), without forming ``H``."""
+    B, dU = np.asarray(B, float), np.asarray(dU, float)
+    M, n, m = B.shape
+    if dU.size != M * m:
+        raise DimensionError(f"toeplitz_states: dU must have {M * m} entries for B of shape {B.shape}, got {dU.size}")
+    P = np.einsum("tij,lj->tli", B, dU.reshape(M, m))       # P[t, l] = B[t] dU[l]
+    X = np.zeros((M + 1, n))
+    for r in range(1, M + 1):
+        X[r] = P[np.arange(r - 1, -1, -1), np.arange(r)].sum(axis=0)
+    return X
+
+
+class ToeplitzQp:
+    """The condensed QP's per-step Hessian, gradient and constraint entries from the powers
+    ``B_t = A^t B`` alone (``t = 0..M-1``), by the block-Toeplitz structure of ``H``.
+
+    With block ``(r, l)`` of ``H`` equal to ``B_(r-1-l)`` (zero for ``l >= r``), stage weights
+    ``S`` for ``r = 1..M-1`` and ``P`` for ``r = M``, and the Gram blocks
+    ``Y[a, b] = B_a^T S B_b``, ``Y_P[a, b] = B_a^T P B_b`` (two products of size ``M m x n``):
+
+    * ``(H^T W H)[l, k] = sum_{j < M-1-k} Y[j + k - l, j] + Y_P[M-1-l, M-1-k]`` for ``l <= k``
+      (cumulative sums along the block diagonals of ``Y``: gathers and one ``cumsum``);
+    * ``(H^T w)[l] = sum_{s >= l} B_(s-l)^T w_(s+1)`` (one product ``w B`` and a gather);
+    * row ``j`` of step ``r`` of ``C H`` at block ``l`` is ``(C B_(r-1-l))[j]`` (one product
+      ``C B``), so a constraint matrix's entries are a gather from it.
+
+    Exact (the same sums in another order). Every index array is computed here, once.
+
+    Parameters
+    ----------
+    M, n, m : int
+        Horizon, states, inputs.
+    C : array_like (q, n)
+        Constraint rows of one step.
+    """
+
+    def __init__(self, M: int, n: int, m: int, C):
+        self.M, self.n, self.m = M, n, m
+        self.C = np.asarray(C, float)
+        q, Mm = self.C.shape[0], M * m
+        if self.C.shape != (q, n):
+            raise DimensionError(f"ToeplitzQp: C must have {n} columns, got shape {self.C.shape}")
+        self.q = q
+        jj, t, i, j = np.meshgrid(np.arange(M), np.arange(M), np.arange(m), np.arange(m), indexing="ij")
+        # D[jj, d] = Y[jj + d, jj] (zero past the horizon: index Mm^2 of the padded Y); summed
+        # along its first axis, so that the cumulative sum runs over contiguous rows
+        a = t + jj
+        self._d_idx = np.where(a < M, (a * m + i) * Mm + jj * m + j, Mm * Mm).ravel()
+        # the full Hessian from the cumulative sums Cc (M + 1, M, m, m), Cc[N, d] = sum_{jj<N} D[jj, d],
+        # and Y_P
+        lk = np.arange(Mm)
+        (l, ii), (k, jx) = np.divmod(lk[:, None], m), np.divmod(lk[None, :], m)
+        lo, hi = np.minimum(l, k), np.maximum(l, k)
+        r_i, r_j = np.where(l <= k, ii, jx), np.where(l <= k, jx, ii)     # the (lo, hi) block's entry
+        r_i, r_j = np.where(l == k, np.minimum(ii, jx), r_i), np.where(l == k, np.maximum(ii, jx), r_j)   # symmetric
+        self._c_idx = ((((M - 1 - hi) * M + (hi - lo)) * m + r_i) * m + r_j).ravel()
+        self._p_idx = (((M - 1 - lo) * m + r_i) * Mm + (M - 1 - hi) * m + r_j).ravel()
+        self._Yd = np.zeros(Mm * Mm + 1)
+        self._D = np.zeros((M, M, m * m))
+        self._Cc = np.zeros((M + 1, M, m * m))
+        self._L = np.tril(np.ones((M, M)))
+        self._tmp = np.zeros(Mm * Mm)
+        # gradient: G[l, s'] = V[l + s', s' m + i]
+        l, s, i = np.meshgrid(np.arange(M), np.arange(M), np.arange(m), indexing="ij")
+        self._g_idx = np.where(l + s < M, (l + s) * Mm + s * m + i, M * Mm).ravel()
+        self._V = np.zeros(M * Mm + 1)
+        self._G = np.zeros(M * M * m)
+        self._cb = np.zeros(q * Mm + 2)
+        self._cb[q * Mm] = -1.0                              # the slack entries
+        self.SLACK, self.ZERO = q * Mm, q * Mm + 1
+
+    def hessian(self, Bf, S, P, out) -> np.ndarray:
+        """``out[:] = H^T blkdiag(S, .., S, P) H`` (Mm x Mm) for ``Bf = [B_0 .. B_(M-1)]`` (n, Mm)."""
+        M, m, Mm = self.M, self.m, self.M * self.m
+        np.matmul(Bf.T, S @ Bf, out=self._Yd[:-1].reshape(Mm, Mm))
+        YP = Bf.T @ (P @ Bf)
+        np.take(self._Yd, self._d_idx, out=self._D.reshape(-1))
+        np.matmul(self._L, self._D.reshape(M, -1), out=self._Cc[1:].reshape(M, -1))     # cumulative sums
+        flat = out.reshape(-1)
+        np.take(YP.reshape(-1), self._p_idx, out=flat)
+        flat += np.take(self._Cc.reshape(-1), self._c_idx, out=self._tmp)
+        return out
+
+    def gradient(self, Bf, w, out) -> np.ndarray:
+        """``out[:] = H^T [w_1; ..; w_M]`` for per-step vectors ``w`` (M, n)."""
+        M, m = self.M, self.m
+        np.matmul(w, Bf, out=self._V[:-1].reshape(M, M * m))
+        np.sum(np.take(self._V, self._g_idx, out=self._G).reshape(M, M, m), axis=1, out=out.reshape(M, m))
+        return out
+
+    def constraint_values(self, Bf) -> np.ndarray:
+        """The buffer ``[C B_0 .. C B_(M-1) (row-major), -1, 0]`` that :meth:`entry_index` indexes."""
+        np.matmul(self.C, Bf, out=self._cb[:self.SLACK].reshape(self.q, -1))
+        return self._cb
+
+    def entry_index(self, rows, cols) -> np.ndarray:
+        """Index into :meth:`constraint_values` of the entries ``(rows, cols)`` of the stacked
+        constraint matrix ``[C H_1 .. C H_M]`` (row ``r q + j``: step ``r + 1``, row ``j`` of ``C``)
+        followed by slack columns (``-1``). Entries above the block diagonal index a zero."""
+        M, m, q, Mm = self.M, self.m, self.q, self.M * self.m
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        r, j = np.divmod(rows, q)
+        l, i = np.divmod(np.minimum(cols, Mm - 1), m)
+        z = np.where(l <= r, j * Mm + (r - l) * m + i, self.ZERO)
+        return np.where(cols < Mm, z, self.SLACK)
+
+    def dense_rows(self, values=None) -> np.ndarray:
+        """The stacked ``[C H_1; ..; C H_M]`` (M q, Mm) from :meth:`constraint_values` (for checks)."""
+        values = self._cb if values is None else values
+        rows, cols = np.meshgrid(np.arange(self.M * self.q), np.arange(self.M * self.m), indexing="ij")
+        return values[self.entry_index(rows.ravel(), cols.ravel())].reshape(rows.shape)

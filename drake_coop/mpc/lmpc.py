@@ -60,7 +60,7 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError
-from drake_coop.mpc.condensed import prediction_matrices, prediction_pattern
+from drake_coop.mpc.condensed import ToeplitzQp, prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
@@ -189,28 +189,18 @@ class LinearMpc:
         self._W_g, self._Q_g, self._PM_g = -2.0 * c * W, 2.0 * c * Qx, -2.0 * c * self.P_M
         self._RD_c = 2.0 * o.r * self._D ** 2 * c
         self._diag = slice(0, Mm * Mm, Mm + 1)                 # diagonal of the z cost's Q (flat)
-        # Z[t] = A^t [B dm, d] (t = 0..M-1); Zr (n, 2M, m) holds the B part in reversed time,
-        # Zr[:, j] = A^(M-1-j) B dm, followed by M zero blocks, so that the block Toeplitz H
-        # (block (r, l) = A^(r-1-l) B dm, zero for l >= r) is a strided view of it whose rows are
-        # contiguous: H[r, i, (l, k)] = Zr[i, M - r + l, k]
+        # Z[t] = A^t [B dm, d] (t = 0..M-1); Bf = [B_0 .. B_(M-1)] (n, M m), B_t = A^t B dm, from
+        # which the Toeplitz structure of H gives the Hessian, gradient and constraint entries
         self._Zc = np.zeros((M, n, m + 1))
-        self._Zr = np.zeros((n, 2 * M, m))
-        s0, s1, s2 = self._Zr.strides
-        self._H_view = np.lib.stride_tricks.as_strided(self._Zr[:, M:, :], shape=(M + 1, n, Mm),
-                                                       strides=(-s1, s0, s2), writeable=False)
+        self._Bf = np.zeros((n, M, m))
         self._Gd = np.zeros((M + 1, n))
-        # Hessian products in chunks of steps, each small enough for single-threaded BLAS
-        per = max(1, int(2e5 // (Mm ** 2 * n)))
-        self._chunks = [slice(a * n, min(a + per, M) * n) for a in range(0, M, per)]
-        # constraint rows (M, 15): [C_all H_r z, -1 in the slack column of the row's group];
-        # a dense buffer with the slack columns fixed, and a CSC matrix on the structural pattern
-        # (the entries of A^t B that can be nonzero: boolean products of the patterns of the
-        # Jacobians of (5.1)) whose data is gathered from the buffer every step
+        self._S2, self._P2 = 2.0 * self._S_c, 2.0 * self._PM_c
+        self._tq = ToeplitzQp(M, n, m, self._C_all)
+        # constraint rows (M, 15): [C_all H_r z, -1 in the slack column of the row's group]; a CSC
+        # matrix on the structural pattern (the entries of A^t B that can be nonzero: boolean
+        # products of the patterns of the Jacobians of (5.1)) whose data is gathered every step
         nb, na = self._n_box, self._n_app
-        self._Abuf = np.zeros((M, nb + na, Mm + 2))
-        self._Abuf[:, :nb, Mm] = -1.0
-        self._Abuf[:, nb:, Mm + 1] = -1.0
-        self._Az = self._Abuf[:, :, :Mm]
+        shape = (M, nb + na, Mm + 2)
         pat_a, pat_b = np.eye(n, dtype=bool), np.zeros((n, m), bool)
         rng = np.random.default_rng(0)
         for _ in range(3):
@@ -220,9 +210,9 @@ class LinearMpc:
             pat_a |= Ac != 0
             pat_b |= Bc != 0
         Hp = prediction_pattern(pat_a, pat_b, M)[1:].astype(int)
-        pat = np.zeros(self._Abuf.shape, bool)
+        pat = np.zeros(shape, bool)
         pat[:, :, :Mm] = (np.abs(self._C_all) @ Hp) > 0
-        pat[:, :, Mm:] = self._Abuf[:, :, Mm:] != 0
+        pat[:, :nb, Mm], pat[:, nb:, Mm + 1] = True, True
         pat = pat.reshape(-1, Mm + 2)
         self._A_pattern = pat
         # rows without any z entry (step 1's tilt and position rows: B does not reach them) only
@@ -238,18 +228,17 @@ class LinearMpc:
         nodock.reshape(M, nb + na, Mm + 2)[:, nb:, :Mm] = False
         self._A_csc, self._A_take = self._csc_on_pattern(pat[self._keep])
         self._A_csc_nodock, self._A_take_nodock = self._csc_on_pattern(nodock[self._keep])
-        self._b_nodock = np.concatenate([self._b_box, np.full(na, np.inf)])
 
     def _csc_on_pattern(self, pat):
-        """A CSC matrix on the boolean pattern ``pat`` of the kept rows and the flat (row-major)
-        index of each of its entries into the constraint buffer ``_Abuf``."""
+        """A CSC matrix on the boolean pattern ``pat`` of the kept rows and the index of each of its
+        entries into the buffer of :meth:`ToeplitzQp.constraint_values`."""
         import scipy.sparse
 
         A_csc = scipy.sparse.csc_matrix(pat.astype(float))
         A_csc.sort_indices()
         rows, cols = A_csc.indices, np.repeat(np.arange(pat.shape[1]), np.diff(A_csc.indptr))
-        take = self._keep[rows] * pat.shape[1] + cols
-        A_csc.data[:] = self._Abuf.ravel()[take]
+        take = self._tq.entry_index(self._keep[rows], cols)
+        A_csc.data[:] = self._tq.constraint_values(np.zeros((N_X, self.M * N_U)))[take]
         return A_csc, take
 
     # ------------------------------------------------------------------ per step
@@ -298,50 +287,49 @@ class LinearMpc:
         Z[0, :, m] = dt * f
         for t in range(1, M):
             np.matmul(A, Z[t - 1], out=Z[t])
-        self._Zr[:, :M] = Z[::-1, :, :m].transpose(1, 0, 2)
+        self._Bf[:] = Z[:, :, :m].transpose(1, 0, 2)
+        Bf = self._Bf.reshape(n, Mm)
         Gd = self._Gd                                       # drift part Gd[r] = sum_{t<r} A^t d
         np.cumsum(Z[:, :, m], axis=0, out=Gd[1:])
-        Hs = self._H_view.copy()                            # Delta x_r = Hs[r] z + Gd[r]
-        Hs1 = Hs[1:]
         # cost (5.9), scaled
-        WQ = np.matmul(self._S_c, Hs1)
-        WQ[M - 1] = self._PM_c @ Hs1[M - 1]
-        Hf, WQf = Hs1.reshape(M * n, Mm), WQ.reshape(M * n, Mm)
-        Hess = Hf[self._chunks[0]].T @ WQf[self._chunks[0]]
-        for c in self._chunks[1:]:
-            Hess += Hf[c].T @ WQf[c]
-        Qc = self._Qc
-        np.add(Hess, Hess.T, out=Qc)
+        Qc, tq = self._Qc, self._tq
+        tq.hessian(Bf, self._S2, self._P2, out=Qc)
         Qc.flat[self._diag] += self._RD_c
         e0 = x_ref[1:] - x - Gd[1:]
         wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
         wr[M - 1] = self._PM_g @ e0[M - 1]
-        np.matmul(wr.ravel(), Hf, out=self._bc)
-        self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
+        tq.gradient(Bf, wr, out=self._bc)
+        ws = self._workspace
+        if ws is not None:                                  # the program's binding and OSQP's data
+            ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True)
+        else:
+            self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
-        X0 = x + Gd[1:]
+        b = self._c_all - (x + Gd[1:]) @ self._C_all.T
         if dock is not None:
-            np.matmul(self._C_all, Hs1, out=self._Az)
-            b = (self._c_all - X0 @ self._C_all.T)
             b[:, self._n_box:] += np.asarray(dock, float)[1:] @ self._K_app.T
             A_csc, take = self._A_csc, self._A_take
         else:                                               # approach rows: -s_1 <= inf
-            np.matmul(self._C_box, Hs1, out=self._Az[:, :self._n_box])
-            self._Az[:, self._n_box:] = 0.0
-            b = self._b_nodock - X0 @ self._C_all.T
+            b[:, self._n_box:] = np.inf
             A_csc, take = self._A_csc_nodock, self._A_take_nodock
         b = b.ravel()
-        np.take(self._Abuf.ravel(), take, out=A_csc.data)
-        self._lin_e.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
-        if self._workspace is not None and self._ws_dock != (dock is not None):
-            self._workspace.rebuild()                       # on the other pattern (explicitly)
-            self._ws_dock = dock is not None
+        np.take(tq.constraint_values(Bf), take, out=A_csc.data)
+        if ws is None or self._ws_dock != (dock is not None):
+            self._lin_e.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
+            if ws is not None:
+                ws.rebuild()                                # on the other pattern (explicitly)
+                self._ws_dock = dock is not None
+        else:
+            ws.update_linear_constraint(self._lin, A_csc, self._lin_lb, b[self._keep])
         lb, ub, uz = self._lb, self._ub, u_c / self._dm
         lb[:Mm].reshape(M, m)[:] = self._zmin - uz
         ub[:Mm].reshape(M, m)[:] = self._zmax - uz
         for j, rows in enumerate(self._const_rows):
             lb[Mm + j] = max(0.0, -float(b[rows].min())) if rows.size else 0.0
-        self._box_e.set_bounds(lb, ub)
+        if ws is not None:
+            ws.set_bounds(self._box, lb, ub)
+        else:
+            self._box_e.set_bounds(lb, ub)
         guess = None
         if warm_start and self._U_prev is not None:
             guess = np.zeros(Mm + 2)
@@ -361,7 +349,7 @@ class LinearMpc:
             s = np.full(2, np.nan)
         self._U_prev = U
         cost = cost * self._scale if ok else float("nan")
-        prediction = (x + Gd, Hs, ((U - u_c) / self._dm).ravel())
+        prediction = (x + Gd, Z[:, :, :m].copy(), ((U - u_c) / self._dm).ravel())
         return LmpcSolution(U[0].copy(), U, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost, prediction)
 
     def _solve_qp(self, guess, warm_start: bool):

@@ -19,6 +19,7 @@ from typing import Literal, get_args
 import numpy as np
 
 from drake_coop.errors import DimensionError, OptionError
+from drake_coop.mpc.condensed import toeplitz_states
 from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY
 
 __all__ = ["LmpcOptions", "LmpcSolution", "QpSolverName", "QpBackend", "check_choice"]
@@ -131,7 +132,7 @@ class LmpcSolution:
         """The predicted states (M + 1, 12) of (5.11)-(5.12) under ``U``."""
         X = self.__dict__.get("_X")
         if X is None:
-            x0, Hs, dz = self._prediction                 # X = x + Gd + H z (x0 = x + Gd)
-            X = x0 + Hs @ dz
+            x0, B, dz = self._prediction                  # X = x + Gd + H z (x0 = x + Gd)
+            X = x0 + toeplitz_states(B, dz)
             object.__setattr__(self, "_X", X)
         return X

@@ -70,4 +70,5 @@ def osqp_settings(eps: float = 1e-3):
     from drake_coop.lmi.osqp_workspace import OsqpSettings
 
     return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=5,
-                        polishing=True, polish_refine_iter=0, scaling=3, polish_retries=2)
+                        polishing=True, polish_refine_iter=0, scaling=3, polish_retries=2,
+                        reread=False)
