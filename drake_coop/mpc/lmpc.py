@@ -24,24 +24,28 @@ can only come down over the deck and touches it at no more than ``v_td``.
 The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at
 hover; exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on
 ``z``, updated every step; the slacks' constant one), one bounding box and one linear constraint
-over ``[z; s]``; :meth:`LinearMpc.solve` only calls ``UpdateCoefficients`` / ``set_bounds`` and
+over ``[z; s]``; :meth:`LinearMpc.solve` only updates their coefficients and bounds in place and
 re-solves it. By default (``qp_backend="workspace"``) through an
-:class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up once, its data updated in
-place, warm-started from the shifted previous plan and the previous dual solution, rebuilt
-explicitly when the docking point appears or disappears (the constraint pattern changes); with
-``qp_backend="drake"`` through Drake's ``OsqpSolver``, which sets OSQP up anew on every Solve and
-takes the shifted plan as a primal warm start.
+:class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up once, warm-started from the
+shifted previous plan and the previous dual solution, rebuilt explicitly when the docking point
+appears or disappears (the constraint pattern changes); the step's cost, constraint and bounds
+go through the workspace's update methods, which update the program's bindings and OSQP's data
+together (no re-reading of the program per step); with ``qp_backend="drake"`` through Drake's
+``OsqpSolver``, which sets OSQP up anew on every Solve and takes the shifted plan as a primal
+warm start.
 
 Per step (all exact, tested against the direct construction from :meth:`LinearMpc.linearize` and
 :func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form
-call; ``A^t [B D, d]`` by the recursion, the block-Toeplitz ``H`` as a strided view of it; the
-Hessian as sums of per-step products (in chunks small enough for single-threaded BLAS) with the
-objective scale folded into the weights; the constraint matrix passed as a CSC matrix on its
-structural sparsity pattern (boolean products of the Jacobians' patterns), its values gathered
-from a preallocated buffer, and without the approach rows' entries when no docking point is given
-(the NMPC-tracking steps of the long-range case: those rows are zero then, and their stored
-zeros were a third of what OSQP factorizes and multiplies); the eight rows of step 1 without any ``z`` entry (tilt and position
-do not depend on ``Delta u_0`` after one Euler step) are bounds on their slack instead of rows;
+call; the powers ``A^t [B D, d]`` by the recursion; from them alone, by the block-Toeplitz
+structure of ``H`` (:class:`~drake_coop.mpc.condensed.ToeplitzQp`), the Hessian (two Gram
+products ``B_a^T S B_b`` and cumulative sums along their block diagonals), the gradient and the
+constraint entries (``C_all A^t B D``), with the objective scale folded into the weights; the
+constraint matrix passed as a CSC matrix on its structural sparsity pattern (boolean products of
+the Jacobians' patterns), its values gathered from those entries, and without the approach rows'
+entries when no docking point is given (the NMPC-tracking steps of the long-range case: those rows
+are zero then, and their stored zeros were a third of what OSQP factorizes and multiplies); the
+eight rows of step 1 without any ``z`` entry (tilt and position do not depend on ``Delta u_0``
+after one Euler step) are bounds on their slack instead of rows;
 ``X`` of the solution is computed when read. Measured on the recorded proximity-docking states
 (same process, interleaved, machine loaded by two other jobs): step median 2.0 ms against 2.6 ms
 before (Python outside the solver 0.31 against 0.72 ms; Drake + OSQP ~1.6 ms, of which OSQP's

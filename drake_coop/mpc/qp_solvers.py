@@ -3,8 +3,8 @@
 Examples
 --------
 >>> s = osqp_settings(1e-3)
->>> s.polishing, s.check_termination, s.polish_retries
-(True, 5, 2)
+>>> s.polishing, s.check_termination, s.polish_retries, s.scaling, s.reread
+(True, 5, 2, 0, False)
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def osqp_settings(eps: float = 1e-3):
     """The LMPC's settings of its :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`.
 
     Those of :func:`make_qp_solver` (tolerance ``eps``, rho adapted every 25 iterations,
-    polishing without refinement, 3 scaling passes), except two that the warm start changes:
+    polishing without refinement), except three that the warm start changes:
 
     * the termination test every 5 iterations instead of 15: warm-started primal and dual, these
       QPs meet the tolerance after 5-10 iterations (median of the 343 recorded LMPC calls of both
@@ -65,10 +65,20 @@ def osqp_settings(eps: float = 1e-3):
       of the active set can be wrong; polishing then fails (3-6 of those 343 calls), and the ADMM
       point alone was up to 0.058 (N, N m) from Clarabel's solution. Continuing ADMM at a tenth of
       the tolerance and polishing again made every call polish, and the applied inputs as close
-      to Clarabel's as the Drake path's (at most 1.7e-3).
+      to Clarabel's as the Drake path's (at most 1.7e-3);
+    * no Ruiz scaling (``scaling = 0`` instead of 3): the variables and the objective are already
+      rescaled, and OSQP redoes the equilibration in every matrix update (every step here). On
+      the 343 recorded calls, replayed interleaved (2 cores at load ~9): OSQP's update time median
+      0.21 against 0.29 ms, step median 1.50 against 1.57 ms, but iterations mean 25 against 17.5
+      (median 5 either way), so the step's mean rose 1.86 against 1.81 ms and its p95 stayed
+      (3.37 / 3.34 ms); the applied inputs within 5.6e-4 of the Drake path's (1.1e-3 with
+      scaling) and as close to Clarabel's (at most 1.7e-3);
+
+    and ``reread = False``: the LMPC changes its program only through the workspace's update
+    methods, so the workspace does not re-read every binding on each solve.
     """
     from drake_coop.lmi.osqp_workspace import OsqpSettings
 
     return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=5,
-                        polishing=True, polish_refine_iter=0, scaling=3, polish_retries=2,
+                        polishing=True, polish_refine_iter=0, scaling=0, polish_retries=2,
                         reread=False)
