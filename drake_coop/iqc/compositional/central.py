@@ -25,6 +25,7 @@ import numpy as np
 from drake_coop.errors import CertificateError, InfeasibleError
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
+from drake_coop.iqc.compositional.frequency import kyp_level
 from drake_coop.iqc.compositional.local import add_local_lmi, values_of
 from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect
 
@@ -69,8 +70,9 @@ def _certificate(res, datas, st, gamma, lmi_g2, nominal):
 
 
 def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, backoff: float = 1e-6,
-                  stats: dict | None = None):
+                  stats: dict | None = None, local: str = "lmi"):
     """Least ``gamma`` of the fixed-set certificate; returns a verified CompositionalCertificate.
+    ``local``: the local conditions as LMIs or in the frequency domain (``"kyp"``, :mod:`.frequency`).
 
     Raises
     ------
@@ -80,6 +82,14 @@ def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, ba
         The solver's point does not verify even after backing off.
     """
     t0 = time.perf_counter()
+    if local == "kyp":
+        answer, cert = kyp_level(datas, st, nominal, None, options, backoff=backoff, stats=stats)
+        if cert is not None:
+            return cert
+        if answer < 0:
+            raise InfeasibleError("compositional certificate: the frequency-domain grid SDP is infeasible",
+                                  status=SolveStatus.INFEASIBLE)
+        raise CertificateError("compositional certificate: the frequency-domain search found no verified storage")
     cert = None
     for boost in (1.0, 10.0, 100.0):   # strictness margins grown when the solution does not verify
         tb = time.perf_counter()
@@ -107,13 +117,17 @@ def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, ba
 
 
 def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None, start: float = 1.0,
-                   rel_tol: float = 1e-3, gamma_max: float = 1e6, stats: dict | None = None, history=None):
+                   rel_tol: float = 1e-3, gamma_max: float = 1e6, stats: dict | None = None, history=None,
+                   local: str = "lmi"):
     """Least ``gamma`` of the scaled-set certificate (2.20); ``datas_at(gamma)`` gives the agents'
-    LocalData at that level. Returns a verified CompositionalCertificate (``lmi_g2 = 1``)."""
+    LocalData at that level. ``local``: the local conditions as LMIs (``"lmi"``) or in the
+    frequency domain (``"kyp"``, :mod:`.frequency`; the grids found at one level start the next).
+    Returns a verified CompositionalCertificate (``lmi_g2 = 1``)."""
     stats = {} if stats is None else stats
     stats.setdefault("build_s", 0.0)
     stats.setdefault("solve_s", 0.0)
     history = [] if history is None else history
+    grids = [None] * len(st.supports)
 
     def probe(gamma):
         """``(answer, certificate)``: answer 1 (certified), -1 (the solver proves the level
@@ -121,6 +135,10 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
         t0 = time.perf_counter()
         datas = datas_at(gamma)
         stats["build_s"] += time.perf_counter() - t0
+        if local == "kyp":
+            answer, cert = kyp_level(datas, st, nominal, 1.0, options, stats=stats, grids=grids)
+            history.append((gamma, answer))
+            return answer, cert
         for boost in (1.0, 10.0):   # strictness margins grown once when the solution does not verify
             t0 = time.perf_counter()
             prob = _build(datas, st, 1.0, local_margin=boost * LOCAL_MARGIN, coupling_margin=boost * COUPLING_MARGIN)
@@ -149,6 +167,8 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
 
     def coarse(g):
         cache[g] = probe(g)
+        if cache[g][1] is None and not (cache[g][0] <= 0):   # a solver failure says nothing: one retry a hair above
+            cache[g] = probe(g * (1 + 0.25 * rel_tol))
         return cache[g][1] is not None
 
     if coarse(hi):

@@ -14,7 +14,8 @@ from drake_coop.iqc.compositional.local import LocalData, local_matrix, strict_m
 __all__ = ["CompositionalCertificate", "NominalNetwork", "DENSE_STABILITY_MAX_STATES", "pi_signs_ok"]
 
 #: Storage that need not be PSD needs the nominal interconnection to be stable (Seiler 2015); it is
-#: checked by the eigenvalues of the lumped state matrix up to this many states.
+#: checked by the eigenvalues of each strongly connected part's state matrix up to this many states
+#: (a directed path: one agent's).
 DENSE_STABILITY_MAX_STATES = 2000
 #: frequencies (rad/s, beside 0 and a large one) where the combined multiplier's signs are checked
 _PI_GRID = np.r_[0.0, np.logspace(-3, 4, 60), 1e7]
@@ -37,27 +38,58 @@ class NominalNetwork:
     def n_states(self) -> int:
         return int(sum(a.shape[0] for a in self.A))
 
-    def lumped_A(self) -> np.ndarray:
-        """The state matrix of the interconnected nominal system (needs ``I - D R`` invertible)."""
-        N, nz = len(self.A), self.n_z
-        off = np.cumsum([0] + [a.shape[0] for a in self.A])
-        n = int(off[-1])
-        Ablk = sp.block_diag(self.A, format="csr") if n else sp.csr_matrix((0, 0))
+    def components(self) -> list:
+        """The strongly connected components of the graph (0-based agent indices, each sorted).
+        Ordered topologically, the interconnection's state matrix is block triangular with one
+        diagonal block per component (a block (i, j) is nonzero only where j reaches i), so its
+        eigenvalues are those of the components' own interconnections."""
+        from scipy.sparse.csgraph import connected_components
+
+        N = len(self.A)
+        src = [j - 1 for nb in self.in_neighbors for j in nb]
+        dst = [i for i, nb in enumerate(self.in_neighbors) for _ in nb]
+        adj = sp.csr_matrix((np.ones(len(src)), (src, dst)), shape=(N, N))
+        _, labels = connected_components(adj, directed=True, connection="strong")
+        return [np.where(labels == c)[0] for c in np.unique(labels)]
+
+    def largest_component_states(self) -> int:
+        """States of the largest diagonal block of the stability check."""
+        return max((int(sum(self.A[i].shape[0] for i in c)) for c in self.components()), default=0)
+
+    def lumped_A(self, agents=None) -> np.ndarray:
+        """The state matrix of the interconnected nominal system (needs ``I - D R`` invertible);
+        ``agents`` (0-based indices): the interconnection of those agents alone (signals from the
+        others left out: the diagonal block of a component, :meth:`components`)."""
+        agents = list(range(len(self.A))) if agents is None else [int(a) for a in agents]
+        pos = {a: k for k, a in enumerate(agents)}
+        nz = self.n_z
+        A = [self.A[a] for a in agents]
+        n = int(sum(a.shape[0] for a in A))
+        if n == 0:
+            return np.zeros((0, 0))
         # zeta = R z, z = C x + D zeta  =>  zeta = (I - R D)^-1 R C x
-        nzeta = [b.shape[1] for b in self.B]
+        nzeta = [self.B[a].shape[1] for a in agents]
         zoff = np.cumsum([0] + nzeta)
-        R = np.zeros((int(zoff[-1]), N * nz))
-        for i, nb in enumerate(self.in_neighbors):
-            for p, j in enumerate(nb):
-                R[zoff[i] + p * nz:zoff[i] + (p + 1) * nz, (j - 1) * nz:j * nz] = np.eye(nz)
-        Cb = sp.block_diag(self.C, format="csr").toarray() if n else np.zeros((N * nz, 0))
-        Db = sp.block_diag(self.D, format="csr").toarray()
-        Bb = sp.block_diag(self.B, format="csr").toarray()
+        R = np.zeros((int(zoff[-1]), len(agents) * nz))
+        for k, a in enumerate(agents):
+            for p, j in enumerate(self.in_neighbors[a]):
+                if j - 1 in pos:
+                    q = pos[j - 1]
+                    R[zoff[k] + p * nz:zoff[k] + (p + 1) * nz, q * nz:(q + 1) * nz] = np.eye(nz)
+        Cb = sp.block_diag([self.C[a] for a in agents], format="csr").toarray()
+        Db = sp.block_diag([self.D[a] for a in agents], format="csr").toarray()
+        Bb = sp.block_diag([self.B[a] for a in agents], format="csr").toarray()
         zeta_of_x = np.linalg.solve(np.eye(R.shape[0]) - R @ Db, R @ Cb) if R.size else np.zeros((0, n))
-        return Ablk.toarray() + Bb @ zeta_of_x
+        return sp.block_diag(A, format="csr").toarray() + Bb @ zeta_of_x
 
     def is_stable(self) -> bool:
-        return bool(np.all(np.linalg.eigvals(self.lumped_A()).real < 0)) if self.n_states else True
+        """Every eigenvalue of the interconnection in the open left half-plane, component by
+        component (:meth:`components`)."""
+        for c in self.components():
+            Ac = self.lumped_A(c)
+            if Ac.size and not np.all(np.linalg.eigvals(Ac).real < 0):
+                return False
+        return True
 
 
 def pi_signs_ok(data: LocalData, lambdas) -> bool:
@@ -180,9 +212,9 @@ class CompositionalCertificate:
                                  "Pi_22 < 0")
             if self.nominal is None:
                 fails.append("storage not PSD and no nominal network to check its stability")
-            elif self.nominal.n_states > DENSE_STABILITY_MAX_STATES:
-                fails.append(f"storage not PSD and the nominal interconnection ({self.nominal.n_states} states) too "
-                             "large for the eigenvalue check")
+            elif self.nominal.largest_component_states() > DENSE_STABILITY_MAX_STATES:
+                fails.append(f"storage not PSD and a strongly connected part of the nominal interconnection "
+                             f"({self.nominal.largest_component_states()} states) too large for the eigenvalue check")
             elif not self.nominal.is_stable():
                 fails.append("storage not PSD and the nominal interconnection is not stable")
         if not (math.isfinite(self.gamma) and self.gamma > 0):

@@ -9,7 +9,7 @@ from typing import Literal, Optional
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, OptionError
+from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, OptionError
 from drake_coop.iqc.compositional.certificate import (DENSE_STABILITY_MAX_STATES, CompositionalCertificate,
                                                       NominalNetwork)
 from drake_coop.iqc.compositional.coupling import coupling_structure
@@ -19,11 +19,17 @@ from drake_coop.iqc.uncertainty import Uncertainty
 
 __all__ = ["compositional_performance", "kappa_performance", "CompositionalResult", "CompositionalTiming",
            "supply_rate_summary",
-           "CHORDAL_MAX_CLIQUE"]
+           "CHORDAL_MAX_CLIQUE", "KYP_MIN_STATES"]
 
 #: ``decomposition="auto"`` takes the exact chordal decomposition when its largest clique has at most
 #: this many signals, else the per-agent cover (:mod:`drake_coop.iqc.compositional.coupling`)
 CHORDAL_MAX_CLIQUE = 40
+#: ``local="auto"`` solves the local conditions in the frequency domain (:mod:`.frequency`) when
+#: no storage must be PSD and the largest agent (with its filters) has at least this many states.
+#: Measured here: 5-state agents, N = 6 path, fixed set: LMI 0.2 s, frequency domain 2.3 s (the
+#: grid rounds cost more than 15 storage entries per agent); 28-state F-16 agents, N = 5: one
+#: scaled-set probe 5 s as an LMI (406 storage entries per agent), 2-5 s in the frequency domain
+KYP_MIN_STATES = 16
 
 
 @dataclass(frozen=True)
@@ -170,6 +176,15 @@ def _choose_decomposition(decomposition, in_neighbors, n_z, n_w1, method):
     return coupling_structure(in_neighbors, n_z, n_w1, "agents")
 
 
+def _choose_local(local, datas, psd_all) -> str:
+    if local not in ("auto", "lmi", "kyp"):
+        raise OptionError(f"compositional_performance: local must be 'auto', 'lmi' or 'kyp', got {local!r}")
+    if local != "auto":
+        return local
+    free = not psd_all and not any(d.x_psd for d in datas)
+    return "kyp" if free and max((d.n_states for d in datas), default=0) >= KYP_MIN_STATES else "lmi"
+
+
 def _check_tolerances(backoff, rel_tol):
     if not (isinstance(backoff, (int, float)) and math.isfinite(backoff) and 0 < backoff < 1):
         raise DimensionError(f"compositional: backoff must be in (0, 1), got {backoff!r}")
@@ -194,11 +209,13 @@ def _prepare(system, uncertainty, performance, storage):
     order = eu.delay_order if eu is not None else 2
     lus = [local_uncertainty(m, u, order) for m, u in zip(models, uncs)]
     nominal = _nominal(models)
-    psd_all = storage == "psd" or (storage == "auto" and nominal.n_states > DENSE_STABILITY_MAX_STATES)
+    big = nominal.largest_component_states()
+    psd_all = storage == "psd" or (storage == "auto" and big > DENSE_STABILITY_MAX_STATES)
     notes = []
     if storage == "auto" and psd_all:
-        notes.append(f"storage required PSD: the nominal interconnection has {nominal.n_states} states, above the "
-                     f"{DENSE_STABILITY_MAX_STATES} of the eigenvalue check that a storage without sign would need")
+        notes.append(f"storage required PSD: a strongly connected part of the nominal interconnection has {big} "
+                     f"states, above the {DENSE_STABILITY_MAX_STATES} of the eigenvalue check that a storage without "
+                     "sign would need")
 
     def datas_at(gamma_scale):
         return [local_data(m, lu, performance, gamma_scale=gamma_scale, x_psd=True if psd_all else None)
@@ -212,7 +229,7 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
                               decomposition: Literal["auto", "dense", "chordal", "agents"] = "auto",
                               storage: Literal["auto", "psd", "free"] = "auto", options=None,
                               backoff: float = 1e-6, rel_tol: float = 1e-3, start: float | None = None,
-                              admm=None) -> CompositionalResult:
+                              admm=None, local: Literal["auto", "lmi", "kyp"] = "auto") -> CompositionalResult:
     """Compositional robust performance of a cooperative system (module :mod:`drake_coop.iqc.compositional`).
 
     Parameters
@@ -236,13 +253,20 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
     storage : {"auto", "psd", "free"}
         "psd": every storage positive semidefinite (hard IQCs); "free": no sign where a norm bound
         allows it (then the nominal interconnection's stability is checked by eigenvalues, up to
-        ``DENSE_STABILITY_MAX_STATES`` states); "auto": free up to that size, psd above.
+        ``DENSE_STABILITY_MAX_STATES`` states per strongly connected part); "auto": free up to that
+        size, psd above.
     options : SolveOptions, optional
     backoff, rel_tol, start : float
         Fixed set: the relative back-off of the verified level. Scaled set: the search's relative
         tolerance and first level.
     admm : AdmmOptions, optional
         ADMM settings (:class:`drake_coop.iqc.compositional.admm.AdmmOptions`).
+    local : {"auto", "lmi", "kyp"}
+        ``method="central"``: the local conditions as LMIs in the storages, or in the frequency
+        domain (:mod:`.frequency`: the KYP lemma, storages by Riccati equations; only where no
+        storage must be PSD); "auto": "kyp" when that holds and an agent has at least
+        ``KYP_MIN_STATES`` states, else "lmi". Where the frequency domain finds no certificate the
+        LMIs are solved instead (a note says so).
 
     Returns
     -------
@@ -275,11 +299,23 @@ def compositional_performance(system, uncertainty=None, performance=None, *,
     if method == "central":
         from drake_coop.iqc.compositional.central import central_fixed, central_scaled
 
-        if scaled:
-            cert = central_scaled(datas_at, st, nominal, options=options, start=start or 1.0, rel_tol=rel_tol,
-                                  stats=stats, history=history)
-        else:
-            cert = central_fixed(datas, st, nominal, options=options, backoff=backoff, stats=stats)
+        kind = _choose_local(local, datas, psd_all)
+        cert = None
+        for loc in ([kind, "lmi"] if kind == "kyp" else [kind]):
+            try:
+                if scaled:
+                    cert = central_scaled(datas_at, st, nominal, options=options, start=start or 1.0, rel_tol=rel_tol,
+                                          stats=stats, history=history, local=loc)
+                else:
+                    cert = central_fixed(datas, st, nominal, options=options, backoff=backoff, stats=stats, local=loc)
+                break
+            except (InfeasibleError, CertificateError) as exc:
+                if loc == "lmi" or local == "kyp":
+                    raise
+                notes.append(f"frequency-domain local conditions: {' '.join(str(exc).split())[:200]}; LMIs solved "
+                             "instead")
+        stats["local"] = loc
+        notes.append(f"local conditions: {'frequency domain (KYP)' if loc == 'kyp' else 'LMIs'}")
         iterations = int(stats.get("solver_iterations", len(history)))
         admm_info: dict = {}
         certify_s = 0.0
