@@ -164,24 +164,30 @@ class LmiProblem:
         return AffineMatrix(M, None, self)
 
     # ------------------------------------------------------------ constraints
-    def add_lmi(self, F, sense: str = "<=", margin: float = 0.0, name: str | None = None) -> LmiConstraint:
+    def add_lmi(self, F, sense: str = "<=", margin: float = 0.0, name: str | None = None, *,
+                symmetric: bool = False) -> LmiConstraint:
         """``F(x) <= -margin I`` or ``F(x) >= margin I``. F must be square; it is symmetrized
         after checking that it is symmetric to 1e-9 (a ``None`` lower block in :func:`bmat` may be
-        given as the transpose automatically with :func:`sym_bmat`)."""
+        given as the transpose automatically with :func:`sym_bmat`). ``symmetric=True``: the
+        caller has made F exactly symmetric (its constant and every coefficient matrix), and the
+        check and symmetrization are skipped (a program of thousands of small LMIs builds faster)."""
         F = AffineMatrix.lift(F, self)
         m, n = F.shape
         name = name or f"lmi{len(self.lmis)}"
         if m != n:
             raise DimensionError(f"LMI {name!r} must be square, got {F.shape}")
-        asym = F - F.T
-        if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
-            raise DimensionError(f"LMI {name!r} is not symmetric")
         if sense not in ("<=", ">="):
             raise OptionError(f"LMI {name!r}: sense must be '<=' or '>=', got {sense!r}")
-        G = F.symmetric_part()
+        if symmetric:
+            G = F
+        else:
+            asym = F - F.T
+            if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
+                raise DimensionError(f"LMI {name!r} is not symmetric")
+            G = F.symmetric_part()
         G = -G if sense == "<=" else G
         if margin:
-            G = G - margin * np.eye(m)
+            G = AffineMatrix(G.const - margin * np.eye(m), G.coef, self)
         c = LmiConstraint(name, G, float(margin), sense)
         self.lmis.append(c)
         return c

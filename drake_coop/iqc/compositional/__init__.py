@@ -47,7 +47,10 @@ Two orderings
 
 Methods
 -------
-``method="central"``: one sparse SDP (:mod:`.central`). ``method="admm"``: local SDPs per agent on
+``method="central"``: one sparse SDP (:mod:`.central`); its local conditions are LMIs in the
+storages, or, for agents of many states whose storage may be indefinite, frequency-domain
+inequalities in the multipliers and supply rates alone, the storages then coming from Riccati
+equations (the KYP lemma, :mod:`.frequency`; ``local=``). ``method="admm"``: local SDPs per agent on
 an executor of :mod:`drake_coop.parallel`, the coupling as one closed-form averaging step,
 stopped on primal and dual residuals (:mod:`.admm`); the ADMM iterate is then *certified*: its
 supply rates are fixed, made to satisfy the coupling LMI, and every agent's least level is found

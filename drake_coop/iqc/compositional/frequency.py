@@ -176,16 +176,19 @@ class AgentPopov:
         if g2_idx is None:
             const = const - float(g2) * (GH @ (lmi.Ew @ G))
         cols = np.asarray(cols, int)
+        S = np.stack([const] + pieces)                       # (1 + K, F, m, m)
+        S = 0.5 * (S + np.conj(np.swapaxes(S, 2, 3)))        # Hermitian exactly: its embedding is symmetric
+        real = ~np.isfinite(pts) | (pts == 0.0)
+        E = _embed(S)                                        # (1 + K, F, 2m, 2m)
         N = prob.num_vars
         for f in range(pts.size):
-            real = not np.isfinite(pts[f]) or pts[f] == 0.0
-            emb = (lambda Z: 0.5 * (Z + Z.T).real) if real else (lambda Z: _embed(0.5 * (Z + np.conj(Z.T))))
-            C = emb(const[f])
-            k = C.shape[0]
-            D = np.stack([emb(P[f]).reshape(-1) for P in pieces], axis=1) if pieces else np.zeros((k * k, 0))
-            rr, jj = np.nonzero(np.abs(D) > 1e-300)
+            blk = S[:, f].real if real[f] else E[:, f]
+            k = blk.shape[1]
+            D = blk[1:].reshape(len(pieces), k * k).T
+            rr, jj = np.nonzero(D)
             coef = sp.csr_matrix((D[rr, jj], (rr, cols[jj])), shape=(k * k, N))
-            prob.add_lmi(AffineMatrix(C, coef, prob), "<=", margin=self.mu, name=f"agent {lmi.index} w={pts[f]:.4g}")
+            prob.add_lmi(AffineMatrix(blk[0], coef, prob), "<=", margin=self.mu, name=f"agent {lmi.index} w={pts[f]:.4g}",
+                         symmetric=True)
 
 
 def _grid_problem(pops, st, g2, margin_boost):

@@ -220,7 +220,26 @@ def _compositional_row(entry, scenario, agents, A, unc, executor, N, distributed
             H = g_hat(agents, A).lft_lower(_block_diag(Ks), inputs="u", outputs="y")
             checks[lab] = robust_performance(H, lunc, ("w1", "z1"), scaled=True, options=fast, rel_tol=1e-3).gamma
         entry["lumped_check"] = {"gamma_nom": _finite(checks["K_nom"]), "gamma_rob": _finite(checks["K_rob"])}
+    else:
+        entry["lumped_check"] = None
+        entry["lumped_check_note"] = (f"not computed: the lumped IQC analysis of N = {N} F-16 agents stops at "
+                                      f"lumped_check_max_agents = {scenario.lumped_check_max_agents} (> 10 min at N = 3)")
+        # what can be computed: the nominal gain w1 -> z1 (no uncertainty), which every robust level of
+        # the same loop, lumped or compositional, is at least
+        entry["nominal_gain_sweep"] = {lab: _nominal_peak(g_hat(agents, A).lft_lower(_block_diag(Ks), inputs="u",
+                                                                                   outputs="y"))
+                                       for lab, Ks in (("gamma_nom", res.K_nom), ("gamma_rob", res.K_rob))}
     return res
+
+
+def _nominal_peak(H) -> float:
+    """The peak of the largest singular value of ``H``'s w1 -> z1 response over a frequency sweep
+    (log grid and the damped natural frequencies of its modes): a lower bound of its H-inf norm."""
+    from drake_coop.iqc.kyp import frequency_grid
+    from drake_coop.linear.norms import sigma_max
+
+    T = H.subsystem(outputs=["z1"], inputs=["w1"])
+    return float(np.max(sigma_max(T, frequency_grid(T.A, 20, dense=True))))
 
 
 def _block_diag(Ks):
