@@ -178,8 +178,12 @@ class LmiProblem:
             raise DimensionError(f"LMI {name!r} must be square, got {F.shape}")
         if sense not in ("<=", ">="):
             raise OptionError(f"LMI {name!r}: sense must be '<=' or '>=', got {sense!r}")
-        if symmetric:
-            G = F
+        if symmetric:   # one new matrix: the sign and the margin on the constant
+            sign = -1.0 if sense == "<=" else 1.0
+            G = AffineMatrix(sign * F.const - margin * np.eye(m), sign * F.coef, self)
+            c = LmiConstraint(name, G, float(margin), sense)
+            self.lmis.append(c)
+            return c
         else:
             asym = F - F.T
             if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):

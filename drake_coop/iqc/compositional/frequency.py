@@ -35,6 +35,7 @@ multipliers, and a nominal interconnection whose stability is checked); the othe
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import scipy.linalg as sla
@@ -53,6 +54,10 @@ __all__ = ["AgentPopov", "kyp_level", "FDI_MARGIN", "FDI_ROUNDS"]
 FDI_MARGIN = 1e-6
 #: rounds of steps 1-2 before a level is given up
 FDI_ROUNDS = 12
+#: the starting grid's log-spaced points (:func:`~drake_coop.iqc.kyp.frequency_grid`; the checks
+#: add the frequencies where the inequality binds). Measured on 10 F-16 agents at one level: 4
+#: points, 4 grid SDPs of ~70-90 blocks, 4.4 s; 12 points, 3 SDPs of ~150-165 blocks, 7.4 s
+GRID_POINTS = 4
 #: the clique LMIs' strictness (as the LMI path's)
 COUPLING_MARGIN = 1e-7
 
@@ -70,22 +75,27 @@ class AgentPopov:
     def __init__(self, lmi):
         self.lmi = lmi
         self.n, self.m = lmi.A.shape[0], lmi.B.shape[1]
-        self.grid = frequency_grid(lmi.A) if self.n else np.array([0.0])
+        self.grid = frequency_grid(lmi.A, GRID_POINTS) if self.n else np.array([0.0])
         self.dense = frequency_grid(lmi.A, 40, dense=True) if self.n else np.array([0.0])
         self.mu = FDI_MARGIN * lmi.scale
         self._gain = None
+        self._known = {}      # frequency -> [T(w); I]: the grid grows by a few points per round
 
     def responses(self, omegas) -> np.ndarray:
         """``[T(w); I]`` stacked over ``omegas`` (inf allowed): array (F, n + m, m)."""
         n, m = self.n, self.m
         omegas = np.asarray(omegas, float)
-        G = np.zeros((omegas.size, n + m, m), complex)
-        G[:, n:, :] = np.eye(m)
-        fin = np.where(np.isfinite(omegas))[0]
-        if n and fin.size:
-            Z = 1j * omegas[fin, None, None] * np.eye(n) - self.lmi.A
-            G[fin, :n, :] = np.linalg.solve(Z, np.broadcast_to(self.lmi.B, (fin.size, n, m)))
-        return G
+        new = [w for w in np.unique(omegas) if w not in self._known]
+        if new:
+            w = np.asarray(new)
+            G = np.zeros((w.size, n + m, m), complex)
+            G[:, n:, :] = np.eye(m)
+            fin = np.where(np.isfinite(w))[0]
+            if n and fin.size:
+                Z = 1j * w[fin, None, None] * np.eye(n) - self.lmi.A
+                G[fin, :n, :] = np.linalg.solve(Z, np.broadcast_to(self.lmi.B, (fin.size, n, m)))
+            self._known.update(zip(w.tolist(), G))
+        return np.stack([self._known[float(w)] for w in omegas]) if omegas.size else np.zeros((0, n + m, m), complex)
 
     def form(self, lam, Q, g2) -> np.ndarray:
         """``M_i`` at numbers: the local LMI matrix at ``X = 0``."""
@@ -232,7 +242,9 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
                 p.grid = np.unique(np.concatenate([p.grid, gr]))
     try:
         for _ in range(FDI_ROUNDS):
+            t0 = time.perf_counter()
             prob = _grid_problem(pops, st, g2, 1.0)
+            stats["grid_build_s"] = stats.get("grid_build_s", 0.0) + time.perf_counter() - t0
             try:
                 res = prob.solve(options)
             except InfeasibleError as exc:
@@ -257,6 +269,7 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
                 Q = res.values[f"Q{d.index}"]
                 lams.append(lam)
                 Qs.append(0.5 * (Q + Q.T))
+            t0 = time.perf_counter()
             forms = [p.form(lam, Q, level) for p, lam, Q in zip(pops, lams, Qs)]
             grew = False
             for p, M in zip(pops, forms):
@@ -264,14 +277,20 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
                 if w.size:
                     p.grid = np.unique(np.concatenate([p.grid, w[np.isfinite(w)]]))
                     grew = True
+            stats["check_s"] = stats.get("check_s", 0.0) + time.perf_counter() - t0
             if grew:
                 continue
+            t0 = time.perf_counter()
             Xs = [p.storage(M, 0.5 * p.mu, lam, Q, level) for p, M, lam, Q in zip(pops, forms, lams, Qs)]
+            stats["storage_s"] = stats.get("storage_s", 0.0) + time.perf_counter() - t0
             if any(X is None for X in Xs):
                 return math.nan, None
             split = np.ravel(res.values["split"]) if "split" in res.values else np.zeros(0)
             cert = CompositionalCertificate(datas, Xs, lams, Qs, clique_values(st, Qs, split), st, gamma, level, nominal)
-            return (1.0, cert) if cert.verify() else (math.nan, None)
+            t0 = time.perf_counter()
+            ok = cert.verify()
+            stats["verify_s"] = stats.get("verify_s", 0.0) + time.perf_counter() - t0
+            return (1.0, cert) if ok else (math.nan, None)
         return math.nan, None
     finally:
         if grids is not None:
