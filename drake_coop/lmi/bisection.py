@@ -7,7 +7,8 @@ from typing import Callable
 
 from drake_coop.errors import DimensionError, InfeasibleError
 
-__all__ = ["bisect", "bisect_from", "secant_level_search", "margin_level_search", "BisectionResult"]
+__all__ = ["bisect", "bisect_from", "secant_level_search", "margin_level_search", "feasibility_level_search",
+           "BisectionResult"]
 
 
 @dataclass
@@ -293,3 +294,47 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
     if w_b is None:
         raise InfeasibleError("margin_level_search: no certified level")
     return BisectionResult(b, a, w_b, history)
+
+
+def feasibility_level_search(probe, start: float = 1.0, rel_tol: float = 1e-3, gamma_max: float = 1e6):
+    """The least certified level of a scaled-set search: ``probe(gamma)`` returns ``(answer,
+    certificate)`` (answer 1 with a verified certificate, -1 refused, NaN a solver failure, which
+    says nothing about the level and is retried once a hair above). A coarse bracket by halving or
+    doubling from ``start``, then bisection inside it to ``rel_tol``; returns the certificate of
+    the least certified level. Raises InfeasibleError when no level up to ``gamma_max`` is."""
+    lo, hi, cache = 0.0, float(start), {}
+
+    def coarse(g):
+        cache[g] = probe(g)
+        if cache[g][1] is None and not (cache[g][0] <= 0):   # a solver failure says nothing: one retry a hair above
+            cache[g] = probe(g * (1 + 0.25 * rel_tol))
+        return cache[g][1] is not None
+
+    if coarse(hi):
+        while hi / 2 > 1e-9 and len(cache) < 30:
+            if not coarse(hi / 2):
+                lo = hi / 2
+                break
+            hi /= 2
+    else:
+        lo = hi
+        while hi < gamma_max:
+            hi *= 2
+            if coarse(hi):
+                break
+        else:
+            raise InfeasibleError(f"no level up to {gamma_max:g} is certified")
+    if lo > 0 and hi / lo <= 1 + rel_tol:
+        return cache[hi][1]
+    known = dict(cache)
+
+    def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
+        t, cert = known.pop(g) if g in known else probe(g)
+        if cert is None and not (t <= 0):   # a solver failure (NaN) says nothing: one retry a hair above
+            t, cert = probe(g * (1 + 0.25 * rel_tol))
+        return cert
+
+    out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=0)
+    if out.witness is None:
+        raise InfeasibleError(f"no level up to {gamma_max:g} is certified")
+    return out.witness

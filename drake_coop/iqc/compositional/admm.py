@@ -62,8 +62,14 @@ class AdmmOptions:
     relaxation : float
         Over-relaxation ``alpha`` in (0, 2) (1: none; on the scale study's teams 1.6 converged slower).
     adaptive : bool
-        Residual balancing: rho doubled / halved when one residual is ``mu_balance`` times the other.
+        Residual balancing: rho doubled / halved when one residual is ``mu_balance`` times the other,
+        checked every ``adapt_every`` iterations up to iteration ``adapt_until`` (None: half of
+        ``max_iter``); after that rho stays fixed, so that ADMM's convergence guarantee holds. (Balanced
+        at every iteration, rho oscillated and the residuals of a 3-agent path stalled at 1e-2 - 1e-1
+        over 600 iterations, the last iterate not certifiable; with rho fixed they decrease steadily.)
     mu_balance : float
+    adapt_every : int
+    adapt_until : int or None
     """
 
     rho: float = 1.0
@@ -74,6 +80,8 @@ class AdmmOptions:
     eps_rel: float = 1e-4
     adaptive: bool = True
     mu_balance: float = 10.0
+    adapt_every: int = 20
+    adapt_until: int | None = None
 
     def __post_init__(self):
         for name in ("rho", "eps_abs", "eps_rel", "mu_balance"):
@@ -85,6 +93,10 @@ class AdmmOptions:
             raise DimensionError(f"AdmmOptions: rho_gamma must be None or finite and > 0, got {self.rho_gamma!r}")
         if not (isinstance(self.relaxation, (int, float)) and 0 < self.relaxation < 2):
             raise DimensionError(f"AdmmOptions: relaxation must be in (0, 2), got {self.relaxation!r}")
+        if not (isinstance(self.adapt_every, int) and self.adapt_every >= 1):
+            raise DimensionError(f"AdmmOptions: adapt_every must be an integer >= 1, got {self.adapt_every!r}")
+        if self.adapt_until is not None and not (isinstance(self.adapt_until, int) and self.adapt_until >= 0):
+            raise DimensionError(f"AdmmOptions: adapt_until must be None or an integer >= 0, got {self.adapt_until!r}")
         if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 100000):
             raise DimensionError(f"AdmmOptions: max_iter must be an integer in [1, 100000], got {self.max_iter!r}")
 
@@ -251,7 +263,8 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
             if ok_S and ok_g:
                 converged = True
                 break
-            if options.adaptive:
+            until = options.max_iter // 2 if options.adapt_until is None else options.adapt_until
+            if options.adaptive and it % options.adapt_every == 0 and it <= until:
                 if r_S > options.mu_balance * s_S:
                     rho *= 2.0
                     uS = [x / 2.0 for x in uS]

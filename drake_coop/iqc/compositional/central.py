@@ -27,7 +27,7 @@ from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
 from drake_coop.iqc.compositional.frequency import kyp_level
 from drake_coop.iqc.compositional.local import add_local_lmi, values_of
-from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bisect
+from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, feasibility_level_search
 
 __all__ = ["central_fixed", "central_scaled", "LOCAL_MARGIN", "COUPLING_MARGIN"]
 
@@ -161,41 +161,5 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
         history.append((gamma, math.nan))
         return math.nan, None
 
-    # a coarse bracket by halving / doubling first (the margin's secant is slow far from the level), then
-    # regula falsi on the margin inside it
-    lo, hi, cache = 0.0, float(start), {}
+    return feasibility_level_search(probe, start, rel_tol, gamma_max)
 
-    def coarse(g):
-        cache[g] = probe(g)
-        if cache[g][1] is None and not (cache[g][0] <= 0):   # a solver failure says nothing: one retry a hair above
-            cache[g] = probe(g * (1 + 0.25 * rel_tol))
-        return cache[g][1] is not None
-
-    if coarse(hi):
-        while hi / 2 > 1e-9 and len(cache) < 30:
-            if not coarse(hi / 2):
-                lo = hi / 2
-                break
-            hi /= 2
-    else:
-        lo = hi
-        while hi < gamma_max:
-            hi *= 2
-            if coarse(hi):
-                break
-        else:
-            raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
-    if lo > 0 and hi / lo <= 1 + rel_tol:
-        return cache[hi][1]
-    known = dict(cache)
-
-    def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
-        t, cert = known.pop(g) if g in known else probe(g)
-        if cert is None and not (t <= 0):   # a solver failure (NaN) says nothing: one retry a hair above
-            t, cert = probe(g * (1 + 0.25 * rel_tol))
-        return cert
-
-    out = bisect(feasible, lo, hi, rel_tol=rel_tol, expand=0)
-    if out.witness is None:
-        raise InfeasibleError(f"compositional certificate: no scaled-set level up to {gamma_max:g} is certified")
-    return out.witness

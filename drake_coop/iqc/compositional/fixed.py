@@ -13,7 +13,7 @@ import numpy as np
 from drake_coop.errors import InfeasibleError
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.local import add_local_lmi, local_matrix, strict_margin, values_of
-from drake_coop.lmi import LmiProblem, margin_level_search
+from drake_coop.lmi import LmiProblem, SolveStatus, feasibility_level_search
 
 __all__ = ["certify_agent", "solve_with_growing_margin", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
 
@@ -56,8 +56,9 @@ def solve_with_growing_margin(build, accept, options, index) -> dict:
     for boost in (1.0, 10.0, 100.0, 1000.0):
         try:
             res = build(boost).solve(options)
-        except InfeasibleError as exc:
-            return {"ok": False, "index": index, "status": f"infeasible ({exc})"}
+        except InfeasibleError as exc:   # a proof of infeasibility, or a solver failure (which says less)
+            kind = "infeasible" if exc.status is SolveStatus.INFEASIBLE else "failed"
+            return {"ok": False, "index": index, "status": f"{kind} ({exc})"}
         if not res.feasible:
             return {"ok": False, "index": index, "status": res.status.value}
         out = accept(res)
@@ -100,37 +101,44 @@ def certify_fixed(datas, Qs, Ts, st, nominal, executor, options, backoff: float 
 
 def certify_scaled(datas_at, Qf, Ts, st, nominal, ex, options, rel_tol):
     """The scaled-set level with the supply rates fixed: the least common level at which every
-    agent's local LMI (at unit level, filters reading v / gamma) is feasible."""
+    agent's local LMI (at unit level, filters reading v / gamma) is feasible. Each probed level is a
+    feasibility problem per agent with strictness margins (in parallel), searched by
+    :func:`~drake_coop.lmi.feasibility_level_search`. (Maximizing each agent's margin t instead and
+    searching on the least t stopped high: on four F-16 agents of Table 2.4 on a path it
+    certified the kappa supply rates at 2.91, where feasibility probes certify 1.22.)"""
 
     def probe(gamma):
         datas = datas_at(gamma)
         outs = ex.map(_scaled_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
-        t = min(o["t"] for o in outs)
-        if not all(o["ok"] for o in outs) or not t > 0:
-            return (t if math.isfinite(t) else math.nan), None
+        if any(o["status"].startswith("infeasible") for o in outs if not o["ok"]):
+            return -1.0, None
+        if not all(o["ok"] for o in outs):
+            return math.nan, None
         cert = CompositionalCertificate(datas, [o["X"] for o in outs], [o["lambdas"] for o in outs], Qf, Ts, st,
                                         gamma, 1.0, nominal)
-        return t, (cert if cert.verify() else None)
+        return (1.0, cert) if cert.verify() else (math.nan, None)
 
     try:
-        out = margin_level_search(probe, 0.0, 1.0, rel_tol=rel_tol, expand=20)
+        return feasibility_level_search(probe, 1.0, rel_tol)
     except InfeasibleError:
         return None
-    return out.witness
 
 
 def _scaled_agent(item) -> dict:
+    """One agent's local LMI at unit level with its supply rate fixed (module level, for workers):
+    feasible with the growing strictness margins of :func:`solve_with_growing_margin`."""
     lmi, Q, options = item
-    prob = LmiProblem(f"scaled agent {lmi.index}")
-    t = prob.scalar("t")
-    add_local_lmi(prob, lmi, np.asarray(Q, float), 1.0, tag="", t=t)
-    prob.add_linear(t, "<=", 1.0)
-    prob.minimize(-1.0 * t)
-    try:
-        res = prob.solve(options)
-    except InfeasibleError:
-        return {"ok": False, "t": -math.inf}
-    if not res.feasible:
-        return {"ok": False, "t": -math.inf}
-    X, lam = values_of(res, "", lmi)
-    return {"ok": True, "t": float(res.values["t"]), "X": X, "lambdas": lam}
+    Q = np.asarray(Q, float)
+
+    def build(boost):
+        prob = LmiProblem(f"scaled agent {lmi.index}")
+        add_local_lmi(prob, lmi, Q, 1.0, margin=boost * LOCAL_MARGIN, tag="")
+        return prob
+
+    def accept(res):
+        X, lam = values_of(res, "", lmi)
+        if strict_margin(local_matrix(lmi, X, lam, Q, 1.0)) > 0:
+            return {"ok": True, "index": lmi.index, "X": X, "lambdas": lam, "status": "ok"}
+        return None
+
+    return solve_with_growing_margin(build, accept, options, lmi.index)

@@ -162,10 +162,10 @@ class AgentPopov:
                 return X
         return None
 
-    def constraints(self, prob, lam_idx, q_idx, g2_idx, omegas, g2: float = 1.0):
+    def constraints(self, prob, lam_idx, q_idx, g2_idx, omegas, g2: float = 1.0, Q=None):
         """The grid LMIs ``Phi_i(w) + mu I <= 0`` at ``omegas`` and ``w = inf``, added to ``prob``:
         ``lam_idx``, ``q_idx`` (upper-triangle order), ``g2_idx`` (None: the level is the number
-        ``g2``) the variables' indices."""
+        ``g2``) the variables' indices; ``Q``: a fixed supply matrix instead of variables."""
         lmi, m = self.lmi, self.m
         pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
         G = self.responses(pts)
@@ -178,11 +178,14 @@ class AgentPopov:
         if g2_idx is not None:
             pieces.append(-(GH @ (lmi.Ew @ G)))
             cols.append(g2_idx)
-        for a, b in zip(iu, ju):
-            P = np.conj(H[:, a, :])[:, :, None] * H[:, b, None, :]
-            pieces.append(-(P + np.conj(np.swapaxes(P, 1, 2))) if a != b else -P)
-        cols.extend(int(c) for c in q_idx)
         const = GH @ (lmi.Z1 @ G)
+        if Q is None:
+            for a, b in zip(iu, ju):
+                P = np.conj(H[:, a, :])[:, :, None] * H[:, b, None, :]
+                pieces.append(-(P + np.conj(np.swapaxes(P, 1, 2))) if a != b else -P)
+            cols.extend(int(c) for c in q_idx)
+        else:
+            const = const - np.conj(np.swapaxes(H, 1, 2)) @ (np.asarray(Q, float) @ H)
         if g2_idx is None:
             const = const - float(g2) * (GH @ (lmi.Ew @ G))
         cols = np.asarray(cols, int)
@@ -201,39 +204,42 @@ class AgentPopov:
                          symmetric=True)
 
 
-def _grid_problem(pops, st, g2, margin_boost):
+def _grid_problem(pops, st, g2, margin_boost, supplies=None):
     prob = LmiProblem("compositional certificate (frequency domain)")
     g = prob.scalar("gamma2") if g2 is None else None
     Qs = []
     for p in pops:
         d = p.lmi
-        Q = prob.symmetric(d.L.shape[0], f"Q{d.index}")
-        Qs.append(Q)
+        if supplies is None:
+            Qs.append(prob.symmetric(d.L.shape[0], f"Q{d.index}"))
         lam = prob.full(len(d.forms), 1, f"lambda{d.index}") if d.forms else None
         if lam is not None:
             prob.add_linear(lam, ">=", np.asarray(d.floors, float).reshape(-1, 1), name=f"lambda{d.index} floors")
-    for c, T in enumerate(clique_expressions(prob, st, Qs)):
-        prob.add_lmi(T, "<=", margin=margin_boost * COUPLING_MARGIN, name=f"clique {c}")
-    for p, Q in zip(pops, Qs):
+    if supplies is None:
+        for c, T in enumerate(clique_expressions(prob, st, Qs)):
+            prob.add_lmi(T, "<=", margin=margin_boost * COUPLING_MARGIN, name=f"clique {c}")
+    for k, p in enumerate(pops):
         d = p.lmi
         lam_idx = prob.variables[f"lambda{d.index}"].indices if d.forms else []
-        p.constraints(prob, lam_idx, prob.variables[f"Q{d.index}"].indices,
+        p.constraints(prob, lam_idx, prob.variables[f"Q{d.index}"].indices if supplies is None else [],
                       None if g is None else int(prob.variables["gamma2"].indices[0]), p.grid,
-                      1.0 if g2 is None else float(g2))
+                      1.0 if g2 is None else float(g2), None if supplies is None else supplies[0][k])
     if g is not None:
         prob.minimize(g)
     return prob
 
 
 def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: dict | None = None,
-              grids: list | None = None):
+              grids: list | None = None, supplies=None):
     """Steps 1-3 at a level: ``g2`` = 1 (the scaled set at the level ``datas`` were built for;
     ``gamma = datas[0].gamma_scale``) or None (the fixed set: the least ``gamma^2`` is sought,
     backed off by ``backoff``). Returns ``(answer, certificate)``: answer 1 with a verified
     certificate, -1 when the grid SDP is infeasible (the level is refused by every LMI), NaN when
     the search failed (a solver failure, or no verified storage in ``FDI_ROUNDS`` rounds).
     ``grids``: each agent's starting grid, updated in place with the final one (a search over
-    levels passes it on)."""
+    levels passes it on). ``supplies``: ``(Q_i list, clique matrices)`` fixed (the certificate of
+    2.3.2 and the certification of an ADMM iterate): only the multipliers are sought, agent by
+    agent in one SDP."""
     stats = {} if stats is None else stats
     pops = [AgentPopov(d.lmi) for d in datas]
     if grids is not None:
@@ -243,7 +249,7 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
     try:
         for _ in range(FDI_ROUNDS):
             t0 = time.perf_counter()
-            prob = _grid_problem(pops, st, g2, 1.0)
+            prob = _grid_problem(pops, st, g2, 1.0, supplies)
             stats["grid_build_s"] = stats.get("grid_build_s", 0.0) + time.perf_counter() - t0
             try:
                 res = prob.solve(options)
@@ -266,7 +272,7 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
             for p in pops:
                 d = p.lmi
                 lam = np.maximum(np.ravel(res.values[f"lambda{d.index}"]), d.floors) if d.forms else np.zeros(0)
-                Q = res.values[f"Q{d.index}"]
+                Q = res.values[f"Q{d.index}"] if supplies is None else np.asarray(supplies[0][len(Qs)], float)
                 lams.append(lam)
                 Qs.append(0.5 * (Q + Q.T))
             t0 = time.perf_counter()
@@ -285,8 +291,12 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
             stats["storage_s"] = stats.get("storage_s", 0.0) + time.perf_counter() - t0
             if any(X is None for X in Xs):
                 return math.nan, None
-            split = np.ravel(res.values["split"]) if "split" in res.values else np.zeros(0)
-            cert = CompositionalCertificate(datas, Xs, lams, Qs, clique_values(st, Qs, split), st, gamma, level, nominal)
+            if supplies is None:
+                split = np.ravel(res.values["split"]) if "split" in res.values else np.zeros(0)
+                Ts = clique_values(st, Qs, split)
+            else:
+                Ts = list(supplies[1])
+            cert = CompositionalCertificate(datas, Xs, lams, Qs, Ts, st, gamma, level, nominal)
             t0 = time.perf_counter()
             ok = cert.verify()
             stats["verify_s"] = stats.get("verify_s", 0.0) + time.perf_counter() - t0

@@ -351,13 +351,14 @@ def _result(cert, method, scaled, decomposition, iterations, models, datas, psd_
 
 def kappa_performance(system, uncertainty=None, performance=None, *, executor=None, scaled: bool = False,
                       storage: Literal["auto", "psd", "free"] = "auto", options=None, backoff: float = 1e-6,
-                      rel_tol: float = 1e-3) -> CompositionalResult:
+                      rel_tol: float = 1e-3, local: Literal["auto", "lmi", "kyp"] = "auto") -> CompositionalResult:
     """The small-gain certificate of 2.3.2 (kappa of (2.32)) for the same system and notion as
     :func:`compositional_performance`: fixed supply rates ``|w_i|^2 - kappa^2 |z_i|^2``, every
     agent's least level in parallel on ``executor`` (:mod:`drake_coop.iqc.compositional.kappa`).
     The compositional level is never above it (its supply rates are a feasible point). Returns a
     :class:`CompositionalResult` with ``method="kappa"``; parameters as for
-    :func:`compositional_performance`."""
+    :func:`compositional_performance` (``local``: the scaled set's agent conditions as there; the
+    fixed set keeps the LMIs)."""
     from drake_coop.iqc.compositional.kappa import kappa_certificate, kappa_of
     from drake_coop.parallel import as_executor
 
@@ -369,9 +370,15 @@ def kappa_performance(system, uncertainty=None, performance=None, *, executor=No
     t1 = time.perf_counter()
     ex, owned = as_executor(executor)
     try:
+        kind = _choose_local(local, datas, psd_all)
         cert, note = kappa_certificate(datas, system.adjacency, [m.in_neighbors for m in models], system.n_z, kap,
                                        nominal, ex, options, datas_at=datas_at if scaled else None, backoff=backoff,
-                                       rel_tol=rel_tol)
+                                       rel_tol=rel_tol, local=kind)
+        if cert is None and kind == "kyp" and scaled and local == "auto":
+            notes.append(f"frequency-domain local conditions: {note}; LMIs solved instead")
+            cert, note = kappa_certificate(datas, system.adjacency, [m.in_neighbors for m in models], system.n_z,
+                                           kap, nominal, ex, options, datas_at=datas_at, backoff=backoff,
+                                           rel_tol=rel_tol)
     finally:
         if owned:
             ex.close()

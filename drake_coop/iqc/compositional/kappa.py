@@ -65,12 +65,28 @@ def _clique_split(st, adjacency, in_neighbors, n_z, Qs):
 
 
 def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, executor, options, *, datas_at=None,
-                      backoff: float = 1e-6, rel_tol: float = 1e-3):
-    """The certificate of 2.3.2 (module docstring); ``(certificate or None, note)``."""
+                      backoff: float = 1e-6, rel_tol: float = 1e-3, local: str = "lmi"):
+    """The certificate of 2.3.2 (module docstring); ``(certificate or None, note)``. ``local="kyp"``
+    (scaled set): the agents' conditions in the frequency domain (:mod:`.frequency`), the supply
+    rates fixed."""
     n_w1 = [d.n_w1 for d in datas]
     st = coupling_structure(in_neighbors, n_z, n_w1, "agents")
     Qs = kappa_supplies(adjacency, in_neighbors, n_z, n_w1, kappa)
     Ts = _clique_split(st, adjacency, in_neighbors, n_z, Qs)
+    if datas_at is not None and local == "kyp":
+        from drake_coop.errors import InfeasibleError
+        from drake_coop.iqc.compositional.frequency import kyp_level
+        from drake_coop.lmi import feasibility_level_search
+
+        grids = [None] * len(datas)
+
+        def probe(g):
+            return kyp_level(datas_at(g), st, nominal, 1.0, options, grids=grids, supplies=(Qs, Ts))
+
+        try:
+            return feasibility_level_search(probe, 1.0, rel_tol), ""
+        except InfeasibleError:
+            return None, "no scaled-set level certified with the supply rates of 2.3.2"
     if datas_at is not None:
         # scaled set: the supply at unit level, gamma in the filters and z1 (2.20)
         cert = certify_scaled(datas_at, Qs, Ts, st, nominal, executor, options, rel_tol)
