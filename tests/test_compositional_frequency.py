@@ -116,3 +116,18 @@ def test_a_directed_path_has_one_agent_per_component():
                           [()] + [(i,) for i in range(1, N)], 1)
     assert [c.tolist() for c in sorted(path.components(), key=lambda c: c[0])] == [[i] for i in range(N)]
     assert path.largest_component_states() == net.A[0].shape[0]
+
+
+def test_kappa_certificate_by_feasibility_probes_agrees_in_both_domains_and_bounds_the_compositional_one():
+    coop = CooperativeSystem([chapter4_agent()] * 3, [[0, 0, 0], [0.3, 0, 0], [0, 0.3, 0]])
+    coop = coop.with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
+    from drake_coop.iqc.compositional import kappa_performance
+
+    k_lmi = kappa_performance(coop, scaled=True, options=FAST, local="lmi")
+    k_kyp = kappa_performance(coop, scaled=True, options=FAST, local="kyp")
+    comp = compositional_performance(coop, scaled=True, options=FAST)
+    assert k_lmi.verified and k_kyp.verified and comp.verified
+    # the same fixed supply rates and the same search: the two domains agree to the search's tolerance
+    assert k_kyp.gamma == pytest.approx(k_lmi.gamma, rel=5e-3)
+    # the kappa supply rates are a feasible point of the compositional problem
+    assert comp.gamma <= min(k_lmi.gamma, k_kyp.gamma) * (1 + 2e-3)
