@@ -9,7 +9,8 @@ graph.
         --out benchmarks/results/compositional_scaling.json
 
 ``--family``, ``--method``, ``--executor``, ``--admm-max-agents`` and ``--lumped-max-agents`` are the
-scenario's fields of the same names.
+scenario's fields of the same names; ``--f16-agents 50,200`` adds rows of the Table 2.4 F-16 agents
+(their single-agent controllers computed once, kept beside the output as JSON).
 """
 
 from __future__ import annotations
@@ -31,17 +32,36 @@ def _row(args):
     from drake_coop.studies.nested.scale_run import run_scale_row
     from drake_coop.studies.registry import default_scenario, override_scenario
 
-    graph, N, overrides = args
+    graph, N, overrides, inner_file = args
     sc = override_scenario(default_scenario("nested-scale"), overrides)
+    inner = None
+    if inner_file is not None:    # a row of Table 2.4 F-16 agents, their single-agent controllers computed once
+        from drake_coop.linear.serialize import system_from_dict
+
+        inner = [system_from_dict(d) for d in json.loads(Path(inner_file).read_text())["controllers"]]
     t0 = time.perf_counter()
-    row = run_scale_row(sc, graph, N, executor=sc.executor)
+    row = run_scale_row(sc, graph, N, executor=sc.executor, inner=inner)
     row["wall_s"] = time.perf_counter() - t0
     row["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return row
 
 
-def _slope(rows, graph):
-    pts = [(r["n_agents"], r["time_s"]) for r in rows if r["graph"] == graph and r["n_agents"] >= 50]
+def _inner(overrides, path: Path):
+    """The F-16 agents' single-agent controllers (``f16_inner`` of the scenario), as plain data."""
+    from drake_coop.studies.nested.scale_f16 import inner_controllers
+    from drake_coop.studies.registry import default_scenario, override_scenario
+
+    sc = override_scenario(default_scenario("nested-scale"), overrides)
+    ck: dict = {}
+    inner_controllers(sc, ck)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(ck["f16_inner"], default=float))
+    tmp.replace(path)
+
+
+def _slope(rows, graph, family=None):
+    pts = [(r["n_agents"], r["time_s"]) for r in rows if r["graph"] == graph and r["n_agents"] >= 50
+           and (family is None or (r.get("agents") == "f16") == (family == "f16"))]
     if len(pts) < 2:
         return None
     return float(np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0])
@@ -56,6 +76,7 @@ def main(argv=None):
     p.add_argument("--executor", default="inline")
     p.add_argument("--admm-max-agents", default="10")
     p.add_argument("--lumped-max-agents", default="6")
+    p.add_argument("--f16-agents", default="", help="rows of Table 2.4 F-16 agents at these N too (comma-separated)")
     p.add_argument("--out", default="benchmarks/results/compositional_scaling.json")
     a = p.parse_args(argv)
     overrides = {"family": a.family, "method": a.method, "executor": a.executor,
@@ -67,20 +88,29 @@ def main(argv=None):
     doc = {"benchmark": "compositional_scaling", "python": platform.python_version(), "machine": platform.platform(),
            "cpus": os.cpu_count(), "overrides": overrides, "rows": []}
     ctx = mp.get_context("spawn")
-    for g in graphs:
-        for N in sizes:
-            load = os.getloadavg()[0]
+    f16 = [int(x) for x in a.f16_agents.split(",") if x.strip()]
+    inner_file = None
+    if f16:
+        inner_file = out.with_name(out.stem + "_f16_inner.json")
+        if not inner_file.exists():
             with ctx.Pool(1) as pool:
-                row = pool.apply(_row, ((g, N, overrides),))
-            row["load_average_1min_at_start"] = load
-            doc["rows"].append(row)
-            doc["time_slope_from_50"] = {gg: _slope(doc["rows"], gg) for gg in graphs}
-            tmp = out.with_suffix(".tmp")
-            tmp.write_text(json.dumps(doc, indent=1, default=float))
-            tmp.replace(out)
-            print(f"{g:6s} N={N:5d}: compositional {row['bound_compositional']}, kappa {row.get('bound_kappa')}, "
-                  f"lumped {row.get('bound_lumped')}, {row['time_s']:.1f} s, {row['peak_memory_mb']:.0f} MB",
-                  flush=True)
+                pool.apply(_inner, (overrides, inner_file))
+    todo = [(g, N, None) for g in graphs for N in sizes] + [(g, N, inner_file) for g in graphs for N in f16]
+    for g, N, inner in todo:
+        load = os.getloadavg()[0]
+        with ctx.Pool(1) as pool:
+            row = pool.apply(_row, ((g, N, overrides, None if inner is None else str(inner)),))
+        row["load_average_1min_at_start"] = load
+        doc["rows"].append(row)
+        doc["time_slope_from_50"] = {gg: _slope(doc["rows"], gg, "small") for gg in graphs}
+        if f16:
+            doc["time_slope_from_50_f16"] = {gg: _slope(doc["rows"], gg, "f16") for gg in graphs}
+        tmp = out.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc, indent=1, default=float))
+        tmp.replace(out)
+        print(f"{g:6s} N={N:5d}{' F-16' if inner else ''}: compositional {row['bound_compositional']}, kappa {row.get('bound_kappa')}, "
+              f"lumped {row.get('bound_lumped')}, {row['time_s']:.1f} s, {row['peak_memory_mb']:.0f} MB",
+              flush=True)
     print(f"slopes of time against N (N >= 50): {doc['time_slope_from_50']}; wrote {out}")
 
 
