@@ -61,10 +61,10 @@ def make_loop(path: Path) -> None:
     sc = default_scenario("nested-table24")
     Ks, _ = table24.single_agent_controller(sc)
     A = edge_weights(table24.table_graph("DP", 2, 1), sc.edge_weight)
-    design = table24.design_of(sc)
+    loop = table24.loop_of(sc)
     plant = g_hat(table24.build_agents(sc, Ks, A), A)
-    K = nominal_synthesis(plant, _uncertainty(), backoff=design.backoff,
-                          reduction=design.synthesis_reduction).controller
+    K = nominal_synthesis(plant, _uncertainty(), backoff=loop.backoff,
+                          reduction=loop.synthesis_reduction).controller
     H = plant.lft_lower(K, inputs="u", outputs="y")
     path.write_text(json.dumps(system_to_dict(H)))
 

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
+from threadpoolctl import threadpool_limits
 
 from drake_coop.errors import CertificateError, DimensionError, InfeasibleError, OptionError
 from drake_coop.linear.statespace import StateSpace
@@ -163,7 +164,11 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
                                  f"row rank ({G.name or 'G'}); use method='lmi'")
         if regular:
             try:
-                return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "riccati")
+                # one BLAS thread: the Riccati path's matrices are small (the Hamiltonian pencils of a
+                # few dozen states), where a second thread only costs (the nominal G-hat of Table 2.4
+                # row 1, 26 states, on two shared cores: 7.2 s with two threads, 2.7 s with one)
+                with threadpool_limits(limits=1, user_api="blas"):
+                    return _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, "riccati")
             except (CertificateError, InfeasibleError):
                 if method == "riccati":
                     raise
@@ -184,7 +189,11 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     def level(eps):
         if eps not in levels:
             tl = time.perf_counter()
-            levels[eps] = riccati_level(p, eps=eps, sides=sides)
+            # a larger eps only makes the test stricter: the levels a smaller eps refused (below its
+            # least level, found to 1e-5) are refused here too, and bound this bisection from below
+            below = [g for e, g in levels.items() if e < eps]
+            lo = max(below) * (1.0 - 1e-5) if below else None
+            levels[eps] = riccati_level(p, eps=eps, sides=sides, lo=lo, hi=None if lo is None else 1.1 * lo)
             spent[0] += time.perf_counter() - tl
         return levels[eps]
 

@@ -189,9 +189,11 @@ def plant_sides(p) -> _Sides:
 
 
 def riccati_level(p, rel_tol: float = 1e-5, eps: float | None = None, hi: float | None = None,
-                  sides: _Sides | None = None) -> float:
+                  sides: _Sides | None = None, lo: float | None = None) -> float:
     """Least level of the Riccati test, by bisection (``rel_tol`` relative); the plant must be
-    regular (:func:`is_regular`). ``hi``: a level known or guessed to be feasible."""
+    regular (:func:`is_regular`). ``hi``: a level known or guessed to be feasible. ``lo``: a level
+    known to be refused, e.g. the least level at a smaller ``eps`` (a larger ``eps`` only makes the
+    test stricter); the returned level is always one the test passed."""
     sd = sides or _Sides(p)
 
     def ok(g):
@@ -201,7 +203,7 @@ def riccati_level(p, rel_tol: float = 1e-5, eps: float | None = None, hi: float 
         except InfeasibleError:
             return False
 
-    lo = sd.floor
+    lo = max(sd.floor, float(lo)) if lo is not None and math.isfinite(lo) else sd.floor
     hi = float(hi) if hi is not None and hi > lo else max(2.0 * lo, 1.0)
     for _ in range(60):
         if ok(hi):
