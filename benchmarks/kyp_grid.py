@@ -79,6 +79,10 @@ def _measure(loop: Path, repeat: int) -> dict:
     from drake_coop.lmi import SolveOptions
 
     try:
+        from drake_coop.iqc.kyp_sdp import FrequencyPieces, grid_sdp
+    except ImportError:  # the tree before the grid SDP's own module
+        FrequencyPieces, grid_sdp = kyp._Pieces, kyp._grid_sdp
+    try:
         from drake_coop.iqc.core import extended_system, level_scaled
         from drake_coop.linear.balance import balanced
     except ImportError:  # the tree before the IQC core module
@@ -124,10 +128,10 @@ def _measure(loop: Path, repeat: int) -> dict:
     res = {"levels": {}}
     for gamma in LEVELS:
         ext = level_scaled(extended_system(H, unc, ("w1", "z1"), v_scale=1.0 / gamma), gamma)
-        pieces = kyp._Pieces(ext)
+        pieces = FrequencyPieces(ext)
         grid = kyp.frequency_grid(ext.A)
         lam_lo = np.array([kyp.LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
-        wall, tal, out, walls = median_of(lambda: kyp._grid_sdp(pieces, grid, lam_lo, fast))
+        wall, tal, out, walls = median_of(lambda: grid_sdp(pieces, grid, lam_lo, fast))
         entry = {"states": ext.n_states, "channel_inputs": int(ext.B.shape[1]), "grid": int(grid.size) + 1,
                  "grid_sdp": {"wall_s": wall, "walls_s": walls, "t": float(out[0]), **tal,
                               "model_s": wall - tal["extract_s"] - tal["solve_s"]}}

@@ -10,7 +10,8 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import ConstantDelay, NormBound, Sector, SlowlyVarying, Uncertainty, robust_performance
 from drake_coop.iqc.core import extended_system, level_scaled, lmi_matrix
-from drake_coop.iqc.kyp import _crossings, _largest, _Pieces, frequency_grid, kyp_margin
+from drake_coop.iqc.kyp import _crossings, _largest, frequency_grid, kyp_margin
+from drake_coop.iqc.kyp_sdp import FrequencyPieces
 from drake_coop.iqc.scaled import kyp_scaled_margin, scaled_margin
 from drake_coop.linear import StateSpace, hinf_norm
 
@@ -57,7 +58,7 @@ def test_kyp_storage_satisfies_the_inequality_on_a_dense_grid():
     M, unc = plant(1), UNCERTAINTIES["slowly varying"]
     res = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
     cert = res.certificate
-    pieces = _Pieces(cert.ext)
+    pieces = FrequencyPieces(cert.ext)
     dense = np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 4000)])
     assert np.max(_largest(pieces, dense, cert.lambdas)) < 0
     L = lmi_matrix(cert.ext, cert.X, cert.lambdas, 1.0)
@@ -76,7 +77,7 @@ def test_kyp_refusal_and_crossings():
     ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / low), low)
     t, lam, X = kyp_margin(ext)
     assert X is None and t < 0
-    pieces = _Pieces(ext)
+    pieces = FrequencyPieces(ext)
     w = _crossings(pieces, lam, 0.0)
     assert w.size > 0
     assert np.all(_largest(pieces, w, lam) > -1e-6)

@@ -1,0 +1,188 @@
+"""Step 1 of :mod:`drake_coop.iqc.kyp`: the frequency responses of the LMI's pieces and the grid
+SDP on them (``max t`` with ``Phi(w_i, lambda) + t I <= 0`` on a grid of frequencies), solved on an
+active set of frequencies."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from drake_coop.errors import InfeasibleError, OptionError
+from drake_coop.iqc.core import ExtendedSystem, lmi_matrix
+from drake_coop.lmi import LmiProblem
+from drake_coop.lmi.affine import AffineMatrix
+
+__all__ = ["FrequencyPieces", "grid_sdp", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL"]
+
+_CHUNK = 64  # frequencies per batched resolvent solve
+#: the cap on every weight when the norm-bound weights are maximized (``objective="norm_bound"``):
+#: they are bounded wherever v depends on w, the cap only keeps a degenerate problem bounded
+NORM_BOUND_CAP = 1e6
+#: a grid frequency outside the grid SDP's active set joins it when its constraint is
+#: violated by more than this relative to the margin t (:func:`grid_sdp`)
+ACTIVE_TOL = 1e-3
+
+
+class FrequencyPieces:
+    """Frequency responses of the LMI's pieces: ``Phi_k(w) = H_k(w)^* P_k H_k(w)`` per atom and
+    ``Phi_0(w) = H_z^* H_z - E_w`` (level one), ``H(w) = C T(w) + D``."""
+
+    def __init__(self, ext: ExtendedSystem):
+        self.ext = ext
+        n, m = ext.B.shape
+        self.n, self.m = n, m
+        zero = np.zeros(len(ext.atoms))
+        self.M0 = lmi_matrix(ext, np.zeros((n, n)), zero, 1.0)  # M(0): the constant part
+        self.Mk = []
+        for k in range(len(ext.atoms)):
+            e = np.zeros(len(ext.atoms))
+            e[k] = 1.0
+            self.Mk.append(lmi_matrix(ext, np.zeros((n, n)), e, 1.0) - self.M0)
+        # the margin: t I on the inequality (the Popov function of M + t W). The LMI's own margin
+        # t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets its tolerance
+        # long before the margins of ~1e-9 near the least level (Table 2.4 row 1's lumped loop: 0.1811
+        # certified, against 0.1702 with t I). The margin t I rewards large norm-bound weights instead
+        # (2.7e6 there, 57 in the LMI's solution): the witness handed on is therefore the economical
+        # one of :func:`drake_coop.iqc.kyp.kyp_margin`.
+        self.W = np.zeros((n + m, n + m))
+        self.W[n:, n:] = np.eye(m)
+        self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])
+        self._cache = {}  # frequency set -> stack(): the dense grid is evaluated every round
+        self.gains = {}  # frequency set -> the largest |(jwI - A)^-1 B| there
+
+    def at(self, omegas) -> tuple[np.ndarray, list]:
+        """``(Phi_0, [Phi_k, ..., I])`` stacked over ``omegas`` (inf allowed): arrays (F, m, m), the
+        last one the margin's (``[T; I]^* W [T; I] = I``)."""
+        ext, n, m = self.ext, self.n, self.m
+        omegas = np.asarray(omegas, dtype=float)
+        F = omegas.size
+        G = np.zeros((F, n + m, m), dtype=complex)  # [T(w); I]
+        G[:, n:, :] = np.eye(m)
+        fin = np.where(np.isfinite(omegas))[0]
+        I = np.eye(n)
+        for c in range(0, fin.size, _CHUNK):
+            idx = fin[c:c + _CHUNK]
+            Z = 1j * omegas[idx, None, None] * I - ext.A
+            G[idx, :n, :] = np.linalg.solve(Z, np.broadcast_to(ext.B, (idx.size, n, m)))
+        if fin.size:
+            self.gains[omegas.tobytes()] = float(np.max(np.linalg.norm(G[fin, :n, :], ord=2, axis=(1, 2))))
+        # [T; I]^* M_k [T; I] with M_k = [C_k D_k]' P_k [C_k D_k] (:func:`~drake_coop.iqc.core.lmi_matrix`)
+        # is H_k^* P_k H_k, H = C T + D: one product with C for all pieces, not one (n + m)-square
+        # product per piece (the same numbers, a fraction of the work: n is 60-90 here, m 8-12)
+        H = ext.C @ G[:, :n, :] + ext.D
+        nz = ext.n_z
+        Hz = H[:, H.shape[1] - nz:, :] if nz else np.zeros((F, 0, m))
+        P0 = np.conj(np.swapaxes(Hz, 1, 2)) @ Hz
+        P0[:, ext.n_d:, ext.n_d:] -= np.eye(ext.n_w)
+        Pk = []
+        for sl, at in zip(ext.rows, ext.atoms):
+            Hk = H[:, sl, :]
+            Pk.append(np.conj(np.swapaxes(Hk, 1, 2)) @ (at.P @ Hk))
+        return P0, Pk + [np.broadcast_to(np.eye(m), (F, m, m))]
+
+    def stack(self, omegas) -> np.ndarray:
+        """The Hermitian parts of ``Phi_0, Phi_k, ..., I`` over ``omegas``: array (K + 2, F, m, m),
+        kept for the last few frequency sets (a KYP analysis evaluates its dense grid every round)."""
+        omegas = np.asarray(omegas, dtype=float)
+        key = omegas.tobytes()
+        if key in self._cache:  # least recently used first
+            self._cache[key] = self._cache.pop(key)
+        else:
+            P0, Pk = self.at(omegas)
+            S = np.stack([P0] + Pk)
+            if len(self._cache) >= 4:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = 0.5 * (S + np.conj(np.swapaxes(S, 2, 3)))
+        return self._cache[key]
+
+    def value(self, omegas, lam, tau: float = 0.0) -> np.ndarray:
+        """``Phi(w, lambda) + tau I`` at each of ``omegas`` (Hermitian)."""
+        return np.tensordot(np.r_[1.0, np.asarray(lam, dtype=float), tau], self.stack(omegas), axes=1)
+
+
+def embed_hermitian(H: np.ndarray) -> np.ndarray:
+    """Hermitian H <= 0 as the real symmetric [[Re, -Im], [Im, Re]] <= 0."""
+    return np.block([[H.real, -H.imag], [H.imag, H.real]])
+
+
+def grid_sdp(pieces: FrequencyPieces, omegas, lam_lo, options, t_fixed: float | None = None,
+             objective: str = "economical", hint: dict | None = None):
+    """Step 1 of :func:`~drake_coop.iqc.kyp.kyp_margin`: max t, ``Phi(w_i, lambda) + t I <= 0`` on
+    the grid and at w = inf, t <= 1; with ``t_fixed``, at that margin, the least weighted sum of the
+    lambdas (``objective="economical"``, the economical multiplier) or the largest norm-bound weights
+    (``"norm_bound"``, each over its quadratic form's largest entry, every weight capped at
+    NORM_BOUND_CAP: the multipliers of :func:`drake_coop.iqc.scaled.synthesis_multipliers`). Returns
+    ``(t, lambda, solve_s)``, lambda None on a solver failure.
+
+    Only a few frequencies bind at the optimum (three of 14 on the lumped loop of Table 2.4 row 1),
+    and the SDP's cost grows with every block it carries (clarabel: about the cube of each block's
+    ``2m (2m + 1) / 2`` entries). It is therefore solved on an active set: the frequencies of
+    ``hint["active"]`` (those that bound the last solve on this system) or every third one, and
+    w = inf; every grid frequency violated by more than ``ACTIVE_TOL |t|`` then joins it, until none
+    is. Each SDP relaxes the grid SDP (refusals stay sound); the last one's lambda attains its margin
+    on the whole grid to within that tolerance."""
+    pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
+    S = pieces.stack(pts)
+    F = pts.size
+    known = np.asarray((hint or {}).get("active", []), dtype=float)
+    sub = np.zeros(F, dtype=bool)
+    sub[-1] = True
+    if known.size:
+        sub |= np.isin(pts, known)
+    if sub.sum() < 2:
+        sub[::3] = True
+    solve_s = 0.0
+    for _ in range(F):
+        t, lam, s_s = _subset_sdp(pieces, pts[sub], S[:, sub], lam_lo, options, t_fixed, objective)
+        solve_s += s_s
+        if lam is None:
+            return t, lam, solve_s
+        tt = t if t_fixed is None else t_fixed
+        top = np.linalg.eigvalsh(np.tensordot(np.r_[1.0, np.maximum(lam, lam_lo), tt], S, axes=1))[:, -1]
+        new = ~sub & (top > ACTIVE_TOL * max(abs(tt), 1e-9))
+        if not new.any():
+            break
+        sub |= new
+    if hint is not None:
+        hint["active"] = pts[sub & (top > -0.5 * max(abs(tt), 1e-9))]
+    return t, lam, solve_s
+
+
+def _subset_sdp(pieces: FrequencyPieces, pts, S, lam_lo, options, t_fixed, objective):
+    """The SDP of :func:`grid_sdp` on the frequencies ``pts`` (their pieces ``S``)."""
+    K = len(pieces.Mk)  # the multipliers; the last piece of ``stack`` is the margin's
+    prob = LmiProblem("kyp multipliers" if t_fixed is None else "kyp economical multipliers")
+    lams = [prob.scalar(f"lambda{k}") for k in range(K)]
+    t = prob.scalar("t")
+    for i in range(pts.size):
+        real = not np.isfinite(pts[i]) or pts[i] == 0.0
+        mats = [H.real if real else embed_hermitian(H) for H in S[:, i]]
+        coef = np.column_stack([Mk.ravel() for Mk in mats])[:, 1:]
+        prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
+    for k, lk in enumerate(lams):
+        prob.add_linear(lk, ">=", lam_lo[k], name=f"lambda{k} bound")
+    if t_fixed is None:
+        prob.add_linear(t, "<=", 1.0, name="t <= 1")
+        prob.minimize(-1.0 * t)
+    else:
+        prob.add_linear(t, "==", float(t_fixed), name="t fixed")
+        obj = 0.0 * t
+        if objective == "economical":
+            for lk, c in zip(lams, pieces.weights):
+                obj = obj + (1.0 / c) * lk
+        elif objective == "norm_bound":
+            for lk, c, at in zip(lams, pieces.weights, pieces.ext.atoms):
+                prob.add_linear(lk, "<=", NORM_BOUND_CAP / c, name="weight cap")
+                if at.requires_positive:
+                    obj = obj - (1.0 / c) * lk
+        else:
+            raise OptionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
+        prob.minimize(obj)
+    try:
+        res = prob.solve(options)
+    except InfeasibleError:
+        return math.nan, None, 0.0
+    lam = np.array([res.values[f"lambda{k}"] for k in range(K)])
+    return float(res.values["t"]), lam, res.solve_s
