@@ -60,6 +60,26 @@ def test_backends_agree_on_bounded_real(backend):
     assert r.certificate.verify()
 
 
+def test_clarabel_without_iterative_refinement(monkeypatch):
+    """``refine=False`` reaches clarabel's settings, and the bounded-real LMI solved so keeps its
+    level and a certificate that verifies; the default keeps the refinement."""
+    clarabel = pytest.importorskip("clarabel")
+    seen = []
+    Real = clarabel.DefaultSolver
+
+    def spy(P, q, A, b, cones, settings):
+        seen.append(bool(settings.iterative_refinement_enable))
+        return Real(P, q, A, b, cones, settings)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", spy)
+    G = random_stable(np.random.default_rng(11), 12, 2, 2)
+    r = hinf_bound(G, options=SolveOptions(backend="clarabel", fallback=False, refine=False))
+    r_ref = hinf_bound(G, options=SolveOptions(backend="clarabel", fallback=False))
+    assert seen == [False, True]
+    assert r.certificate.verify() and r.gamma >= hinf_norm(G)
+    assert r.gamma == pytest.approx(r_ref.gamma, rel=1e-6)
+
+
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 8), m=st.integers(1, 3), p=st.integers(1, 3))
 def test_hinf_bound_agrees_with_hamiltonian(seed, n, m, p):

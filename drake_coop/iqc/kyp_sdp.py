@@ -5,13 +5,14 @@ active set of frequencies."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import scipy.sparse as sp
 
 from drake_coop.errors import InfeasibleError, OptionError
 from drake_coop.iqc.core import ExtendedSystem, lmi_matrix
-from drake_coop.lmi import LmiProblem
+from drake_coop.lmi import LmiProblem, SolveOptions
 from drake_coop.lmi.affine import AffineMatrix
 
 __all__ = ["FrequencyPieces", "grid_sdp", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL"]
@@ -181,7 +182,10 @@ def _subset_sdp(pieces: FrequencyPieces, pts, S, lam_lo, options, t_fixed, objec
             raise OptionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
         prob.minimize(obj)
     try:
-        res = prob.solve(options)
+        # without iterative refinement: half of clarabel's time on these SDPs of dense blocks, and their
+        # lambdas are re-checked on the dense grid, by the Hamiltonian and by the certificate's eigenvalues
+        # (Table 2.4 row 1's lumped K_nom loop: 0.125859 in 26 SDPs, with refinement 0.125858 in 26)
+        res = prob.solve(replace(options or SolveOptions(), refine=False))
     except InfeasibleError:
         return math.nan, None, 0.0
     lam = np.array([res.values[f"lambda{k}"] for k in range(K)])

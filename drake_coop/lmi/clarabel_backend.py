@@ -15,6 +15,7 @@ so the PSD cone is placed directly on the affine expression. That halves the KKT
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -41,22 +42,22 @@ class ClarabelOutcome:
         self.solve_s, self.setup_s, self.info = solve_s, setup_s, info
 
 
+@functools.lru_cache(maxsize=64)
 def _svec_rows(n):
-    """Upper-triangle column-major order (i <= j, by column): Clarabel's PSDTriangleConeT."""
-    ii, jj = [], []
-    for j in range(n):
-        for i in range(j + 1):
-            ii.append(i)
-            jj.append(j)
-    ii, jj = np.array(ii), np.array(jj)
+    """Upper-triangle column-major order (i <= j, by column): Clarabel's PSDTriangleConeT (the
+    row-major lower triangle, transposed). Cached: the arrays are read-only."""
+    jj, ii = np.tril_indices(n)
     scale = np.where(ii == jj, 1.0, _SQ2)
+    for a in (ii, jj, scale):
+        a.setflags(write=False)
     return ii, jj, scale
 
 
 def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=False, time_limit=None,
-                        retry_numerical_error: bool = True):
+                        retry_numerical_error: bool = True, refine: bool = True):
     """Solve a MathematicalProgram with the clarabel package; returns ClarabelOutcome with the
-    full decision vector (program order). Raises SolverUnavailableError for unsupported content."""
+    full decision vector (program order). Raises SolverUnavailableError for unsupported content.
+    ``refine``: clarabel's iterative refinement of the KKT solves."""
     try:
         import clarabel
     except ImportError as exc:  # pragma: no cover - depends on the machine
@@ -152,13 +153,12 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
             A_rows = sp.csr_matrix((-scale, (np.arange(vars_.size), vars_)), shape=(vars_.size, nv))
             psd_parts.append((A_rows, np.zeros(vars_.size), n))
     for b in prog.linear_matrix_inequality_constraints():
-        F = b.evaluator().F()
-        idx = np.asarray(prog.FindDecisionVariableIndices(b.variables()))
-        n = F[0].shape[0]
+        F = np.asarray(b.evaluator().F())  # (1 + variables, n, n)
+        idx = np.asarray(prog.FindDecisionVariableIndices(b.variables()), dtype=int)
+        n = F.shape[1]
         ii, jj, scale = _svec_rows(n)
-        cols = [-(Fk[ii, jj] * scale) for Fk in F[1:]]
-        A_rows = sp.csr_matrix(np.column_stack(cols)) if cols else sp.csr_matrix((ii.size, 0))
-        A_rows = sp.csr_matrix((A_rows.tocoo().data, (A_rows.tocoo().row, idx[A_rows.tocoo().col])), shape=(ii.size, nv))
+        A_rows = sp.csr_matrix(-(F[1:, ii, jj] * scale).T) if F.shape[0] > 1 else sp.csr_matrix((ii.size, 0))
+        A_rows = sp.csr_matrix((A_rows.data, idx[A_rows.indices], A_rows.indptr), shape=(ii.size, nv))
         psd_parts.append((A_rows, F[0][ii, jj] * scale, n))
 
     keep_rows = np.setdiff1d(np.arange(Aeq.shape[0]), np.array(drop_rows, int))
@@ -196,6 +196,7 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
     settings.tol_gap_rel = tol
     settings.tol_feas = tol
     settings.tol_ktratio = 1e-6
+    settings.iterative_refinement_enable = bool(refine)
     if not threads:
         # measured here (2 cores): faer's threading slows LMIs up to ~60x60 (48 states: 1.5 s on
         # one thread, 1.9-2.1 s on two) and pays off beyond (102 states: ~35-50 s on two)

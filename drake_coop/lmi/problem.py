@@ -173,12 +173,13 @@ class LmiProblem:
         name = name or f"lmi{len(self.lmis)}"
         if m != n:
             raise DimensionError(f"LMI {name!r} must be square, got {F.shape}")
-        asym = F - F.T
+        FT = F.T  # once, for the check and the symmetric part
+        asym = F - FT
         if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
             raise DimensionError(f"LMI {name!r} is not symmetric")
         if sense not in ("<=", ">="):
             raise OptionError(f"LMI {name!r}: sense must be '<=' or '>=', got {sense!r}")
-        G = F.symmetric_part()
+        G = 0.5 * (F + FT)  # F.symmetric_part()
         G = -G if sense == "<=" else G
         if margin:
             G = G - margin * np.eye(m)

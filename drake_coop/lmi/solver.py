@@ -49,6 +49,10 @@ class SolveOptions:
     the H-inf elimination: on the lumped 39-state plant of Table 2.4 row 4 clarabel stopped there
     after 24 s with a point violating nothing by more than 5e-12, and the chain then spent
     minutes in Drake's Clarabel and CSDP).
+    refine : the clarabel backend's iterative refinement of each KKT solve (on by default). Off, an
+    iteration costs about half as much at the same tolerance; for problems whose solution is
+    re-checked anyway and few-variable SDPs of dense blocks (the KYP grid SDPs of
+    :mod:`drake_coop.iqc.kyp_sdp`, where it was half of clarabel's time).
     """
 
     backend: str = "auto"
@@ -61,6 +65,7 @@ class SolveOptions:
     verbose: bool = False
     time_limit: float | None = None
     accept_verified: bool = False
+    refine: bool = True
 
     def __post_init__(self):
         if self.backend != "auto" and self.backend not in BACKENDS:
@@ -203,7 +208,7 @@ def _run_backend(name, problem, data, options):
         # accepts fallbacks (a bisection's feasibility probe, fallback=False, wants a fast answer)
         out = solve_with_clarabel(prog, tol=options.tol, max_iter=options.max_iter, threads=options.threads,
                                   verbose=options.verbose, time_limit=options.time_limit,
-                                  retry_numerical_error=options.fallback)
+                                  retry_numerical_error=options.fallback, refine=options.refine)
         xall = out.x
         idx = prog.FindDecisionVariableIndices(data.x) if data.x.size else []
         x = xall[np.asarray(idx, int)] if len(idx) else np.zeros(0)
