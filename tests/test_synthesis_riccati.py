@@ -144,3 +144,33 @@ def test_square_d12_d21_leave_no_complement():
     assert riccati_level(p) == pytest.approx(solve_xy([p])[2], rel=1e-3)
     r = hinf_synthesis(G, method="riccati")
     assert r.certificate.verify() and hinf_norm(r.closed_loop) <= r.gamma * (1 + 1e-9)
+
+
+def test_riccati_ladder_skips_an_eps_whose_level_jumped(monkeypatch):
+    """An eps of the ladder whose least level jumped (the strictness term no longer small) is tried
+    only after every back-off of the others: the controller is then certified near the least level,
+    not at the jumped one. Simulated: levels 20x too high from eps 1e-7, and the smaller eps refused
+    at the first back-off (as ill-conditioned storages are), where the old ladder took eps 1e-7."""
+    import drake_coop.synthesis.hinf as hinf
+    from drake_coop.errors import InfeasibleError as Refused
+
+    G = general_plant(5)
+    real_level, real_pt = hinf.riccati_level, hinf.riccati_pt
+    least = {}
+
+    def level(p, *a, eps=None, **k):
+        g = real_level(p, *a, eps=eps, **k)
+        least.setdefault(eps, g)
+        return 20.0 * g if eps >= 1e-7 else g
+
+    def pt(p, g, eps=None, sides=None):
+        if eps < 1e-7 and g < 1.05 * least[eps]:
+            raise Refused("simulated: ill-conditioned storage at the first back-off")
+        return real_pt(p, g, eps, sides)
+
+    monkeypatch.setattr(hinf, "riccati_level", level)
+    monkeypatch.setattr(hinf, "riccati_pt", pt)
+    r = hinf_synthesis(G, method="riccati", backoff=1e-2)
+    assert r.timing["riccati_eps"] < 1e-7
+    assert r.certificate.verify() and hinf_norm(r.closed_loop) <= r.gamma * (1 + 1e-9)
+    assert r.gamma <= 1.2 * least[1e-8]

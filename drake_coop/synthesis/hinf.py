@@ -98,6 +98,11 @@ RICCATI_MIN_STATES = 24
 RICCATI_EPS_LADDER = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
 #: least ratio of the contragredient values sigma (the eigenvalues of X_cl spread as 1 / sigma)
 XCL_RCOND = 1e-6
+#: an eps of the ladder whose least level is more than this times the smallest eps' is tried only after
+#: every back-off of the others: there the strictness term is no longer small (Table 2.4 row 1's nominal
+#: G-hat with one inner K_rob: levels 0.0834, 0.0844, 0.895, 5.80 at eps 1e-8 .. 1e-5; the ladder took
+#: 1e-6 and certified 0.905, where the LMI path certifies 0.0974)
+LEVEL_JUMP = 1.5
 
 
 
@@ -204,9 +209,20 @@ def _finish(G, Gb, p0, p, d, u, y, backoff, options, name, reconstruction, t0, m
     ny_names, nu_names = G._resolve(y, "output"), G._resolve(u, "input")
     last = None
     n = G.n_states
-    for attempt in range(3):  # an uncertifiable reconstruction is retried with 10x the back-off
-        bo = backoff * 10 ** attempt
+
+    def ladder(jumps):
+        """The strictness values of one back-off: those whose least level is within LEVEL_JUMP of the
+        smallest eps' (``jumps=False``), or the others (the last resort)."""
         for eps in (RICCATI_EPS_LADDER if method == "riccati" else (None,)):
+            if method != "riccati" or (level(eps) > LEVEL_JUMP * level(RICCATI_EPS_LADDER[0])) == jumps:
+                yield eps
+
+    for attempt in range(6 if method == "riccati" else 3):
+        # an uncertifiable reconstruction is retried with 10x the back-off; on the Riccati path the eps
+        # whose level jumped come after every back-off of the others
+        jumps, attempt = attempt >= 3, attempt % 3
+        bo = backoff * 10 ** attempt
+        for eps in ladder(jumps):
             V = Vi = None
             try:
                 if method == "riccati":
