@@ -58,19 +58,21 @@ def combined_multiplier(ext: ExtendedSystem, lambdas):
 
 
 def _popov_value(A, B, C, D, P, omegas) -> np.ndarray:
+    """``Psi(jw)^* P Psi(jw)`` (Hermitian part) stacked over ``omegas``: one batched solve."""
     n = A.shape[0]
-    out = []
-    for w in omegas:
-        H = D + (C @ np.linalg.solve(1j * w * np.eye(n) - A, B) if n else 0.0)
-        V = np.conj(H).T @ P @ H
-        out.append(0.5 * (V + np.conj(V).T))
-    return np.array(out)
+    omegas = np.asarray(omegas, dtype=float)
+    H = np.broadcast_to(D, (omegas.size,) + D.shape).astype(complex)
+    if n and omegas.size:
+        Z = 1j * omegas[:, None, None] * np.eye(n) - A
+        H = H + C @ np.linalg.solve(Z, np.broadcast_to(B, (omegas.size,) + B.shape).astype(complex))
+    V = np.conj(np.swapaxes(H, 1, 2)) @ P @ H
+    return 0.5 * (V + np.conj(np.swapaxes(V, 1, 2)))
 
 
-def _min_eig_ok(V) -> bool:
-    """Hermitian V > 0 beyond rounding (through its real embedding's margin)."""
+def _min_eig_ok(V) -> np.ndarray:
+    """Each Hermitian ``V[i] > 0`` beyond rounding (through its real embedding's margin)."""
     ev = np.linalg.eigvalsh(V)
-    return bool(ev[0] > V.shape[0] * np.finfo(float).eps * max(abs(ev[0]), abs(ev[-1])))
+    return ev[:, 0] > V.shape[-1] * np.finfo(float).eps * np.maximum(np.abs(ev[:, 0]), np.abs(ev[:, -1]))
 
 
 def popov_positive(A, B, C, D, P, n_grid: int = 200) -> bool:
@@ -102,7 +104,7 @@ def popov_positive(A, B, C, D, P, n_grid: int = 200) -> bool:
     mag = mag[mag > 1e-12] if np.any(mag > 1e-12) else np.array([1.0])
     grid = np.geomspace(mag.min() / 1e3, mag.max() * 1e3, n_grid)
     omegas = np.concatenate([[0.0], np.abs(ev.imag[near]), grid])
-    return all(_min_eig_ok(V) for V in _popov_value(A, B, C, D, P, omegas))
+    return bool(np.all(_min_eig_ok(_popov_value(A, B, C, D, P, omegas))))
 
 
 def combined_blocks_definite(ext: ExtendedSystem, lambdas) -> tuple[bool, bool]:
