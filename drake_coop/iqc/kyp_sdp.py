@@ -155,29 +155,26 @@ def _subset_sdp(pieces: FrequencyPieces, pts, S, lam_lo, options, t_fixed, objec
     """The SDP of :func:`grid_sdp` on the frequencies ``pts`` (their pieces ``S``)."""
     K = len(pieces.Mk)  # the multipliers; the last piece of ``stack`` is the margin's
     prob = LmiProblem("kyp multipliers" if t_fixed is None else "kyp economical multipliers")
-    lams = [prob.scalar(f"lambda{k}") for k in range(K)]
+    lam = prob.full(K, 1, "lambda")  # one block: one bound row set, not K constraints to build and read
     t = prob.scalar("t")
     for i in range(pts.size):
         real = not np.isfinite(pts[i]) or pts[i] == 0.0
         mats = [H.real if real else embed_hermitian(H) for H in S[:, i]]
         coef = np.column_stack([Mk.ravel() for Mk in mats])[:, 1:]
         prob.add_lmi(AffineMatrix(mats[0], sp.csr_matrix(coef), prob), "<=", name=f"w={pts[i]:.4g}")
-    for k, lk in enumerate(lams):
-        prob.add_linear(lk, ">=", lam_lo[k], name=f"lambda{k} bound")
+    prob.add_linear(lam, ">=", np.asarray(lam_lo, float).reshape(K, 1), name="lambda bounds")
+    inv_w = (1.0 / pieces.weights)[None, :]
     if t_fixed is None:
         prob.add_linear(t, "<=", 1.0, name="t <= 1")
         prob.minimize(-1.0 * t)
     else:
         prob.add_linear(t, "==", float(t_fixed), name="t fixed")
-        obj = 0.0 * t
         if objective == "economical":
-            for lk, c in zip(lams, pieces.weights):
-                obj = obj + (1.0 / c) * lk
+            obj = inv_w @ lam
         elif objective == "norm_bound":
-            for lk, c, at in zip(lams, pieces.weights, pieces.ext.atoms):
-                prob.add_linear(lk, "<=", NORM_BOUND_CAP / c, name="weight cap")
-                if at.requires_positive:
-                    obj = obj - (1.0 / c) * lk
+            prob.add_linear(lam, "<=", (NORM_BOUND_CAP / pieces.weights).reshape(K, 1), name="weight caps")
+            positive = np.array([1.0 if at.requires_positive else 0.0 for at in pieces.ext.atoms])
+            obj = (-inv_w * positive) @ lam
         else:
             raise OptionError(f"kyp: objective must be 'economical' or 'norm_bound', got {objective!r}")
         prob.minimize(obj)
@@ -188,5 +185,4 @@ def _subset_sdp(pieces: FrequencyPieces, pts, S, lam_lo, options, t_fixed, objec
         res = prob.solve(replace(options or SolveOptions(), refine=False))
     except InfeasibleError:
         return math.nan, None, 0.0
-    lam = np.array([res.values[f"lambda{k}"] for k in range(K)])
-    return float(res.values["t"]), lam, res.solve_s
+    return float(res.values["t"]), np.asarray(res.values["lambda"], float).ravel(), res.solve_s
