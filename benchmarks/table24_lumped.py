@@ -5,7 +5,8 @@ For each source tree (``--trees``: this checkout, and e.g. a ``git archive`` of 
 and after run in the same session) and each row (``--rows``, lumped method), a subprocess runs
 :func:`drake_coop.studies.nested.table24.run_row` ``--repeat`` times and records per run:
 
-* ``wall_s`` and the row's own ``time_s`` (what ``drake-coop nested table-2.4`` reports), the
+* ``wall_s``, ``cpu_s`` (the process' CPU time, all threads: on a shared machine the steadier
+  figure) and the row's own ``time_s`` (what ``drake-coop nested table-2.4`` reports), the
   split ``time_nominal_s`` / ``time_robust_s``, gamma_nom, gamma_rob and the iterations;
 * per LMI problem name (``kyp multipliers``, ``kyp economical multipliers``, the synthesis SDPs):
   the number of solves, ``program_s`` (LmiProblem -> MathematicalProgram), ``extract_s`` (the
@@ -105,11 +106,11 @@ def _measure(row: int, repeat: int, controllers: Path) -> dict:
         tally["riccati_s"] = tally["kyp_s"] = 0.0
         tally["kyp_calls"] = 0
         load0 = os.getloadavg()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         entry, res = table24.run_row(sc, row, "lumped", Ks)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         cert = res.analysis_nom[0].certificate if res.analysis_nom else None
-        runs.append({"wall_s": wall, "load_avg": [load0, os.getloadavg()],
+        runs.append({"wall_s": wall, "cpu_s": cpu, "load_avg": [load0, os.getloadavg()],
                      **{k: entry[k] for k in ("time_s", "time_nominal_s", "time_robust_s", "build_s", "gamma_nom",
                                               "gamma_rob", "gamma_rob_loop", "k_rob_source", "n_iterations")},
                      "iterations": [it["gamma"] for it in entry["iterations"]],
@@ -168,7 +169,7 @@ def main(argv=None):
             doc["cases"].append(case)
             out.write_text(json.dumps(doc, indent=1))
             med = case.get("median", {})
-            print(root, row, {k: med.get(k) for k in ("wall_s", "time_s", "gamma_nom", "gamma_rob", "riccati_s",
+            print(root, row, {k: med.get(k) for k in ("wall_s", "cpu_s", "time_s", "gamma_nom", "gamma_rob", "riccati_s",
                                                      "kyp_s", "lmi_solves", "lmi_extract_s", "lmi_solve_s")},
                   case.get("error", "")[-300:], flush=True)
     return doc
