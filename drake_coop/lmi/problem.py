@@ -184,11 +184,11 @@ class LmiProblem:
             c = LmiConstraint(name, G, float(margin), sense)
             self.lmis.append(c)
             return c
-        else:
-            asym = F - F.T
-            if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
-                raise DimensionError(f"LMI {name!r} is not symmetric")
-            G = F.symmetric_part()
+        FT = F.T  # once, for the check and the symmetric part
+        asym = F - FT
+        if np.max(np.abs(asym.const), initial=0) > 1e-9 or (asym.coef.nnz and np.max(np.abs(asym.coef.data)) > 1e-9):
+            raise DimensionError(f"LMI {name!r} is not symmetric")
+        G = 0.5 * (F + FT)  # F.symmetric_part()
         G = -G if sense == "<=" else G
         if margin:
             G = AffineMatrix(G.const - margin * np.eye(m), G.coef, self)
