@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -46,7 +47,7 @@ from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
 from drake_coop.iqc.compositional.local import local_matrix, strict_margin
 from drake_coop.iqc.kyp import frequency_grid
-from drake_coop.lmi import AffineMatrix, LmiProblem, SolveStatus
+from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions, SolveStatus
 
 __all__ = ["AgentPopov", "kyp_level", "FDI_MARGIN", "FDI_ROUNDS"]
 
@@ -58,6 +59,10 @@ FDI_ROUNDS = 12
 #: add the frequencies where the inequality binds). Measured on 10 F-16 agents at one level: 4
 #: points, 4 grid SDPs of ~70-90 blocks, 4.4 s; 12 points, 3 SDPs of ~150-165 blocks, 7.4 s
 GRID_POINTS = 4
+#: clarabel's iterative refinement on the grid SDPs (:class:`~drake_coop.lmi.SolveOptions`). Kept on,
+#: unlike the lumped grid SDPs: at one level of 10 F-16 agents, off took 6 grid SDPs and 2.5 s of
+#: solve (the less accurate points called for more rounds), on 4 SDPs and 1.9 s
+REFINE = True
 #: the clique LMIs' strictness (as the LMI path's)
 COUPLING_MARGIN = 1e-7
 
@@ -252,7 +257,7 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
             prob = _grid_problem(pops, st, g2, 1.0, supplies)
             stats["grid_build_s"] = stats.get("grid_build_s", 0.0) + time.perf_counter() - t0
             try:
-                res = prob.solve(options)
+                res = prob.solve(replace(options or SolveOptions(), refine=REFINE))
             except InfeasibleError as exc:
                 if exc.result is not None:
                     stats["solve_s"] = stats.get("solve_s", 0.0) + exc.result.solve_s
