@@ -274,10 +274,10 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
             else:
                 gamma, level = float(datas[0].gamma_scale), float(g2)
             lams, Qs = [], []
-            for p in pops:
+            for k, p in enumerate(pops):
                 d = p.lmi
                 lam = np.maximum(np.ravel(res.values[f"lambda{d.index}"]), d.floors) if d.forms else np.zeros(0)
-                Q = res.values[f"Q{d.index}"] if supplies is None else np.asarray(supplies[0][len(Qs)], float)
+                Q = res.values[f"Q{d.index}"] if supplies is None else np.asarray(supplies[0][k], float)
                 lams.append(lam)
                 Qs.append(0.5 * (Q + Q.T))
             t0 = time.perf_counter()
