@@ -171,7 +171,7 @@ class AgentPopov:
         """The grid LMIs ``Phi_i(w) + mu I <= 0`` at ``omegas`` and ``w = inf``, added to ``prob``:
         ``lam_idx``, ``q_idx`` (upper-triangle order), ``g2_idx`` (None: the level is the number
         ``g2``) the variables' indices; ``Q``: a fixed supply matrix instead of variables."""
-        lmi, m = self.lmi, self.m
+        lmi = self.lmi
         pts = np.concatenate([np.asarray(omegas, float), [np.inf]])
         G = self.responses(pts)
         GH = np.conj(np.swapaxes(G, 1, 2))
