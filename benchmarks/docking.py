@@ -105,13 +105,13 @@ def _simulate(study, path):
 
 @contextlib.contextmanager
 def _cpu_clocks():
-    """Thread CPU time spent in OSQP's update and solve calls (the Python ``osqp`` interface),
-    accumulated in the yielded dict: wall-clock times on a loaded machine include the time the
-    process waits for a core, CPU times do not."""
-    import osqp
+    """Thread CPU time spent in OSQP's update and solve calls (the workspace's
+    :class:`~drake_coop.lmi.osqp_native.NativeOsqp`), accumulated in the yielded dict: wall-clock
+    times on a loaded machine include the time the process waits for a core, CPU times do not."""
+    from drake_coop.lmi.osqp_native import NativeOsqp
 
     acc = {"update": 0.0, "solve": 0.0}
-    update, solve = osqp.OSQP.update, osqp.OSQP.solve
+    update, solve = NativeOsqp.update, NativeOsqp.solve
 
     def timed(name, f):
         def call(self, *a, **k):
@@ -122,11 +122,11 @@ def _cpu_clocks():
                 acc[name] += time.thread_time() - t0
         return call
 
-    osqp.OSQP.update, osqp.OSQP.solve = timed("update", update), timed("solve", solve)
+    NativeOsqp.update, NativeOsqp.solve = timed("update", update), timed("solve", solve)
     try:
         yield acc
     finally:
-        osqp.OSQP.update, osqp.OSQP.solve = update, solve
+        NativeOsqp.update, NativeOsqp.solve = update, solve
 
 
 def _timed_solver(mpc, acc):

@@ -3,7 +3,8 @@
 Drake's ``OsqpSolver`` converts the program and redoes OSQP's setup (scaling, the symbolic and
 numeric factorization of the KKT matrix) on every ``Solve``, and warm-starts only the primal.
 :class:`OsqpWorkspace` reads the program's QP data once -- quadratic and linear costs, linear
-equality and inequality constraints, bounding boxes -- builds one ``osqp.OSQP`` workspace, and on
+equality and inequality constraints, bounding boxes -- builds one OSQP workspace (the osqp package's
+compiled solver, called through :class:`~drake_coop.lmi.osqp_native.NativeOsqp`), and on
 every :meth:`OsqpWorkspace.solve` re-reads the bindings' evaluators (after ``UpdateCoefficients``,
 ``UpdateLowerBound``, ``set_bounds`` ...), passes OSQP only what changed (``q``, ``l``, ``u``, the
 values of ``P`` and ``A`` on their fixed sparsity pattern), and warm-starts primal *and* dual
@@ -54,6 +55,7 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.lmi.osqp_native import NativeOsqp
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
 
@@ -98,10 +100,9 @@ class OsqpWorkspace:
 
     def __init__(self, prog, settings: OsqpSettings | None = None, variable_scale=None):
         try:
-            import osqp
+            import osqp  # noqa: F401
         except ImportError as exc:                      # pragma: no cover - osqp is a dependency
             raise SolverUnavailableError("OsqpWorkspace needs the osqp package (pip install 'osqp>=1.0')") from exc
-        self._osqp = osqp
         self.prog = prog
         self.settings = OsqpSettings() if settings is None else settings
         n = prog.num_vars()
@@ -131,8 +132,7 @@ class OsqpWorkspace:
         self._dirty, self._need_read = set(), False
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
-        self._solver = self._osqp.OSQP(algebra="builtin")   # QDLDL on the CPU (no probing for others)
-        self._solver.setup(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())
+        self._solver = NativeOsqp(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())   # QDLDL
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
             self._x = None
@@ -183,12 +183,13 @@ class OsqpWorkspace:
         self._dirty, self._need_read = set(), False
         self._warm_start(x0, y0)
         t2 = time.perf_counter()
-        res, iterations, retries = self._run()
+        info, iterations, retries = self._run()
         solve_s = time.perf_counter() - t2
-        info = res.info
         s = self.variable_scale
         ok = info.status_val in (1, 2)                  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
-        x, y = np.asarray(res.x, float) * s, np.array(res.y, float)
+        x, y = self._solver.x(), self._solver.y()
+        if not self._unit:
+            x *= s
         if ok:
             self._x, self._y = x.copy(), y.copy()
         objective = float(info.obj_val) + self._data.constant if ok else float("nan")
@@ -198,23 +199,23 @@ class OsqpWorkspace:
 
     def _run(self):
         """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
-        (``settings.polish_retries``); ``(result, total iterations, retries)``."""
-        st = self.settings
+        (``settings.polish_retries``); ``(OSQP's info, total iterations, retries)``."""
+        st, osqp = self.settings, self._solver
         with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
-            res = self._solver.solve(raise_error=False)
-            iterations, k = int(res.info.iter), 0
-            while st.polishing and res.info.status_polish < 0 and k < st.polish_retries:
+            info = osqp.solve()
+            iterations, k = int(info.iter), 0
+            while st.polishing and info.status_polish < 0 and k < st.polish_retries:
                 f = st.retry_factor ** (k + 1)
-                if max(res.info.prim_res, res.info.dual_res) <= st.eps_abs * f:
+                if max(info.prim_res, info.dual_res) <= st.eps_abs * f:
                     break                               # as accurate as a retry would stop at
                 k += 1
-                self._solver.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
-                self._solver.warm_start(x=np.array(res.x), y=np.array(res.y))
-                res = self._solver.solve(raise_error=False)
-                iterations += int(res.info.iter)
+                osqp.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
+                osqp.warm_start(osqp.x(), osqp.y())
+                info = osqp.solve()
+                iterations += int(info.iter)
             if k:
-                self._solver.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
-        return res, iterations, k
+                osqp.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+        return info, iterations, k
 
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's
@@ -255,11 +256,12 @@ class OsqpWorkspace:
     # -------------------------------------------------- updates through the workspace
     def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:
         """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
-        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``). ``Q`` symmetric."""
+        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
+        binding holds then (Drake symmetrizes ``Q``)."""
         e = binding.evaluator()
         same_c = e.c() == c
         e.UpdateCoefficients(Q, b, c, is_convex)
-        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, Q, b)
+        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
 
     def update_linear_constraint(self, binding, A, lb, ub) -> None:
         """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
@@ -292,4 +294,4 @@ class OsqpWorkspace:
         if y is not None and y.shape != (self._qp.m,):
             raise DimensionError(f"OsqpWorkspace.solve: y0 must have {self._qp.m} entries, got {y.shape}")
         if x is not None or y is not None:
-            self._solver.warm_start(x=None if x is None else x / self.variable_scale, y=y)
+            self._solver.warm_start(None if x is None else (x if self._unit else x / self.variable_scale), y)
