@@ -295,3 +295,76 @@ def test_shared_entries_are_read_instead_of_written():
     ws.set_bounds(h["box"], np.full(12, -0.9), np.full(12, 0.9))           # overlaps box2
     assert ws._need_read
     np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)
+
+
+def test_native_osqp_equals_the_osqp_interface():
+    """NativeOsqp makes the osqp package's compiled calls without its Python wrapper: the same
+    iterates (bitwise), iterations and status as ``osqp.OSQP`` through set-up, vector and matrix
+    updates, warm starts and a settings change; bad settings are refused by name."""
+    import osqp
+
+    from drake_coop.lmi.osqp_native import NativeOsqp
+
+    rng = np.random.default_rng(7)
+    n, m = 10, 14
+    L = rng.standard_normal((n, n))
+    P = scipy.sparse.csc_matrix(L @ L.T + np.eye(n))
+    A = (scipy.sparse.random(m, n, density=0.5, random_state=3, format="csc") + scipy.sparse.eye(m, n)).tocsc()
+    q, l, u = rng.standard_normal(n), -rng.uniform(0.1, 1.0, m), rng.uniform(0.1, 1.0, m)
+    l[0] = -np.inf                                           # clipped to -OSQP_INFTY by both
+    kw = dict(eps_abs=1e-5, eps_rel=1e-5, polishing=True, rho=0.2, check_termination=5, verbose=False)
+    ref = osqp.OSQP(algebra="builtin")
+    ref.setup(P, q, A, l, u, **kw)
+    mine = NativeOsqp(P, q, A, l, u, **kw)
+    Pu = scipy.sparse.triu(P, format="csc")
+    for k in range(4):
+        r, info = ref.solve(raise_error=False), mine.solve()
+        assert info.status_val == r.info.status_val == 1 and info.iter == r.info.iter
+        np.testing.assert_array_equal(mine.x(), r.x)
+        np.testing.assert_array_equal(mine.y(), r.y)
+        q2, u2 = rng.standard_normal(n), rng.uniform(0.1, 1.0, m)
+        Px, Ax = Pu.data * rng.uniform(0.9, 1.1, Pu.nnz), A.data * rng.uniform(0.9, 1.1, A.nnz)
+        ref.update(q=q2, u=u2, Px=Px, Ax=Ax)
+        mine.update(q=q2, u=u2, Px=Px, Ax=Ax)
+        if k == 1:
+            x0, y0 = rng.standard_normal(n), rng.standard_normal(m)
+            ref.warm_start(x=x0, y=y0)
+            mine.warm_start(x0, y0)
+        if k == 2:
+            ref.update_settings(eps_abs=1e-7, eps_rel=1e-7)
+            mine.update_settings(eps_abs=1e-7, eps_rel=1e-7)
+    with pytest.raises(OptionError, match="no_such_setting"):
+        NativeOsqp(P, q, A, l, u, no_such_setting=1)
+
+
+def test_written_hessian_is_the_programs_in_every_memory_layout():
+    """update_quadratic_cost writes the Hessian the binding holds (Drake symmetrizes a
+    non-symmetric Q): the data equal a fresh read of the program; QpData.write_quadratic_cost
+    gathers from Q in its own memory layout (C, F, or neither) with the same result."""
+    rng = np.random.default_rng(2)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(5, "x")
+    s = prog.NewContinuousVariables(2, "s")
+    L = rng.standard_normal((5, 5))
+    cost = prog.AddQuadraticCost(L @ L.T + np.eye(5), np.zeros(5), x, is_convex=True)
+    prog.AddQuadraticCost(np.eye(2), np.ones(2), s, is_convex=True)
+    prog.AddBoundingBoxConstraint(-1.0, 1.0, np.concatenate([x, s]))
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))
+    L = rng.standard_normal((5, 5))
+    Q = L @ L.T + 2.0 * np.eye(5)
+    Q[0, 1] += 1.0                                           # not symmetric
+    ws.update_quadratic_cost(cost, Q, rng.standard_normal(5), 0.0, True)
+    assert not ws._need_read
+    np.testing.assert_array_equal(ws._data.P, ws._qp.read().P)
+    np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)
+    Qs = cost.evaluator().Q()
+    written = {}
+    for layout, Ql in (("C", np.ascontiguousarray(Qs)), ("F", np.asfortranarray(Qs)),
+                       ("strided", np.kron(Qs, np.ones((2, 2)))[::2, ::2])):
+        data = ws._qp.read()
+        data.P[:15] = 0.0                                    # the 5 x 5 cost's upper triangle
+        assert ws._qp.write_quadratic_cost(data, 0, Ql, np.zeros(5))
+        written[layout] = data.P.copy()
+    np.testing.assert_array_equal(written["C"], ws._data.P)
+    np.testing.assert_array_equal(written["F"], ws._data.P)
+    np.testing.assert_array_equal(written["strided"], ws._data.P)
