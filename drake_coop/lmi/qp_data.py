@@ -149,6 +149,8 @@ class QpData:
         self._row0 = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
         self._where = {id(e): (kind, k) for kind, group in (("quad", self._quad_e), ("cons", self._cons_e),
                                                              ("box", self._boxes_e)) for k, e in enumerate(group)}
+        self._p_gather = [_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
+                                                                                  self._var_idx[0])]
 
     def locate(self, binding) -> tuple:
         """``(kind, index)`` of ``binding`` among the program's quadratic costs (``"quad"``), linear
@@ -160,7 +162,14 @@ class QpData:
         written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
         if not self._q_own[k]:
             return False
-        values.P[self._p_dest[k]] = np.asarray(Q, float).ravel(order="F")[self._p_src[k]]
+        Q = np.asarray(Q, float)
+        span, src_c, src_f = self._p_gather[k]
+        if span is not None and Q.flags.c_contiguous:       # one gather, no copy of Q
+            np.take(Q.reshape(-1), src_c, out=values.P[span])
+        elif span is not None and Q.flags.f_contiguous:
+            np.take(Q.T.reshape(-1), src_f, out=values.P[span])
+        else:
+            values.P[self._p_dest[k]] = Q.ravel(order="F")[self._p_src[k]]
         values.q[self._var_idx[0][k]] = b
         return True
 
@@ -298,6 +307,21 @@ class QpData:
                 return True
             self._q_checked[i] = key
         return False
+
+
+def _gather(src, dest, nv: int) -> tuple:
+    """``(span, src_c, src_f)`` for writing a quadratic cost's entries into ``P``'s data in one
+    gather: the slice of ``P``'s data its entries fill (None unless they fill one contiguous run)
+    and, in that order, their flat indices into ``Q`` in C order and into ``Q.T`` in C order (i.e.
+    ``Q`` in F order)."""
+    if dest.size == 0:
+        return None, None, None
+    order = np.argsort(dest, kind="stable")
+    d = dest[order]
+    if d[-1] - d[0] + 1 != d.size or not _distinct(d):
+        return None, None, None
+    col, row = np.divmod(src[order], nv)               # src: Q(row, col) in F order
+    return slice(int(d[0]), int(d[-1]) + 1), row * nv + col, src[order]
 
 
 def _distinct(a) -> bool:
