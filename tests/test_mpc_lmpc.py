@@ -263,3 +263,21 @@ def test_toeplitz_qp_data_equal_the_stacked_prediction_products():
     np.testing.assert_allclose(toeplitz_states(Bs, dU), X, atol=1e-12)
     with pytest.raises(DimensionError):
         toeplitz_states(Bs, dU[:-1])
+
+
+def test_powers_times_equals_the_step_by_step_products():
+    from drake_coop.mpc.condensed import powers_times
+
+    rng = np.random.default_rng(4)
+    A = np.eye(6) + 0.1 * rng.standard_normal((6, 6))
+    A[0, 3:] = 0.0                                           # structural zeros stay exact zeros
+    for T in (1, 2, 3, 7, 14, 16):
+        Z = np.zeros((T, 6, 3))
+        Z[0] = rng.standard_normal((6, 3))
+        Z[0, 1:] = 0.0
+        ref = [Z[0].copy()]
+        for _ in range(T - 1):
+            ref.append(A @ ref[-1])
+        np.testing.assert_allclose(powers_times(A, Z), np.array(ref), rtol=1e-12, atol=1e-14)
+    with pytest.raises(DimensionError):
+        powers_times(np.ones((2, 3)), np.zeros((3, 2, 1)))

@@ -29,7 +29,8 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 
-__all__ = ["Prediction", "ToeplitzQp", "prediction_matrices", "prediction_pattern", "toeplitz_states"]
+__all__ = ["Prediction", "ToeplitzQp", "powers_times", "prediction_matrices", "prediction_pattern",
+           "toeplitz_states"]
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,30 @@ def prediction_pattern(A_pattern, B_pattern, M: int) -> np.ndarray:
     lag = np.arange(M + 1)[:, None] - np.arange(M)[None, :]          # block (r, l): Zp[r - l]
     Hp = Zp[np.clip(lag, 0, M)] & (lag >= 1)[:, :, None, None]       # (M + 1, M, n, m)
     return Hp.transpose(0, 2, 1, 3).reshape(M + 1, n, M * m)
+
+
+def powers_times(A, Z) -> np.ndarray:
+    """``Z[t] = A^t Z[0]`` for ``t = 1 .. len(Z) - 1``, in place (``Z``: (T, n, k)), by doubling:
+    ``Z[j:2j] = A^j Z[0:j]``, one batched product and one squaring per doubling instead of one
+    product per step (at the LMPC's sizes numpy's per-call overhead, not the arithmetic, is the
+    cost: 4 products and 3 squarings instead of 13 products for T = 14). The same products up to
+    rounding; an entry that is structurally zero in every ``A^t Z[0]`` stays exactly zero.
+
+    >>> A = np.array([[1.0, 0.1], [0.0, 1.0]]); Z = np.zeros((5, 2, 1)); Z[0, :, 0] = [0.0, 1.0]
+    >>> powers_times(A, Z)[:, 0, 0].round(6).tolist()
+    [0.0, 0.1, 0.2, 0.3, 0.4]
+    """
+    A, T = np.asarray(A, float), Z.shape[0]
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or Z.ndim != 3 or Z.shape[1] != A.shape[0]:
+        raise DimensionError(f"powers_times: A must be square and Z (T, {A.shape[0]}, k), got {A.shape}, {Z.shape}")
+    j, Aj = 1, A
+    while j < T:
+        k = min(j, T - j)
+        np.matmul(Aj, Z[:k], out=Z[j:j + k])
+        j += k
+        if j < T:
+            Aj = Aj @ Aj
+    return Z
 
 
 def toeplitz_states(B, dU) -> np.ndarray:

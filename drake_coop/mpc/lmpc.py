@@ -64,7 +64,7 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError
-from drake_coop.mpc.condensed import ToeplitzQp, prediction_matrices, prediction_pattern
+from drake_coop.mpc.condensed import ToeplitzQp, powers_times, prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
@@ -289,8 +289,7 @@ class LinearMpc:
         A.flat[::n + 1] += 1.0
         Z[0, :, :m] = Bc * (dt * self._dm)
         Z[0, :, m] = dt * f
-        for t in range(1, M):
-            np.matmul(A, Z[t - 1], out=Z[t])
+        powers_times(A, Z)
         self._Bf[:] = Z[:, :, :m].transpose(1, 0, 2)
         Bf = self._Bf.reshape(n, Mm)
         Gd = self._Gd                                       # drift part Gd[r] = sum_{t<r} A^t d
