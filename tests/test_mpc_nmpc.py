@@ -84,3 +84,28 @@ def test_split_dynamics_constraints_give_the_per_step_trajectory(nmpc):
     assert a.success and b.success
     assert len(nmpc.prog.GetAllConstraints()) > len(per_step.prog.GetAllConstraints())
     np.testing.assert_allclose(a.X, b.X, atol=1e-3)
+
+
+def test_program_cost_is_the_cost_of_5_7_up_to_a_constant(nmpc):
+    """The per-state quadratic costs and the per-call linear cost are (5.7) minus its constant:
+    the program's cost difference between two trajectories equals that of (5.7)."""
+    rng = np.random.default_rng(1)
+    x, u_c = rng.standard_normal(12), P.hover_input() + rng.uniform(-0.1, 0.1, 4)
+    ref = rng.standard_normal((nmpc.M + 1, 12))
+    nmpc.solve(x, u_c, ref, warm_start=False)
+    W, Q, R = nmpc._W, nmpc._Qx, nmpc._Ru
+
+    def dissertation(Xv, Uv):
+        e, d, du = ref[1:] - Xv[1:], Xv[1:] - x, Uv - u_c
+        return (np.einsum("ki,ij,kj->", e, W, e) + np.einsum("ki,ij,kj->", d, Q, d)
+                + np.einsum("ki,ij,kj->", du, R, du))
+
+    def program(Xv, Uv):
+        z = np.zeros(nmpc.prog.num_vars())
+        z[nmpc._idx_x], z[nmpc._idx_u] = Xv.ravel(), Uv.ravel()
+        return sum(float(b.evaluator().Eval(z[nmpc.prog.FindDecisionVariableIndices(b.variables())])[0])
+                   for b in nmpc.prog.GetAllCosts())
+
+    X1, U1, X2, U2 = (rng.standard_normal(s) for s in ((11, 12), (3, 4), (11, 12), (3, 4)))
+    assert program(X1, U1) - program(X2, U2) == pytest.approx(dissertation(X1, U1) - dissertation(X2, U2),
+                                                              rel=1e-10)

@@ -19,7 +19,12 @@ they would pull the vehicle to the origin). ``C_eq`` fixes ``x_0 = x_c`` (5.6); 
 the inputs, tilt and speeds.
 
 Only bounds, the linear part of the cost and the initial guess change between calls; the initial
-guess is the previous solution shifted by one step (warm start).
+guess is the previous solution shifted by one step (warm start). The cost is one quadratic binding
+per state and free input (constant) and one linear cost (updated per call): Drake's SNOPT
+evaluates each cost binding with AutoDiff gradients over its own variables, and one binding over
+all 144 variables cost 0.66 ms of SNOPT's ~11 ms per trigger (CPU medians, the 17 recorded
+triggers of the long-range run replayed four times interleaved on a loaded machine; trajectories
+equal to 1.4e-11).
 """
 
 from __future__ import annotations
@@ -160,16 +165,23 @@ class NonlinearMpc:
         xlo[V_HORIZONTAL], xhi[V_HORIZONTAL] = -o.speed_xy_max, o.speed_xy_max
         xlo[V_DOWN], xhi[V_DOWN] = -o.speed_z_max, o.speed_z_max
         prog.AddBoundingBoxConstraint(np.tile(xlo, M), np.tile(xhi, M), X[1:].ravel())
-        # quadratic cost on z = [x_1..x_M, u_0..u_{Mu-1}]: 0.5 z^T Hq z + b^T z (b updated per call)
+        # the quadratic cost, one binding per state x_1..x_M and per free input (constant) and one
+        # linear cost b^T z on z = [x_1..x_M, u_0..u_{Mu-1}] (updated per call): Drake's SNOPT
+        # evaluates every cost with AutoDiff gradients over the binding's variables, so one binding
+        # over all 144 variables builds a 144 x 144 gradient on every evaluation, and a change of b
+        # re-sent the constant 144 x 144 Hessian to the binding
         self._z = np.concatenate([X[1:].ravel(), U.ravel()])
-        Hq = 2.0 * np.block([[np.kron(np.eye(M), W + Qx), np.zeros((M * n, Mu * m))],
-                             [np.zeros((Mu * m, M * n)), np.kron(np.eye(Mu), Ru)]])
         self._W, self._Qx, self._Ru = W, Qx, Ru
-        self._cost = prog.AddQuadraticCost(Hq, np.zeros(self._z.size), self._z, is_convex=True)
-        self._Hq = self._cost.evaluator().Q()
+        for k in range(1, M + 1):
+            prog.AddQuadraticCost(2.0 * (W + Qx), np.zeros(n), X[k], is_convex=True)
+        for l in range(Mu):
+            prog.AddQuadraticCost(2.0 * Ru, np.zeros(m), U[l], is_convex=True)
+        self._lin_cost = prog.AddLinearCost(np.zeros(self._z.size), 0.0, self._z)
+        self._b = np.zeros(self._z.size)
+        self._u_of_step = np.minimum(np.arange(M), Mu - 1)
         self.prog = prog
-        self._idx_x = prog.FindDecisionVariableIndices(X.ravel())
-        self._idx_u = prog.FindDecisionVariableIndices(U.ravel())
+        self._idx_x = np.asarray(prog.FindDecisionVariableIndices(X.ravel()), int)
+        self._idx_u = np.asarray(prog.FindDecisionVariableIndices(U.ravel()), int)
         if o.solver == "snopt":
             self._solver = SnoptSolver()
             opts = SolverOptions()
@@ -208,28 +220,34 @@ class NonlinearMpc:
             raise DimensionError(f"NMPC.solve: expected x ({n},), u_c ({m},), x_ref ({M + 1}, {n}); "
                                  f"got {x.shape}, {u_c.shape}, {x_ref.shape}")
         self._x0.evaluator().set_bounds(x, x)
-        b_x = -2.0 * (x_ref[1:] @ self._W + np.tile(x @ self._Qx, (M, 1)))
-        b_u = -2.0 * np.tile(u_c @ self._Ru, Mu)
-        self._cost.evaluator().UpdateCoefficients(self._Hq, np.concatenate([b_x.ravel(), b_u]), 0.0, True)
+        b = self._b                                    # -2 (W x_ref,k + Q x_c), -2 R u_c
+        bx, bu = b[:M * n].reshape(M, n), b[M * n:].reshape(Mu, m)
+        np.matmul(x_ref[1:], self._W, out=bx)
+        bx += x @ self._Qx
+        bx *= -2.0
+        bu[:] = -2.0 * (u_c @ self._Ru)
+        self._lin_cost.evaluator().UpdateCoefficients(b, 0.0)
+        guess = np.zeros(self.prog.num_vars())
         if warm_start and self._guess is not None:
             Xg, Ug = self._guess
+            guess[self._idx_x], guess[self._idx_u] = Xg.ravel(), Ug.ravel()
+            guess[self._idx_x[:n]] = x
         else:                                          # hover at the current state, current input
             Xg, Ug = np.tile(x, (M + 1, 1)), np.tile(u_c, (Mu, 1))
-        Xg = Xg.copy()
-        Xg[0] = x
-        guess = np.zeros(self.prog.num_vars())
-        guess[self._idx_x], guess[self._idx_u] = Xg.ravel(), Ug.ravel()
+            guess[self._idx_x], guess[self._idx_u] = Xg.ravel(), Ug.ravel()
         t1 = time.perf_counter()
         result = self._solver.Solve(self.prog, guess, self._options)
         solve_ms = 1e3 * (time.perf_counter() - t1)
         ok = bool(result.is_success())
-        X = result.GetSolution(self._X)
-        Us = result.GetSolution(self._U)
+        sol = result.GetSolution()
+        X, Us = sol[self._idx_x].reshape(M + 1, n), sol[self._idx_u].reshape(Mu, m)
         if not np.all(np.isfinite(X)):
-            X, Us, ok = Xg, Ug, False
-        U = np.array([Us[min(k, Mu - 1)] for k in range(M)])
+            Xg = guess[self._idx_x].reshape(M + 1, n)
+            X, Us, ok = Xg, guess[self._idx_u].reshape(Mu, m), False
+        U = Us[self._u_of_step]
         # warm start of the next trigger (M_u steps later): shift the trajectory by M_u steps
-        Xs = np.vstack([X[Mu:], np.repeat(X[-1:], Mu, axis=0)])
+        Xs = np.empty_like(X)
+        Xs[:M + 1 - Mu], Xs[M + 1 - Mu:] = X[Mu:], X[-1]
         Xs[-Mu:, POSITION] = X[-1, POSITION] + np.outer(np.arange(1, Mu + 1) * self.options.dt, X[-1, VELOCITY])
         self._guess = (Xs, np.tile(Us[-1], (Mu, 1)))
         times = np.arange(M + 1) * self.options.dt
