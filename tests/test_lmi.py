@@ -324,3 +324,32 @@ def test_accept_verified_takes_a_stopped_solver_point_only_when_it_verifies(monk
             prob.solve(opts)
     with pytest.raises(InfeasibleError):
         prob.solve(SolveOptions(backend="clarabel", fallback=False))
+
+
+def test_feasibility_level_search_failures_retried_or_refused():
+    """A solver failure (NaN) is retried a hair above by default; with ``retry_failures=False`` it
+    counts as a refusal at once. Either way the result is a certified level (>= the least one)."""
+    import math
+
+    from drake_coop.lmi import feasibility_level_search
+
+    def make(fail_below):
+        calls = []
+
+        def probe(g):
+            calls.append(g)
+            if g >= 0.7:
+                return 1.0, ("cert", g)
+            return (math.nan if g >= fail_below else -1.0), None
+        return probe, calls
+
+    probe, calls = make(0.5)      # failures in [0.5, 0.7), refusals below
+    out = feasibility_level_search(probe, 1.0, 1e-3)
+    assert 0.7 <= out[1] <= 0.7 * (1 + 1e-3)
+    nan_levels = [g for g in calls if 0.5 <= g < 0.7]
+    assert any(math.isclose(b, a * (1 + 0.25e-3)) for a, b in zip(nan_levels, nan_levels[1:]))   # retried
+    probe2, calls2 = make(0.5)
+    out2 = feasibility_level_search(probe2, 1.0, 1e-3, retry_failures=False)
+    assert 0.7 <= out2[1] <= 0.7 * (1 + 1e-3)
+    assert len(calls2) < len(calls)
+    assert not any(math.isclose(b, a * (1 + 0.25e-3)) for a, b in zip(calls2, calls2[1:]))

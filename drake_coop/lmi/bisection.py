@@ -296,17 +296,25 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
     return BisectionResult(b, a, w_b, history)
 
 
-def feasibility_level_search(probe, start: float = 1.0, rel_tol: float = 1e-3, gamma_max: float = 1e6):
+def feasibility_level_search(probe, start: float = 1.0, rel_tol: float = 1e-3, gamma_max: float = 1e6,
+                             retry_failures: bool = True):
     """The least certified level of a scaled-set search: ``probe(gamma)`` returns ``(answer,
-    certificate)`` (answer 1 with a verified certificate, -1 refused, NaN a solver failure, which
-    says nothing about the level and is retried once a hair above). A coarse bracket by halving or
-    doubling from ``start``, then bisection inside it to ``rel_tol``; returns the certificate of
-    the least certified level. Raises InfeasibleError when no level up to ``gamma_max`` is."""
+    certificate)`` (answer 1 with a verified certificate, -1 refused, NaN a solver failure). A
+    coarse bracket by halving or doubling from ``start``, then bisection inside it to ``rel_tol``;
+    returns the certificate of the least certified level. Raises InfeasibleError when no level up
+    to ``gamma_max`` is.
+
+    A solver failure says nothing about its level: with ``retry_failures`` it is retried once a
+    hair above, then counted as a refusal; without, it counts as one at once (for problems whose
+    failures are refusals in practice -- weakly infeasible levels, where an interior-point solver
+    ends in a numerical error rather than an infeasibility certificate -- and whose probes already
+    accept a verified point the solver did not finish with). A failure counted as a refusal can
+    only raise the result, never make it uncertified."""
     lo, hi, cache = 0.0, float(start), {}
 
     def coarse(g):
         cache[g] = probe(g)
-        if cache[g][1] is None and not (cache[g][0] <= 0):   # a solver failure says nothing: one retry a hair above
+        if retry_failures and cache[g][1] is None and not (cache[g][0] <= 0):   # one retry a hair above
             cache[g] = probe(g * (1 + 0.25 * rel_tol))
         return cache[g][1] is not None
 
@@ -330,7 +338,7 @@ def feasibility_level_search(probe, start: float = 1.0, rel_tol: float = 1e-3, g
 
     def feasible(g):   # bisection inside the bracket: a probe's margin only decides yes / no
         t, cert = known.pop(g) if g in known else probe(g)
-        if cert is None and not (t <= 0):   # a solver failure (NaN) says nothing: one retry a hair above
+        if retry_failures and cert is None and not (t <= 0):   # a solver failure (NaN): one retry a hair above
             t, cert = probe(g * (1 + 0.25 * rel_tol))
         return cert
 

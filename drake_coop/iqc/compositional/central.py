@@ -161,5 +161,6 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
         history.append((gamma, math.nan))
         return math.nan, None
 
-    return feasibility_level_search(probe, start, rel_tol, gamma_max)
+    # frequency domain: a failed grid SDP is a refusal (see kyp_level), no retry a hair above
+    return feasibility_level_search(probe, start, rel_tol, gamma_max, retry_failures=local != "kyp")
 

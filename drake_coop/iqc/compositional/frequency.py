@@ -65,6 +65,10 @@ GRID_POINTS = 4
 REFINE = True
 #: the clique LMIs' strictness (as the LMI path's)
 COUPLING_MARGIN = 1e-7
+#: clarabel's iteration limit on a grid SDP. Measured on 20 Table 2.4 F-16 agents on a path
+#: (scaled set, one search): solved grid SDPs took 14-32 iterations; the failures at refused
+#: levels 18-44, one 300 (the default limit, 12 s: a quarter of the search's solver time)
+GRID_MAX_ITER = 80
 
 
 def _embed(H: np.ndarray) -> np.ndarray:
@@ -257,7 +261,14 @@ def kyp_level(datas, st, nominal, g2, options, *, backoff: float = 1e-6, stats: 
             prob = _grid_problem(pops, st, g2, 1.0, supplies)
             stats["grid_build_s"] = stats.get("grid_build_s", 0.0) + time.perf_counter() - t0
             try:
-                res = prob.solve(replace(options or SolveOptions(), refine=REFINE))
+                opts = options or SolveOptions()
+                # a point the solver did not finish with still serves if it verifies the grid LMIs
+                # (steps 2-3 check it anyway); a failure is a refusal to the level searches: at
+                # the levels it happens at (weakly infeasible ones: the multipliers would have to
+                # grow without bound) clarabel ends in NumericalError, not in an infeasibility
+                # certificate, and a retry there fails again (20 F-16 agents: 5 of 5 retries)
+                res = prob.solve(replace(opts, refine=REFINE, accept_verified=True,
+                                         max_iter=min(opts.max_iter, GRID_MAX_ITER)))
             except InfeasibleError as exc:
                 if exc.result is not None:
                     stats["solve_s"] = stats.get("solve_s", 0.0) + exc.result.solve_s

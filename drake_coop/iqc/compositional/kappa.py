@@ -84,7 +84,7 @@ def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, execu
             return kyp_level(datas_at(g), st, nominal, 1.0, options, grids=grids, supplies=(Qs, Ts))
 
         try:
-            return feasibility_level_search(probe, 1.0, rel_tol), ""
+            return feasibility_level_search(probe, 1.0, rel_tol, retry_failures=False), ""
         except InfeasibleError:
             return None, "no scaled-set level certified with the supply rates of 2.3.2"
     if datas_at is not None:
