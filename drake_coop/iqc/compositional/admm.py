@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.iqc.compositional.admm_bound import dual_bound
 from drake_coop.iqc.compositional.admm_certify import (CLIQUE_MARGIN, LOCAL_MARGIN, certify_localized, clique_of,
                                                        repair)
 from drake_coop.iqc.compositional.fixed import certify_fixed, certify_scaled, clique_matrices
@@ -70,6 +71,20 @@ class AdmmOptions:
     mu_balance : float
     adapt_every : int
     adapt_until : int or None
+    accelerate : bool
+        Nesterov momentum on the coupling iterate and the dual, restarted whenever the combined
+        residual fails to fall by the factor ``restart`` (Goldstein, O'Donoghue, Setzer, Baraniuk
+        2014, "Fast alternating direction optimization methods", Algorithm 8). The momentum is reset
+        when rho changes.
+    restart : float
+        ``eta`` in (0, 1) of that restart test.
+    check_every : int
+        Every this many iterations (0: never) the current splits are certified (an upper bound:
+        :func:`~.admm_certify.certify_localized`) and the dual iterate gives a lower bound
+        (:mod:`.admm_bound`); ADMM stops when the certified level is within ``gap_tol`` (relative,
+        on gamma) of the lower bound, and the best certificate found is kept.
+    gap_tol : float
+        That relative gap (> 0).
     """
 
     rho: float = 1.0
@@ -82,9 +97,13 @@ class AdmmOptions:
     mu_balance: float = 10.0
     adapt_every: int = 20
     adapt_until: int | None = None
+    accelerate: bool = False
+    restart: float = 0.999
+    check_every: int = 10
+    gap_tol: float = 2e-4
 
     def __post_init__(self):
-        for name in ("rho", "eps_abs", "eps_rel", "mu_balance"):
+        for name in ("rho", "eps_abs", "eps_rel", "mu_balance", "gap_tol"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise DimensionError(f"AdmmOptions: {name} must be finite and > 0, got {v!r}")
@@ -97,6 +116,10 @@ class AdmmOptions:
             raise DimensionError(f"AdmmOptions: adapt_every must be an integer >= 1, got {self.adapt_every!r}")
         if self.adapt_until is not None and not (isinstance(self.adapt_until, int) and self.adapt_until >= 0):
             raise DimensionError(f"AdmmOptions: adapt_until must be None or an integer >= 0, got {self.adapt_until!r}")
+        if not (isinstance(self.restart, (int, float)) and 0 < self.restart < 1):
+            raise DimensionError(f"AdmmOptions: restart must be in (0, 1), got {self.restart!r}")
+        if not (isinstance(self.check_every, int) and self.check_every >= 0):
+            raise DimensionError(f"AdmmOptions: check_every must be an integer >= 0, got {self.check_every!r}")
         if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 100000):
             raise DimensionError(f"AdmmOptions: max_iter must be an integer in [1, 100000], got {self.max_iter!r}")
 
@@ -171,6 +194,10 @@ def local_step(item) -> dict:
     return out
 
 
+def _split(v, cut) -> list:
+    return [v[cut[c]:cut[c + 1]] for c in range(len(cut) - 1)]
+
+
 def _agents(datas, st) -> list:
     held = {}
     for e, hs in enumerate(st.shared):
@@ -200,92 +227,123 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
     stats = {} if stats is None else stats
     N = len(datas)
     agents, held = _agents(datas, st)
-    # ADMM in the form x_i = z_i: x_i = (S_i, g_i) local, z in {splits summing to zero} x {equal levels}
+    # ADMM in the form x = z: x = (S, g) local (the splits of all agents as one flat vector), z in
+    # {splits summing to zero} x {equal levels}; the z-update is the projection onto that subspace
+    ent = np.concatenate([np.array([e for _, _, e in held.get(c, [])], dtype=int) for c in range(N)] + [[]]).astype(int)
+    cut = np.cumsum([0] + [len(a.shared) for a in agents])
     n_sh = len(st.shared)
-    entry_of = [np.array([e for _, _, e in held.get(c, [])], dtype=int) for c in range(N)]
-    counts = np.array([len(hs) for hs in st.shared], dtype=float)
-    zS = [np.zeros(len(a.shared)) for a in agents]
-    uS = [np.zeros(len(a.shared)) for a in agents]
-    zg, ug = 1.0, np.zeros(N)
-    S_cur = [np.zeros(len(a.shared)) for a in agents]
-    g_cur = np.ones(N)
+    counts = np.maximum(np.bincount(ent, minlength=n_sh), 1).astype(float)
+
+    def project(v):   # onto the splits summing to zero over the cliques of each entry
+        return v - (np.bincount(ent, weights=v, minlength=n_sh) / counts)[ent]
+
+    # current (z, u), the previous ones and the extrapolated ones the local steps read
+    zS, uS, zg, ug = np.zeros(cut[-1]), np.zeros(cut[-1]), 1.0, np.zeros(N)
+    prev = hat = (zS, uS, zg, ug)
+    mom, c_prev = 1.0, math.inf
     rho = float(options.rho)
     rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
     alpha = float(options.relaxation)
     token = f"{time.time_ns()}-{id(st)}"
-    history, converged, it = [], False, 0
+    history, converged, stop, it = [], False, "limit", 0
     ex, owned = as_executor(executor)
     solve_s = build_s = 0.0
     Qs = [None] * N
-    mean = np.zeros(n_sh)
+    best, best_it, lower, notes = None, 0, -math.inf, []
+    win = (0.0, 0.0, 0.0, 0)
     try:
         for it in range(1, options.max_iter + 1):
-            items = [(a, zS[c] - uS[c], zg - ug[c], (rho, rho_g), N, solve_options, token)
+            hzS, huS, hzg, hug = hat
+            items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token)
                      for c, a in enumerate(agents)]
             outs = ex.map(local_step, items)
             bad = [o["index"] for o in outs if not o["ok"]]
             if bad:
                 raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} have no solution; "
                                       "an agent cannot be certified for any supply rate")
+            S_cur = np.concatenate([o["S"] for o in outs] + [np.zeros(0)])
+            g_cur = np.array([o["g"] for o in outs])
             for c, o in enumerate(outs):
-                S_cur[c], g_cur[c], Qs[c] = o["S"], o["g"], o["Q"]
+                Qs[c] = o["Q"]
                 solve_s += o["solve_s"]
                 build_s += o["build_s"]
-            # over-relaxation, then the z-update: splits projected to sum to zero (minus their mean over
-            # the cliques holding each entry), levels averaged
-            xS = [alpha * S_cur[c] + (1 - alpha) * zS[c] for c in range(N)]
-            xg = alpha * g_cur + (1 - alpha) * zg
-            tot = np.zeros(n_sh)
-            for c in range(N):
-                np.add.at(tot, entry_of[c], xS[c] + uS[c])
-            mean = tot / np.maximum(counts, 1)
-            zS_new = [xS[c] + uS[c] - mean[entry_of[c]] for c in range(N)]
-            zg_new = float(np.mean(xg + ug))
-            for c in range(N):
-                uS[c] = uS[c] + xS[c] - zS_new[c]
-            ug = ug + xg - zg_new
-            r_S = math.sqrt(sum(float(np.sum((S_cur[c] - zS_new[c]) ** 2)) for c in range(N)))
-            s_S = rho * math.sqrt(sum(float(np.sum((zS_new[c] - zS[c]) ** 2)) for c in range(N)))
-            r_g = float(np.linalg.norm(g_cur - zg_new))
-            s_g = rho_g * math.sqrt(N) * abs(zg_new - zg)
-            zS, zg = zS_new, zg_new
-            dim_S, dim_g = max(1, sum(x.size for x in zS)), N
-            sc_x = max(math.sqrt(sum(float(np.sum(x ** 2)) for x in S_cur)),
-                       math.sqrt(sum(float(np.sum(x ** 2)) for x in zS)), 1e-12)
-            ok_S = r_S <= options.eps_abs * math.sqrt(dim_S) + options.eps_rel * sc_x and \
-                s_S <= options.eps_abs * math.sqrt(dim_S) + options.eps_rel * rho * math.sqrt(
-                    sum(float(np.sum(x ** 2)) for x in uS))
-            ok_g = r_g <= options.eps_abs * math.sqrt(dim_g) + options.eps_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
-                and s_g <= options.eps_abs * math.sqrt(dim_g) + options.eps_rel * rho_g * float(np.linalg.norm(ug))
-            history.append({"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
-                            "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
-                            "rho": rho, "rho_gamma": rho_g, "gamma2": zg})
+            # over-relaxation, the z-update (projection), the dual update
+            xS = alpha * S_cur + (1 - alpha) * hzS
+            xg = alpha * g_cur + (1 - alpha) * hzg
+            zS_n = project(xS + huS)
+            zg_n = float(np.mean(xg + hug))
+            uS_n, ug_n = huS + xS - zS_n, hug + xg - zg_n
+            r_S, s_S = float(np.linalg.norm(S_cur - zS_n)), rho * float(np.linalg.norm(zS_n - hzS))
+            r_g, s_g = float(np.linalg.norm(g_cur - zg_n)), rho_g * math.sqrt(N) * abs(zg_n - hzg)
+            rec = {"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
+                   "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
+                   "rho": rho, "rho_gamma": rho_g, "gamma2": zg_n, "momentum": mom}
+            history.append(rec)
+            prev, (zS, uS, zg, ug) = (zS, uS, zg, ug), (zS_n, uS_n, zg_n, ug_n)
+            dim_S = max(1, zS.size)
+            tol_S = options.eps_abs * math.sqrt(dim_S)
+            ok_S = r_S <= tol_S + options.eps_rel * max(float(np.linalg.norm(S_cur)), float(np.linalg.norm(zS)), 1e-12) \
+                and s_S <= tol_S + options.eps_rel * rho * float(np.linalg.norm(uS))
+            tol_g = options.eps_abs * math.sqrt(N)
+            ok_g = r_g <= tol_g + options.eps_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
+                and s_g <= tol_g + options.eps_rel * rho_g * float(np.linalg.norm(ug))
             if ok_S and ok_g:
-                converged = True
+                converged, stop = True, "residuals"
                 break
+            # window sums since the last check: splits, and the (unscaled) duals y = rho u
+            win = (win[0] + zS, win[1] + rho * uS, win[2] + rho_g * ug, win[3] + 1)
+            if options.check_every and it % options.check_every == 0:
+                # the certified level is convex in the splits and the dual bound concave in y, so the
+                # window's averages do at least as well as its average iterate (they oscillate)
+                zbar, ySbar, ygbar = win[0] / win[3], win[1] / win[3], win[2] / win[3]
+                win = (0.0, 0.0, 0.0, 0)
+                for cand in (zS, zbar):
+                    cert, _ = certify_localized(datas, agents, _split(cand, cut), st, nominal, ex, solve_options,
+                                                backoff)
+                    if cert is not None and (best is None or cert.gamma < best.gamma):
+                        best, best_it = cert, it
+                lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options))
+                rec.update(certified=None if best is None else best.gamma, lower=math.sqrt(lower) if lower > 0 else None)
+                if best is not None and lower > 0 and best.gamma <= math.sqrt(lower) * (1 + options.gap_tol):
+                    converged, stop = True, "gap"
+                    break
+            # momentum with restart (Goldstein et al. 2014, Algorithm 8), on z and the dual
+            c_k = rho * (float(np.sum((uS - huS) ** 2)) + float(np.sum((zS - hzS) ** 2))) + \
+                rho_g * (float(np.sum((ug - hug) ** 2)) + N * (zg - hzg) ** 2)
+            if options.accelerate and c_k < options.restart * c_prev:
+                m_n = 0.5 * (1 + math.sqrt(1 + 4 * mom * mom))
+                f = (mom - 1) / m_n
+                hat = tuple(cur + f * (cur - old) for cur, old in zip((zS, uS, zg, ug), prev))
+                mom, c_prev = m_n, c_k
+            elif options.accelerate:
+                hat, mom, c_prev = prev, 1.0, c_prev / options.restart
+            else:
+                hat = (zS, uS, zg, ug)
             until = options.max_iter // 2 if options.adapt_until is None else options.adapt_until
             if options.adaptive and it % options.adapt_every == 0 and it <= until:
-                if r_S > options.mu_balance * s_S:
-                    rho *= 2.0
-                    uS = [x / 2.0 for x in uS]
-                elif s_S > options.mu_balance * r_S:
-                    rho /= 2.0
-                    uS = [x * 2.0 for x in uS]
-                if r_g > options.mu_balance * s_g:
-                    rho_g *= 2.0
-                    ug = ug / 2.0
-                elif s_g > options.mu_balance * r_g:
-                    rho_g /= 2.0
-                    ug = ug * 2.0
+                f_S = 2.0 if r_S > options.mu_balance * s_S else 0.5 if s_S > options.mu_balance * r_S else 1.0
+                f_g = 2.0 if r_g > options.mu_balance * s_g else 0.5 if s_g > options.mu_balance * r_g else 1.0
+                if f_S != 1.0 or f_g != 1.0:   # the scaled duals follow rho; the momentum starts anew
+                    rho, rho_g = rho * f_S, rho_g * f_g
+                    uS, ug = uS / f_S, ug / f_g
+                    prev = hat = (zS, uS, zg, ug)
+                    mom, c_prev = 1.0, math.inf
         t_cert = time.perf_counter()
-        notes = [] if converged else [f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals "
-                                      "met the tolerances; its last supply rates were certified"]
+        if stop == "limit":
+            notes.append(f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals or its "
+                         "certified gap met the tolerances; its best supply rates were certified")
         delta = 0.0
         cert = None
         if datas_at is None:
-            cert, note = certify_localized(datas, agents, zS, st, nominal, ex, solve_options, backoff)
-            if cert is None:
-                notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
+            if best is not None and best_it == it and stop == "gap":   # the last check certified these splits
+                cert = best
+            else:
+                cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff)
+                if best is not None and (cert is None or best.gamma < cert.gamma):
+                    cert = best
+                    notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")
+                elif cert is None:
+                    notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
         if cert is None:
             delta, splits = repair(agents, Qs, st, solve_options)
             Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
@@ -306,6 +364,6 @@ def admm_certificate(datas, st, nominal, *, datas_at=None, executor=None, option
             ex.close()
     stats.update(build_s=build_s, solve_s=solve_s)
     info = {"iterations": it, "converged": converged, "rho_final": rho, "rho_gamma_final": rho_g, "history": history,
-            "delta": delta,
+            "delta": delta, "stop": stop, "lower_bound": math.sqrt(lower) if lower > 0 else None,
             "notes": notes, "executor": ex.kind}
     return cert, info
