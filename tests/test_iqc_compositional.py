@@ -240,3 +240,18 @@ def test_robust_performance_reads_the_edge_uncertainty_of_a_cooperative_system()
     assert direct.gamma == pytest.approx(by_hand.gamma, rel=1e-9)
     labels = set(direct.lambdas)
     assert {"delay@edge(2,1)", "delay@edge(3,1)", "delay@edge(3,2)"} <= labels
+
+
+def test_admm_with_default_options_agrees_with_central_on_a_heterogeneous_path():
+    """A 3-agent path of the scale study (edge delays): ADMM's iterate oscillates there, so the
+    level reported is the best certified one of its checks; within 1e-3 of central, never below."""
+    from drake_coop.studies.nested.scale_run import scale_system
+    from drake_coop.studies.registry import default_scenario
+
+    coop = scale_system(default_scenario("nested-scale"), "path", 3)
+    central = compositional_performance(coop, options=FAST, decomposition="agents")
+    admm = compositional_performance(coop, method="admm", options=FAST, admm=AdmmOptions())
+    assert admm.verified and admm.certificate.verify()
+    assert admm.gamma >= central.gamma * (1 - 1e-6)
+    assert admm.gamma <= central.gamma * (1 + 1e-3)
+    assert admm.admm["lower_bound"] is None or admm.admm["lower_bound"] <= central.gamma * (1 + 1e-6)
