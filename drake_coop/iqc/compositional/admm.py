@@ -17,13 +17,16 @@ linear constraints, and ADMM (Boyd et al. 2011, the *exchange* form for the spli
    zero, and the ``g_i`` from their mean) and the dual residual (the change of the means, times
    rho) are below ``eps_abs sqrt(dim) + eps_rel * scale`` (rho adapted by residual balancing).
 
-An ADMM iterate is not a certificate. At the end the supply rates are fixed and made to compose:
-one small SDP over the splits and a shift ``delta >= 0`` (``Q_i - delta I + S_i <= -mu I``,
-splits summing to zero, ``delta`` minimized), then ``Q_i <- Q_i - delta I``; every agent then
-finds its least level with its supply rate fixed (in parallel), ``gamma`` is the largest, backed
-off, and the whole certificate is re-verified (:class:`~.certificate.CompositionalCertificate`).
-What is reported is therefore certified whenever ADMM stopped, at a level at most slightly
-above what it converged to.
+An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
+their average over the iterations since the last check (both sum to zero exactly) are certified:
+every agent finds its least level with its split fixed (in parallel), ``gamma`` is the largest,
+backed off, and the whole certificate is re-verified (:class:`~.certificate.CompositionalCertificate`).
+The best certificate is kept -- on the scale study's paths the iterate oscillates, and the last one
+certified up to 3e-3 above an earlier one. The window's average dual gives a lower bound
+(:mod:`.admm_bound`), and ADMM stops once the best certified level is within ``gap_tol`` of it.
+At the end the last splits are certified too (if they fail: one small SDP over the splits and a
+shift ``delta >= 0``, ``Q_i - delta I + S_i <= -mu I``, then ``Q_i <- Q_i - delta I``). What is
+reported is therefore certified whenever ADMM stopped.
 """
 
 from __future__ import annotations
