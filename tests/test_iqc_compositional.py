@@ -255,3 +255,31 @@ def test_admm_with_default_options_agrees_with_central_on_a_heterogeneous_path()
     assert admm.gamma >= central.gamma * (1 - 1e-6)
     assert admm.gamma <= central.gamma * (1 + 1e-3)
     assert admm.admm["lower_bound"] is None or admm.admm["lower_bound"] <= central.gamma * (1 + 1e-6)
+
+
+def test_agents_whose_local_lmi_alone_misses_are_repaired_with_their_supply_rates_fixed():
+    """repair_agents re-solves only the failing agents (their Q_i kept) and verifies the whole
+    certificate again; a certificate failing for another reason is left alone."""
+    import dataclasses
+
+    from drake_coop.iqc.compositional.central import repair_agents
+
+    coop = CooperativeSystem([chapter4_agent()] * 3, [[0, 0, 0], [0.5, 0, 0], [0.3, 0.4, 0]])
+    coop = coop.with_edge_uncertainty(EdgeUncertainty(max_delay=0.2))
+    good = compositional_performance(coop, decomposition="agents", options=FAST).certificate
+    assert good.verify()
+    X = list(good.X)
+    X[1] = np.zeros_like(X[1])                           # agent 1 loses its storage
+    broken = dataclasses.replace(good, X=X, failures=[], checked=None)
+    assert not broken.verify()
+    assert broken.failures == [f"local LMI not strictly negative for agents [{good.datas[1].index}]"]
+    fixed = repair_agents(broken, FAST)
+    assert fixed is not None and fixed.verify()
+    assert all(np.array_equal(a, b) for a, b in zip(fixed.Q, good.Q))          # supply rates kept
+    assert np.array_equal(fixed.X[0], good.X[0]) and not np.array_equal(fixed.X[1], X[1])
+    assert fixed.gamma >= good.gamma * (1 - 1e-9)        # never below the level it was asked to certify
+    # a failing coupling is not a local matter: no repair
+    T = [t + np.eye(t.shape[0]) for t in good.T]
+    bad_coupling = dataclasses.replace(broken, T=T, failures=[], checked=None)
+    assert not bad_coupling.verify() and any("coupling" in f for f in bad_coupling.failures)
+    assert repair_agents(bad_coupling, FAST) is None

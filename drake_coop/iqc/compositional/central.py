@@ -25,15 +25,19 @@ import numpy as np
 from drake_coop.errors import CertificateError, InfeasibleError
 from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.coupling import clique_expressions, clique_values
+from drake_coop.iqc.compositional.fixed import certify_agent, certify_agent_scaled
 from drake_coop.iqc.compositional.frequency import kyp_level
 from drake_coop.iqc.compositional.local import add_local_lmi, values_of
 from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, feasibility_level_search
 
-__all__ = ["central_fixed", "central_scaled", "LOCAL_MARGIN", "COUPLING_MARGIN"]
+__all__ = ["central_fixed", "central_scaled", "repair_agents", "LOCAL_MARGIN", "COUPLING_MARGIN",
+           "REPAIR_MAX_AGENTS"]
 
 #: strictness of the local LMIs (relative to each one's constant term) and of the clique LMIs
 LOCAL_MARGIN = 1e-7
 COUPLING_MARGIN = 1e-7
+#: at most this many agents are re-solved alone when only their local LMIs miss (:func:`repair_agents`)
+REPAIR_MAX_AGENTS = 20
 
 
 def _build(datas, st, g2, *, local_margin, coupling_margin, margin_var=False):
@@ -67,6 +71,33 @@ def _certificate(res, datas, st, gamma, lmi_g2, nominal):
     split = np.ravel(res.values["split"]) if "split" in res.values else np.zeros(0)
     Ts = clique_values(st, Qs, split)
     return CompositionalCertificate(datas, Xs, lams, Qs, Ts, st, gamma, lmi_g2, nominal)
+
+
+def repair_agents(cert, options=None, max_agents: int = REPAIR_MAX_AGENTS):
+    """A certificate that fails only because a few agents' local LMIs miss strictness (the central
+    solution sits on their boundary; at N = 1000 on a random graph one agent of 1000 was off by
+    4e-8): each of those agents alone, its supply rate fixed, is solved again for its storage and
+    multipliers (fixed set: its least level, which may raise the common one; scaled set: feasible
+    at unit level), and the whole certificate is verified again. Returns the verified certificate
+    or None. Cheap beside a second central solve (one small SDP per agent)."""
+    m = cert.local_margins()
+    bad = [k for k, x in enumerate(m) if not x > 0]
+    others = [f for f in cert.failures if not f.startswith("local LMI not strictly negative")]
+    if not bad or len(bad) > max_agents or others:
+        return None
+    X, lams, g2 = list(cert.X), list(cert.lambdas), float(cert.lmi_g2)
+    scaled = cert.lmi_g2 == 1.0 and cert.datas[0].gamma_scale is not None
+    for k in bad:
+        d = cert.datas[k]
+        out = (certify_agent_scaled if scaled else certify_agent)((d.lmi, cert.Q[k], options))
+        if not out["ok"]:
+            return None
+        X[k], lams[k] = out["X"], out["lambdas"]
+        if not scaled:
+            g2 = max(g2, float(out["g"]) * (1 + 1e-6) ** 2)
+    gamma = cert.gamma if scaled else math.sqrt(g2)
+    fixed = CompositionalCertificate(cert.datas, X, lams, cert.Q, cert.T, cert.structure, gamma, g2, cert.nominal)
+    return fixed if fixed.verify() else None
 
 
 def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, backoff: float = 1e-6,
@@ -112,6 +143,11 @@ def central_fixed(datas, st, nominal, *, options: SolveOptions | None = None, ba
             if cert.verify():
                 return cert
             b *= 10
+        fixed = repair_agents(cert, options)   # a few agents off their strictness: those alone again
+        if fixed is not None:
+            if stats is not None:
+                stats["repaired_agents"] = stats.get("repaired_agents", 0) + int(np.sum(cert.local_margins() <= 0))
+            return fixed
     raise CertificateError(f"compositional certificate: the central solution does not verify at gamma = "
                            f"{cert.gamma:.6g} (time {time.perf_counter() - t0:.1f} s): {cert.failures}")
 
@@ -158,6 +194,10 @@ def central_scaled(datas_at, st, nominal, *, options: SolveOptions | None = None
             if cert.verify():
                 history.append((gamma, 1.0))
                 return 1.0, cert
+            fixed = repair_agents(cert, options)
+            if fixed is not None:
+                history.append((gamma, 1.0))
+                return 1.0, fixed
         history.append((gamma, math.nan))
         return math.nan, None
 

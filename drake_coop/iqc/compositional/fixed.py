@@ -15,7 +15,7 @@ from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 from drake_coop.iqc.compositional.local import add_local_lmi, local_matrix, strict_margin, values_of
 from drake_coop.lmi import LmiProblem, SolveStatus, feasibility_level_search
 
-__all__ = ["certify_agent", "solve_with_growing_margin", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
+__all__ = ["certify_agent", "certify_agent_scaled", "solve_with_growing_margin", "certify_scaled", "certify_fixed", "clique_matrices", "LOCAL_MARGIN"]
 
 #: strictness of the local LMIs (relative to each one's scale)
 LOCAL_MARGIN = 1e-7
@@ -109,7 +109,7 @@ def certify_scaled(datas_at, Qf, Ts, st, nominal, ex, options, rel_tol):
 
     def probe(gamma):
         datas = datas_at(gamma)
-        outs = ex.map(_scaled_agent, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
+        outs = ex.map(certify_agent_scaled, [(d.lmi, Q, options) for d, Q in zip(datas, Qf)])
         if any(o["status"].startswith("infeasible") for o in outs if not o["ok"]):
             return -1.0, None
         if not all(o["ok"] for o in outs):
@@ -124,7 +124,7 @@ def certify_scaled(datas_at, Qf, Ts, st, nominal, ex, options, rel_tol):
         return None
 
 
-def _scaled_agent(item) -> dict:
+def certify_agent_scaled(item) -> dict:
     """One agent's local LMI at unit level with its supply rate fixed (module level, for workers):
     feasible with the growing strictness margins of :func:`solve_with_growing_margin`."""
     lmi, Q, options = item
