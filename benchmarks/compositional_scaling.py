@@ -39,9 +39,13 @@ def _row(args):
         from drake_coop.linear.serialize import system_from_dict
 
         inner = [system_from_dict(d) for d in json.loads(Path(inner_file).read_text())["controllers"]]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = run_scale_row(sc, graph, N, executor=sc.executor, inner=inner)
     row["wall_s"] = time.perf_counter() - t0
+    # the row's CPU time (this process, all threads) and the load beside it: on a shared machine
+    # the wall clock includes the time spent waiting for a core
+    row["cpu_s"] = time.process_time() - c0
+    row["load_average"] = list(os.getloadavg())
     row["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return row
 
