@@ -17,13 +17,15 @@ from __future__ import annotations
 
 import functools
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
 from drake_coop.errors import SolverUnavailableError
 
-__all__ = ["clarabel_available", "solve_with_clarabel", "ClarabelOutcome"]
+__all__ = ["clarabel_available", "solve_with_clarabel", "ClarabelOutcome", "ConicForm", "conic_form", "solve_conic",
+           "lmi_cone_rows"]
 
 _SQ2 = np.sqrt(2.0)
 
@@ -53,15 +55,68 @@ def _svec_rows(n):
     return ii, jj, scale
 
 
-def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=False, time_limit=None,
-                        retry_numerical_error: bool = True, refine: bool = True):
-    """Solve a MathematicalProgram with the clarabel package; returns ClarabelOutcome with the
-    full decision vector (program order). Raises SolverUnavailableError for unsupported content.
-    ``refine``: clarabel's iterative refinement of the KKT solves."""
+def _clarabel():
     try:
         import clarabel
     except ImportError as exc:  # pragma: no cover - depends on the machine
         raise SolverUnavailableError("the 'clarabel' package is not installed (pip install clarabel)") from exc
+    return clarabel
+
+
+@dataclass
+class ConicForm:
+    """A program's data in clarabel's standard form ``min q'x, A x + s = b, s in K``, over the program's
+    variables less the eliminated slacks (``keep_cols``); a caller may append PSD cones
+    (:func:`lmi_cone_rows`) when it calls :func:`solve_conic`."""
+
+    nv: int
+    q: np.ndarray
+    keep_cols: np.ndarray
+    A: sp.csr_matrix
+    b: np.ndarray
+    cones: list
+    psd_sizes: list
+    eliminated: dict
+    AeqR: object
+    beq: np.ndarray
+    setup_s: float
+
+    def columns(self, prog_index) -> np.ndarray:
+        """Columns of the reduced form for program variable indices (none of them eliminated)."""
+        return np.searchsorted(self.keep_cols, np.asarray(prog_index, int))
+
+    def program_vector(self, x_reduced) -> np.ndarray:
+        """The full program vector from a reduced solution (eliminated slacks recovered)."""
+        x = np.zeros(self.nv)
+        x[self.keep_cols] = np.asarray(x_reduced)
+        if self.eliminated:
+            ev = np.array(sorted(self.eliminated))
+            rows = np.array([self.eliminated[v][0] for v in ev])
+            cs = np.array([self.eliminated[v][1] for v in ev])
+            R = self.AeqR[rows].tolil()
+            R[np.arange(rows.size), ev] = 0.0
+            x[ev] = (self.beq[rows] - sp.csr_matrix(R) @ x) / cs
+        return x
+
+
+def lmi_cone_rows(const, coef, cols, ncols: int) -> tuple:
+    """Cone rows ``(A, b, n)`` of an LMI ``G(x) = const + sum_k x_k G_k >= 0`` (``coef``: column k is
+    row-major vec(G_k), k over our variables; ``cols``: their columns in the reduced form) -- what the
+    program's LMI binding of the same data reads to: ``b - A x = scale * svec(G(x))``."""
+    n = const.shape[0]
+    ii, jj, scale = _svec_rows(n)
+    pick = ii * n + jj
+    sub = sp.csr_matrix(coef)[pick]
+    sub = sp.diags(-scale) @ sub
+    sub = sp.csr_matrix(sub)
+    A = sp.csr_matrix((sub.data, np.asarray(cols)[sub.indices], sub.indptr), shape=(pick.size, ncols))
+    return A, const[ii, jj] * scale, n
+
+
+def conic_form(prog) -> ConicForm:
+    """Read a MathematicalProgram's linear costs, linear (in)equalities, bounding boxes, PSD and LMI
+    constraints into a :class:`ConicForm` (slack PSD matrices eliminated, module docstring)."""
+    clarabel = _clarabel()
     t0 = time.perf_counter()
     for getter in ("quadratic_costs", "generic_costs", "generic_constraints", "lorentz_cone_constraints",
                    "rotated_lorentz_cone_constraints", "exponential_cone_constraints",
@@ -183,12 +238,31 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
         blocks.append(A_rows)
         rhs.append(b_rows)
         cones.append(clarabel.PSDTriangleConeT(int(n)))
-    Afull = sp.vstack(blocks, format="csc")[:, keep_cols] if blocks else sp.csc_matrix((0, keep_cols.size))
-    Afull = sp.csc_matrix(Afull)
+    A = sp.vstack(blocks, format="csc")[:, keep_cols] if blocks else sp.csc_matrix((0, keep_cols.size))
+    A = sp.csr_matrix(A)
+    b = np.concatenate(rhs) if rhs else np.zeros(0)
+    return ConicForm(nv, q, keep_cols, A, b, cones, [p[2] for p in psd_parts], eliminated, AeqR, beq,
+                     time.perf_counter() - t0)
+
+
+def solve_conic(form: ConicForm, extra=(), *, tol=1e-8, max_iter=200, threads=0, verbose=False, time_limit=None,
+                retry_numerical_error: bool = True, refine: bool = True) -> tuple:
+    """Solve ``form`` with its cones plus ``extra`` (a list of :func:`lmi_cone_rows` triples, already in
+    the reduced columns); returns ``(x_reduced, status, iterations, solve_s, setup_s, info)``."""
+    clarabel = _clarabel()
+    t0 = time.perf_counter()
+    ncol = form.keep_cols.size
+    blocks, rhs, cones = [form.A], [form.b], list(form.cones)
+    for A_rows, b_rows, n in extra:
+        blocks.append(A_rows)
+        rhs.append(b_rows)
+        cones.append(clarabel.PSDTriangleConeT(int(n)))
+    Afull = sp.csc_matrix(sp.vstack(blocks, format="csc"))
     Afull.sum_duplicates()
     Afull.eliminate_zeros()
-    b = np.concatenate(rhs) if rhs else np.zeros(0)
-    P = sp.csc_matrix((keep_cols.size, keep_cols.size))
+    b = np.concatenate(rhs)
+    P = sp.csc_matrix((ncol, ncol))
+    psd_max = max(list(form.psd_sizes) + [n for _, _, n in extra], default=0)
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
     settings.max_iter = int(max_iter)
@@ -200,7 +274,7 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
     if not threads:
         # measured here (2 cores): faer's threading slows LMIs up to ~60x60 (48 states: 1.5 s on
         # one thread, 1.9-2.1 s on two) and pays off beyond (102 states: ~35-50 s on two)
-        threads = 1 if max((p[2] for p in psd_parts), default=0) <= 64 else 0
+        threads = 1 if psd_max <= 64 else 0
     try:
         settings.direct_solve_method = "faer"
         if threads:
@@ -209,9 +283,10 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
         pass
     if time_limit:
         settings.time_limit = float(time_limit)
+    q = form.q[form.keep_cols]
     setup_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    solver = clarabel.DefaultSolver(P, q[keep_cols], Afull, b, cones, settings)
+    solver = clarabel.DefaultSolver(P, q, Afull, b, cones, settings)
     sol = solver.solve()
     retried = False
     if str(sol.status) == "NumericalError" and retry_numerical_error:
@@ -223,23 +298,26 @@ def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=Fals
         # 26 iterations, 3.5 s, against 11 s through Drake's Clarabel; 575 variables in 0.3 s).
         # The caller re-verifies every LMI at the solution.
         settings.dynamic_regularization_enable = False
-        solver = clarabel.DefaultSolver(P, q[keep_cols], Afull, b, cones, settings)
+        solver = clarabel.DefaultSolver(P, q, Afull, b, cones, settings)
         sol = solver.solve()
         retried = True
     solve_s = time.perf_counter() - t1
-    x = np.zeros(nv)
-    x[keep_cols] = np.asarray(sol.x)
-    # recover eliminated slack entries from their defining rows
-    if eliminated:
-        ev = np.array(sorted(eliminated))
-        rows = np.array([eliminated[v][0] for v in ev])
-        cs = np.array([eliminated[v][1] for v in ev])
-        R = AeqR[rows].tolil()
-        R[np.arange(rows.size), ev] = 0.0
-        x[ev] = (beq[rows] - sp.csr_matrix(R) @ x) / cs
-    status = str(sol.status)
-    info = {"setup_s": setup_s, "rows": int(Afull.shape[0]), "cols": int(Afull.shape[1]), "nnz": int(Afull.nnz),
-            "eliminated_slacks": len(eliminated), "psd_cones": [p[2] for p in psd_parts],
+    info = {"rows": int(Afull.shape[0]), "cols": int(Afull.shape[1]), "nnz": int(Afull.nnz),
+            "eliminated_slacks": len(form.eliminated), "psd_cones": list(form.psd_sizes) + [n for _, _, n in extra],
             "obj_val": float(sol.obj_val) if sol.obj_val is not None else None,
             "retried_without_dynamic_regularization": retried}
-    return ClarabelOutcome(x, status, int(sol.iterations), solve_s, setup_s, info)
+    return np.asarray(sol.x), str(sol.status), int(sol.iterations), solve_s, setup_s, info
+
+
+def solve_with_clarabel(prog, *, tol=1e-8, max_iter=200, threads=0, verbose=False, time_limit=None,
+                        retry_numerical_error: bool = True, refine: bool = True):
+    """Solve a MathematicalProgram with the clarabel package; returns ClarabelOutcome with the
+    full decision vector (program order). Raises SolverUnavailableError for unsupported content.
+    ``refine``: clarabel's iterative refinement of the KKT solves."""
+    form = conic_form(prog)
+    xr, status, iters, solve_s, setup_s, info = solve_conic(
+        form, tol=tol, max_iter=max_iter, threads=threads, verbose=verbose, time_limit=time_limit,
+        retry_numerical_error=retry_numerical_error, refine=refine)
+    setup_s += form.setup_s
+    info = {"setup_s": setup_s, **info}
+    return ClarabelOutcome(form.program_vector(xr), status, iters, solve_s, setup_s, info)
