@@ -16,12 +16,13 @@ from drake_coop.lmi.osqp_workspace import OsqpWorkspace
 from drake_coop.lmi.problem import LmiProblem
 from drake_coop.lmi.sequential import (Bmi, Formulation, Iterate, SequentialResult, sequential_lmi, solve_fixed,
                                       split_quadratic)
+from drake_coop.lmi.workspace import LmiWorkspace
 from drake_coop.lmi.solver import (BACKENDS, Certificate, LmiResult, SolveOptions, SolveStatus,
                                   available_backends, require_verified, solve)
 
 __all__ = [
     "AffineMatrix", "bmat", "he", "sym_bmat", "BisectionResult", "bisect", "feasibility_level_search", "margin_level_search", "secant_level_search", "HinfBound", "HinfCertificate",
-    "bounded_real_matrix", "hinf_bound", "LmiProblem", "BACKENDS", "Certificate", "LmiResult",
+    "bounded_real_matrix", "hinf_bound", "LmiProblem", "LmiWorkspace", "BACKENDS", "Certificate", "LmiResult",
     "SolveOptions", "SolveStatus", "available_backends", "require_verified", "solve",
     "OsqpResult", "OsqpSettings", "OsqpWorkspace",
     "acceptance_margin", "definiteness", "strictly_negative", "strictly_positive",

@@ -99,18 +99,42 @@ class ConicForm:
         return x
 
 
-def lmi_cone_rows(const, coef, cols, ncols: int) -> tuple:
-    """Cone rows ``(A, b, n)`` of an LMI ``G(x) = const + sum_k x_k G_k >= 0`` (``coef``: column k is
-    row-major vec(G_k), k over our variables; ``cols``: their columns in the reduced form) -- what the
-    program's LMI binding of the same data reads to: ``b - A x = scale * svec(G(x))``."""
-    n = const.shape[0]
+@functools.lru_cache(maxsize=64)
+def _svec_position(n):
+    """``pos[p * n + q]``: the svec index of entry (p, q), p <= q (-1 below the diagonal); and the scales."""
     ii, jj, scale = _svec_rows(n)
-    pick = ii * n + jj
-    sub = sp.csr_matrix(coef)[pick]
-    sub = sp.diags(-scale) @ sub
-    sub = sp.csr_matrix(sub)
-    A = sp.csr_matrix((sub.data, np.asarray(cols)[sub.indices], sub.indptr), shape=(pick.size, ncols))
-    return A, const[ii, jj] * scale, n
+    pos = np.full(n * n, -1)
+    pos[ii * n + jj] = np.arange(ii.size)
+    pos.setflags(write=False)
+    return pos, scale
+
+
+def lmi_cone_rows(lmis, cols, ncols: int) -> tuple:
+    """Cone rows ``(A, b, sizes)`` of LMIs ``G(x) = const + sum_k x_k G_k >= 0`` given as ``(const, coef)``
+    pairs (``coef``: column k is row-major vec(G_k), k over our variables; ``cols``: their columns in the
+    reduced form), stacked: what the program's LMI bindings of the same data read to,
+    ``b - A x = scale * svec(G(x))`` per LMI. One sparse matrix for all of them (many small LMIs)."""
+    R, C, V, b, sizes = [], [], [], [], []
+    off = 0
+    cols = np.asarray(cols)
+    for const, coef in lmis:
+        n = const.shape[0]
+        pos, scale = _svec_position(n)
+        coef = sp.csr_matrix(coef)
+        rows = np.repeat(np.arange(coef.shape[0]), np.diff(coef.indptr))
+        r = pos[rows]
+        keep = r >= 0
+        R.append(off + r[keep])
+        C.append(cols[coef.indices[keep]])
+        V.append(-scale[r[keep]] * coef.data[keep])
+        ii, jj, _ = _svec_rows(n)
+        b.append(const[ii, jj] * scale)
+        sizes.append(n)
+        off += ii.size
+    if not sizes:
+        return sp.csr_matrix((0, ncols)), np.zeros(0), []
+    A = sp.csr_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))), shape=(off, ncols))
+    return A, np.concatenate(b), sizes
 
 
 def conic_form(prog) -> ConicForm:
@@ -248,21 +272,22 @@ def conic_form(prog) -> ConicForm:
 def solve_conic(form: ConicForm, extra=(), *, tol=1e-8, max_iter=200, threads=0, verbose=False, time_limit=None,
                 retry_numerical_error: bool = True, refine: bool = True) -> tuple:
     """Solve ``form`` with its cones plus ``extra`` (a list of :func:`lmi_cone_rows` triples, already in
-    the reduced columns); returns ``(x_reduced, status, iterations, solve_s, setup_s, info)``."""
+    the reduced columns: rows, right-hand side, PSD cone sizes); returns ``(x_reduced, status, iterations, solve_s, setup_s, info)``."""
     clarabel = _clarabel()
     t0 = time.perf_counter()
     ncol = form.keep_cols.size
     blocks, rhs, cones = [form.A], [form.b], list(form.cones)
-    for A_rows, b_rows, n in extra:
+    extra_sizes = [int(n) for _, _, ns in extra for n in ns]
+    for A_rows, b_rows, ns in extra:
         blocks.append(A_rows)
         rhs.append(b_rows)
-        cones.append(clarabel.PSDTriangleConeT(int(n)))
-    Afull = sp.csc_matrix(sp.vstack(blocks, format="csc"))
+        cones.extend(clarabel.PSDTriangleConeT(int(n)) for n in ns)
+    Afull = sp.vstack(blocks, format="csr").tocsc()  # CSR blocks stack by concatenation
     Afull.sum_duplicates()
     Afull.eliminate_zeros()
     b = np.concatenate(rhs)
     P = sp.csc_matrix((ncol, ncol))
-    psd_max = max(list(form.psd_sizes) + [n for _, _, n in extra], default=0)
+    psd_max = max(list(form.psd_sizes) + extra_sizes, default=0)
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
     settings.max_iter = int(max_iter)
@@ -303,7 +328,7 @@ def solve_conic(form: ConicForm, extra=(), *, tol=1e-8, max_iter=200, threads=0,
         retried = True
     solve_s = time.perf_counter() - t1
     info = {"rows": int(Afull.shape[0]), "cols": int(Afull.shape[1]), "nnz": int(Afull.nnz),
-            "eliminated_slacks": len(form.eliminated), "psd_cones": list(form.psd_sizes) + [n for _, _, n in extra],
+            "eliminated_slacks": len(form.eliminated), "psd_cones": list(form.psd_sizes) + extra_sizes,
             "obj_val": float(sol.obj_val) if sol.obj_val is not None else None,
             "retried_without_dynamic_regularization": retried}
     return np.asarray(sol.x), str(sol.status), int(sol.iterations), solve_s, setup_s, info

@@ -215,6 +215,16 @@ class LmiProblem:
             raise DimensionError(f"objective must be a scalar, got shape {e.shape}")
         self.objective = e
 
+    def with_lmis(self, lmis) -> "LmiProblem":
+        """A new problem: this one's variables, constraints and objective (shared, not copied) plus the
+        LmiConstraints ``lmis`` (over the same variables). This problem is left as it is."""
+        p = LmiProblem.__new__(LmiProblem)
+        p.__dict__.update(self.__dict__)
+        p.lmis = list(self.lmis) + list(lmis)
+        p.linear = list(self.linear)
+        p.equalities = list(self.equalities)
+        return p
+
     # -------------------------------------------------------------- building
     def to_program(self) -> ProgramData:
         """Write the problem into a pydrake MathematicalProgram (timed: ``build_s``)."""

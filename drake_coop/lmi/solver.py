@@ -95,19 +95,37 @@ class Certificate:
     problem: object = field(repr=False)
     x: np.ndarray = field(repr=False)
     feas_tol: float = 1e-6
+    _margins: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def lmi_margins(self) -> dict:
-        """Normalized minimum eigenvalue of each LMI ``G(x) >= 0`` (negative = violated)."""
+        """Normalized minimum eigenvalue of each LMI ``G(x) >= 0`` (negative = violated). Computed once
+        (LMIs of one size in one batched eigenvalue call) and kept while the problem's constraint lists
+        and x stay the same objects of the same lengths."""
+        key = (id(self.x), len(self.problem.lmis), len(self.problem.linear), len(self.problem.equalities))
+        if self._margins is not None and self._margins[0] == key:
+            return dict(self._margins[1])
+        vals = [c.G.value(self.x) for c in self.problem.lmis]
+        lmi_m = np.full(len(vals), np.inf)
+        by_size = {}
+        for k, V in enumerate(vals):
+            if V.size:
+                by_size.setdefault(V.shape[0], []).append(k)
+        for ks in by_size.values():
+            S = np.stack([vals[k] for k in ks])
+            S = 0.5 * (S + np.swapaxes(S, 1, 2))
+            lo = np.linalg.eigvalsh(S)[:, 0]
+            lmi_m[ks] = lo / np.maximum(1.0, np.abs(S).max(axis=(1, 2)))
         out = {}
-        for c in self.problem.lmis:
-            out[c.name] = c.min_eig(self.x) / c.scale(self.x)
+        for c, m in zip(self.problem.lmis, lmi_m):
+            out[c.name] = float(m)
         for name, e in self.problem.linear:
             v = e.value(self.x).ravel()
             out[name] = float(v.min() / max(1.0, np.abs(v).max())) if v.size else np.inf
         for name, e in self.problem.equalities:
             v = e.value(self.x).ravel()
             out[name] = -float(np.abs(v).max() / max(1.0, np.abs(e.const).max())) if v.size else 0.0
-        return out
+        self._margins = (key, out)
+        return dict(out)
 
     @property
     def worst(self) -> float:
