@@ -39,7 +39,7 @@ from drake_coop.lmi import AffineMatrix, Bmi, split_quadratic
 from drake_coop.lmi.problem import LmiConstraint
 
 __all__ = ["CliqueCover", "SyntheticForm", "choose_cover", "declare_exchange", "add_fixed_cliques", "clique_bmis",
-           "append_lmi", "LmiData"]
+           "append_lmi", "lmi_constraint", "LmiData"]
 
 #: how cG's inequality is written: one block, per-node cliques, or chosen by size
 SyntheticForm = Literal["auto", "full", "cliques"]
@@ -159,12 +159,18 @@ class LmiData:
         return AffineMatrix(self.const, coef, prob)
 
 
-def append_lmi(prob, F: AffineMatrix, sense: str, margin: float, name: str):
-    """Add a symmetric affine ``F`` as an LMI without re-checking its symmetry (data built symmetric)."""
+def lmi_constraint(prob, F: AffineMatrix, sense: str, margin: float, name: str) -> LmiConstraint:
+    """A symmetric affine ``F`` as an LMI of ``prob`` (normalized as ``LmiProblem.add_lmi`` does), without
+    re-checking its symmetry (data built symmetric) and without adding it."""
     G = -F if sense == "<=" else F
     if margin:
         G = AffineMatrix(G.const - margin * np.eye(G.shape[0]), G.coef, prob)
-    prob.lmis.append(LmiConstraint(name, G, float(margin), sense))
+    return LmiConstraint(name, G, float(margin), sense)
+
+
+def append_lmi(prob, F: AffineMatrix, sense: str, margin: float, name: str):
+    """Add a symmetric affine ``F`` as an LMI without re-checking its symmetry (data built symmetric)."""
+    prob.lmis.append(lmi_constraint(prob, F, sense, margin, name))
 
 
 def _unit(n: int, p: int, q: int) -> np.ndarray:

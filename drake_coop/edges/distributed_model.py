@@ -198,26 +198,64 @@ def agent_matrix(b: AgentBlocks, X, rate: SupplyRate, g: float) -> np.ndarray:
     return 0.5 * (M + M.T)
 
 
-def _agent_margin_item(item):
-    b, X, rate, g = item
-    M = agent_matrix(b, X, rate, g)
-    return float(np.linalg.eigvalsh(M)[-1]), float(np.linalg.eigvalsh(0.5 * (X + X.T))[0])
+def _agent_margin_group(item):
+    """``(max eig, min eig of X)`` for agents of equal matrices ``b``, batched (one eigvalsh call each)."""
+    b, X, Y, g = item  # X: (m, nx, nx), Y: (m, 2 nz, 2 nz)
+    nx, m1, nw = b.n_x, b.n_w1, b.n_w
+    n = nx + m1 + nw
+    T = np.zeros((X.shape[0], n, n))
+    T[:, :nx, :nx] = X @ b.A + b.A.T @ X
+    XB1, XB = X @ b.B1, X @ b.B
+    T[:, :nx, nx:nx + m1], T[:, nx:nx + m1, :nx] = XB1, np.swapaxes(XB1, 1, 2)
+    T[:, :nx, nx + m1:], T[:, nx + m1:, :nx] = XB, np.swapaxes(XB, 1, 2)
+    T[:, nx:nx + m1, nx:nx + m1] -= g * np.eye(m1)
+    P, Nm = b.performance_rows(), b.spatial_rows()
+    M = T + P.T @ P + Nm.T @ Y @ Nm
+    M = 0.5 * (M + np.swapaxes(M, 1, 2))
+    ev = np.linalg.eigvalsh(M)[:, -1]
+    xe = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))[:, 0]
+    return [(float(a), float(c)) for a, c in zip(ev, xe)]
 
 
-def agent_margin(blocks, Xs, rates, g: float, executor=None) -> list:
-    """Per agent ``(max eig of (4.24) agent inequality, min eig of X_i)``, through ``executor``."""
-    return map_on(executor, _agent_margin_item, [(b, np.asarray(X), r, float(g)) for b, X, r in zip(blocks, Xs, rates)])
+def _same_matrices(a: AgentBlocks, b: AgentBlocks) -> bool:
+    return a is b or all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("A", "B1", "B", "C1", "D1", "E1",
+                                                                                 "C", "F1"))
+
+
+def agent_margin(blocks, Xs, rates, g: float, executor=None, chunk: int = 64) -> list:
+    """Per agent ``(max eig of (4.24) agent inequality, min eig of X_i)``, through ``executor``: runs of
+    agents with equal matrices (at most ``chunk`` each) are evaluated batched, one item per run."""
+    groups, start = [], 0
+    for i in range(1, len(blocks) + 1):
+        if i == len(blocks) or i - start >= chunk or not _same_matrices(blocks[start], blocks[i]):
+            X = np.stack([np.asarray(Xs[k], float) for k in range(start, i)])
+            nz = rates[start].Y22.shape[0]
+            Y = np.zeros((i - start, 2 * nz, 2 * nz))
+            for t, k in enumerate(range(start, i)):
+                r = rates[k]
+                Y[t, :nz, :nz], Y[t, :nz, nz:], Y[t, nz:, nz:] = r.Y11, r.Y12, r.Y22
+                Y[t, nz:, :nz] = r.Y12.T
+            groups.append((blocks[start], X, Y, float(g)))
+            start = i
+    return [r for part in map_on(executor, _agent_margin_group, groups) for r in part]
+
+
+def _block_diagonal(mats) -> np.ndarray:
+    """``diag(M_1, ..., M_n)`` of equal square blocks."""
+    S = np.stack([np.atleast_2d(np.asarray(M, float)) for M in mats])
+    n, k = S.shape[0], S.shape[1]
+    out = np.zeros((n, k, n, k))
+    out[np.arange(n), :, np.arange(n), :] = S
+    return out.reshape(n * k, n * k)
 
 
 def synthetic_matrix(upsilon, rates) -> np.ndarray:
     """cG's spatial inequality (4.24), ``-(Y22^ + He(Y12^' U) + U' Y11^ U)`` (<= 0: holds)."""
     nz = rates[0].Y22.shape[0]
     U = np.kron(np.asarray(upsilon, float), np.eye(nz))
-    from scipy.linalg import block_diag
-
-    Y11 = block_diag(*[r.Y11 for r in rates])
-    Y12 = block_diag(*[r.Y12 for r in rates])
-    Y22 = block_diag(*[r.Y22 for r in rates])
+    Y11 = _block_diagonal([r.Y11 for r in rates])
+    Y12 = _block_diagonal([r.Y12 for r in rates])
+    Y22 = _block_diagonal([r.Y22 for r in rates])
     M = -(Y22 + Y12.T @ U + U.T @ Y12 + U.T @ Y11 @ U)
     return 0.5 * (M + M.T)
 

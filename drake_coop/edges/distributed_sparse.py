@@ -18,16 +18,20 @@ against the original (4.24) (``check``).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 
 import numpy as np
 
-from drake_coop.edges.distributed_cliques import CliqueCover, LmiData, append_lmi
-from drake_coop.errors import InfeasibleError
-from drake_coop.lmi import Iterate, LmiProblem, SequentialResult, SolveOptions
+import scipy.sparse as sp
 
-__all__ = ["node_terms", "add_linearized_nodes", "sparse_sequential", "decision_vector"]
+from drake_coop.edges.distributed_cliques import CliqueCover, LmiData
+from drake_coop.errors import InfeasibleError
+from drake_coop.lmi import AffineMatrix, Iterate, LmiProblem, LmiWorkspace, SequentialResult, SolveOptions
+from drake_coop.lmi.problem import LmiConstraint
+
+__all__ = ["node_terms", "NodeLinearization", "add_linearized_nodes", "sparse_sequential", "decision_vector"]
 
 
 def decision_vector(prob, values: dict) -> np.ndarray:
@@ -36,11 +40,19 @@ def decision_vector(prob, values: dict) -> np.ndarray:
     for name, var in prob.variables.items():
         v = np.atleast_2d(np.asarray(values[name], dtype=float))
         if var.kind == "symmetric":
-            iu, ju = np.triu_indices(var.shape[0])
+            iu, ju = _triu(var.shape[0])
             x[var.indices] = (0.5 * (v + v.T))[iu, ju]
         else:
             x[var.indices] = v.ravel()
     return x
+
+
+@functools.lru_cache(maxsize=32)
+def _triu(n: int) -> tuple:
+    iu, ju = np.triu_indices(n)
+    iu.setflags(write=False)
+    ju.setflags(write=False)
+    return iu, ju
 
 
 def node_terms(prob, cover: CliqueCover, edges, c: int, y11, eps: float) -> tuple:
@@ -80,40 +92,71 @@ def node_terms(prob, cover: CliqueCover, edges, c: int, y11, eps: float) -> tupl
     return Z, convex, concave
 
 
-def _value(row, x) -> np.ndarray:
-    return sum(x[i] * B for i, B in row)
+class NodeLinearization:
+    """The nodes' inner convex approximations, prepared once per loop-2 run (topology, ``Y11`` and
+    ``eps`` fixed): each node's data that do not move with the iterate (``Z``, the exchange terms, the
+    Schur blocks of the convex part) and its concave rows; :meth:`at` writes the LMIs at an iterate."""
+
+    def __init__(self, prob, cover: CliqueCover, edges, y11, eps: float, rname, margin: float = 0.0):
+        self.prob, self.cover, self.margin = prob, cover, float(margin)
+        self.nodes = []
+        for c in range(cover.n):
+            k = cover.sizes[c]
+            Z, convex, concave = node_terms(prob, cover, edges, c, y11, eps)
+            rp = sum(row[0][1].shape[0] for row in convex if row)
+            F = LmiData(k + rp)
+            F.const[k:, k:] = -np.eye(rp)
+            for i, E in Z:
+                F.add(i, E)
+            if rname is not None:
+                base = prob.variables[rname].indices
+                for p, q, r in cover.shared[c]:
+                    E = np.zeros((k, k))
+                    E[p, q] -= 1.0
+                    if p != q:
+                        E[q, p] -= 1.0
+                    F.add(base[r], E)
+            r0 = k
+            for row in convex:
+                for i, B in row:
+                    F.add_block(i, B, r0, 0)
+                r0 += row[0][1].shape[0]
+            n = k + rp
+            rows = [(np.array([i for i, _ in row], int), np.stack([B for _, B in row])) for row in concave if row]
+            pq = (np.arange(k)[:, None] * n + np.arange(k)[None, :]).ravel()
+            # every entry the node's LMI can hold (fixed ones, then each concave row's), merged once into
+            # a CSR pattern; an iterate only sums its values into that pattern
+            rr = [np.concatenate(F.rows) if F.rows else np.zeros(0, int)] + [np.tile(pq, i.size) for i, _ in rows]
+            cc = [np.concatenate(F.cols) if F.cols else np.zeros(0, int)] + [np.repeat(i, k * k) for i, _ in rows]
+            v0 = np.concatenate(F.vals) if F.vals else np.zeros(0)
+            rr, cc = np.concatenate(rr), np.concatenate(cc)
+            keys, where = np.unique(rr * prob.num_vars + cc, return_inverse=True)
+            r_u, c_u = np.divmod(keys, prob.num_vars)
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(r_u, minlength=n * n))])
+            self.nodes.append((k, n, F.const, v0, rows, where.ravel(), (c_u, indptr), keys.size))
+
+    def at(self, x) -> list:
+        """Every node's linearized LMI at the decision vector ``x`` (LmiConstraints of ``prob``)."""
+        out = []
+        for c, (k, n, const0, v0, rows, where, (indices, indptr), nnz) in enumerate(self.nodes):
+            const = const0.copy()
+            V = [v0]
+            for idx, Bs in rows:
+                Nt = np.tensordot(x[idx], Bs, axes=1)  # the concave row at the iterate
+                const[:k, :k] += Nt.T @ Nt
+                G = np.einsum("rk,mrl->mkl", Nt, Bs)  # Nt' B_i
+                V.append(-(G + np.swapaxes(G, 1, 2)).ravel())
+            data = np.bincount(where, weights=np.concatenate(V), minlength=nnz)
+            # the "<=" LMI F <= -margin I stored normalized, G = -F - margin I >= 0 (as lmi_constraint)
+            coef = sp.csr_matrix((-data, indices, indptr), shape=(n * n, self.prob.num_vars))
+            G = AffineMatrix(-const - self.margin * np.eye(n), coef, self.prob)
+            out.append(LmiConstraint(f"synthetic agent, node {c + 1} (linearized)", G, self.margin, "<="))
+        return out
 
 
 def add_linearized_nodes(prob, cover: CliqueCover, edges, y11, eps: float, x, rname, margin: float = 0.0):
     """Every node's inner convex approximation at the decision vector ``x`` as one small LMI."""
-    for c in range(cover.n):
-        k = cover.sizes[c]
-        Z, convex, concave = node_terms(prob, cover, edges, c, y11, eps)
-        rp = sum(row[0][1].shape[0] for row in convex if row)
-        F = LmiData(k + rp)
-        F.const[k:, k:] = -np.eye(rp)
-        for i, E in Z:
-            F.add(i, E)
-        if rname is not None:
-            base = prob.variables[rname].indices
-            for p, q, r in cover.shared[c]:
-                E = np.zeros((k, k))
-                E[p, q] -= 1.0
-                if p != q:
-                    E[q, p] -= 1.0
-                F.add(base[r], E)
-        for row in concave:
-            Nt = _value(row, x)
-            F.const[:k, :k] += Nt.T @ Nt
-            for i, B in row:
-                G = Nt.T @ B
-                F.add(i, -(G + G.T))
-        r0 = k
-        for row in convex:
-            for i, B in row:
-                F.add_block(i, B, r0, 0)
-            r0 += row[0][1].shape[0]
-        append_lmi(prob, F.affine(prob), "<=", margin, f"synthetic agent, node {c + 1} (linearized)")
+    prob.lmis.extend(NodeLinearization(prob, cover, edges, y11, eps, rname, margin).at(np.asarray(x, float)))
 
 
 def sparse_sequential(formulate, cover: CliqueCover, edges, y11, eps: float, start: dict, check, *,
@@ -124,23 +167,28 @@ def sparse_sequential(formulate, cover: CliqueCover, edges, y11, eps: float, sta
     ``formulate(prob)`` declares the variables and adds every plain LMI (agents, weights, row sums,
     exchange sums) and returns the objective; ``check(values) -> (ok, max_eig)`` tests an iterate
     against the original inequalities (4.24). Returns a :class:`drake_coop.lmi.SequentialResult`.
+
+    The plain part is the same in every step: it is formulated once and held in an
+    :class:`~drake_coop.lmi.LmiWorkspace` (written to a program and read into the solver's form once);
+    each step adds only the nodes' linearized LMIs at the current iterate.
     """
     t0 = time.perf_counter()
     prob = LmiProblem("sequential (per node)")
     obj = formulate(prob)
+    prob.minimize(obj)
+    lin = NodeLinearization(prob, cover, edges, y11, eps, exchange, margin)
+    ws = LmiWorkspace(prob)
+    shared_s = time.perf_counter() - t0
     x = decision_vector(prob, start)
     vals = {n: v.value(x) for n, v in prob.variables.items()}
     iterates = [Iterate(float(obj.value(x)[0, 0]), 0.0, vals, 0.0, 0.0)]
     converged, stopped, backend = False, "", ""
     for k in range(max_iter):
         tb = time.perf_counter()
-        prob = LmiProblem(f"sequential (per node) {k + 1}")
-        obj = formulate(prob)
-        add_linearized_nodes(prob, cover, edges, y11, eps, x, exchange, margin)
-        prob.minimize(obj)
-        build = time.perf_counter() - tb
+        nodes = lin.at(x)
+        build = time.perf_counter() - tb + (shared_s if k == 0 else 0.0)
         try:
-            res = prob.solve(options)
+            res = ws.solve(nodes, options)
         except InfeasibleError as exc:
             raise InfeasibleError(f"distributed synthesis: loop-2 subproblem {k + 1} failed ({exc})",
                                   status=getattr(exc, "status", None)) from exc
