@@ -19,6 +19,7 @@ few variables stay LinearMatrixInequalityConstraints, see DENSE_LMI_ENTRIES).
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -56,6 +57,14 @@ def _constant_rows(const, name, problem, sense):
         raise InfeasibleError(f"linear constraint {name!r} of problem {problem!r} involves no variable and is violated")
 
 
+@functools.lru_cache(maxsize=64)
+def _triu(n: int) -> tuple:
+    iu, ju = np.triu_indices(n)
+    iu.setflags(write=False)
+    ju.setflags(write=False)
+    return iu, ju
+
+
 @dataclass(frozen=True)
 class Variable:
     """A named block of decision variables (indices into the decision vector)."""
@@ -67,8 +76,18 @@ class Variable:
     expr: AffineMatrix = field(repr=False)
 
     def value(self, x) -> np.ndarray:
-        v = self.expr.value(x)
-        return float(v[0, 0]) if self.kind == "scalar" else v
+        """The variable's value in the decision vector x (read off its indices)."""
+        x = np.asarray(x, dtype=float).ravel()
+        if self.kind == "scalar":
+            return float(x[self.indices[0]])
+        if self.kind == "full":
+            return x[self.indices].reshape(self.shape)
+        n = self.shape[0]
+        iu, ju = _triu(n)
+        V = np.zeros((n, n))
+        V[iu, ju] = x[self.indices]
+        V[ju, iu] = x[self.indices]
+        return V
 
 
 @dataclass
