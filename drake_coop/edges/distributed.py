@@ -36,8 +36,7 @@ import numpy as np
 
 from drake_coop.errors import CertificateError, OptionError
 from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
-from drake_coop.edges.distributed_certify import (DistributedCertificate, certify_distributed,
-                                                  rates_from_values)
+from drake_coop.edges.distributed_certify import DistributedCertificate, DistributedCertifier, rates_from_values
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
 from drake_coop.edges.distributed_model import agent_margin, cooperative_blocks, synthetic_matrix
 from drake_coop.edges.distributed_sparse import sparse_sequential
@@ -198,12 +197,14 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
         mask = edges.mask()
         cover = choose_cover(edges, blocks[0].n_z, synthetic)
         form_name = "full" if cover is None else "cliques"
-        cert_kw = dict(options=options, margin=margin, executor=ex, topology=mask, synthetic=form_name)
+        # one certifier per channel: the Upsilon-free part of (4.24) is formulated once for all of them
+        certifiers = {ch: DistributedCertifier(blocks, mask, channel=ch, options=options, margin=margin, executor=ex,
+                                               synthetic=form_name) for ch in ("sound", "theorem")}
         solve_s = build_s = 0.0
         n_sdps = 1
         history = []
         # ---------------- Phase 1: (4.45) with Upsilon0 given -> gamma0, X0, rates0
-        cert0, vals = certify_distributed(blocks, U0, channel=objective, return_values=True, **cert_kw)
+        cert0, vals = certifiers[objective].certify(U0, return_values=True)
         solve_s += cert0.solve_s
         build_s += cert0.build_s
         vals = dict(vals, v=edges.weights(U0))
@@ -252,7 +253,7 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
             # and certified there, so every accepted point is a valid adjacency.
             U_m = edges.matrix(last["v"], clip=True)
             v_m = edges.weights(U_m)
-            cert_m, vals_m = certify_distributed(blocks, U_m, channel=objective, return_values=True, **cert_kw)
+            cert_m, vals_m = certifiers[objective].certify(U_m, return_values=True)
             solve_s += cert_m.solve_s
             build_s += cert_m.build_s
             if float(vals_m["g"]) <= float(last["g"]) * (1 + 1e-9):
@@ -266,10 +267,10 @@ def synthesize_distributed(coop, upsilon0=None, *, topology=None, keep_row_sums:
                 break
         U_fin = edges.matrix(vals["v"], clip=True)
         # ---------------- certified numbers at the start and at the reported (clipped) Upsilon
-        sound0 = cert0 if objective == "sound" else certify_distributed(blocks, U0, **cert_kw)
-        thm0 = cert0 if objective == "theorem" else certify_distributed(blocks, U0, channel="theorem", **cert_kw)
-        sound1 = certify_distributed(blocks, U_fin, **cert_kw)
-        thm1 = certify_distributed(blocks, U_fin, channel="theorem", **cert_kw)
+        sound0 = cert0 if objective == "sound" else certifiers["sound"].certify(U0)
+        thm0 = cert0 if objective == "theorem" else certifiers["theorem"].certify(U0)
+        sound1 = certifiers["sound"].certify(U_fin)
+        thm1 = certifiers["theorem"].certify(U_fin)
         for c in (sound0, thm0, sound1, thm1):
             if not c.verify(ex):  # pragma: no cover - certify_distributed already verified
                 raise CertificateError("synthesize_distributed: a final certificate does not verify")

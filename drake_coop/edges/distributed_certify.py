@@ -29,12 +29,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drake_coop.errors import CertificateError
-from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover
+from drake_coop.edges.distributed_cliques import SyntheticForm, choose_cover, fixed_clique_lmis
 from drake_coop.edges.distributed_lmi import DEFAULT_MARGIN, EdgeSet, formulation
 from drake_coop.edges.distributed_model import SupplyRate, agent_margin, synthetic_matrix
-from drake_coop.lmi import LmiProblem, SolveOptions
+from drake_coop.lmi import LmiProblem, LmiWorkspace, SolveOptions
 
-__all__ = ["DistributedCertificate", "certify_distributed", "rates_from_values"]
+__all__ = ["DistributedCertificate", "DistributedCertifier", "certify_distributed", "rates_from_values"]
 
 
 def rates_from_values(values: dict, n_agents: int, y11=None) -> list:
@@ -100,6 +100,75 @@ class DistributedCertificate:
                 "upsilon_norm": float(np.linalg.norm(self.upsilon, 2))}
 
 
+class DistributedCertifier:
+    """Certificates of one topology at many adjacencies (Phase 1, every loop-1 step and the final
+    certificates of Algorithm 4): with cG per node (a clique cover) the agents' LMIs, ``X_i > 0``, the
+    exchange sums and the objective do not depend on Upsilon, so they are formulated once and held in an
+    :class:`~drake_coop.lmi.LmiWorkspace`; :meth:`certify` adds cG's node LMIs at the given Upsilon. With
+    cG as one block (no cover) every call builds its problem. Either way the same problem is solved, and
+    the same back-off and :meth:`DistributedCertificate.verify` make the certificate.
+
+    ``topology``: boolean mask of the edges (every Upsilon given later must lie in it).
+    """
+
+    def __init__(self, blocks, topology, *, channel: str = "sound", options: SolveOptions | None = None,
+                 margin: float = DEFAULT_MARGIN, backoff: float = 1e-6, executor=None,
+                 synthetic: SyntheticForm = "auto"):
+        self.mask = np.asarray(topology, bool)
+        self.blocks, self.channel, self.options = list(blocks), channel, options
+        self.margin, self.backoff, self.executor = margin, backoff, executor
+        self.edges = EdgeSet.from_adjacency(self.mask.astype(float), self.mask, keep_row_sums=False)
+        self.cover = choose_cover(self.edges, self.blocks[0].n_z, synthetic)
+        self._ws = None
+        self._names = (None, None)
+
+    def _shared(self):
+        prob = LmiProblem(f"distributed certificate ({self.channel})")
+        form = formulation(self.blocks, self.edges, upsilon=self.mask.astype(float), channel=self.channel,
+                           margin=self.margin, cover=self.cover, node_bmis=False)(prob)
+        prob.minimize(form.objective)
+        self._names = tuple(n if n in prob.variables else None for n in ("R", "Rc"))  # declare_exchange's
+        self._ws = LmiWorkspace(prob)
+
+    def solve(self, U):
+        """The solver's result for (4.24) at ``U`` with free rates, and the model-building time."""
+        t0 = time.perf_counter()
+        if self.cover is None:
+            edges = EdgeSet.from_adjacency(U, self.mask, keep_row_sums=False)
+            prob = LmiProblem(f"distributed certificate ({self.channel})")
+            form = formulation(self.blocks, edges, upsilon=U, channel=self.channel, margin=self.margin)(prob)
+            prob.minimize(form.objective)
+            model_s = time.perf_counter() - t0
+            return prob.solve(self.options), model_s
+        EdgeSet.from_adjacency(U, self.mask, keep_row_sums=False)  # U inside the topology (raises if not)
+        if self._ws is None:
+            self._shared()
+        nodes = fixed_clique_lmis(self._ws.problem, self.cover, U, None, self.channel, self._names)
+        model_s = time.perf_counter() - t0
+        return self._ws.solve(nodes, self.options), model_s
+
+    def certify(self, upsilon, return_values: bool = False):
+        """:func:`certify_distributed` at ``upsilon``."""
+        U = np.asarray(upsilon, float)
+        res, model_s = self.solve(U)
+        g_opt = max(float(res.values["g"]), 0.0)
+        N = len(self.blocks)
+        X = [0.5 * (np.atleast_2d(res.values[f"X{i}"]) + np.atleast_2d(res.values[f"X{i}"]).T) for i in range(N)]
+        rates = rates_from_values(res.values, N)
+        gs = math.sqrt(g_opt)
+        floor = float(np.linalg.norm(U, 2)) if self.channel == "theorem" else 0.0
+        bo = self.backoff
+        for _ in range(8):
+            gamma = max(gs, floor, 1e-12) * (1.0 + bo)
+            cert = DistributedCertificate(gamma, gs, self.channel, U, list(self.blocks), X, rates, res.solve_s,
+                                          model_s + res.build_s, bo)
+            if cert.verify(self.executor):
+                return (cert, dict(res.values)) if return_values else cert
+            bo *= 10.0
+        raise CertificateError(f"certify_distributed: the solver's rates do not certify any gamma up to "
+                               f"{gamma:.6g} (cG max eig {cert.synthetic_max_eig():.3e})")
+
+
 def certify_distributed(blocks, upsilon, *, channel: str = "sound", options: SolveOptions | None = None,
                         margin: float = DEFAULT_MARGIN, backoff: float = 1e-6, executor=None,
                         return_values: bool = False, topology=None, synthetic: SyntheticForm = "auto"):
@@ -112,30 +181,9 @@ def certify_distributed(blocks, upsilon, *, channel: str = "sound", options: Sol
     ``topology`` (boolean mask, default the nonzeros of ``upsilon``) fixes the per-node cliques of
     cG's inequality; ``synthetic`` chooses its form (:func:`~drake_coop.edges.distributed_cliques.choose_cover`:
     one block, or one block per node on sparse graphs). Either way :meth:`DistributedCertificate.verify`
-    re-checks the full cG matrix.
+    re-checks the full cG matrix. Many adjacencies of one topology: :class:`DistributedCertifier`.
     """
     U = np.asarray(upsilon, float)
-    edges = EdgeSet.from_adjacency(U, topology, keep_row_sums=False)
-    cover = choose_cover(edges, blocks[0].n_z, synthetic)
-    t0 = time.perf_counter()
-    prob = LmiProblem(f"distributed certificate ({channel})")
-    form = formulation(blocks, edges, upsilon=U, channel=channel, margin=margin, cover=cover)(prob)
-    prob.minimize(form.objective)
-    model_s = time.perf_counter() - t0
-    res = prob.solve(options)
-    g_opt = max(float(res.values["g"]), 0.0)
-    N = len(blocks)
-    X = [0.5 * (np.atleast_2d(res.values[f"X{i}"]) + np.atleast_2d(res.values[f"X{i}"]).T) for i in range(N)]
-    rates = rates_from_values(res.values, N)
-    gs = math.sqrt(g_opt)
-    floor = float(np.linalg.norm(U, 2)) if channel == "theorem" else 0.0
-    bo = backoff
-    for _ in range(8):
-        gamma = max(gs, floor, 1e-12) * (1.0 + bo)
-        cert = DistributedCertificate(gamma, gs, channel, U, list(blocks), X, rates, res.solve_s,
-                                      model_s + res.build_s, bo)
-        if cert.verify(executor):
-            return (cert, dict(res.values)) if return_values else cert
-        bo *= 10.0
-    raise CertificateError(f"certify_distributed: the solver's rates do not certify any gamma up to "
-                           f"{gamma:.6g} (cG max eig {cert.synthetic_max_eig():.3e})")
+    mask = (U != 0) if topology is None else np.asarray(topology, bool)
+    return DistributedCertifier(blocks, mask, channel=channel, options=options, margin=margin, backoff=backoff,
+                                executor=executor, synthetic=synthetic).certify(U, return_values)

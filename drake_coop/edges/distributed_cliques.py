@@ -39,7 +39,7 @@ from drake_coop.lmi import AffineMatrix, Bmi, split_quadratic
 from drake_coop.lmi.problem import LmiConstraint
 
 __all__ = ["CliqueCover", "SyntheticForm", "choose_cover", "declare_exchange", "add_fixed_cliques", "clique_bmis",
-           "append_lmi", "lmi_constraint", "LmiData"]
+           "append_lmi", "lmi_constraint", "LmiData", "fixed_clique_lmis", "exchange_sums"]
 
 #: how cG's inequality is written: one block, per-node cliques, or chosen by size
 SyntheticForm = Literal["auto", "full", "cliques"]
@@ -262,14 +262,15 @@ def declare_exchange(prob, cover: CliqueCover, channel: str) -> tuple:
     return "R", None
 
 
-def add_fixed_cliques(prob, cover: CliqueCover, U, y11, channel: str, names: tuple):
-    """cG's blocks at a fixed Upsilon (certification): ``Q_i + R_i >= 0`` per node, and for the
-    "theorem" channel ``g e_i'e_i + Rc_i - u_i'u_i >= 0``; the exchange sums set to zero.
-    ``y11``: fixed ``Y11_i`` values, or None (variables ``Y11_i``)."""
+def fixed_clique_lmis(prob, cover: CliqueCover, U, y11, channel: str, names: tuple) -> list:
+    """cG's blocks at a fixed Upsilon (certification) as LmiConstraints, not added: ``Q_i + R_i >= 0`` per
+    node, and for the "theorem" channel ``g e_i'e_i + Rc_i - u_i'u_i >= 0``. ``y11``: fixed ``Y11_i``
+    values, or None (variables ``Y11_i``)."""
     rname, cname = names
     U = np.asarray(U, float)
     nz = cover.n_z
     g = prob.variables["g"].indices[0]
+    out = []
     for c in range(cover.n):
         u, e = _row_numeric(cover, c, U), _selector(cover, c)
         L = np.vstack([u, e])
@@ -280,17 +281,29 @@ def add_fixed_cliques(prob, cover: CliqueCover, U, y11, channel: str, names: tup
         if y11 is not None:
             F.const += u.T @ np.asarray(y11[c], float).reshape(nz, nz) @ u
         _add_exchange(F, prob, cover, c, rname)
-        append_lmi(prob, F.affine(prob), ">=", 0.0, f"synthetic agent, node {c + 1}")
+        out.append(lmi_constraint(prob, F.affine(prob), ">=", 0.0, f"synthetic agent, node {c + 1}"))
         if channel == "theorem":
             Ch = LmiData(cover.sizes[c])
             Ch.const = -(u.T @ u)
             Ch.add(g, e.T @ e)
             _add_exchange(Ch, prob, cover, c, cname)
-            append_lmi(prob, Ch.affine(prob), ">=", 0.0, f"synthetic agent channel, node {c + 1}")
+            out.append(lmi_constraint(prob, Ch.affine(prob), ">=", 0.0, f"synthetic agent channel, node {c + 1}"))
+    return out
+
+
+def exchange_sums(prob, cover: CliqueCover, names: tuple):
+    """The exchange variables of every shared entry sum to zero (and those of the channel's)."""
+    rname, cname = names
     if rname:
         _zero_sum(prob, cover, rname, "exchange sums")
     if cname:
         _zero_sum(prob, cover, cname, "channel exchange sums")
+
+
+def add_fixed_cliques(prob, cover: CliqueCover, U, y11, channel: str, names: tuple):
+    """cG's blocks at a fixed Upsilon (:func:`fixed_clique_lmis`) added to ``prob``, with the exchange sums."""
+    prob.lmis.extend(fixed_clique_lmis(prob, cover, U, y11, channel, names))
+    exchange_sums(prob, cover, names)
 
 
 def _node_bmi(prob, cover: CliqueCover, c: int, u, y11, eps: float, rname, bmi_margin: float) -> Bmi:

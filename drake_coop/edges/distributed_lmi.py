@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from drake_coop.edges.distributed_cliques import add_fixed_cliques, append_lmi, clique_bmis, declare_exchange
+from drake_coop.edges.distributed_cliques import (add_fixed_cliques, append_lmi, clique_bmis, declare_exchange,
+                                                  exchange_sums)
 from drake_coop.errors import DimensionError, GraphError, OptionError
 from drake_coop.lmi import AffineMatrix, Bmi, Formulation, LmiProblem, bmat, he, split_quadratic, sym_bmat
 
@@ -221,7 +222,9 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
         With a cover and Upsilon variable: return the nodes' BMIs (for
         :func:`drake_coop.lmi.sequential_lmi`); False leaves them to
         :func:`drake_coop.edges.distributed_sparse.sparse_sequential`, which writes their
-        linearizations directly.
+        linearizations directly. With a cover and Upsilon fixed: False leaves the nodes' LMIs out
+        (only the exchange sums; ``upsilon`` then only says that Upsilon is fixed), for
+        :class:`~drake_coop.edges.distributed_certify.DistributedCertifier`, which adds them per Upsilon.
     """
     if split not in ("young", "engine"):
         raise OptionError(f"distributed synthesis: split must be one of ('young', 'engine'), got {split!r}")
@@ -270,8 +273,10 @@ def formulation(blocks, edges: EdgeSet, *, upsilon=None, y11=None, channel: str 
             _append_lmi(prob, X.const, X.coef, ">=", margin, f"X{i} > 0")
         bmis = []
         if Ufix is not None:
-            if cover is not None:
+            if cover is not None and node_bmis:
                 add_fixed_cliques(prob, cover, np.asarray(upsilon, float), y11, channel, names)
+            elif cover is not None:  # the nodes' LMIs are added per Upsilon by the caller
+                exchange_sums(prob, cover, names)
             else:
                 Y12h, Y22h, Y11h = _blkdiag(Y12s), _blkdiag(Y22s), _blkdiag(Y11s)
                 M = -(Y22h + he(Y12h.T @ Ufix) + Ufix.T @ Y11h @ Ufix)

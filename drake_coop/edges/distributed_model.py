@@ -36,6 +36,7 @@ The only non-linear terms are ``Y12^' Upsilon`` (bilinear, (4.39)-(4.41)) and
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +83,12 @@ class AgentBlocks:
     @property
     def n_z1(self) -> int:
         return self.C1.shape[0]
+
+    @functools.cached_property
+    def key(self) -> tuple:
+        """The matrices as bytes (equal keys: equal agents)."""
+        return tuple((M.shape, np.ascontiguousarray(M, float).tobytes())
+                     for M in (self.A, self.B1, self.B, self.C1, self.D1, self.E1, self.C, self.F1))
 
     def spatial_rows(self) -> np.ndarray:
         """``N = [[0, 0, I], [C, F1, 0]]``: ``[w; z]`` from ``[x; w1; w]`` ((4.21))."""
@@ -218,8 +225,7 @@ def _agent_margin_group(item):
 
 
 def _same_matrices(a: AgentBlocks, b: AgentBlocks) -> bool:
-    return a is b or all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("A", "B1", "B", "C1", "D1", "E1",
-                                                                                 "C", "F1"))
+    return a is b or a.key == b.key
 
 
 def agent_margin(blocks, Xs, rates, g: float, executor=None, chunk: int = 64) -> list:
