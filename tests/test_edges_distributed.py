@@ -10,6 +10,7 @@ from drake_coop.edges.distributed import synthesize_distributed
 from drake_coop.edges.distributed_certify import certify_distributed
 from drake_coop.edges.distributed_model import (SupplyRate, SyntheticAgent, cooperative_blocks,
                                                 neutrality_residual)
+from drake_coop.errors import GraphError
 from drake_coop.graphs import directed_cycle
 from drake_coop.linear import hinf_norm
 from drake_coop.network import CooperativeSystem
@@ -300,3 +301,78 @@ def test_projection_into_the_weight_set():
     P = es.matrix(v, clip=True)
     assert np.all(P >= 0)
     np.testing.assert_allclose(P.sum(axis=1), U.sum(axis=1), atol=1e-12)
+
+
+def test_certifier_reuses_its_shared_part_and_equals_one_shot_certificates():
+    """DistributedCertifier at several adjacencies of one topology: the Upsilon-free part read once, every
+    certificate the one certify_distributed gives (and verified)."""
+    from drake_coop.edges.distributed_certify import DistributedCertifier
+
+    coop, U = _sparse_coop(10, 5)
+    b = cooperative_blocks(coop)
+    mask = U > 0
+    rng = np.random.default_rng(5)
+    for channel in ("sound", "theorem"):
+        cf = DistributedCertifier(b, mask, channel=channel, synthetic="cliques")
+        for _ in range(3):
+            V = U * rng.uniform(0.3, 1.0, U.shape)
+            V = V / V.sum(axis=1, keepdims=True)
+            c1 = cf.certify(V)
+            c2 = certify_distributed(b, V, channel=channel, topology=mask, synthetic="cliques")
+            assert c1.verify() and c1.channel == channel
+            assert c1.gamma == pytest.approx(c2.gamma, rel=1e-5)
+        assert cf._ws.reads == 1
+    with pytest.raises(GraphError, match="outside the topology"):
+        cf.certify(np.ones_like(U) - np.eye(10))
+
+
+def test_batched_agent_margins_equal_the_per_agent_matrices():
+    from drake_coop.edges.distributed_model import agent_margin, agent_matrix
+
+    rng = np.random.default_rng(7)
+    A1 = chapter4_agent()
+    A2 = chapter4_agent()
+    A2 = type(A2)(A2.A * 1.3, A2.B, A2.C, A2.D, inputs=A2.inputs, outputs=A2.outputs, name="scaled")
+    agents = [A1, A1, A2, A1, A2, A2, A2]
+    b = cooperative_blocks(CooperativeSystem(agents, directed_cycle(len(agents)).adjacency))
+    Xs, rates = [], []
+    for bb in b:
+        M = rng.normal(size=(bb.n_x, bb.n_x))
+        Xs.append(M @ M.T + 0.1 * np.eye(bb.n_x))
+        S = rng.normal(size=(2 * bb.n_z, 2 * bb.n_z))
+        S = S + S.T
+        nz = bb.n_z
+        rates.append(SupplyRate(S[:nz, :nz], S[:nz, nz:], S[nz:, nz:]))
+    got = agent_margin(b, Xs, rates, 2.5, chunk=2)
+    assert len(got) == len(b)
+    for (ev, xm), bb, X, r in zip(got, b, Xs, rates):
+        assert ev == pytest.approx(np.linalg.eigvalsh(agent_matrix(bb, X, r, 2.5))[-1], rel=1e-12, abs=1e-12)
+        assert xm == pytest.approx(np.linalg.eigvalsh(X)[0], rel=1e-12)
+
+
+def test_per_node_loop2_step_in_the_workspace_equals_the_rebuilt_problem():
+    """One loop-2 step: the workspace (shared part read once, node LMIs appended) and the full problem
+    built and solved from scratch give the same optimum."""
+    from drake_coop.edges.distributed_cliques import CliqueCover
+    from drake_coop.edges.distributed_lmi import EdgeSet, formulation
+    from drake_coop.edges.distributed_sparse import NodeLinearization, decision_vector
+    from drake_coop.lmi import LmiProblem, LmiWorkspace, solve
+
+    coop, U = _sparse_coop(8, 3)
+    b = cooperative_blocks(coop)
+    edges = EdgeSet.from_adjacency(U)
+    cover = CliqueCover.of(edges, 1)
+    cert, vals = certify_distributed(b, U, topology=U > 0, synthetic="cliques", return_values=True)
+    y11 = [np.atleast_2d(vals[f"Y11_{i}"]) for i in range(8)]
+    prob = LmiProblem("step")
+    obj = formulation(b, edges, y11=y11, cover=cover, epsilon=0.5, node_bmis=False)(prob)
+    prob.minimize(obj.objective)
+    start = {k: v for k, v in vals.items() if not k.startswith("Y11_")}
+    start["v"] = edges.weights(U).reshape(-1, 1)
+    x = decision_vector(prob, start)
+    nodes = NodeLinearization(prob, cover, edges, y11, 0.5, "R").at(x)
+    ws = LmiWorkspace(prob)
+    r1 = ws.solve(nodes)
+    r2 = solve(ws.step_problem(nodes))
+    assert r1.objective == pytest.approx(r2.objective, rel=1e-6)
+    assert r1.objective <= float(obj.objective.value(x)[0, 0]) * (1 + 1e-7)  # the start is feasible
