@@ -371,10 +371,13 @@ def kappa_performance(system, uncertainty=None, performance=None, *, executor=No
     ex, owned = as_executor(executor)
     try:
         kind = _choose_local(local, datas, psd_all)
+        refused: list = []
         cert, note = kappa_certificate(datas, system.adjacency, [m.in_neighbors for m in models], system.n_z, kap,
                                        nominal, ex, options, datas_at=datas_at if scaled else None, backoff=backoff,
-                                       rel_tol=rel_tol, local=kind)
-        if cert is None and kind == "kyp" and scaled and local == "auto":
+                                       rel_tol=rel_tol, local=kind, refused=refused)
+        # the LMIs only where the frequency domain failed, not where the solver refused every level
+        # (F-16 path of 200 agents: ~20 refused doublings, then the LMI search took over 40 minutes)
+        if cert is None and kind == "kyp" and scaled and local == "auto" and not refused:
             notes.append(f"frequency-domain local conditions: {note}; LMIs solved instead")
             cert, note = kappa_certificate(datas, system.adjacency, [m.in_neighbors for m in models], system.n_z,
                                            kap, nominal, ex, options, datas_at=datas_at, backoff=backoff,

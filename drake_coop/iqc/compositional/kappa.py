@@ -19,6 +19,8 @@ as the dissertation's received-signal uncertainty does.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drake_coop.iqc.compositional.coupling import coupling_structure
@@ -65,10 +67,13 @@ def _clique_split(st, adjacency, in_neighbors, n_z, Qs):
 
 
 def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, executor, options, *, datas_at=None,
-                      backoff: float = 1e-6, rel_tol: float = 1e-3, local: str = "lmi"):
+                      backoff: float = 1e-6, rel_tol: float = 1e-3, local: str = "lmi", refused: list | None = None):
     """The certificate of 2.3.2 (module docstring); ``(certificate or None, note)``. ``local="kyp"``
     (scaled set): the agents' conditions in the frequency domain (:mod:`.frequency`), the supply
-    rates fixed."""
+    rates fixed. ``refused``: a list that gets ``True`` when that search certified nothing and the
+    solver refused its grid relaxation at the largest level probed -- then the equivalent LMIs
+    (strict KYP lemma; the grid SDP is a relaxation of them) are refused there too, and by
+    monotonicity below it, so a caller need not solve them."""
     n_w1 = [d.n_w1 for d in datas]
     st = coupling_structure(in_neighbors, n_z, n_w1, "agents")
     Qs = kappa_supplies(adjacency, in_neighbors, n_z, n_w1, kappa)
@@ -80,13 +85,21 @@ def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, execu
 
         grids = [None] * len(datas)
 
+        answers = []
+
         def probe(g):
-            return kyp_level(datas_at(g), st, nominal, 1.0, options, grids=grids, supplies=(Qs, Ts))
+            out = kyp_level(datas_at(g), st, nominal, 1.0, options, grids=grids, supplies=(Qs, Ts))
+            answers.append((g, out[0]))
+            return out
 
         try:
             return feasibility_level_search(probe, 1.0, rel_tol, retry_failures=False), ""
         except InfeasibleError:
-            return None, "no scaled-set level certified with the supply rates of 2.3.2"
+            top = max(answers) if answers else (0.0, math.nan)
+            if refused is not None and top[1] < 0:
+                refused.append(True)
+            return None, (f"no scaled-set level certified with the supply rates of 2.3.2 (up to {top[0]:.3g}"
+                          f"{', refused by the solver there' if top[1] < 0 else ''})")
     if datas_at is not None:
         # scaled set: the supply at unit level, gamma in the filters and z1 (2.20)
         cert = certify_scaled(datas_at, Qs, Ts, st, nominal, executor, options, rel_tol)
