@@ -18,7 +18,6 @@ against the original (4.24) (``check``).
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 
@@ -29,7 +28,7 @@ import scipy.sparse as sp
 from drake_coop.edges.distributed_cliques import CliqueCover, LmiData
 from drake_coop.errors import InfeasibleError
 from drake_coop.lmi import AffineMatrix, Iterate, LmiProblem, LmiWorkspace, SequentialResult, SolveOptions
-from drake_coop.lmi.problem import LmiConstraint
+from drake_coop.lmi.problem import LmiConstraint, upper_triangle
 
 __all__ = ["node_terms", "NodeLinearization", "add_linearized_nodes", "sparse_sequential", "decision_vector"]
 
@@ -40,19 +39,11 @@ def decision_vector(prob, values: dict) -> np.ndarray:
     for name, var in prob.variables.items():
         v = np.atleast_2d(np.asarray(values[name], dtype=float))
         if var.kind == "symmetric":
-            iu, ju = _triu(var.shape[0])
+            iu, ju = upper_triangle(var.shape[0])
             x[var.indices] = (0.5 * (v + v.T))[iu, ju]
         else:
             x[var.indices] = v.ravel()
     return x
-
-
-@functools.lru_cache(maxsize=32)
-def _triu(n: int) -> tuple:
-    iu, ju = np.triu_indices(n)
-    iu.setflags(write=False)
-    ju.setflags(write=False)
-    return iu, ju
 
 
 def node_terms(prob, cover: CliqueCover, edges, c: int, y11, eps: float) -> tuple:

@@ -29,7 +29,7 @@ import scipy.sparse as sp
 from drake_coop.errors import DimensionError, OptionError
 from drake_coop.lmi.affine import AffineMatrix, bmat
 
-__all__ = ["LmiProblem", "Variable", "LmiConstraint", "ProgramData"]
+__all__ = ["LmiProblem", "Variable", "LmiConstraint", "ProgramData", "upper_triangle"]
 
 #: LMIs up to this size go to Drake as LinearMatrixInequalityConstraint (dense F_i).
 SMALL_LMI = 10
@@ -58,7 +58,8 @@ def _constant_rows(const, name, problem, sense):
 
 
 @functools.lru_cache(maxsize=64)
-def _triu(n: int) -> tuple:
+def upper_triangle(n: int) -> tuple:
+    """``np.triu_indices(n)``, read-only and cached (the order of a symmetric variable's entries)."""
     iu, ju = np.triu_indices(n)
     iu.setflags(write=False)
     ju.setflags(write=False)
@@ -83,7 +84,7 @@ class Variable:
         if self.kind == "full":
             return x[self.indices].reshape(self.shape)
         n = self.shape[0]
-        iu, ju = _triu(n)
+        iu, ju = upper_triangle(n)
         V = np.zeros((n, n))
         V[iu, ju] = x[self.indices]
         V[ju, iu] = x[self.indices]
