@@ -283,6 +283,47 @@ def test_updates_through_the_workspace_without_rereading():
     np.testing.assert_allclose(ws.solve().x, after, atol=1e-6)
 
 
+def test_deferred_constraint_writes_reach_the_program_at_sync():
+    """defer_program_writes: a constraint update changes OSQP's data at once and the binding only
+    at sync_program (or rebuild), then exactly (bitwise) as written; a write that cannot be
+    deferred (another pattern) goes to the binding at once and supersedes the deferred one."""
+    prog, x, h = _random_qp(4)
+    lin, A = h["lin"], h["A"].copy()
+    A.sort_indices()
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True}))
+    ws.solve()
+    old = lin.evaluator().GetDenseA().copy()
+    rng = np.random.default_rng(9)
+    for k in range(2):
+        A.data = rng.standard_normal(A.nnz)
+        r = A @ h["x_feas"]
+        lo, hi = r - 0.1 - k, r + 0.2
+        ws.update_linear_constraint(lin, A, lo, hi)
+        np.testing.assert_array_equal(lin.evaluator().GetDenseA(), old)        # not written yet
+        res = ws.solve()
+        ws.sync_program()
+        np.testing.assert_array_equal(lin.evaluator().GetDenseA(), A.toarray())
+        np.testing.assert_array_equal(lin.evaluator().lower_bound(), lo)
+        np.testing.assert_array_equal(lin.evaluator().upper_bound(), hi)
+        np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+        old = A.toarray()
+    A.data = rng.standard_normal(A.nnz)
+    lo, hi = A @ h["x_feas"] - 0.1, A @ h["x_feas"] + 0.1
+    ws.update_linear_constraint(lin, A, lo, hi)
+    ws.rebuild()                                               # syncs before reading the program
+    np.testing.assert_array_equal(lin.evaluator().GetDenseA(), A.toarray())
+    np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)
+    A.data = rng.standard_normal(A.nnz)
+    ws.update_linear_constraint(lin, A, lo, hi)                # deferred ...
+    dense = A.toarray()
+    dense[dense == 0] = 0.25                                   # ... then another pattern: written now
+    ws.update_linear_constraint(lin, scipy.sparse.csc_matrix(dense), lo - 5, hi + 5)
+    ws.sync_program()
+    np.testing.assert_array_equal(lin.evaluator().GetDenseA(), dense)
+    with pytest.raises(DimensionError, match="pattern"):
+        ws.solve()
+
+
 def test_shared_entries_are_read_instead_of_written():
     prog, x, h = _random_qp(3, m_eq=0)
     ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))

@@ -160,6 +160,7 @@ def test_per_step_update_equals_the_directly_built_qp(state):
     sol = mpc.solve(x, u_c, ref, dock=dock)
     hess, grad, rows, rhs = _reference_qp(mpc, x, u_c, ref, dock)
     Mm = mpc.M * 4
+    _ = mpc.prog                               # the program, its deferred constraint write synchronized
     Q, b = mpc._cost.evaluator().Q(), mpc._cost.evaluator().b()
     np.testing.assert_allclose(Q[:Mm, :Mm], hess, rtol=0, atol=1e-12 * np.abs(hess).max())
     np.testing.assert_allclose(b[:Mm], grad, rtol=0, atol=1e-12 * np.abs(grad).max())

@@ -70,6 +70,12 @@ class OsqpSettings:
         changes only through the workspace's update methods (``update_quadratic_cost``,
         ``update_linear_constraint``, ``set_bounds``), which update the program's binding and the
         workspace's data together -- for a caller that changes the program only through them.
+    defer_program_writes : bool
+        With ``reread = False``: :meth:`OsqpWorkspace.update_linear_constraint` writes the
+        workspace's data at once but the binding (pybind's conversion of the sparse matrix and
+        Drake's copy, the largest part of the update) only at :meth:`OsqpWorkspace.sync_program`,
+        which :meth:`OsqpWorkspace.rebuild` calls first; the program then holds exactly what
+        OSQP was given. A change made to such a binding directly in between is overwritten.
     """
 
     eps_abs: float = 1e-3
@@ -90,6 +96,7 @@ class OsqpSettings:
     polish_retries: int = 0
     retry_factor: float = 0.1
     reread: bool = True
+    defer_program_writes: bool = False
 
     def __post_init__(self):
         for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):

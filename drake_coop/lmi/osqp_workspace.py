@@ -113,6 +113,7 @@ class OsqpWorkspace:
         self.variable_scale = s
         self.n_setups = 0
         self._x = self._y = None
+        self._pending = set()                   # linear constraints whose binding awaits sync_program
         self.rebuild()
 
     def rebuild(self) -> float:
@@ -120,6 +121,7 @@ class OsqpWorkspace:
 
         The last solution stays the warm start when the sizes still fit."""
         t0 = time.perf_counter()
+        self.sync_program()
         self._qp = qp = QpData(self.prog, self.settings.hessian_pattern)
         if qp.n != self.variable_scale.size:
             raise DimensionError(f"OsqpWorkspace: the program has {qp.n} variables now, variable_scale "
@@ -139,6 +141,13 @@ class OsqpWorkspace:
         if self._y is not None and self._y.size != qp.m:
             self._y = None
         return time.perf_counter() - t0
+
+    def sync_program(self) -> None:
+        """Write the deferred updates (``settings.defer_program_writes``) into the program's
+        bindings: afterwards they hold exactly the data OSQP was given."""
+        for k in sorted(self._pending):
+            self._qp.constraint_evaluator(k).UpdateCoefficients(*self._qp.linear_constraint_values(self._data, k))
+        self._pending.clear()
 
     def reset_warm_start(self) -> None:
         """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
@@ -220,6 +229,7 @@ class OsqpWorkspace:
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's
         patterns."""
+        self.sync_program()
         try:
             values = self._qp.read()
             if self.settings.hessian_pattern == "nonzero" and self._qp.hessian_outside_pattern():
@@ -266,7 +276,18 @@ class OsqpWorkspace:
     def update_linear_constraint(self, binding, A, lb, ub) -> None:
         """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
         rows of ``A``, ``l`` and ``u`` with it. A scipy CSC ``A`` on the pattern the workspace read
-        is written directly; anything else is read from the program at the next solve."""
+        is written directly (the binding deferred to :meth:`sync_program` under
+        ``settings.defer_program_writes``); anything else is read from the program at the next
+        solve."""
+        st = self.settings
+        where = self._qp.locate(binding)
+        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
+                and where[0] == "cons" and self._qp.write_linear_constraint(self._data, where[1], A, lb, ub)):
+            self._dirty.update(("A", "lu"))
+            self._pending.add(where[1])                 # the binding at sync_program
+            return
+        if where is not None and where[0] == "cons":
+            self._pending.discard(where[1])             # superseded by this write
         binding.evaluator().UpdateCoefficients(A, lb, ub)
         self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
 

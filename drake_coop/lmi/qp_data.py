@@ -157,6 +157,10 @@ class QpData:
         constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
         return self._where.get(id(binding.evaluator()))
 
+    def constraint_evaluator(self, k: int):
+        """The evaluator of linear constraint ``k`` (in the order read)."""
+        return self._cons_e[k]
+
     def write_quadratic_cost(self, values: QpValues, k: int, Q, b) -> bool:
         """Write quadratic cost ``k``'s new ``Q`` and ``b`` into ``values`` (in place); False (nothing
         written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
@@ -187,6 +191,17 @@ class QpData:
         r0, r1 = self._row0[k], self._row0[k + 1]
         values.l[r0:r1], values.u[r0:r1] = lb, ub
         return True
+
+    def linear_constraint_values(self, values: QpValues, k: int) -> tuple:
+        """``(A, lb, ub)`` of linear constraint ``k`` as ``values`` hold them (``A`` a CSC matrix on
+        the stored pattern read at set-up): the inverse of :meth:`write_linear_constraint`."""
+        import scipy.sparse
+
+        shape, indptr, indices = self._a_key[k]
+        r0, r1 = self._row0[k], self._row0[k + 1]
+        A = scipy.sparse.csc_matrix((values.A[self._a_dest[k]], np.frombuffer(indices, np.int32).copy(),
+                                     np.frombuffer(indptr, np.int32).copy()), shape=shape)
+        return A, values.l[r0:r1].copy(), values.u[r0:r1].copy()
 
     def write_bounds(self, values: QpValues, k: int, lb, ub) -> bool:
         """Write bounding box ``k``'s new bounds into ``values``; False when another box bounds one of

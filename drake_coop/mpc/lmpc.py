@@ -47,15 +47,8 @@ entries when no docking point is given (the NMPC-tracking steps of the long-rang
 are zero then, and their stored zeros were a third of what OSQP factorizes and multiplies); the
 eight rows of step 1 without any ``z`` entry (tilt and position do not depend on ``Delta u_0``
 after one Euler step) are bounds on their slack instead of rows;
-``X`` of the solution is computed when read. Measured on the recorded proximity-docking states
-(same process, interleaved, machine loaded by two other jobs): step median 2.0 ms against 2.6 ms
-before (Python outside the solver 0.31 against 0.72 ms; Drake + OSQP ~1.6 ms, of which OSQP's
-setup, redone by Drake on every Solve, 0.44 ms). With the persistent workspace
-(``benchmarks/docking.py --parts paths``: the 148 + 195 recorded LMPC calls of both docking runs
-replayed three times through both paths, interleaved, on a 2-core machine at load 9-12): OSQP
-iterations median 10 / 5 instead of 75 / 90, thread CPU time per step 0.55-0.69 of the Drake
-path's, the applied inputs within 1.1e-3 of the Drake path's and as close to Clarabel's solution
-(at most 1.7e-3).
+``X`` of the solution is computed when read. Figures of both paths on the recorded docking
+steps: ``benchmarks/docking.py --parts paths`` and the README's docking rows.
 """
 
 from __future__ import annotations
@@ -173,7 +166,7 @@ class LinearMpc:
         self._box = prog.AddBoundingBoxConstraint(self._lb, self._ub, self._vars)
         self._lin_lb = np.full(self._keep.size, -np.inf)
         self._lin = prog.AddLinearConstraint(self._A_csc, self._lin_lb, np.zeros(self._keep.size), self._vars)
-        self.prog = prog
+        self._prog = prog
         self._cost_e, self._lin_e, self._box_e = (b.evaluator() for b in (self._cost, self._lin, self._box))
         self._workspace, self._ws_dock = None, True         # the workspace's pattern: with dock rows
         if o.solver == "osqp" and o.qp_backend == "workspace":
@@ -188,6 +181,14 @@ class LinearMpc:
         self._zmin, self._zmax = self._u_min / self._dm, self._u_max / self._dm
         self._U_prev = None
         self.n_builds = 1
+
+    @property
+    def prog(self):
+        """The QP as a MathematicalProgram; its bindings hold the last step's data (the
+        workspace's deferred constraint writes are synchronized on this access)."""
+        if self._workspace is not None:
+            self._workspace.sync_program()
+        return self._prog
 
     def _setup_step_data(self, W, Qx):
         """What the per-step update needs and does not depend on the state: the weights folded
@@ -331,6 +332,8 @@ class LinearMpc:
         b = b.ravel()
         c_values.take(take, out=A_csc.data, mode="clip")
         if ws is None or self._ws_dock != (dock is not None):
+            if ws is not None:
+                ws.sync_program()                           # deferred writes first, then this one
             self._lin_e.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
             if ws is not None:
                 ws.rebuild()                                # on the other pattern (explicitly)
@@ -376,12 +379,12 @@ class LinearMpc:
         """``(success, [z; s], iterations, scaled cost)`` from the workspace or Drake's solver."""
         if self._workspace is not None:
             if not warm_start:                              # from zero, primal and dual
-                guess = np.zeros(self.prog.num_vars())
+                guess = np.zeros(self._prog.num_vars())
                 r = self._workspace.solve(x0=guess, y0=np.zeros(self._workspace.num_rows))
             else:
                 r = self._workspace.solve(x0=guess)
             return r.success, r.x, r.iterations, r.objective
-        result = self._solver.Solve(self.prog, guess, self._solver_options)
+        result = self._solver.Solve(self._prog, guess, self._solver_options)
         iters = 0
         if self.options.solver == "osqp":
             try:

@@ -3,8 +3,8 @@
 Examples
 --------
 >>> s = osqp_settings(1e-3)
->>> s.polishing, s.check_termination, s.polish_retries, s.scaling, s.reread
-(True, 4, 2, 0, False)
+>>> s.polishing, s.check_termination, s.polish_retries, s.scaling, s.reread, s.defer_program_writes
+(True, 4, 2, 0, False, True)
 """
 
 from __future__ import annotations
@@ -77,10 +77,13 @@ def osqp_settings(eps: float = 1e-3):
       scaling) and as close to Clarabel's (at most 1.7e-3);
 
     and ``reread = False``: the LMPC changes its program only through the workspace's update
-    methods, so the workspace does not re-read every binding on each solve.
+    methods, so the workspace does not re-read every binding on each solve; with
+    ``defer_program_writes`` the constraint binding is written when the program is read
+    (``LinearMpc.prog``) instead of every step (pybind's conversion of the 202 x 58 sparse matrix
+    and Drake's copy and finiteness check: ~20-40 us of the step).
     """
     from drake_coop.lmi.osqp_workspace import OsqpSettings
 
     return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=4,
                         polishing=True, polish_refine_iter=0, scaling=0, polish_retries=2,
-                        reread=False)
+                        reread=False, defer_program_writes=True)
