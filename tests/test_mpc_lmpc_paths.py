@@ -66,3 +66,36 @@ def test_cold_workspace_solve_matches_clarabel_on_a_step():
     b = LinearMpc(P, LmpcOptions(solver="clarabel")).solve(x, u_c, ref, dock=dock, warm_start=False)
     np.testing.assert_allclose(a.u, b.u, atol=2e-3)
     assert a.cost == pytest.approx(b.cost, rel=1e-3)
+
+
+def test_warm_start_carries_the_last_slacks():
+    """The warm start's slacks are the last solution's (not zero): with the approach constraint's
+    slack active (a start behind and above the deck, moving fast), every warm step needs fewer
+    OSQP iterations than with the slacks started at zero, and applies the same inputs; reset()
+    forgets them."""
+    def run(zero_slacks):
+        mpc = LinearMpc(P, LmpcOptions())
+        x = np.zeros(12)
+        x[0], x[2], x[3] = -1.5, -1.0, 2.5
+        rover, u, out = np.array([0.0, 0.0, 0.0, 0.5, 0.0]), P.hover_input(), []
+        for _ in range(8):
+            ref = target_horizon(rover, -0.2, 0.04, 14)
+            if zero_slacks:
+                mpc._guess[mpc.M * 4:] = 0.0
+            s = mpc.solve(x, u, ref, dock=target_horizon(rover, -0.23, 0.04, 14)[:, :3])
+            u = s.u
+            out.append(s)
+            for _ in range(10):
+                x = x + 0.004 * quadrotor_dynamics(x, u, P)
+            rover = rover + 0.04 * np.array([0.5, 0.0, 0.0, 0.0, 0.0])
+        return mpc, out
+    mpc, carried = run(False)
+    _, zeroed = run(True)
+    assert all(s.success for s in carried + zeroed)
+    assert min(s.slack.max() for s in carried) > 0.05                   # the slack is active throughout
+    np.testing.assert_array_equal(mpc._guess[mpc.M * 4:], carried[-1].slack)
+    it_c, it_z = (np.array([s.iterations for s in v[1:]]) for v in (carried, zeroed))
+    assert np.all(it_c < it_z) and np.median(it_c) < 0.7 * np.median(it_z)
+    np.testing.assert_allclose([s.u for s in carried], [s.u for s in zeroed], atol=1e-3)
+    mpc.reset()
+    assert not mpc._guess.any()

@@ -27,7 +27,7 @@ hover; exact). The MathematicalProgram is built in ``__init__``, with two quadra
 over ``[z; s]``; :meth:`LinearMpc.solve` only updates their coefficients and bounds in place and
 re-solves it. By default (``qp_backend="workspace"``) through an
 :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up once, warm-started from the
-shifted previous plan and the previous dual solution, rebuilt explicitly when the docking point
+shifted previous plan, the last slacks and the previous dual solution, rebuilt explicitly when the docking point
 appears or disappears (the constraint pattern changes); the step's cost, constraint and bounds
 go through the workspace's update methods, which update the program's bindings and OSQP's data
 together (no re-reading of the program per step); with ``qp_backend="drake"`` through Drake's
@@ -47,12 +47,12 @@ entries when no docking point is given (the NMPC-tracking steps of the long-rang
 are zero then, and their stored zeros were a third of what OSQP factorizes and multiplies); the
 eight rows of step 1 without any ``z`` entry (tilt and position do not depend on ``Delta u_0``
 after one Euler step) are bounds on their slack instead of rows;
-``X`` of the solution is computed when read. Figures of both paths on the recorded docking
-steps: ``benchmarks/docking.py --parts paths`` and the README's docking rows.
+``X`` of the solution is computed when read (figures: ``benchmarks/docking.py``, the README).
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -154,7 +154,7 @@ class LinearMpc:
         # rho (s + s^T s) in their own binding, so that the Hessian's pattern is exact
         self._Qc = np.eye(Mm)
         self._Q_diag = self._Qc.reshape(-1)[::Mm + 1]
-        self._guess = np.zeros(Mm + 2)                      # the shifted plan [z; s], s = 0
+        self._guess = np.zeros(Mm + 2)                      # [z; s]: the shifted plan, the last slacks
         self._guess_z = self._guess[:Mm].reshape(M, m)
         self._A_d = np.zeros((n, n))
         self._A_diag = self._A_d.reshape(-1)[::n + 1]
@@ -355,7 +355,7 @@ class LinearMpc:
             self._box_e.set_bounds(lb, ub)
         guess = None
         if warm_start and self._U_prev is not None:
-            guess, g = self._guess, self._guess_z               # its slack entries stay 0
+            guess, g = self._guess, self._guess_z               # its slacks: the last solution's
             np.divide(self._U_prev[1:], self._dm, out=g[:M - 1])
             g[:M - 1] -= uz
             g[M - 1] = g[M - 2]
@@ -364,7 +364,7 @@ class LinearMpc:
         solve_ms = 1e3 * (time.perf_counter() - t1)
         if ok:
             dU = (self._D * sol[:Mm]).reshape(M, m)
-            s = sol[Mm:]
+            s = self._guess[Mm:] = sol[Mm:]                 # the next warm start's slacks
             U = np.minimum(np.maximum(u_c + dU, self._u_min), self._u_max)
         else:                                               # keep the previous plan, shifted
             U = (np.vstack([self._U_prev[1:], self._U_prev[-1:]]) if self._U_prev is not None
@@ -387,14 +387,12 @@ class LinearMpc:
         result = self._solver.Solve(self._prog, guess, self._solver_options)
         iters = 0
         if self.options.solver == "osqp":
-            try:
+            with contextlib.suppress(RuntimeError, AttributeError):
                 iters = int(result.get_solver_details().iter)
-            except (RuntimeError, AttributeError):
-                iters = 0
         return bool(result.is_success()), result.GetSolution(), iters, float(result.get_optimal_cost())
 
     def reset(self) -> None:
-        """Forget the warm start (the previous plan, and the workspace's primal and dual)."""
-        self._U_prev = None
+        """Forget the warm start (the previous plan and slacks, and the workspace's primal and dual)."""
+        self._U_prev, self._guess[:] = None, 0.0
         if self._workspace is not None:
             self._workspace.reset_warm_start()
