@@ -324,6 +324,22 @@ def test_deferred_constraint_writes_reach_the_program_at_sync():
         ws.solve()
 
 
+def test_structure_check_off_counts_only_variables():
+    """check_structure=False: a binding added after set-up is not seen until rebuild() (the caller
+    promised to rebuild), a new variable still is (refused, or rebuilt under "rebuild")."""
+    prog, x, h = _random_qp(6)
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "check_structure": False}))
+    before = ws.solve().x
+    prog.AddLinearCost(5.0 * np.ones(12), x)
+    np.testing.assert_allclose(ws.solve().x, before, atol=1e-9)            # not seen
+    assert np.abs(_drake(prog).GetSolution() - before).max() > 1e-2
+    ws.rebuild()
+    np.testing.assert_allclose(ws.solve().x, _drake(prog).GetSolution(), atol=1e-6)
+    prog.NewContinuousVariables(1, "y")
+    with pytest.raises(DimensionError, match="rebuild"):
+        ws.solve()
+
+
 def test_shared_entries_are_read_instead_of_written():
     prog, x, h = _random_qp(3, m_eq=0)
     ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))

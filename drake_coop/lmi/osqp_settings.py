@@ -76,6 +76,10 @@ class OsqpSettings:
         Drake's copy, the largest part of the update) only at :meth:`OsqpWorkspace.sync_program`,
         which :meth:`OsqpWorkspace.rebuild` calls first; the program then holds exactly what
         OSQP was given. A change made to such a binding directly in between is overwritten.
+    check_structure : bool
+        On every solve, compare the program's numbers of variables, costs and constraints with
+        the set-up's (pybind copies every binding to count them: ~10 us); False: the number of
+        variables only, for a caller that rebuilds explicitly whenever it adds a binding.
     """
 
     eps_abs: float = 1e-3
@@ -97,6 +101,7 @@ class OsqpSettings:
     retry_factor: float = 0.1
     reread: bool = True
     defer_program_writes: bool = False
+    check_structure: bool = True
 
     def __post_init__(self):
         for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):

@@ -176,7 +176,8 @@ class OsqpWorkspace:
         """
         t0 = time.perf_counter()
         rebuilt, setup_s, self._osqp_update_s = False, 0.0, 0.0
-        if QpData.structure_counts(self.prog) != self._qp.counts:
+        if (QpData.structure_counts(self.prog) != self._qp.counts if self.settings.check_structure
+                else self.prog.num_vars() != self._qp.n):
             if self.settings.on_pattern_change == "raise":
                 raise DimensionError("OsqpWorkspace: costs, constraints or variables were added to the program "
                                      "after the workspace was built; call rebuild()")

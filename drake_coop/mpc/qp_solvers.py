@@ -80,10 +80,12 @@ def osqp_settings(eps: float = 1e-3):
     methods, so the workspace does not re-read every binding on each solve; with
     ``defer_program_writes`` the constraint binding is written when the program is read
     (``LinearMpc.prog``) instead of every step (pybind's conversion of the 202 x 58 sparse matrix
-    and Drake's copy and finiteness check: ~20-40 us of the step).
+    and Drake's copy and finiteness check: ~20-40 us of the step); ``check_structure = False``:
+    the LMPC adds no binding after its construction and rebuilds the workspace itself when the
+    constraint pattern changes (2-3 % of the step: the count copies every binding).
     """
     from drake_coop.lmi.osqp_workspace import OsqpSettings
 
     return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=4,
                         polishing=True, polish_refine_iter=0, scaling=0, polish_retries=2,
-                        reread=False, defer_program_writes=True)
+                        reread=False, defer_program_writes=True, check_structure=False)
