@@ -8,7 +8,9 @@ compiled solver, called through :class:`~drake_coop.lmi.osqp_native.NativeOsqp`)
 every :meth:`OsqpWorkspace.solve` re-reads the bindings' evaluators (after ``UpdateCoefficients``,
 ``UpdateLowerBound``, ``set_bounds`` ...), passes OSQP only what changed (``q``, ``l``, ``u``, the
 values of ``P`` and ``A`` on their fixed sparsity pattern), and warm-starts primal *and* dual
-from the previous solution. The program stays the model: the workspace never changes it.
+from the previous solution. The program stays the model: the workspace changes it only in its
+update methods, which write the binding and OSQP's data together (a constraint's binding at
+:meth:`OsqpWorkspace.sync_program` under ``OsqpSettings.defer_program_writes``).
 
 The data OSQP receives is the program's QP ``min 0.5 x^T P x + q^T x  s.t.  l <= A x <= u`` with
 ``P`` the sum of the quadratic costs' Hessians (upper triangle), ``A`` the linear constraints (in
