@@ -26,8 +26,8 @@ from drake_coop.linear.interconnect import merge_groups
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
-from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, cooperative_system, frozen_points,
-                                              lumped_uncertainty, per_agent_uncertainty)
+from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, content_key, cooperative_system,
+                                              frozen_points, lumped_uncertainty, per_agent_uncertainty)
 from drake_coop.synthesis.coop_results import DistributedSynthesis
 from drake_coop.synthesis.mixed import FAST
 from drake_coop.linear.balance import balance_states, balanced
@@ -71,17 +71,26 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     ``unc``: one Uncertainty for all agents, or one per agent; ``groups`` and ``n_spatial`` (the
     size of each agent's spatial signal) as the distributed synthesis had them. Returns ``(certificate,
     per_agent_certificates)``; the certificate is None if some agent is not certified at
-    ``gamma``. ``certificate.verify()`` re-checks the lumped LMI independently.
+    ``gamma``. ``certificate.verify()`` re-checks the lumped LMI independently. Agents whose closed loops
+    and uncertainty are the same numbers (:func:`~drake_coop.synthesis.coop_plants.content_key`) share one
+    per-agent LMI and its certificate.
     """
     uncs = per_agent_uncertainty(unc, len(closed_loops))
-    certs = []
+    certs, solved = [], {}
     for H, u in zip(closed_loops, uncs):
-        # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
-        # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
-        # ~100 s per refused level on row 4 (SCS "solved inaccurate")
-        _, w = scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST, x_psd=storage_psd(H, u),
-                             unit_rows=n_spatial)
-        c = w[0] if w is not None else None
+        # identical agents (the same closed loop to 12 digits, the same uncertainty) have the same LMI: it is
+        # solved once and its certificate used for each of them (the assembled certificate below is checked
+        # on the lumped LMI of the actual loops). Table 2.4 row 13, N = 20 with two distinct agents: 40 LMIs
+        # per level otherwise, 76 s of the row's 87 s
+        key = content_key([H], u)
+        if key not in solved:
+            # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
+            # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
+            # ~100 s per refused level on row 4 (SCS "solved inaccurate")
+            _, w = scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST, x_psd=storage_psd(H, u),
+                                 unit_rows=n_spatial)
+            solved[key] = w[0] if w is not None else None
+        c = solved[key]
         if c is None:
             return None, certs
         certs.append(c)

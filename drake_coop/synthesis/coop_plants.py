@@ -28,7 +28,7 @@ from drake_coop.network.cooperative import CooperativeSystem
 
 __all__ = ["CooperativeGroups", "check_agents", "cooperative_system", "g_group", "g_hat", "spatial_plant", "at_level",
            "frozen_points", "agent_grid", "on_grid", "grid_plants", "per_agent_uncertainty", "lumped_uncertainty",
-           "filter_states"]
+           "filter_states", "content_key"]
 
 #: the merged groups of G-bar^i: performance and spatial input, performance and (magnified) spatial output
 P_GROUP, Q_GROUP = "p", "q"
@@ -208,3 +208,26 @@ def grid_plants(agents, build) -> object:
     for LTI agents)."""
     params, points = agent_grid(agents)
     return _grid_of([build(on_grid(agents, pt)) for pt in points], params, points)
+
+
+def content_key(systems, uncertainty: Uncertainty | None = None, digits: int = 12) -> bytes:
+    """A key that two problems share when they are the same numbers: the StateSpace models ``systems``
+    (their group structure and their matrices, rounded to ``digits`` decimals) and, optionally, the
+    ``uncertainty`` on their channel (its atoms at that channel's size: names, filters, quadratic forms,
+    indices and flags -- everything the IQC LMI is built from). Identical agents of a team built one by
+    one, or the same agent in two teams, get one key; the key is for caches in memory (``repr`` bytes)."""
+    systems = list(systems)
+    parts = []
+    for S in systems:
+        parts.append(repr((S.A.shape, S.B.shape, sorted(S.inputs.items()), sorted(S.outputs.items()))).encode())
+        parts.append(np.round(np.concatenate([np.ravel(M) for M in (S.A, S.B, S.C, S.D)]), digits).tobytes())
+    if uncertainty is not None and systems:
+        S = systems[0]
+        n_v, n_d = S.output_size(uncertainty.v_group), S.input_size(uncertainty.d_group)
+        for at in uncertainty.atoms(n_v, n_d):
+            src = at.source
+            parts.append(repr((at.name, type(src).__name__, at.requires_positive, bool(src.semidefinite_blocks),
+                               bool(src.hard), np.asarray(at.v_index).tolist(), np.asarray(at.d_index).tolist())).encode())
+            parts.append(content_key([at.psi], digits=digits))
+            parts.append(np.round(np.asarray(at.P), digits).tobytes())
+    return b"|".join(parts)

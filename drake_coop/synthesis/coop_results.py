@@ -152,11 +152,13 @@ class DistributedSynthesis:
         ``build_s``, ``wall_s`` (the executor) and ``total_s``.
     solved_agents : int
         Syntheses run (fewer than the agents when ``dedupe`` found identical ones).
+    reused_agents : int
+        Agent problems taken from the ``solved`` results of an earlier call (not run here).
     dedupe : bool
     executor : str
         The executor kind (:mod:`drake_coop.parallel`).
     per_agent_wall_s : list of float
-        Wall time of each solved job.
+        Wall time of each job (a reused one: where it was solved).
     """
 
     kappa: float
@@ -174,6 +176,7 @@ class DistributedSynthesis:
     dedupe: bool = False
     executor: str = "inline"
     per_agent_wall_s: list = field(default_factory=list)
+    reused_agents: int = 0
 
     method = "distributed"
 

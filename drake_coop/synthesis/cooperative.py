@@ -54,8 +54,7 @@ from drake_coop.lmi import SolveOptions
 from drake_coop.network.cooperative import CooperativeSystem
 from drake_coop.parallel import as_executor
 from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, agent_grid, at_level, check_agents,
-                                              filter_states,
-                                              frozen_points, g_hat, grid_plants, lumped_uncertainty, on_grid,
+                                              content_key, filter_states, frozen_points, g_hat, grid_plants, lumped_uncertainty, on_grid,
                                               per_agent_uncertainty, spatial_plant)
 from drake_coop.synthesis.coop_results import AgentSynthesis, DistributedSynthesis, LumpedSynthesis, SynthesisTiming
 from drake_coop.synthesis.mixed import FAST, mixed_analysis
@@ -237,7 +236,8 @@ def _agent_job(job: _AgentJob) -> AgentSynthesis:
 
 def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: CooperativeLoop = CooperativeLoop(),
                           groups: CooperativeGroups = CooperativeGroups(), executor=None,
-                          options: SolveOptions | None = None, dedupe: bool = False) -> DistributedSynthesis:
+                          options: SolveOptions | None = None, dedupe: bool = False,
+                          solved: dict | None = None) -> DistributedSynthesis:
     """Table 2.2: one synthesis per agent on G-bar^i (kappa of (2.32) on z), through ``executor``.
 
     Parameters
@@ -250,6 +250,12 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
     dedupe : bool
         Solve identical agent problems (same plant matrices at every grid point, same uncertainty
         object) once, and say so in the result (``solved_agents``).
+    solved : dict, optional
+        Agent results kept across calls, filled here: an agent problem found in it (the same plant at
+        every grid point, uncertainty, loop settings, options and groups: the numbers, by
+        :func:`~drake_coop.synthesis.coop_plants.content_key`) is taken from it, not solved again
+        (``reused_agents`` of the result). A table of teams passes one dict to all of them: Table 2.4's
+        directed cycles have the agents of the directed paths with the same N (same kappa).
 
     Returns
     -------
@@ -270,17 +276,30 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
     build = time.perf_counter() - tb
     ex, owned = as_executor(executor)
     t0 = time.perf_counter()
+    job_keys = [_job_key(job) for job in jobs] if solved is not None else [None] * len(jobs)
+    todo = [k for k, key in enumerate(job_keys) if solved is None or key not in solved]
     try:
-        outs = ex.map(_agent_job, jobs)
+        fresh = ex.map(_agent_job, [jobs[k] for k in todo]) if todo else []
     finally:
         if owned:
             ex.close()
     wall = time.perf_counter() - t0
+    if solved is not None:
+        solved.update({job_keys[k]: out for k, out in zip(todo, fresh)})
+        outs = [solved[key] for key in job_keys]
+    else:
+        outs = list(fresh)
     per = [outs[k] for k in index]
     ref = frozen_points(plants[0])[0]
     return DistributedSynthesis(kappa=kap, gamma_nom=max(a.gamma_nom for a in per),
                                 gamma_rob=max(a.gamma_rob for a in per), agents=per, plants=plants,
                                 uncertainty=uncs, adjacency=A, groups=groups, n_spatial=n_z, x_size=ref.n_states + filter_states(ref, uncs[0]),
                                 timing=SynthesisTiming(build_s=build, wall_s=wall, total_s=build + wall),
-                                solved_agents=len(jobs), dedupe=bool(dedupe), executor=ex.kind,
-                                per_agent_wall_s=[o.timing.wall_s for o in outs])
+                                solved_agents=len(todo), dedupe=bool(dedupe), executor=ex.kind,
+                                per_agent_wall_s=[o.timing.wall_s for o in outs], reused_agents=len(jobs) - len(todo))
+
+
+def _job_key(job: _AgentJob) -> tuple:
+    """What makes two agent jobs the same problem (:func:`distributed_synthesis`, ``solved``)."""
+    return (content_key(frozen_points(job.plant), job.uncertainty), repr(job.loop), repr(job.options),
+            tuple(job.control), job.n_spatial)

@@ -118,10 +118,13 @@ def _finite(x):
     return float(x) if x is not None and math.isfinite(x) else math.inf
 
 
-def run_row(scenario, row, method: str, Ks, executor=None, stored=None) -> tuple[dict, dict]:
+def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=None) -> tuple[dict, dict]:
     """One (row, method) entry of the table; returns ``(entry, raw result)``. ``stored``: controllers
     of entries already computed (``"row/method"`` -> JSON); the compositional method starts from the
-    distributed entry's K_nom and K_rob when they are there."""
+    distributed entry's K_nom and K_rob when they are there. ``solved``: the distributed agent results
+    of this run so far (in memory, by content: :func:`~drake_coop.synthesis.distributed_synthesis`), so
+    that a row's agent problem solved in an earlier row (the directed cycles' agents are the directed
+    paths' followers with the same N) is not solved again; ``reused_agents`` of the entry counts them."""
     from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
     from drake_coop.synthesis import coop_certificates
     from drake_coop.synthesis.cooperative import distributed_synthesis, lumped_synthesis
@@ -152,7 +155,8 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None) -> tuple
         res = _compositional_row(entry, scenario, agents, A, unc, executor, N, prev)
         entry["time_s"] += t_build_agents
     else:
-        res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe)
+        res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe,
+                                    solved=solved)
         t_check = time.perf_counter()
         small = N <= scenario.lumped_check_max_agents
         checks = {k: coop_certificates.implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
@@ -168,7 +172,8 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None) -> tuple
                      gamma_rob=_finite(checks["K_rob"].gamma), x_size=res.x_size, kappa=res.kappa,
                      agents_max={"gamma_nom": _finite(res.gamma_nom), "gamma_rob": _finite(res.gamma_rob)},
                      build_s=res.timing.build_s + t_build_agents, synthesis_wall_s=res.timing.wall_s,
-                     solved_agents=res.solved_agents, dedupe=res.dedupe, executor=res.executor,
+                     solved_agents=res.solved_agents, reused_agents=res.reused_agents, dedupe=res.dedupe,
+                     executor=res.executor,
                      per_agent=[{"gamma_nom": _finite(a.gamma_nom), "gamma_rob": _finite(a.gamma_rob),
                                  "gamma_rob_loop": _finite(a.gamma_rob_loop), "k_rob_source": a.k_rob_source,
                                  "wall_s": a.timing.wall_s, "n_iterations": len(a.history) + 1}
@@ -294,7 +299,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         ck["single"] = {"controllers": [system_to_dict(K) for K in Ks], "info": single}
         _save_checkpoint(ck_path, ck)
     executor, owned = as_executor(scenario.executor)  # workers: N (deprecated) is executor process:N
-    raws = {}
+    raws, solved = {}, {}  # solved: the distributed agent results of this run, by content (run_row)
     try:
         for row in progress(scenario.rows, "table 2.4 rows"):
             for method in scenario.methods(row):
@@ -303,7 +308,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                     continue
                 say(f"table 2.4: row {row}, {method}")
                 entry, raw = run_row(scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"),
-                                     stored=ck["controllers"])
+                                     stored=ck["controllers"], solved=solved)
                 raws[tag] = raw
                 ck["entries"][tag] = entry
                 ck["controllers"][tag] = _controllers_json(raw)
@@ -330,7 +335,8 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                          "time_s: wall time of the row's synthesis on this machine (2 cores), build_s its model "
                          "building; time_per_iteration_s = time_s / n_iterations (the nominal synthesis counted as "
                          "one; distributed: the agent loop with most iterations) is the dissertation's own measure, "
-                         "'the average of elapsed CPU times for each iteration of the algorithm' (2.4)",
+                         "'the average of elapsed CPU times for each iteration of the algorithm' (2.4); agent "
+                         "problems solved in an earlier row of the run are reused (reused_agents), not timed again",
                          "simulations: Drake runs (drake_coop.systems.nested_flight) of K_nom and K_rob with the "
                          "delays (2.56) on the edges, the plants following mach_trajectory, the leader's unit step "
                          "to every agent; step metrics against r0 = 1 (2 % band)"] + sim_notes}

@@ -1,0 +1,106 @@
+"""Identical agent problems solved once: the content key of agent problems, the assembled certificate
+of identical agents, and agent results reused across teams (distributed synthesis, ``solved``).
+
+The agents are the cheap stand-in of tests/test_nested_cooperative.py (a stable second-order inner
+loop in place of the robustly closed F-16 agent)."""
+
+import logging
+import math
+
+import numpy as np
+import pytest
+
+from drake_coop.linear.statespace import StateSpace
+from drake_coop.plants import f16_cooperative as f16c
+from drake_coop.synthesis import coop_certificates as cc
+from drake_coop.synthesis import cooperative as co
+from drake_coop.synthesis.coop_plants import content_key
+
+logging.getLogger("drake").setLevel(logging.WARNING)
+
+DESIGN = f16c.F16CooperativeDesign()
+LOOP = co.CooperativeLoop(max_iter=2, patience=1, analysis_tol=2e-3)
+
+
+def _inner():
+    return StateSpace([[0.0, 1.0], [-4.0, -2.8]], [[0.0, 0.0], [1.0, 0.0]], [[4.0, 0.0]],
+                      inputs={"ref": 1, "n": 1}, outputs={"alpha": 1}, name="inner loop")
+
+
+def _team(graph):
+    A = f16c.edge_weights(graph, DESIGN.edge_weight)
+    return A, [f16c.cooperative_agent(_inner(), A[i].sum(), DESIGN) for i in range(A.shape[0])]
+
+
+PATH3 = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
+CYCLE3 = [[0, 0, 1], [1, 0, 0], [0, 1, 0]]
+
+
+@pytest.fixture(scope="module")
+def path3():
+    A, agents = _team(PATH3)
+    solved = {}
+    res = co.distributed_synthesis(agents, A, f16c.edge_uncertainty(DESIGN), loop=LOOP, dedupe=True, solved=solved)
+    return A, agents, res, solved
+
+
+def test_content_key_is_the_numbers():
+    G1 = f16c.cooperative_agent(_inner(), 0.25, DESIGN)
+    G2 = f16c.cooperative_agent(_inner(), 0.25, DESIGN)      # built again: the same numbers
+    u1, u2 = f16c.edge_uncertainty(DESIGN), f16c.edge_uncertainty(DESIGN)
+    assert G1 is not G2 and u1 is not u2
+    assert content_key([G1], u1) == content_key([G2], u2)
+    assert content_key([G1], u1) != content_key([f16c.cooperative_agent(_inner(), 0.5, DESIGN)], u1)
+    assert content_key([G1], u1) != content_key([G1.copy(A=G1.A + 1e-6)], u1)
+    # another uncertainty (a longer delay), or the same matrices under other group names: another problem
+    other = f16c.edge_uncertainty(f16c.F16CooperativeDesign(max_delay=0.5))
+    assert content_key([G1], u1) != content_key([G1], other)
+    assert content_key([G1]) != content_key([G1.regroup(inputs={"all": G1.n_inputs})])
+
+
+def test_identical_agents_share_one_assembled_lmi(path3, monkeypatch):
+    """Agents 2 and 3 of the path are the same problem: per level one per-agent LMI each for agents 1
+    and 2, none for 3; the assembled certificate is still checked on the lumped LMI of all three loops."""
+    A, _, res, _ = path3
+    assert res.solved_agents == 2 and res.reused_agents == 0
+    calls = []
+    orig = cc.scaled_margin
+
+    def spy(H, u, perf, gamma, **kw):
+        calls.append(gamma)
+        return orig(H, u, perf, gamma, **kw)
+
+    monkeypatch.setattr(cc, "scaled_margin", spy)
+    chk = cc.implied_bound(res, A, which="K_rob")
+    assert chk.verified and chk.certificates[0].verify()
+    levels = sorted(set(calls))
+    assert chk.gamma == levels[-1]
+    assert all(calls.count(g) <= 2 for g in levels) and calls.count(chk.gamma) == 2
+    cls = [cc.agent_closed_loop(p, K) for p, K in zip(res.plants, res.K_rob)]
+    cert, per_agent = cc.assemble_certificate(cls, A, res.kappa, res.uncertainty, chk.gamma)
+    assert len(per_agent) == 3 and per_agent[2] is per_agent[1] and per_agent[0] is not per_agent[1]
+    assert cert is not None and cert.verify()
+    # it certifies the lumped loop of all three agents, not of two
+    assert cert.ext.n_states == sum(c.ext.n_states for c in per_agent)
+
+
+def test_agents_solved_in_an_earlier_team_are_reused(path3, monkeypatch):
+    """The directed cycle of three has the path's followers as agents (same kappa, one neighbour each):
+    with the path's results at hand nothing is solved, and the results are the path's."""
+    A_p, _, res_p, solved = path3
+    A, agents = _team(CYCLE3)
+    res = co.distributed_synthesis(agents, A, f16c.edge_uncertainty(DESIGN), loop=LOOP, dedupe=True, solved=solved)
+    assert res.kappa == pytest.approx(res_p.kappa)
+    assert res.solved_agents == 0 and res.reused_agents == 1 and len(res.agents) == 3
+    follower = res_p.agents[1]
+    for a in res.agents:
+        assert a.gamma_rob == follower.gamma_rob and a.gamma_nom == follower.gamma_nom
+        assert np.array_equal(a.K_rob.A, follower.K_rob.A)
+    chk = cc.implied_bound(res, A, which="K_rob")
+    assert chk.verified and math.isfinite(chk.gamma)
+    # a changed loop setting is another problem: solved, not reused (its job is not run here)
+    ran = []
+    monkeypatch.setattr(co, "_agent_job", lambda job: ran.append(job) or follower)
+    out = co.distributed_synthesis(agents, A, f16c.edge_uncertainty(DESIGN), dedupe=True, solved=solved,
+                                   loop=co.CooperativeLoop(max_iter=1, patience=1, analysis_tol=2e-3))
+    assert len(ran) == 1 and out.solved_agents == 1 and out.reused_agents == 0
