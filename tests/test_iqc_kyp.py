@@ -215,3 +215,35 @@ def test_frequency_pieces_modal_is_the_solved_response(defective, monkeypatch):
     G = np.vstack([T, np.eye(ext.B.shape[1])])
     k = len(dense) // 2
     assert np.allclose(np.conj(G.T) @ P.M0 @ G, S[0, k], atol=1e-9 * np.abs(S[0, k]).max())
+
+
+def test_repeated_subset_sdp_is_not_solved_again(monkeypatch):
+    """A grid SDP whose data are those of one already solved on the same pieces gives the earlier result
+    without a solve; other data (another margin, other frequencies) are solved. A whole search gives the
+    same level and certificate with the repeats skipped as with every SDP solved."""
+    import drake_coop.iqc.kyp_sdp as ks
+
+    M, unc = plant(1), UNCERTAINTIES["delay"]
+    gamma = 1.2 * robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-3, search="kyp").gamma
+    ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / gamma), gamma)
+    pieces = FrequencyPieces(ext)
+    pts = np.concatenate([[0.0], frequency_grid(ext.A)[1::3], [np.inf]])
+    S = pieces.stack(pts)
+    lam_lo = np.zeros(len(ext.atoms))
+    solves = []
+    orig = ks._solve_subset
+    monkeypatch.setattr(ks, "_solve_subset", lambda *a: solves.append(a[1].size) or orig(*a))
+    first = ks._subset_sdp(pieces, pts, S, lam_lo, None, None, "economical")
+    again = ks._subset_sdp(pieces, pts.copy(), S.copy(), lam_lo, None, None, "economical")
+    assert len(solves) == 1 and again[0] == first[0] and np.array_equal(again[1], first[1]) and again[2] == 0.0
+    again[1][0] += 1.0                     # the caller's copy: the kept result is not changed through it
+    assert np.array_equal(ks._subset_sdp(pieces, pts, S, lam_lo, None, None, "economical")[1], first[1])
+    ks._subset_sdp(pieces, pts, S, lam_lo, None, 0.5 * first[0], "economical")       # another problem
+    ks._subset_sdp(pieces, pts[1:], S[:, 1:], lam_lo, None, None, "economical")      # other frequencies
+    assert solves == [pts.size, pts.size, pts.size - 1]
+    kept = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    n_kept = len(solves)
+    monkeypatch.setattr(ks, "_subset_sdp", lambda pieces, *a: orig(pieces, *a))   # every SDP solved
+    full = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    assert full.gamma == kept.gamma and np.array_equal(full.certificate.lambdas, kept.certificate.lambdas)
+    assert kept.certificate.verify() and n_kept > 3

@@ -4,6 +4,7 @@ active set of frequencies."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import replace
 
@@ -60,6 +61,7 @@ class FrequencyPieces:
         self.gains = {}  # frequency set -> the largest |(jwI - A)^-1 B| there
         self._eig = None  # A's eigendecomposition (:meth:`_modes`), computed on first use
         self.workspaces = {}  # the grid SDPs' shared part, per margin and objective (:func:`grid_sdp`)
+        self.solved = {}  # subset SDPs already solved here, by their data's bytes (:func:`_subset_sdp`)
 
     def _modes(self):
         """``(eigenvalues, W = V^-1 B, C V, V)`` of A's eigendecomposition A = V diag(ev) V^-1, or None
@@ -253,7 +255,25 @@ def _frequency_lmis(prob: LmiProblem, pts, S) -> list:
 
 
 def _subset_sdp(pieces: FrequencyPieces, pts, S, lam_lo, options, t_fixed, objective, cache: dict | None = None):
-    """The SDP of :func:`grid_sdp` on the frequencies ``pts`` (their pieces ``S``)."""
+    """The SDP of :func:`grid_sdp` on the frequencies ``pts`` (their pieces ``S``).
+
+    An SDP whose data are bit for bit those of one already solved on these pieces is not solved again:
+    its result is the earlier one (clarabel is deterministic on one thread, so the numbers are those a
+    second solve would give). The rounds of one analysis repeat such SDPs: each round starts again from
+    the frequencies binding at the last one (Table 2.4 row 1's lumped analyses: 22 of 155 grid SDPs, 12 of
+    them the first SDP of an economical witness' round, the same frequencies and the same margin)."""
+    key = hashlib.sha1(b"".join([np.asarray(pts, float).tobytes(), np.ascontiguousarray(S).tobytes(),
+                                  np.asarray(lam_lo, float).tobytes(),
+                                  repr((t_fixed, objective, options)).encode()])).digest()
+    if key in pieces.solved:
+        t, lam = pieces.solved[key]
+        return t, (None if lam is None else lam.copy()), 0.0
+    out = _solve_subset(pieces, pts, S, lam_lo, options, t_fixed, objective, cache)
+    pieces.solved[key] = (out[0], None if out[1] is None else out[1].copy())
+    return out
+
+
+def _solve_subset(pieces, pts, S, lam_lo, options, t_fixed, objective, cache):
     ws = _shared_part(pieces, lam_lo, t_fixed, objective, pieces.workspaces if cache is None else cache)
     try:
         # without iterative refinement: half of clarabel's time on these SDPs of dense blocks, and their
