@@ -23,9 +23,22 @@ the supply rates travels one agent per iteration, and plain ADMM ended 3e-3 - 6e
 level after 400 iterations on paths of 4 - 6 agents of the scale study. Safeguarded Anderson
 acceleration of that map (:mod:`.anderson`) and residual balancing every 10 iterations (factor 2)
 take both within 1e-3 (6e-5 - 4e-4 on paths of 4 - 10 agents; the note of :class:`AdmmOptions`).
-Not everywhere: on dense strongly connected networks whose level is near their robust-stability
-limit the iterate oscillates with rho (5 % and 20 % above central after 600 iterations on two
-random 5- and 6-agent networks with edge delays); use ``method="central"`` there.
+Near the robust-stability limit the level variable matters. In the ``gamma^2`` form the storage,
+multipliers and supply rates grow with the level, and on dense strongly connected networks with edge
+delays the iterate oscillated with rho (5 % and 20 % above central after 600 iterations on random
+5- and 6-agent networks). ``AdmmOptions(level="inverse")`` divides every local LMI by the level: the
+variable is ``t = 1 / gamma^2`` (maximized), the performance output's term is ``t Z1``, and the
+splits are those of the supply rates over the level, all bounded as the level grows; the same
+networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). Its splits are
+certified after multiplying them by the iterate's level ``1 / t``.
+
+Small residuals do not make a good certificate where the level is steep in the splits: at the
+default tolerances the splits once certified 3.4 against an iterate at 0.87. So when the residuals
+meet their tolerances the current splits are certified and the tolerances are tightened tenfold
+(down to 1e-4 times the given ones); ADMM stops on its residuals when they are met again and the best certified
+level has neither improved by more than ``gap_tol`` since, nor is above the iterate's level by more
+than ``gap_tol``. (Stopping at the first meeting ended 2.3e-3 above central on a 3-agent network
+whose iterate was that much above its optimum.)
 
 An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
 their average over the iterations since the last check (both sum to zero exactly) are certified:
@@ -75,15 +88,19 @@ _PROBLEMS: dict = {}
 _PROBLEMS_MAX = 4096
 
 
-def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int):
+def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int, inverse: bool = False):
     """Agent's local ADMM problem with placeholder targets; returns ``(prob, epigraph constraint,
     weights)``. The targets enter only the epigraph's constant part, which :func:`local_step`
-    rewrites each iteration."""
+    rewrites each iteration. ``inverse``: the level variable is ``1 / gamma^2`` (maximized), the
+    local LMI divided by the level (:func:`~.local.add_local_lmi`, ``z1``)."""
     lmi = agent.lmi
     prob = LmiProblem(f"admm agent {lmi.index}")
     Q = prob.symmetric(lmi.n_supply, "Q")
     g = prob.scalar("g")
-    add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
+    if inverse:
+        add_local_lmi(prob, lmi, Q, 1.0, margin=LOCAL_MARGIN, tag="", z1=g)
+    else:
+        add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
     T, S = clique_of(prob, agent, Q, "S")
     prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
     # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
@@ -96,21 +113,23 @@ def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int):
     r = bmat([[p] for p in parts])
     k = r.shape[0]
     epi = prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
-    prob.minimize(g * (1.0 / N) + t)
+    prob.minimize(g * ((-1.0 if inverse else 1.0) / N) + t)
     return prob, epi, np.concatenate([w, [math.sqrt(0.5 * rho_g)]]), S is not None
 
 
 def local_step(item) -> dict:
     """One agent's ADMM step (module level, for process and dask workers); ``item`` =
-    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options, token)``. The local problem
-    is built once per worker and penalty, and only its targets change between iterations."""
-    agent, tS, tg, (rho, rho_g), N, options, token = item
+    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options, token[, inverse])``. The
+    local problem is built once per worker and penalty, and only its targets change between
+    iterations."""
+    agent, tS, tg, (rho, rho_g), N, options, token = item[:7]
+    inverse = bool(item[7]) if len(item) > 7 else False
     lmi = agent.lmi
-    key = (token, lmi.index, rho, rho_g)
+    key = (token, lmi.index, rho, rho_g, inverse)
     if key not in _PROBLEMS:
         if len(_PROBLEMS) >= _PROBLEMS_MAX:
             _PROBLEMS.clear()
-        _PROBLEMS[key] = _local_problem(agent, rho, rho_g, N)
+        _PROBLEMS[key] = _local_problem(agent, rho, rho_g, N, inverse)
     prob, epi, w, has_S = _PROBLEMS[key]
     target = np.concatenate([np.asarray(tS, float), [float(tg)]])
     # the epigraph's normalized constant G0 = [[0, -(W target)'], [-(W target), I]] (no margin)
@@ -133,6 +152,16 @@ def local_step(item) -> dict:
            "S": np.ravel(res.values["S"]) if has_S else np.zeros(0), "solve_s": res.solve_s,
            "build_s": res.build_s}
     return out
+
+
+#: the residual tolerances are tightened at most down to this factor (then met again at most every
+#: ``check_every`` iterations)
+_TIGHTEST = 1e-4
+
+
+def _level(x: float, inverse: bool) -> float:
+    """gamma^2 of a level variable (``1 / x`` in the inverse form; inf where that is not positive)."""
+    return (1.0 / x if x > 0 else math.inf) if inverse else x
 
 
 def _split(v, cut) -> list:
@@ -181,7 +210,8 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     # current (z, u), the previous ones and the extrapolated ones the local steps read
     zS, uS, zg, ug = np.zeros(cut[-1]), np.zeros(cut[-1]), 1.0, np.zeros(N)
     rho = float(options.rho)
-    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
+    inverse = options.level == "inverse"
+    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else (10.0 if inverse else 1.0) / N
     prev = hat = (zS, uS, zg, ug)
     mom, c_prev = 1.0, math.inf
     w_S = np.concatenate([a.weights for a in agents] + [np.zeros(0)])
@@ -203,11 +233,18 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     Qs = [None] * N
     best, best_it, lower, notes = None, 0, -math.inf, []
     win = (0.0, 0.0, 0.0, 0)
+    tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
+    confirmed, next_meet = math.inf, 1
+
+    def _certify(splits, level):   # the inverse form's splits are those over the level
+        return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
+                                 solve_options, backoff)[0]
+
     try:
         for it in range(1, options.max_iter + 1):
             hzS, huS, hzg, hug = hat
-            items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token)
-                     for c, a in enumerate(agents)]
+            items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token,
+                      inverse) for c, a in enumerate(agents)]
             outs = ex.map(local_step, items)
             bad = [(o["index"], o["status"]) for o in outs if not o["ok"]]
             if bad:
@@ -229,19 +266,32 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             r_g, s_g = float(np.linalg.norm(g_cur - zg_n)), rho_g * math.sqrt(N) * abs(zg_n - hzg)
             rec = {"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
                    "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
-                   "rho": rho, "rho_gamma": rho_g, "gamma2": zg_n, "momentum": mom}
+                   "rho": rho, "rho_gamma": rho_g, "gamma2": _level(zg_n, inverse), "momentum": mom}
             history.append(rec)
             prev, (zS, uS, zg, ug) = (zS, uS, zg, ug), (zS_n, uS_n, zg_n, ug_n)
             dim_S = max(1, zS.size)
-            tol_S = options.eps_abs * math.sqrt(dim_S)
-            ok_S = r_S <= tol_S + options.eps_rel * max(float(np.linalg.norm(S_cur)), float(np.linalg.norm(zS)), 1e-12) \
-                and s_S <= tol_S + options.eps_rel * rho * float(np.linalg.norm(uS))
-            tol_g = options.eps_abs * math.sqrt(N)
-            ok_g = r_g <= tol_g + options.eps_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
-                and s_g <= tol_g + options.eps_rel * rho_g * float(np.linalg.norm(ug))
-            if ok_S and ok_g:
-                converged, stop = True, "residuals"
-                break
+            e_abs, e_rel = options.eps_abs * tight, options.eps_rel * tight
+            tol_S = e_abs * math.sqrt(dim_S)
+            ok_S = r_S <= tol_S + e_rel * max(float(np.linalg.norm(S_cur)), float(np.linalg.norm(zS)), 1e-12) \
+                and s_S <= tol_S + e_rel * rho * float(np.linalg.norm(uS))
+            tol_g = e_abs * math.sqrt(N)
+            ok_g = r_g <= tol_g + e_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
+                and s_g <= tol_g + e_rel * rho_g * float(np.linalg.norm(ug))
+            if ok_S and ok_g and it >= next_meet:
+                # small residuals need not mean a good certificate (near the robust-stability limit the
+                # level is steep in the splits): stop only if these splits certify the iterate's level
+                cert = _certify(zS, zg) if not inverse or zg > 0 else None
+                if cert is not None and (best is None or cert.gamma < best.gamma):
+                    best, best_it = cert, it
+                steady = best is not None and best.gamma >= confirmed * (1 - options.gap_tol)
+                if steady and best.gamma <= math.sqrt(_level(zg, inverse)) * (1 + options.gap_tol):
+                    converged, stop = True, "residuals"
+                    break
+                confirmed = math.inf if best is None else best.gamma
+                tight, next_meet = max(0.1 * tight, _TIGHTEST), it + (options.check_every if tight <= _TIGHTEST else 1)
+                notes.append(f"iteration {it}: the residuals met their tolerances, the splits certified "
+                             f"{'no level' if cert is None else f'{cert.gamma:.6g}'} (the iterate's level "
+                             f"{math.sqrt(_level(zg, inverse)):.6g}); tolerances tightened 10x")
             # window sums since the last check: splits, and the (unscaled) duals y = rho u
             win = (win[0] + zS, win[1] + rho * uS, win[2] + rho_g * ug, win[3] + 1)
             if options.check_every and it % options.check_every == 0:
@@ -249,12 +299,12 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 # window's averages do at least as well as its average iterate (they oscillate)
                 zbar, ySbar, ygbar = win[0] / win[3], win[1] / win[3], win[2] / win[3]
                 win = (0.0, 0.0, 0.0, 0)
-                for cand in (zS, zbar):
-                    cert, _ = certify_localized(datas, agents, _split(cand, cut), st, nominal, ex, solve_options,
-                                                backoff)
+                for cand in ((zS, zbar) if not inverse or zg > 0 else ()):
+                    cert = _certify(cand, zg)
                     if cert is not None and (best is None or cert.gamma < best.gamma):
                         best, best_it = cert, it
-                lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options))
+                lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options,
+                                              inverse=inverse))
                 rec.update(certified=None if best is None else best.gamma, lower=math.sqrt(lower) if lower > 0 else None)
                 if best is not None and lower > 0 and best.gamma <= math.sqrt(lower) * (1 + options.gap_tol):
                     converged, stop = True, "gap"
@@ -289,16 +339,19 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             notes.append(f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals or its "
                          "certified gap met the tolerances; its best supply rates were certified")
         delta = 0.0
-        if best is not None and best_it == it and stop == "gap":   # the last check certified these splits
+        if best is not None and best_it == it and stop in ("gap", "residuals"):   # the last check certified these splits
             cert = best
         else:
-            cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff)
+            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's splits are those over the level
+            cert, note = certify_localized(datas, agents, _split(zS * unit, cut), st, nominal, ex, solve_options,
+                                           backoff)
             if best is not None and (cert is None or best.gamma < cert.gamma):
                 cert = best
                 notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")
             elif cert is None:
                 notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
         if cert is None:
+            Qs = [Q * unit for Q in Qs]
             delta, splits = repair(agents, Qs, st, solve_options)
             Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
             cert, note = certify_fixed(datas, Qf, clique_matrices(agents, Qf, splits), st, nominal, ex, solve_options,

@@ -7,7 +7,10 @@ from dataclasses import dataclass
 
 from drake_coop.errors import DimensionError
 
-__all__ = ["AdmmOptions"]
+__all__ = ["AdmmOptions", "LEVELS"]
+
+#: the level variables of the iteration (:attr:`AdmmOptions.level`)
+LEVELS = ("gamma2", "inverse")
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,16 @@ class AdmmOptions:
         on gamma) of the lower bound, and the best certificate found is kept.
     gap_tol : float
         That relative gap (> 0).
+    level : str
+        The level variable of the iteration: ``"inverse"`` (``1 / gamma^2``, maximized, with every
+        local LMI divided by the level: storage, multipliers and supply rates stay bounded as the
+        level grows toward the robust-stability limit; rho_gamma's default is then ``10 / N``) or
+        ``"gamma2"`` (``gamma^2``, minimized; they grow with the level). Central level against
+        ADMM's certified one on dense random networks with 0.1 s edge delays (edge probability 0.6,
+        a norm bound on every agent), inverse / gamma2: N = 3 at level 13.3 5e-5 in 54 iterations /
+        2.5e-3 at the limit of 600; N = 5 at 18.3 1.9e-4 in 154 / 0.20 at 600; N = 6 at 6.94 2.7e-4
+        in 246 / 5e-2 at 600. On the scale study's paths of 4 and 6 agents 1e-4 / 8e-5 in 134 / 253
+        iterations (gamma2: 6e-5 / 6e-6 in 129 / 495).
     """
 
     rho: float = 1.0
@@ -77,6 +90,7 @@ class AdmmOptions:
     anderson: int = 10
     check_every: int = 10
     gap_tol: float = 2e-4
+    level: str = "inverse"
 
     def __post_init__(self):
         for name in ("rho", "eps_abs", "eps_rel", "mu_balance", "gap_tol"):
@@ -96,6 +110,8 @@ class AdmmOptions:
             raise DimensionError(f"AdmmOptions: restart must be in (0, 1), got {self.restart!r}")
         if not (isinstance(self.anderson, int) and 0 <= self.anderson <= 100):
             raise DimensionError(f"AdmmOptions: anderson must be an integer in [0, 100], got {self.anderson!r}")
+        if self.level not in LEVELS:
+            raise DimensionError(f"AdmmOptions: level must be one of {LEVELS}, got {self.level!r}")
         if self.mu_balance <= 1:
             raise DimensionError(f"AdmmOptions: mu_balance must be > 1, got {self.mu_balance!r}")
         if not (isinstance(self.check_every, int) and self.check_every >= 0):

@@ -253,14 +253,16 @@ def _storage_map(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return T.reshape(k * k, n * n) @ _sym_basis(n)
 
 
-def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str = "", t=None):
+def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str = "", t=None, z1=None):
     """Add an agent's local LMI to ``prob`` (``lmi``: LocalLmi or LocalData): new variables
     ``X{tag}``, ``lambda{tag}`` (one per multiplier atom); ``Q`` and ``g2`` are AffineMatrix
     expressions of ``prob`` (or constants). ``margin``: the LMI holds with ``margin`` times its
     scale (its constant term's largest entry, at least 1) to spare; ``t`` (a scalar variable):
-    instead ``F + t * scale * I <= 0`` (a margin to maximize). The coefficients are assembled in
-    one step from the plant data (row-major vec identities), not by matrix algebra on
-    expressions. Returns ``(X, lambdas, constraint)``."""
+    instead ``F + t * scale * I <= 0`` (a margin to maximize). ``z1`` (a scalar variable): the
+    performance output's term ``Z1`` is weighted by it, ``z1 * Z1`` -- the LMI divided by the level,
+    with ``g2 = 1`` and ``z1 = 1 / gamma^2`` (the *inverse-level* form, whose variables stay bounded
+    as the level grows). The coefficients are assembled in one step from the plant data (row-major
+    vec identities), not by matrix algebra on expressions. Returns ``(X, lambdas, constraint)``."""
     import scipy.sparse as sp
 
     from drake_coop.lmi import AffineMatrix
@@ -274,7 +276,7 @@ def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str
     lam = prob.full(len(lmi.forms), 1, f"lambda{tag}") if lmi.forms else None
     if lam is not None:
         prob.add_linear(lam, ">=", np.asarray(lmi.floors, float).reshape(-1, 1), name=f"lambda{tag} floors")
-    const = lmi.Z1.astype(float).copy()
+    const = lmi.Z1.astype(float).copy() if z1 is None else np.zeros_like(lmi.Z1, dtype=float)
     blocks, cols = [], []
     if n:
         blocks.append(_storage_map(lmi.A, lmi.B))
@@ -303,6 +305,9 @@ def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str
     else:
         const -= float(g2.const[0, 0]) * lmi.Ew
         coef = coef - ew @ _padded(g2.coef, N)
+    if z1 is not None:  # + z1 Z1
+        const += float(z1.const[0, 0]) * lmi.Z1
+        coef = coef + sp.csr_matrix(lmi.Z1.reshape(-1, 1)) @ _padded(z1.coef, N)
     if t is not None:  # + t scale I
         const += lmi.scale * float(t.const[0, 0]) * np.eye(k)
         coef = coef + sp.csr_matrix((lmi.scale * np.eye(k)).reshape(-1, 1)) @ _padded(t.coef, N)
