@@ -12,8 +12,7 @@ from drake_coop.iqc.compositional.admm_bound import level_weights
 from drake_coop.iqc.norm_bound import NormBound
 from drake_coop.lmi import SolveOptions
 from drake_coop.network import CooperativeSystem, EdgeUncertainty
-from drake_coop.plants import chapter4_agent
-from random_networks import random_network
+from drake_coop.plants import chapter4_agent, random_uncertain_network
 
 FAST = SolveOptions(backend="clarabel", fallback=False)
 NB = Uncertainty(("d", "v"), [NormBound()])
@@ -23,7 +22,7 @@ def test_inverse_level_admm_agrees_with_central_near_the_robust_stability_limit(
     """A dense 3-agent network with 0.1 s edge delays at level 13.3: in the gamma^2 form ADMM ended
     2.5e-3 above central after 600 iterations; dividing every local LMI by the level (the default)
     takes it within 1e-3 in a few dozen."""
-    coop = random_network(6, 3).with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
+    coop = random_uncertain_network(3, seed=6).with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
     central = compositional_performance(coop, NB, options=FAST, decomposition="agents")
     assert central.gamma > 10                                   # near the limit: the case of interest
     admm = compositional_performance(coop, NB, method="admm", options=FAST, admm=AdmmOptions(max_iter=200))
@@ -50,7 +49,7 @@ def test_both_level_forms_certify_the_same_family_and_agree_on_a_small_network()
 def test_loose_residual_tolerances_do_not_stop_on_a_poor_certificate():
     """With tolerances 1000x the defaults the residuals are met early, where the splits certify a
     level well above the optimum: ADMM tightens its tolerances instead of stopping there."""
-    coop = random_network(6, 3).with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
+    coop = random_uncertain_network(3, seed=6).with_edge_uncertainty(EdgeUncertainty(max_delay=0.1))
     central = compositional_performance(coop, NB, options=FAST, decomposition="agents")
     admm = compositional_performance(coop, NB, method="admm", options=FAST,
                                      admm=AdmmOptions(eps_abs=1e-2, eps_rel=1e-1, max_iter=200))

@@ -19,11 +19,14 @@ from drake_coop.iqc.norm_bound import NormBound
 from drake_coop.lmi import SolveOptions
 from drake_coop.linear import StateSpace
 from drake_coop.network import CooperativeSystem, EdgeUncertainty, uncertain_lumped
-from drake_coop.plants import chapter4_agent
-from random_networks import random_network as _random_network
+from drake_coop.plants import chapter4_agent, random_uncertain_network
 
 FAST = SolveOptions(backend="clarabel", fallback=False)
 NB = Uncertainty(("d", "v"), [NormBound()])
+
+
+def _random_network(seed, N):
+    return random_uncertain_network(N, seed=seed)
 
 
 def _lumped_gamma(coop, unc):

@@ -152,3 +152,20 @@ def test_chapter4_initial_adjacency():
     assert U[0, 1] == 0.4546 and U[5, 2] == 0.0027
     sys = CooperativeSystem([chapter4_agent() for _ in range(6)], U)
     assert sys.lumped().is_stable()
+
+
+def test_random_uncertain_network_is_seeded_stable_and_checks_its_input():
+    from drake_coop.errors import DimensionError
+    from drake_coop.plants import random_uncertain_network
+
+    a, b = random_uncertain_network(5, seed=3), random_uncertain_network(5, seed=3)
+    assert np.array_equal(a.adjacency, b.adjacency) and a.adjacency.shape == (5, 5)
+    assert all(G.is_stable() for G in a.agents) and np.all(np.diag(a.adjacency) == 0)
+    w = a.adjacency[a.adjacency > 0]
+    assert w.size > 0 and np.all((0.05 <= w) & (w <= 0.3))
+    assert not np.any(random_uncertain_network(4, seed=0, edge_probability=0.0).adjacency)
+    for bad in ({"N": 0}, {"N": 2.5}, {"seed": -1}, {"edge_probability": 1.5}, {"weights": (0.3, 0.1)},
+                {"weights": (float("nan"), 1.0)}, {"weights": 0.2}):
+        kw = {"N": 3, **bad}
+        with pytest.raises(DimensionError):
+            random_uncertain_network(kw.pop("N"), **kw)

@@ -12,6 +12,7 @@ from drake_coop.plants.chapter4 import chapter4_agent, chapter4_initial_adjacenc
 from drake_coop.plants.quadrotor import QuadrotorParams, quadrotor_dynamics, quadrotor_jacobians
 from drake_coop.plants.rover import RoverParams, rover_dynamics, rover_jacobians
 from drake_coop.plants.aslb import AslbParameters, aslb_urdf_path
+from drake_coop.plants.random_networks import random_uncertain_agent, random_uncertain_network
 
 __all__ = [
     "ACTUATOR_BANDWIDTH", "F16_ENVELOPE", "f16_derivatives", "f16_lpv", "f16_short_period",
@@ -21,5 +22,5 @@ __all__ = [
     "CHAPTER3_GAINS", "chapter3_adjacency", "chapter3_agent", "chapter3_agents", "chapter3_system",
     "chapter4_agent", "chapter4_initial_adjacency",
     "QuadrotorParams", "quadrotor_dynamics", "quadrotor_jacobians", "RoverParams", "rover_dynamics",
-    "rover_jacobians", "AslbParameters", "aslb_urdf_path",
+    "rover_jacobians", "AslbParameters", "aslb_urdf_path", "random_uncertain_agent", "random_uncertain_network",
 ]
