@@ -11,6 +11,7 @@ Cases (``--cases``, comma-separated):
   connected networks, near their robust-stability limit with delays;
 * ``path:N`` / ``random:N`` -- the teams of the scale study (``drake-coop nested scale``).
 
+``--scaled``: the scaled set of (2.20) (ADMM's secant search on gamma, the central bisection).
 Rows are written to the JSON file as they finish (atomically).
 
     python benchmarks/admm_agreement.py --out /tmp/admm_agreement.json \\
@@ -52,7 +53,7 @@ def _system(case: str):
     raise SystemExit(f"admm_agreement: unknown case {case!r} (dense:SEED:N[:delay], path:N, random:N)")
 
 
-def run_case(case: str, levels) -> dict:
+def run_case(case: str, levels, scaled: bool = False) -> dict:
     from drake_coop.iqc.compositional import compositional_performance
     from drake_coop.iqc.compositional.admm import AdmmOptions
     from drake_coop.lmi import SolveOptions
@@ -60,12 +61,13 @@ def run_case(case: str, levels) -> dict:
     opts = SolveOptions(backend="clarabel", fallback=False)
     coop, unc = _system(case)
     t0 = time.perf_counter()
-    central = compositional_performance(coop, unc, options=opts, decomposition="agents")
+    central = compositional_performance(coop, unc, options=opts, decomposition="agents", scaled=scaled)
     row = {"case": case, "n_agents": coop.n_agents, "central": central.gamma, "central_s": time.perf_counter() - t0,
            "admm": {}}
     for level in levels:
         t0, c0 = time.perf_counter(), time.process_time()
-        res = compositional_performance(coop, unc, method="admm", options=opts, admm=AdmmOptions(level=level))
+        res = compositional_performance(coop, unc, method="admm", options=opts, admm=AdmmOptions(level=level),
+                                        scaled=scaled)
         row["admm"][level] = {
             "gamma": res.gamma, "verified": res.verified,
             "rel_to_central": (res.gamma - central.gamma) / central.gamma,
@@ -79,17 +81,19 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--cases", default=DEFAULT_CASES)
     p.add_argument("--levels", default="inverse,gamma2")
+    p.add_argument("--scaled", action="store_true", help="the scaled set of (2.20) instead of the fixed set")
     p.add_argument("--out", default="benchmarks/results/admm_agreement.json")
     a = p.parse_args(argv)
     from drake_coop.report.atomic import atomic_write_text
 
     levels = [x.strip() for x in a.levels.split(",") if x.strip()]
     doc = {"benchmark": "admm_agreement", "python": platform.python_version(), "machine": platform.platform(),
-           "cpus": os.cpu_count(), "levels": levels, "rows": []}
+           "cpus": os.cpu_count(), "levels": levels,
+           "notion": "scaled" if a.scaled else "fixed", "rows": []}
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for case in [c.strip() for c in a.cases.split(",") if c.strip()]:
-        row = run_case(case, levels)
+        row = run_case(case, levels, a.scaled)
         doc["rows"].append(row)
         doc["worst_rel"] = {lv: max(r["admm"][lv]["rel_to_central"] for r in doc["rows"]) for lv in levels}
         atomic_write_text(out, json.dumps(doc, indent=1, default=float))

@@ -35,10 +35,11 @@ certified after multiplying them by the iterate's level ``1 / t``.
 Small residuals do not make a good certificate where the level is steep in the splits: at the
 default tolerances the splits once certified 3.4 against an iterate at 0.87. So when the residuals
 meet their tolerances the current splits are certified and the tolerances are tightened tenfold
-(down to 1e-4 times the given ones); ADMM stops on its residuals when they are met again and the best certified
-level has neither improved by more than ``gap_tol`` since, nor is above the iterate's level by more
-than ``gap_tol``. (Stopping at the first meeting ended 2.3e-3 above central on a 3-agent network
-whose iterate was that much above its optimum.)
+(down to 1e-4 times the given ones). ADMM stops on its residuals when they are met again and the
+best certified level has improved by at most ``gap_tol`` since and is at most ``gap_tol`` above the
+iterate's level; or, once they have been met, when the best certified level, at the iterate's, has
+moved by at most ``gap_tol`` over three checks. (Stopping at the first meeting ended 2.3e-3 above
+central on a 3-agent network whose iterate was that much above its optimum.)
 
 An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
 their average over the iterations since the last check (both sum to zero exactly) are certified:
@@ -159,6 +160,10 @@ def local_step(item) -> dict:
 _TIGHTEST = 1e-4
 
 
+#: checks without progress of the best certified level that end a run whose residuals have met their tolerances
+_STALL = 3
+
+
 def _level(x: float, inverse: bool) -> float:
     """gamma^2 of a level variable (``1 / x`` in the inverse form; inf where that is not positive)."""
     return (1.0 / x if x > 0 else math.inf) if inverse else x
@@ -234,7 +239,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     best, best_it, lower, notes = None, 0, -math.inf, []
     win = (0.0, 0.0, 0.0, 0)
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
-    confirmed, next_meet = math.inf, 1
+    confirmed, next_meet, stall = math.inf, 1, 0
 
     def _certify(splits, level):   # the inverse form's splits are those over the level
         return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
@@ -288,6 +293,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                     converged, stop = True, "residuals"
                     break
                 confirmed = math.inf if best is None else best.gamma
+                stall = 0
                 tight, next_meet = max(0.1 * tight, _TIGHTEST), it + (options.check_every if tight <= _TIGHTEST else 1)
                 notes.append(f"iteration {it}: the residuals met their tolerances, the splits certified "
                              f"{'no level' if cert is None else f'{cert.gamma:.6g}'} (the iterate's level "
@@ -299,6 +305,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 # window's averages do at least as well as its average iterate (they oscillate)
                 zbar, ySbar, ygbar = win[0] / win[3], win[1] / win[3], win[2] / win[3]
                 win = (0.0, 0.0, 0.0, 0)
+                before = math.inf if best is None else best.gamma
                 for cand in ((zS, zbar) if not inverse or zg > 0 else ()):
                     cert = _certify(cand, zg)
                     if cert is not None and (best is None or cert.gamma < best.gamma):
@@ -308,6 +315,12 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 rec.update(certified=None if best is None else best.gamma, lower=math.sqrt(lower) if lower > 0 else None)
                 if best is not None and lower > 0 and best.gamma <= math.sqrt(lower) * (1 + options.gap_tol):
                     converged, stop = True, "gap"
+                    break
+                stall = stall + 1 if best is not None and best.gamma >= before * (1 - options.gap_tol) else 0
+                if tight < 1 and stall >= _STALL and best.gamma <= math.sqrt(_level(zg, inverse)) * (1 + options.gap_tol):
+                    converged, stop = True, "residuals"
+                    notes.append(f"iteration {it}: the residuals had met their tolerances, and the best certified "
+                                 f"level, at the iterate's, moved by less than gap_tol over {_STALL} checks")
                     break
             # momentum with restart (Goldstein et al. 2014, Algorithm 8), on z and the dual
             c_k = rho * (float(np.sum((uS - huS) ** 2)) + float(np.sum((zS - hzS) ** 2))) + \

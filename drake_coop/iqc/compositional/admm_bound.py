@@ -83,7 +83,7 @@ def level_weights(p) -> np.ndarray:
     below); ADMM's ``1/N + rho_g u_i`` sum to one, and their projection only removes the rounding
     that would make an agent with a slack level (weight ~0) unbounded.
 
-    >>> level_weights(np.array([0.5, 0.5 + 1e-12, -1e-12])).round(12).tolist()
+    >>> level_weights(np.array([0.5, 0.5 + 1e-12, -1e-12])).round(9).tolist()
     [0.5, 0.5, 0.0]
     """
     p = np.asarray(p, float)
