@@ -37,8 +37,10 @@ default tolerances the splits once certified 3.4 against an iterate at 0.87. So 
 meet their tolerances the current splits are certified and the tolerances are tightened tenfold
 (down to 1e-4 times the given ones). ADMM stops on its residuals when they are met again and the
 best certified level has improved by at most ``gap_tol`` since and is at most ``gap_tol`` above the
-iterate's level; or, once they have been met, when the best certified level, at the iterate's, has
-moved by at most ``gap_tol`` over three checks. (Stopping at the first meeting ended 2.3e-3 above
+iterate's least level since the last check; or, once they have been met, when the best certified
+level, so close to the iterate's, has moved by at most ``gap_tol`` over three checks. (The iterate's
+level oscillates by ~2e-3 near the limit; compared with its current value the rule stopped 1e-3
+above central.) (Stopping at the first meeting ended 2.3e-3 above
 central on a 3-agent network whose iterate was that much above its optimum.)
 
 An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
@@ -239,7 +241,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     best, best_it, lower, notes = None, 0, -math.inf, []
     win = (0.0, 0.0, 0.0, 0)
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
-    confirmed, next_meet, stall = math.inf, 1, 0
+    confirmed, next_meet, stall, low = math.inf, 1, 0, math.inf
 
     def _certify(splits, level):   # the inverse form's splits are those over the level
         return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
@@ -274,6 +276,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                    "rho": rho, "rho_gamma": rho_g, "gamma2": _level(zg_n, inverse), "momentum": mom}
             history.append(rec)
             prev, (zS, uS, zg, ug) = (zS, uS, zg, ug), (zS_n, uS_n, zg_n, ug_n)
+            low = min(low, math.sqrt(max(_level(zg, inverse), 0.0)))   # the iterate's least level since the last check
             dim_S = max(1, zS.size)
             e_abs, e_rel = options.eps_abs * tight, options.eps_rel * tight
             tol_S = e_abs * math.sqrt(dim_S)
@@ -289,7 +292,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 if cert is not None and (best is None or cert.gamma < best.gamma):
                     best, best_it = cert, it
                 steady = best is not None and best.gamma >= confirmed * (1 - options.gap_tol)
-                if steady and best.gamma <= math.sqrt(_level(zg, inverse)) * (1 + options.gap_tol):
+                if steady and best.gamma <= low * (1 + options.gap_tol):
                     converged, stop = True, "residuals"
                     break
                 confirmed = math.inf if best is None else best.gamma
@@ -317,11 +320,12 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                     converged, stop = True, "gap"
                     break
                 stall = stall + 1 if best is not None and best.gamma >= before * (1 - options.gap_tol) else 0
-                if tight < 1 and stall >= _STALL and best.gamma <= math.sqrt(_level(zg, inverse)) * (1 + options.gap_tol):
+                if tight < 1 and stall >= _STALL and best.gamma <= low * (1 + options.gap_tol):
                     converged, stop = True, "residuals"
                     notes.append(f"iteration {it}: the residuals had met their tolerances, and the best certified "
                                  f"level, at the iterate's, moved by less than gap_tol over {_STALL} checks")
                     break
+                low = math.inf
             # momentum with restart (Goldstein et al. 2014, Algorithm 8), on z and the dual
             c_k = rho * (float(np.sum((uS - huS) ** 2)) + float(np.sum((zS - hzS) ** 2))) + \
                 rho_g * (float(np.sum((ug - hug) ** 2)) + N * (zg - hzg) ** 2)
