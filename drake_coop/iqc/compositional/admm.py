@@ -38,10 +38,10 @@ meet their tolerances the current splits are certified and the tolerances are ti
 (down to 1e-4 times the given ones). ADMM stops on its residuals when they are met again and the
 best certified level has improved by at most ``gap_tol`` since and is at most ``gap_tol`` above the
 iterate's least level since the last check; or, once they have been met, when the best certified
-level, so close to the iterate's, has moved by at most ``gap_tol`` over three checks. (The iterate's
-level oscillates by ~2e-3 near the limit; compared with its current value the rule stopped 1e-3
-above central.) (Stopping at the first meeting ended 2.3e-3 above
-central on a 3-agent network whose iterate was that much above its optimum.)
+level, so close to the iterate's, has moved by at most ``gap_tol`` over three checks. (Stopping at
+the first meeting ended 2.3e-3 above central on a 3-agent network whose iterate was that much above
+its optimum; near the limit the iterate's level oscillates by ~2e-3, and against its current value
+instead of its least one the rule stopped 1e-3 above central on a 6-agent network.)
 
 An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
 their average over the iterations since the last check (both sum to zero exactly) are certified:
