@@ -74,3 +74,24 @@ def test_level_weights_are_the_projection_onto_the_simplex():
 def test_bad_level_form_is_refused():
     with pytest.raises(DimensionError, match="level"):
         AdmmOptions(level="gamma")
+
+
+def test_a_local_solve_that_fails_numerically_keeps_the_agents_last_step_but_not_for_ever():
+    from drake_coop.errors import InfeasibleError
+    from drake_coop.iqc.compositional.admm_local import MAX_FAILS, stale_failures
+
+    ok = [{"ok": True, "index": 1, "g": 1.0, "solve_s": 0.1, "build_s": 0.0},
+          {"ok": True, "index": 2, "g": 2.0, "solve_s": 0.1, "build_s": 0.0}]
+    last, fails = [None, None], [0, 0]
+    assert stale_failures(list(ok), last, fails) == ok and last == ok
+    failed = {"ok": False, "index": 2, "status": "failed (InsufficientProgress)", "failed": True}
+    for k in range(1, MAX_FAILS):
+        outs = stale_failures([ok[0], dict(failed)], last, fails)
+        assert outs[1]["g"] == 2.0 and outs[1]["solve_s"] == 0.0 and fails == [0, k]   # agent 2's last step
+    with pytest.raises(InfeasibleError, match=r"agents \[\(2, 'failed"):
+        stale_failures([ok[0], dict(failed)], last, fails)                             # MAX_FAILS in a row
+    with pytest.raises(InfeasibleError, match="infeasible"):                         # proven: at once
+        stale_failures([ok[0], {"ok": False, "index": 2, "status": "infeasible (...)", "failed": False}],
+                       list(ok), [0, 0])
+    with pytest.raises(InfeasibleError):                                               # nothing to keep
+        stale_failures([ok[0], dict(failed)], [ok[0], None], [0, 0])

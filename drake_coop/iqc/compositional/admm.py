@@ -59,103 +59,20 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.errors import DimensionError
 from drake_coop.iqc.compositional.admm_bound import dual_bound
+from drake_coop.iqc.compositional.admm_certify import certify_localized, repair
+from drake_coop.iqc.compositional.admm_local import LocalAgent, local_step, stale_failures
 from drake_coop.iqc.compositional.admm_options import AdmmOptions
 from drake_coop.iqc.compositional.anderson import Anderson
-from drake_coop.iqc.compositional.admm_certify import (CLIQUE_MARGIN, LOCAL_MARGIN, certify_localized, clique_of,
-                                                       repair)
 from drake_coop.iqc.compositional.fixed import certify_fixed, clique_matrices
-from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi
-from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bmat
+from drake_coop.lmi import SolveOptions
 from drake_coop.parallel import as_executor
 
 __all__ = ["AdmmOptions", "admm_certificate", "local_step"]
-
-@dataclass(frozen=True)
-class _Agent:
-    """What a worker needs for agent ``lmi.index``: its LMI, its clique's order and shared entries."""
-
-    lmi: LocalLmi
-    perm: np.ndarray          # clique (sorted) position -> supply position
-    shared: np.ndarray        # (k, 2) clique positions (u <= v) of its shared entries
-    weights: np.ndarray       # 1 on the diagonal, 2 off it (Frobenius weights)
-
-
-#: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma) -> problem
-_PROBLEMS: dict = {}
-_PROBLEMS_MAX = 4096
-
-
-def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int, inverse: bool = False):
-    """Agent's local ADMM problem with placeholder targets; returns ``(prob, epigraph constraint,
-    weights)``. The targets enter only the epigraph's constant part, which :func:`local_step`
-    rewrites each iteration. ``inverse``: the level variable is ``1 / gamma^2`` (maximized), the
-    local LMI divided by the level (:func:`~.local.add_local_lmi`, ``z1``)."""
-    lmi = agent.lmi
-    prob = LmiProblem(f"admm agent {lmi.index}")
-    Q = prob.symmetric(lmi.n_supply, "Q")
-    g = prob.scalar("g")
-    if inverse:
-        add_local_lmi(prob, lmi, Q, 1.0, margin=LOCAL_MARGIN, tag="", z1=g)
-    else:
-        add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
-    T, S = clique_of(prob, agent, Q, "S")
-    prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
-    # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
-    t = prob.scalar("t")
-    parts = []
-    w = np.sqrt(0.5 * rho * agent.weights) if S is not None else np.zeros(0)
-    if S is not None:
-        parts.append((S @ np.diag(w)).T)
-    parts.append(g * math.sqrt(0.5 * rho_g))
-    r = bmat([[p] for p in parts])
-    k = r.shape[0]
-    epi = prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
-    prob.minimize(g * ((-1.0 if inverse else 1.0) / N) + t)
-    return prob, epi, np.concatenate([w, [math.sqrt(0.5 * rho_g)]]), S is not None
-
-
-def local_step(item) -> dict:
-    """One agent's ADMM step (module level, for process and dask workers); ``item`` =
-    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options, token[, inverse])``. The
-    local problem is built once per worker and penalty, and only its targets change between
-    iterations."""
-    agent, tS, tg, (rho, rho_g), N, options, token = item[:7]
-    inverse = bool(item[7]) if len(item) > 7 else False
-    lmi = agent.lmi
-    key = (token, lmi.index, rho, rho_g, inverse)
-    if key not in _PROBLEMS:
-        if len(_PROBLEMS) >= _PROBLEMS_MAX:
-            _PROBLEMS.clear()
-        _PROBLEMS[key] = _local_problem(agent, rho, rho_g, N, inverse)
-    prob, epi, w, has_S = _PROBLEMS[key]
-    target = np.concatenate([np.asarray(tS, float), [float(tg)]])
-    # the epigraph's normalized constant G0 = [[0, -(W target)'], [-(W target), I]] (no margin)
-    c = -w * target
-    G0 = epi.G.const
-    G0[0, 1:] = c
-    G0[1:, 0] = c
-    try:
-        res = prob.solve(options)
-    except InfeasibleError as exc:
-        # the solver converged but its point misses an LMI by more than feas_tol: an iterate need not
-        # be feasible (it is never a certificate; the checks re-solve every agent), so it is used
-        res = exc.result if exc.status is SolveStatus.UNVERIFIED and exc.result is not None else None
-        if res is None:
-            return {"ok": False, "status": f"infeasible ({exc})", "index": lmi.index}
-    else:
-        if not res.feasible:
-            return {"ok": False, "status": res.status.value, "index": lmi.index}
-    out = {"ok": True, "index": lmi.index, "Q": 0.5 * (res.values["Q"] + res.values["Q"].T), "g": float(res.values["g"]),
-           "S": np.ravel(res.values["S"]) if has_S else np.zeros(0), "solve_s": res.solve_s,
-           "build_s": res.build_s}
-    return out
-
 
 #: the residual tolerances are tightened at most down to this factor (then met again at most every
 #: ``check_every`` iterations)
@@ -188,7 +105,7 @@ def _agents(datas, st) -> list:
         sh = held.get(c, [])
         shared = np.array([(u, v) for u, v, _ in sh], dtype=int).reshape(-1, 2)
         weights = np.array([1.0 if u == v else 2.0 for u, v, _ in sh])
-        agents.append(_Agent(d.lmi, perm, shared, weights))
+        agents.append(LocalAgent(d.lmi, perm, shared, weights))
     return agents, held
 
 
@@ -238,6 +155,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     ex, owned = as_executor(executor)
     solve_s = build_s = 0.0
     Qs = [None] * N
+    last, fails = [None] * N, [0] * N   # per agent: its last solved local step, and failures since
     best, best_it, lower, notes = None, 0, -math.inf, []
     win = (0.0, 0.0, 0.0, 0)
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
@@ -252,11 +170,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             hzS, huS, hzg, hug = hat
             items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token,
                       inverse) for c, a in enumerate(agents)]
-            outs = ex.map(local_step, items)
-            bad = [(o["index"], o["status"]) for o in outs if not o["ok"]]
-            if bad:
-                raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} (agent, status) "
-                                      "have no solution; an agent cannot be certified for any supply rate")
+            outs = stale_failures(list(ex.map(local_step, items)), last, fails)
             S_cur = np.concatenate([o["S"] for o in outs] + [np.zeros(0)])
             g_cur = np.array([o["g"] for o in outs])
             for c, o in enumerate(outs):
