@@ -67,12 +67,12 @@ class AdmmOptions:
         The level variable of the iteration: ``"inverse"`` (``1 / gamma^2``, maximized, with every
         local LMI divided by the level: storage, multipliers and supply rates stay bounded as the
         level grows toward the robust-stability limit; rho_gamma's default is then ``10 / N``) or
-        ``"gamma2"`` (``gamma^2``, minimized; they grow with the level). Central level against
-        ADMM's certified one on dense random networks with 0.1 s edge delays (edge probability 0.6,
-        a norm bound on every agent), inverse / gamma2: N = 3 at level 13.3 5e-5 in 54 iterations /
-        2.5e-3 at the limit of 600; N = 5 at 18.3 1.9e-4 in 154 / 0.20 at 600; N = 6 at 6.94 2.7e-4
-        in 246 / 5e-2 at 600. On the scale study's paths of 4 and 6 agents 1e-4 / 8e-5 in 134 / 253
-        iterations (gamma2: 6e-5 / 6e-6 in 129 / 495).
+        ``"gamma2"`` (``gamma^2``, minimized; they grow with the level). ADMM's certified level
+        against central (relative, iterations), inverse / gamma2, ``benchmarks/admm_agreement.py``:
+        dense random networks (:func:`drake_coop.plants.random_uncertain_network`) with 0.1 s edge
+        delays, N = 3 at level 13.3 5e-5 (54) / 2.5e-3 (600, the limit); N = 5 at 18.3 1.9e-4 (150) /
+        0.20 (600); N = 6 at 6.94 1.7e-4 (270) / 5e-2 (600); N = 5 at 7.50 4e-5 / 1.4e-4; without
+        delays both within 5e-4. Scale-study paths of 3 / 10 agents 6e-7 / 5.5e-4.
     """
 
     rho: float = 1.0
