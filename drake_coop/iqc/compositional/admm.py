@@ -23,9 +23,25 @@ the supply rates travels one agent per iteration, and plain ADMM ended 3e-3 - 6e
 level after 400 iterations on paths of 4 - 6 agents of the scale study. Safeguarded Anderson
 acceleration of that map (:mod:`.anderson`) and residual balancing every 10 iterations (factor 2)
 take both within 1e-3 (6e-5 - 4e-4 on paths of 4 - 10 agents; the note of :class:`AdmmOptions`).
-Not everywhere: on dense strongly connected networks whose level is near their robust-stability
-limit the iterate oscillates with rho (5 % and 20 % above central after 600 iterations on two
-random 5- and 6-agent networks with edge delays); use ``method="central"`` there.
+Near the robust-stability limit the level variable matters. In the ``gamma^2`` form the storage,
+multipliers and supply rates grow with the level, and on dense strongly connected networks with edge
+delays the iterate oscillated with rho (5 % and 20 % above central after 600 iterations on random
+5- and 6-agent networks). ``AdmmOptions(level="inverse")`` divides every local LMI by the level: the
+variable is ``t = 1 / gamma^2`` (maximized), the performance output's term is ``t Z1``, and the
+splits are those of the supply rates over the level, all bounded as the level grows; the same
+networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). Its splits are
+certified after multiplying them by the iterate's level ``1 / t``.
+
+Small residuals do not make a good certificate where the level is steep in the splits: at the
+default tolerances the splits once certified 3.4 against an iterate at 0.87. So when the residuals
+meet their tolerances the current splits are certified and the tolerances are tightened tenfold
+(down to 1e-4 times the given ones). ADMM stops on its residuals when they are met again and the
+best certified level has improved by at most ``gap_tol`` since and is at most ``gap_tol`` above the
+iterate's least level since the last check; or, once they have been met, when the best certified
+level, so close to the iterate's, has moved by at most ``gap_tol`` over three checks. (Stopping at
+the first meeting ended 2.3e-3 above central on a 3-agent network whose iterate was that much above
+its optimum; near the limit the iterate's level oscillates by ~2e-3, and against its current value
+instead of its least one the rule stopped 1e-3 above central on a 6-agent network.)
 
 An ADMM iterate is not a certificate. Every ``check_every`` iterations the current splits and
 their average over the iterations since the last check (both sum to zero exactly) are certified:
@@ -43,96 +59,33 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, InfeasibleError
+from drake_coop.errors import DimensionError
 from drake_coop.iqc.compositional.admm_bound import dual_bound
+from drake_coop.iqc.compositional.admm_certify import certify_localized, repair
+from drake_coop.iqc.compositional.admm_local import LocalAgent, local_step, stale_failures
 from drake_coop.iqc.compositional.admm_options import AdmmOptions
 from drake_coop.iqc.compositional.anderson import Anderson
-from drake_coop.iqc.compositional.admm_certify import (CLIQUE_MARGIN, LOCAL_MARGIN, certify_localized, clique_of,
-                                                       repair)
 from drake_coop.iqc.compositional.fixed import certify_fixed, clique_matrices
-from drake_coop.iqc.compositional.local import LocalLmi, add_local_lmi
-from drake_coop.lmi import LmiProblem, SolveOptions, SolveStatus, bmat
+from drake_coop.lmi import SolveOptions
 from drake_coop.parallel import as_executor
 
 __all__ = ["AdmmOptions", "admm_certificate", "local_step"]
 
-@dataclass(frozen=True)
-class _Agent:
-    """What a worker needs for agent ``lmi.index``: its LMI, its clique's order and shared entries."""
-
-    lmi: LocalLmi
-    perm: np.ndarray          # clique (sorted) position -> supply position
-    shared: np.ndarray        # (k, 2) clique positions (u <= v) of its shared entries
-    weights: np.ndarray       # 1 on the diagonal, 2 off it (Frobenius weights)
+#: the residual tolerances are tightened at most down to this factor (then met again at most every
+#: ``check_every`` iterations)
+_TIGHTEST = 1e-4
 
 
-#: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma) -> problem
-_PROBLEMS: dict = {}
-_PROBLEMS_MAX = 4096
+#: checks without progress of the best certified level that end a run whose residuals have met their tolerances
+_STALL = 3
 
 
-def _local_problem(agent: _Agent, rho: float, rho_g: float, N: int):
-    """Agent's local ADMM problem with placeholder targets; returns ``(prob, epigraph constraint,
-    weights)``. The targets enter only the epigraph's constant part, which :func:`local_step`
-    rewrites each iteration."""
-    lmi = agent.lmi
-    prob = LmiProblem(f"admm agent {lmi.index}")
-    Q = prob.symmetric(lmi.n_supply, "Q")
-    g = prob.scalar("g")
-    add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
-    T, S = clique_of(prob, agent, Q, "S")
-    prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
-    # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
-    t = prob.scalar("t")
-    parts = []
-    w = np.sqrt(0.5 * rho * agent.weights) if S is not None else np.zeros(0)
-    if S is not None:
-        parts.append((S @ np.diag(w)).T)
-    parts.append(g * math.sqrt(0.5 * rho_g))
-    r = bmat([[p] for p in parts])
-    k = r.shape[0]
-    epi = prob.add_lmi(bmat([[t, r.T], [r, np.eye(k)]]), ">=", name="proximal epigraph")
-    prob.minimize(g * (1.0 / N) + t)
-    return prob, epi, np.concatenate([w, [math.sqrt(0.5 * rho_g)]]), S is not None
-
-
-def local_step(item) -> dict:
-    """One agent's ADMM step (module level, for process and dask workers); ``item`` =
-    ``(agent, target_S, target_g, (rho, rho_gamma), n_agents, options, token)``. The local problem
-    is built once per worker and penalty, and only its targets change between iterations."""
-    agent, tS, tg, (rho, rho_g), N, options, token = item
-    lmi = agent.lmi
-    key = (token, lmi.index, rho, rho_g)
-    if key not in _PROBLEMS:
-        if len(_PROBLEMS) >= _PROBLEMS_MAX:
-            _PROBLEMS.clear()
-        _PROBLEMS[key] = _local_problem(agent, rho, rho_g, N)
-    prob, epi, w, has_S = _PROBLEMS[key]
-    target = np.concatenate([np.asarray(tS, float), [float(tg)]])
-    # the epigraph's normalized constant G0 = [[0, -(W target)'], [-(W target), I]] (no margin)
-    c = -w * target
-    G0 = epi.G.const
-    G0[0, 1:] = c
-    G0[1:, 0] = c
-    try:
-        res = prob.solve(options)
-    except InfeasibleError as exc:
-        # the solver converged but its point misses an LMI by more than feas_tol: an iterate need not
-        # be feasible (it is never a certificate; the checks re-solve every agent), so it is used
-        res = exc.result if exc.status is SolveStatus.UNVERIFIED and exc.result is not None else None
-        if res is None:
-            return {"ok": False, "status": f"infeasible ({exc})", "index": lmi.index}
-    else:
-        if not res.feasible:
-            return {"ok": False, "status": res.status.value, "index": lmi.index}
-    out = {"ok": True, "index": lmi.index, "Q": 0.5 * (res.values["Q"] + res.values["Q"].T), "g": float(res.values["g"]),
-           "S": np.ravel(res.values["S"]) if has_S else np.zeros(0), "solve_s": res.solve_s,
-           "build_s": res.build_s}
-    return out
+def _level(x: float, inverse: bool) -> float:
+    """gamma^2 of a level variable (``1 / x`` in the inverse form; inf where that is not positive)."""
+    return (1.0 / x if x > 0 else math.inf) if inverse else x
 
 
 def _split(v, cut) -> list:
@@ -152,7 +105,7 @@ def _agents(datas, st) -> list:
         sh = held.get(c, [])
         shared = np.array([(u, v) for u, v, _ in sh], dtype=int).reshape(-1, 2)
         weights = np.array([1.0 if u == v else 2.0 for u, v, _ in sh])
-        agents.append(_Agent(d.lmi, perm, shared, weights))
+        agents.append(LocalAgent(d.lmi, perm, shared, weights))
     return agents, held
 
 
@@ -181,7 +134,8 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     # current (z, u), the previous ones and the extrapolated ones the local steps read
     zS, uS, zg, ug = np.zeros(cut[-1]), np.zeros(cut[-1]), 1.0, np.zeros(N)
     rho = float(options.rho)
-    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else 1.0 / N
+    inverse = options.level == "inverse"
+    rho_g = float(options.rho_gamma) if options.rho_gamma is not None else (10.0 if inverse else 1.0) / N
     prev = hat = (zS, uS, zg, ug)
     mom, c_prev = 1.0, math.inf
     w_S = np.concatenate([a.weights for a in agents] + [np.zeros(0)])
@@ -201,18 +155,22 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     ex, owned = as_executor(executor)
     solve_s = build_s = 0.0
     Qs = [None] * N
+    last, fails = [None] * N, [0] * N   # per agent: its last solved local step, and failures since
     best, best_it, lower, notes = None, 0, -math.inf, []
     win = (0.0, 0.0, 0.0, 0)
+    tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
+    confirmed, next_meet, stall, low = math.inf, 1, 0, math.inf
+
+    def _certify(splits, level):   # the inverse form's splits are those over the level
+        return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
+                                 solve_options, backoff)[0]
+
     try:
         for it in range(1, options.max_iter + 1):
             hzS, huS, hzg, hug = hat
-            items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token)
-                     for c, a in enumerate(agents)]
-            outs = ex.map(local_step, items)
-            bad = [(o["index"], o["status"]) for o in outs if not o["ok"]]
-            if bad:
-                raise InfeasibleError(f"compositional ADMM: the local problems of agents {bad[:10]} (agent, status) "
-                                      "have no solution; an agent cannot be certified for any supply rate")
+            items = [(a, (hzS - huS)[cut[c]:cut[c + 1]], hzg - hug[c], (rho, rho_g), N, solve_options, token,
+                      inverse) for c, a in enumerate(agents)]
+            outs = stale_failures(list(ex.map(local_step, items)), last, fails)
             S_cur = np.concatenate([o["S"] for o in outs] + [np.zeros(0)])
             g_cur = np.array([o["g"] for o in outs])
             for c, o in enumerate(outs):
@@ -229,19 +187,34 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             r_g, s_g = float(np.linalg.norm(g_cur - zg_n)), rho_g * math.sqrt(N) * abs(zg_n - hzg)
             rec = {"iteration": it, "primal": math.hypot(r_S, r_g), "dual": math.hypot(s_S, s_g),
                    "primal_splits": r_S, "dual_splits": s_S, "primal_gamma": r_g, "dual_gamma": s_g,
-                   "rho": rho, "rho_gamma": rho_g, "gamma2": zg_n, "momentum": mom}
+                   "rho": rho, "rho_gamma": rho_g, "gamma2": _level(zg_n, inverse), "momentum": mom}
             history.append(rec)
             prev, (zS, uS, zg, ug) = (zS, uS, zg, ug), (zS_n, uS_n, zg_n, ug_n)
+            low = min(low, math.sqrt(max(_level(zg, inverse), 0.0)))   # the iterate's least level since the last check
             dim_S = max(1, zS.size)
-            tol_S = options.eps_abs * math.sqrt(dim_S)
-            ok_S = r_S <= tol_S + options.eps_rel * max(float(np.linalg.norm(S_cur)), float(np.linalg.norm(zS)), 1e-12) \
-                and s_S <= tol_S + options.eps_rel * rho * float(np.linalg.norm(uS))
-            tol_g = options.eps_abs * math.sqrt(N)
-            ok_g = r_g <= tol_g + options.eps_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
-                and s_g <= tol_g + options.eps_rel * rho_g * float(np.linalg.norm(ug))
-            if ok_S and ok_g:
-                converged, stop = True, "residuals"
-                break
+            e_abs, e_rel = options.eps_abs * tight, options.eps_rel * tight
+            tol_S = e_abs * math.sqrt(dim_S)
+            ok_S = r_S <= tol_S + e_rel * max(float(np.linalg.norm(S_cur)), float(np.linalg.norm(zS)), 1e-12) \
+                and s_S <= tol_S + e_rel * rho * float(np.linalg.norm(uS))
+            tol_g = e_abs * math.sqrt(N)
+            ok_g = r_g <= tol_g + e_rel * max(float(np.linalg.norm(g_cur)), 1e-12) \
+                and s_g <= tol_g + e_rel * rho_g * float(np.linalg.norm(ug))
+            if ok_S and ok_g and it >= next_meet:
+                # small residuals need not mean a good certificate (near the robust-stability limit the
+                # level is steep in the splits): stop only if these splits certify the iterate's level
+                cert = _certify(zS, zg) if not inverse or zg > 0 else None
+                if cert is not None and (best is None or cert.gamma < best.gamma):
+                    best, best_it = cert, it
+                steady = best is not None and best.gamma >= confirmed * (1 - options.gap_tol)
+                if steady and best.gamma <= low * (1 + options.gap_tol):
+                    converged, stop = True, "residuals"
+                    break
+                confirmed = math.inf if best is None else best.gamma
+                stall = 0
+                tight, next_meet = max(0.1 * tight, _TIGHTEST), it + (options.check_every if tight <= _TIGHTEST else 1)
+                notes.append(f"iteration {it}: the residuals met their tolerances, the splits certified "
+                             f"{'no level' if cert is None else f'{cert.gamma:.6g}'} (the iterate's level "
+                             f"{math.sqrt(_level(zg, inverse)):.6g}); tolerances tightened 10x")
             # window sums since the last check: splits, and the (unscaled) duals y = rho u
             win = (win[0] + zS, win[1] + rho * uS, win[2] + rho_g * ug, win[3] + 1)
             if options.check_every and it % options.check_every == 0:
@@ -249,16 +222,24 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 # window's averages do at least as well as its average iterate (they oscillate)
                 zbar, ySbar, ygbar = win[0] / win[3], win[1] / win[3], win[2] / win[3]
                 win = (0.0, 0.0, 0.0, 0)
-                for cand in (zS, zbar):
-                    cert, _ = certify_localized(datas, agents, _split(cand, cut), st, nominal, ex, solve_options,
-                                                backoff)
+                before = math.inf if best is None else best.gamma
+                for cand in ((zS, zbar) if not inverse or zg > 0 else ()):
+                    cert = _certify(cand, zg)
                     if cert is not None and (best is None or cert.gamma < best.gamma):
                         best, best_it = cert, it
-                lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options))
+                lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options,
+                                              inverse=inverse))
                 rec.update(certified=None if best is None else best.gamma, lower=math.sqrt(lower) if lower > 0 else None)
                 if best is not None and lower > 0 and best.gamma <= math.sqrt(lower) * (1 + options.gap_tol):
                     converged, stop = True, "gap"
                     break
+                stall = stall + 1 if best is not None and best.gamma >= before * (1 - options.gap_tol) else 0
+                if tight < 1 and stall >= _STALL and best.gamma <= low * (1 + options.gap_tol):
+                    converged, stop = True, "residuals"
+                    notes.append(f"iteration {it}: the residuals had met their tolerances, and the best certified "
+                                 f"level, at the iterate's, moved by less than gap_tol over {_STALL} checks")
+                    break
+                low = math.inf
             # momentum with restart (Goldstein et al. 2014, Algorithm 8), on z and the dual
             c_k = rho * (float(np.sum((uS - huS) ** 2)) + float(np.sum((zS - hzS) ** 2))) + \
                 rho_g * (float(np.sum((ug - hug) ** 2)) + N * (zg - hzg) ** 2)
@@ -289,16 +270,19 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             notes.append(f"ADMM stopped at its iteration limit ({options.max_iter}) before its residuals or its "
                          "certified gap met the tolerances; its best supply rates were certified")
         delta = 0.0
-        if best is not None and best_it == it and stop == "gap":   # the last check certified these splits
+        if best is not None and best_it == it and stop in ("gap", "residuals"):   # the last check certified these splits
             cert = best
         else:
-            cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff)
+            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's splits are those over the level
+            cert, note = certify_localized(datas, agents, _split(zS * unit, cut), st, nominal, ex, solve_options,
+                                           backoff)
             if best is not None and (cert is None or best.gamma < cert.gamma):
                 cert = best
                 notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")
             elif cert is None:
                 notes.append(note + "; falling back to the ADMM supply rates shifted to compose")
         if cert is None:
+            Qs = [Q * unit for Q in Qs]
             delta, splits = repair(agents, Qs, st, solve_options)
             Qf = [Q - delta * np.eye(Q.shape[0]) for Q in Qs]
             cert, note = certify_fixed(datas, Qf, clique_matrices(agents, Qf, splits), st, nominal, ex, solve_options,
