@@ -34,6 +34,16 @@ UNCERTAINTIES = {
 }
 
 
+def _grid_sdp_data(M, unc, factor):
+    """A plant's scaled extended system at ``factor`` times its robust level, its frequency pieces on
+    every third grid point (with 0 and infinity), their stack and zero multiplier floors."""
+    gamma = factor * robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-3, search="kyp").gamma
+    ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / gamma), gamma)
+    pieces = FrequencyPieces(ext)
+    pts = np.concatenate([[0.0], frequency_grid(ext.A)[1::3], [np.inf]])
+    return ext, pieces, pts, pieces.stack(pts), np.zeros(len(ext.atoms))
+
+
 @pytest.mark.parametrize("seed", [0, 3])
 @pytest.mark.parametrize("kind", sorted(UNCERTAINTIES))
 def test_kyp_level_is_the_lmi_level(seed, kind):
@@ -120,13 +130,7 @@ def test_grid_sdp_workspace_is_the_program_sdp(kind, t_fixed):
     from drake_coop.lmi import AffineMatrix, LmiProblem, SolveOptions
     import scipy.sparse as sp
 
-    M, unc = plant(2), UNCERTAINTIES[kind]
-    gamma = 1.3 * robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-3, search="kyp").gamma
-    ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / gamma), gamma)
-    pieces = FrequencyPieces(ext)
-    pts = np.concatenate([[0.0], frequency_grid(ext.A)[1::3], [np.inf]])
-    S = pieces.stack(pts)
-    lam_lo = np.zeros(len(ext.atoms))
+    ext, pieces, pts, S, lam_lo = _grid_sdp_data(plant(2), UNCERTAINTIES[kind], 1.3)
     opts = SolveOptions(refine=False)
 
     def reference(tf):
@@ -224,12 +228,7 @@ def test_repeated_subset_sdp_is_not_solved_again(monkeypatch):
     import drake_coop.iqc.kyp_sdp as ks
 
     M, unc = plant(1), UNCERTAINTIES["delay"]
-    gamma = 1.2 * robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-3, search="kyp").gamma
-    ext = level_scaled(extended_system(M, unc, ("w", "z"), v_scale=1.0 / gamma), gamma)
-    pieces = FrequencyPieces(ext)
-    pts = np.concatenate([[0.0], frequency_grid(ext.A)[1::3], [np.inf]])
-    S = pieces.stack(pts)
-    lam_lo = np.zeros(len(ext.atoms))
+    ext, pieces, pts, S, lam_lo = _grid_sdp_data(M, unc, 1.2)
     solves = []
     orig = ks._solve_subset
     monkeypatch.setattr(ks, "_solve_subset", lambda *a: solves.append(a[1].size) or orig(*a))
