@@ -27,7 +27,7 @@ class LocalAgent:
     weights: np.ndarray       # 1 on the diagonal, 2 off it (Frobenius weights)
 
 
-#: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma) -> problem
+#: a worker's local problems, kept between iterations: (run token, agent, rho, rho_gamma, inverse) -> problem
 _PROBLEMS: dict = {}
 _PROBLEMS_MAX = 4096
 
