@@ -161,9 +161,9 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
     confirmed, next_meet, stall, low = math.inf, 1, 0, math.inf
 
-    def _certify(splits, level):   # the inverse form's splits are those over the level
-        return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
-                                 solve_options, backoff)[0]
+    def _certify(splits, level):   # the inverse form's splits are certified in that form
+        return certify_localized(datas, agents, _split(splits, cut), st, nominal, ex, solve_options, backoff,
+                                 inverse=inverse)[0]
 
     try:
         for it in range(1, options.max_iter + 1):
@@ -273,9 +273,9 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
         if best is not None and best_it == it and stop in ("gap", "residuals"):   # the last check certified these splits
             cert = best
         else:
-            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's splits are those over the level
-            cert, note = certify_localized(datas, agents, _split(zS * unit, cut), st, nominal, ex, solve_options,
-                                           backoff)
+            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's supply rates are those over the level
+            cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff,
+                                           inverse=inverse)
             if best is not None and (cert is None or best.gamma < cert.gamma):
                 cert = best
                 notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")

@@ -54,7 +54,8 @@ def local_final(item) -> dict:
     from drake_coop.iqc.compositional.fixed import solve_with_growing_margin
     from drake_coop.iqc.compositional.local import local_matrix, strict_margin, values_of
 
-    agent, S_fixed, options = item
+    agent, S_fixed, options = item[:3]
+    inverse = bool(item[3]) if len(item) > 3 else False
     lmi = agent.lmi
     m = agent.perm.size
     Sm = np.zeros((m, m))
@@ -69,21 +70,42 @@ def local_final(item) -> dict:
         prob = LmiProblem(f"admm final, agent {lmi.index}")
         Q = prob.symmetric(lmi.n_supply, "Q")
         g = prob.scalar("g")
-        add_local_lmi(prob, lmi, Q, g, margin=boost * LOCAL_MARGIN, tag="")
-        prob.add_lmi(P @ Q @ P.T + Sm, "<=", margin=boost * CLIQUE_MARGIN, name="clique")
-        prob.minimize(g)
+        if inverse:   # the largest inverse level t with the split fixed, every constraint over the level
+            add_local_lmi(prob, lmi, Q, 1.0, margin=boost * LOCAL_MARGIN, tag="", z1=g)
+            prob.add_lmi(P @ Q @ P.T + Sm + g * (boost * CLIQUE_MARGIN * np.eye(m)), "<=", name="clique")
+            prob.minimize(-1.0 * g)
+        else:
+            add_local_lmi(prob, lmi, Q, g, margin=boost * LOCAL_MARGIN, tag="")
+            prob.add_lmi(P @ Q @ P.T + Sm, "<=", margin=boost * CLIQUE_MARGIN, name="clique")
+            prob.minimize(g)
         return prob
 
     def accept(res):
-        X, lam = values_of(res, "", lmi)
         Qv = 0.5 * (res.values["Q"] + res.values["Q"].T)
-        g2 = max(float(res.values["g"]), 0.0)
-        T = P @ Qv @ P.T + Sm
+        if inverse:   # checked in the gamma^2 form at the agent's own level 1 / t (the test is scale-free)
+            t = float(res.values["g"])
+            if not t > 0:
+                return None
+            X, lam = _raw_values(res, lmi)
+            rec = {"t": t, "X_inv": X, "lambdas_inv": lam, "Q_inv": Qv, "T_inv": P @ Qv @ P.T + Sm}
+            X, lam, Qv, g2 = X / t, np.maximum(lam / t, lmi.floors) if lam.size else lam, Qv / t, 1.0 / t
+            T = rec["T_inv"] / t
+        else:
+            X, lam = values_of(res, "", lmi)
+            g2 = max(float(res.values["g"]), 0.0)
+            T, rec = P @ Qv @ P.T + Sm, {}
         if strict_margin(local_matrix(lmi, X, lam, Qv, g2)) > 0 and strict_margin(T) > 0:
-            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "Q": Qv, "T": T}
+            return {"ok": True, "index": lmi.index, "g": g2, "X": X, "lambdas": lam, "Q": Qv, "T": T, **rec}
         return None
 
     return solve_with_growing_margin(build, accept, options, lmi.index)
+
+
+def _raw_values(res, lmi):
+    """``(X, lambdas)`` of a solved local problem as they are (no floors applied)."""
+    X = res.values["X"] if lmi.n_states else np.zeros((0, 0))
+    lam = np.ravel(res.values["lambda"]) if lmi.forms else np.zeros(0)
+    return 0.5 * (X + X.T), lam
 
 
 def repair(agents, Qs, st, options):
@@ -128,16 +150,27 @@ def repair(agents, Qs, st, options):
     return dlt, splits
 
 
-def certify_localized(datas, agents, zS, st, nominal, ex, options, backoff):
+def certify_localized(datas, agents, zS, st, nominal, ex, options, backoff, *, inverse: bool = False):
     """The ADMM splits (the z iterate: they sum to zero exactly), then every agent's least level with
-    them fixed (:func:`local_final`, in parallel); ``(certificate or None, note)``."""
+    them fixed (:func:`local_final`, in parallel); ``(certificate or None, note)``.
+
+    ``inverse``: splits of the inverse-level form (:mod:`.admm`), certified in that form: every agent
+    its largest ``t_i`` with them fixed; at the least, ``t*``, every agent's solution still holds (its
+    constraints only loosen as t falls), and all are divided by ``t*`` -- the splits too, so they still
+    sum to zero -- for the certificate at ``gamma^2 = 1 / t*``. The splits are never multiplied by a
+    level before the local solves (near the limit, ~4800 times their rounding)."""
     from drake_coop.iqc.compositional.certificate import CompositionalCertificate
 
-    outs = ex.map(local_final, [(a, S, options) for a, S in zip(agents, zS)])
+    outs = ex.map(local_final, [(a, S, options, inverse) for a, S in zip(agents, zS)])
     bad = [o["index"] for o in outs if not o["ok"]]
     if bad:
         return None, f"agents {bad[:10]} cannot be certified with the ADMM splits"
-    g2 = max(o["g"] for o in outs)
+    if inverse:
+        t = min(o["t"] for o in outs)
+        outs = [dict(o, X=o["X_inv"] / t, Q=o["Q_inv"] / t, T=o["T_inv"] / t,
+                     lambdas=np.maximum(o["lambdas_inv"] / t, a.lmi.floors) if o["lambdas_inv"].size else o["lambdas_inv"])
+                for o, a in zip(outs, agents)]
+    g2 = (1.0 / t) if inverse else max(o["g"] for o in outs)
     cert, b = None, backoff
     for _ in range(6):
         gamma = math.sqrt(g2) * (1 + b) if g2 > 0 else b

@@ -46,7 +46,10 @@ def _local_problem(agent: LocalAgent, rho: float, rho_g: float, N: int, inverse:
     else:
         add_local_lmi(prob, lmi, Q, g, margin=LOCAL_MARGIN, tag="")
     T, S = clique_of(prob, agent, Q, "S")
-    prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
+    if inverse:   # the clique's margin over the level too (T <= -CLIQUE_MARGIN gamma^2 I, divided by it)
+        prob.add_lmi(T + g * (CLIQUE_MARGIN * np.eye(T.shape[0])), "<=", name="clique")
+    else:
+        prob.add_lmi(T, "<=", margin=CLIQUE_MARGIN, name="clique")
     # proximal terms by an epigraph: [[t, r'], [r, I]] >= 0 <=> t >= |r|^2, r = W (x - target)
     t = prob.scalar("t")
     parts = []

@@ -261,7 +261,9 @@ def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str
     instead ``F + t * scale * I <= 0`` (a margin to maximize). ``z1`` (a scalar variable): the
     performance output's term ``Z1`` is weighted by it, ``z1 * Z1`` -- the LMI divided by the level,
     with ``g2 = 1`` and ``z1 = 1 / gamma^2`` (the *inverse-level* form, whose variables stay bounded
-    as the level grows). The coefficients are assembled in one step from the plant data (row-major
+    as the level grows); the multiplier floors and ``margin`` are then divided by the level as well
+    (``lambda >= floor z1``, ``F <= -margin scale z1 I``), so that the constraints are exactly those
+    of the ``g2`` form over its level. The coefficients are assembled in one step from the plant data (row-major
     vec identities), not by matrix algebra on expressions. Returns ``(X, lambdas, constraint)``."""
     import scipy.sparse as sp
 
@@ -275,7 +277,11 @@ def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str
         prob.add_lmi(X, ">=", margin=1e-9, name=f"X{tag} psd")
     lam = prob.full(len(lmi.forms), 1, f"lambda{tag}") if lmi.forms else None
     if lam is not None:
-        prob.add_linear(lam, ">=", np.asarray(lmi.floors, float).reshape(-1, 1), name=f"lambda{tag} floors")
+        floors = np.asarray(lmi.floors, float).reshape(-1, 1)
+        if z1 is None:
+            prob.add_linear(lam, ">=", floors, name=f"lambda{tag} floors")
+        else:   # the LMI divided by the level: so are the floors (lambda >= floor / gamma^2)
+            prob.add_linear(lam - z1 * floors, ">=", 0.0, name=f"lambda{tag} floors")
     const = lmi.Z1.astype(float).copy() if z1 is None else np.zeros_like(lmi.Z1, dtype=float)
     blocks, cols = [], []
     if n:
@@ -308,6 +314,10 @@ def add_local_lmi(prob: LmiProblem, lmi, Q, g2, *, margin: float = 0.0, tag: str
     if z1 is not None:  # + z1 Z1
         const += float(z1.const[0, 0]) * lmi.Z1
         coef = coef + sp.csr_matrix(lmi.Z1.reshape(-1, 1)) @ _padded(z1.coef, N)
+    if z1 is not None and margin > 0 and t is None:   # the margin divided by the level too: + z1 margin scale I
+        const += margin * lmi.scale * float(z1.const[0, 0]) * np.eye(k)
+        coef = coef + sp.csr_matrix((margin * lmi.scale * np.eye(k)).reshape(-1, 1)) @ _padded(z1.coef, N)
+        margin = 0.0
     if t is not None:  # + t scale I
         const += lmi.scale * float(t.const[0, 0]) * np.eye(k)
         coef = coef + sp.csr_matrix((lmi.scale * np.eye(k)).reshape(-1, 1)) @ _padded(t.coef, N)
