@@ -29,8 +29,11 @@ delays the iterate oscillated with rho (5 % and 20 % above central after 600 ite
 5- and 6-agent networks). ``AdmmOptions(level="inverse")`` divides every local LMI by the level: the
 variable is ``t = 1 / gamma^2`` (maximized), the performance output's term is ``t Z1``, and the
 splits are those of the supply rates over the level, all bounded as the level grows; the same
-networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). Its splits are
-certified after multiplying them by the iterate's level ``1 / t``.
+networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). The multiplier floors
+and strictness margins are divided by the level too (left absolute, they were ``gamma^2`` times the
+certificate's, and the iterate settled 0.7 % above central at gamma^2 ~ 4800). Its splits are
+certified in that form (:func:`~.admm_certify.certify_localized`, ``inverse``): multiplied by the
+level first, their rounding grew past the margins and certified nothing there.
 
 Small residuals do not make a good certificate where the level is steep in the splits: at the
 default tolerances the splits once certified 3.4 against an iterate at 0.87. So when the residuals

@@ -70,9 +70,8 @@ class AdmmOptions:
         ``"gamma2"`` (``gamma^2``, minimized; they grow with the level). ADMM's certified level
         against central (relative, iterations), inverse / gamma2, ``benchmarks/admm_agreement.py``:
         dense random networks (:func:`drake_coop.plants.random_uncertain_network`) with 0.1 s edge
-        delays, N = 3 at level 13.3 5e-5 (54) / 2.5e-3 (600, the limit); N = 5 at 18.3 1.9e-4 (150) /
-        0.20 (600); N = 6 at 6.94 1.7e-4 (270) / 5e-2 (600); N = 5 at 7.50 4e-5 / 1.4e-4; without
-        delays both within 5e-4. Scale-study paths of 3 / 10 agents 6e-7 / 5.5e-4.
+        delays, N = 3 at level 13.3 5e-6 (54) / 2.5e-3 (600, the limit); N = 5 at 18.3 2.3e-5 (170) /
+        0.20 (600); N = 4 at 69.3 1.7e-4 (600) / 0.41 (600); without delays both within 5e-4.
     """
 
     rho: float = 1.0
