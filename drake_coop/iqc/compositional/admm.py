@@ -29,8 +29,11 @@ delays the iterate oscillated with rho (5 % and 20 % above central after 600 ite
 5- and 6-agent networks). ``AdmmOptions(level="inverse")`` divides every local LMI by the level: the
 variable is ``t = 1 / gamma^2`` (maximized), the performance output's term is ``t Z1``, and the
 splits are those of the supply rates over the level, all bounded as the level grows; the same
-networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). Its splits are
-certified after multiplying them by the iterate's level ``1 / t``.
+networks then end within 2e-4 of central (the note of :class:`AdmmOptions`). The multiplier floors
+and strictness margins are divided by the level too (left absolute, they were ``gamma^2`` times the
+certificate's, and the iterate settled 0.7 % above central at gamma^2 ~ 4800). Its splits are
+certified in that form (:func:`~.admm_certify.certify_localized`, ``inverse``): multiplied by the
+level first, their rounding grew past the margins and certified nothing there.
 
 Small residuals do not make a good certificate where the level is steep in the splits: at the
 default tolerances the splits once certified 3.4 against an iterate at 0.87. So when the residuals
@@ -161,9 +164,9 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
     confirmed, next_meet, stall, low = math.inf, 1, 0, math.inf
 
-    def _certify(splits, level):   # the inverse form's splits are those over the level
-        return certify_localized(datas, agents, _split(splits / (level if inverse else 1.0), cut), st, nominal, ex,
-                                 solve_options, backoff)[0]
+    def _certify(splits, level):   # the inverse form's splits are certified in that form
+        return certify_localized(datas, agents, _split(splits, cut), st, nominal, ex, solve_options, backoff,
+                                 inverse=inverse)[0]
 
     try:
         for it in range(1, options.max_iter + 1):
@@ -273,9 +276,9 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
         if best is not None and best_it == it and stop in ("gap", "residuals"):   # the last check certified these splits
             cert = best
         else:
-            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's splits are those over the level
-            cert, note = certify_localized(datas, agents, _split(zS * unit, cut), st, nominal, ex, solve_options,
-                                           backoff)
+            unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's supply rates are those over the level
+            cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff,
+                                           inverse=inverse)
             if best is not None and (cert is None or best.gamma < cert.gamma):
                 cert = best
                 notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")
