@@ -164,9 +164,9 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
     tight = 1.0   # the residual tolerances' factor, and the best level when they were last met (module docstring)
     confirmed, next_meet, stall, low = math.inf, 1, 0, math.inf
 
-    def _certify(splits, level):   # the inverse form's splits are certified in that form
+    def _certify(splits):   # -> (certificate or None, note); the inverse form's splits are certified in that form
         return certify_localized(datas, agents, _split(splits, cut), st, nominal, ex, solve_options, backoff,
-                                 inverse=inverse)[0]
+                                 inverse=inverse)
 
     try:
         for it in range(1, options.max_iter + 1):
@@ -205,7 +205,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             if ok_S and ok_g and it >= next_meet:
                 # small residuals need not mean a good certificate (near the robust-stability limit the
                 # level is steep in the splits): stop only if these splits certify the iterate's level
-                cert = _certify(zS, zg) if not inverse or zg > 0 else None
+                cert = _certify(zS)[0] if not inverse or zg > 0 else None
                 if cert is not None and (best is None or cert.gamma < best.gamma):
                     best, best_it = cert, it
                 steady = best is not None and best.gamma >= confirmed * (1 - options.gap_tol)
@@ -227,7 +227,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
                 win = (0.0, 0.0, 0.0, 0)
                 before = math.inf if best is None else best.gamma
                 for cand in ((zS, zbar) if not inverse or zg > 0 else ()):
-                    cert = _certify(cand, zg)
+                    cert = _certify(cand)[0]
                     if cert is not None and (best is None or cert.gamma < best.gamma):
                         best, best_it = cert, it
                 lower = max(lower, dual_bound(agents, _split(ySbar, cut), ygbar, 1.0, 1.0, ex, solve_options,
@@ -277,8 +277,7 @@ def admm_certificate(datas, st, nominal, *, executor=None, options: AdmmOptions 
             cert = best
         else:
             unit = 1.0 / zg if inverse and zg > 0 else 1.0   # the inverse form's supply rates are those over the level
-            cert, note = certify_localized(datas, agents, _split(zS, cut), st, nominal, ex, solve_options, backoff,
-                                           inverse=inverse)
+            cert, note = _certify(zS)
             if best is not None and (cert is None or best.gamma < cert.gamma):
                 cert = best
                 notes.append(f"the splits of iteration {best_it} certified a lower level than the last ones")
