@@ -23,9 +23,11 @@ import numpy as np
 import scipy.linalg as sla
 
 from drake_coop.iqc.core import ExtendedSystem, lmi_matrix
+from drake_coop.linear.spectrum import block_eigvals
 from drake_coop.lmi.certificate import definiteness
 
-__all__ = ["RobustCertificate", "combined_multiplier", "popov_positive", "combined_blocks_definite"]
+__all__ = ["RobustCertificate", "combined_multiplier", "popov_positive", "combined_blocks_definite",
+           "channel_components"]
 
 
 def combined_multiplier(ext: ExtendedSystem, lambdas):
@@ -107,13 +109,80 @@ def popov_positive(A, B, C, D, P, n_grid: int = 200) -> bool:
     return bool(np.all(_min_eig_ok(_popov_value(A, B, C, D, P, omegas))))
 
 
+def channel_components(index_sets, n: int) -> list[np.ndarray] | None:
+    """The atoms grouped by the channels they share: atoms whose index sets (into ``n`` channels)
+    intersect, directly or through others, are one group. Returns the groups (arrays of atom
+    numbers, atoms with empty sets left out), or None when some channel is in no atom's set."""
+    parent = list(range(len(index_sets)))
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    owner = {}
+    for k, idx in enumerate(index_sets):
+        for i in np.asarray(idx, dtype=int).ravel():
+            if i in owner:
+                parent[root(k)] = root(owner[i])
+            else:
+                owner[i] = k
+    if len(owner) < n:
+        return None
+    groups = {}
+    for k, idx in enumerate(index_sets):
+        if np.asarray(idx).size:
+            groups.setdefault(root(k), []).append(k)
+    return [np.array(g) for g in groups.values()]
+
+
+def _side_multiplier(ext: ExtendedSystem, lambdas, atoms, side: str):
+    """``(A, B, C, D, P)`` of the combined multiplier of ``atoms`` on the columns of one side (``"v"``
+    or ``"d"``) of the channel, restricted to the channels those atoms act on (local numbering)."""
+    index = [getattr(ext.atoms[k], f"{side}_index") for k in atoms]
+    chans = np.unique(np.concatenate([np.asarray(i, dtype=int).ravel() for i in index]))
+    local = {int(c): j for j, c in enumerate(chans)}
+    As, Bs, Cs, Ds, Ps = [], [], [], [], []
+    for k, idx in zip(atoms, index):
+        at = ext.atoms[k]
+        ps = at.psi
+        nv = at.v_index.size
+        sel = np.zeros((nv + at.d_index.size, chans.size))
+        rows = np.arange(np.asarray(idx).size) + (0 if side == "v" else nv)
+        sel[rows, [local[int(c)] for c in np.asarray(idx, dtype=int).ravel()]] = 1.0
+        As.append(ps.A)
+        Bs.append(ps.B @ sel)
+        Cs.append(ps.C)
+        Ds.append(ps.D @ sel)
+        Ps.append(float(lambdas[k]) * at.P)
+    return sla.block_diag(*As), np.vstack(Bs), sla.block_diag(*Cs), np.vstack(Ds), sla.block_diag(*Ps)
+
+
 def combined_blocks_definite(ext: ExtendedSystem, lambdas) -> tuple[bool, bool]:
     """``(Pi_11 > 0, Pi_22 < 0)`` at every frequency for the combined multiplier of ``ext``'s atoms
-    weighted by ``lambdas`` (:func:`popov_positive` on the v columns, and on the d columns of -P)."""
-    A, B, C, D, P, n_v = combined_multiplier(ext, lambdas)
-    pos11 = popov_positive(A, B[:, :n_v], C, D[:, :n_v], P)
-    neg22 = popov_positive(A, B[:, n_v:], C, D[:, n_v:], -P)
-    return pos11, neg22
+    weighted by ``lambdas`` (:func:`popov_positive` on the v columns, and on the d columns of -P).
+
+    ``Pi_11`` is the sum of each atom's term on its own v channels, so it is block diagonal by the
+    groups of atoms that share channels (:func:`channel_components`; the agents of a lumped loop,
+    each with its own uncertainty): it is positive definite exactly when every group's block is,
+    and each distinct block (the same filters and weighted ``P``) is tested once. The same holds
+    for ``Pi_22`` on the d channels. A channel no atom acts on has a zero block: not definite."""
+    lam = np.asarray(lambdas, dtype=float)
+    out = []
+    for side, n, sign in (("v", 1 + max(int(np.max(at.v_index)) for at in ext.atoms), 1.0), ("d", ext.n_d, -1.0)):
+        groups = channel_components([getattr(at, f"{side}_index") for at in ext.atoms], n)
+        ok, seen = groups is not None, {}
+        for g in groups or []:
+            A, B, C, D, P = _side_multiplier(ext, lam, g, side)
+            key = b"".join(np.ascontiguousarray(M).tobytes() + bytes(str(M.shape), "ascii") for M in (A, B, C, D, P))
+            if key not in seen:
+                seen[key] = popov_positive(A, B, C, D, sign * P)
+            if not seen[key]:
+                ok = False
+                break
+        out.append(ok)
+    return out[0], out[1]
 
 
 @dataclass
@@ -172,7 +241,7 @@ class RobustCertificate:
         lam = np.asarray(self.lambdas, dtype=float)
         out = {"lambdas": bool(np.all(lam >= 0) and all(
             l > 0 for l, a in zip(lam, self.ext.atoms) if a.requires_positive)),
-            "stable": bool(np.all(np.linalg.eigvals(self.ext.A).real < 0)) if self.ext.n_states else True,
+            "stable": bool(np.all(block_eigvals(self.ext.A).real < 0)) if self.ext.n_states else True,
             "lmi": definiteness(self.matrix()).negative}
         if self.x_psd:
             d = definiteness(self.X)

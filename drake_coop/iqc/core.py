@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from drake_coop.errors import DimensionError, StabilityError
 from drake_coop.iqc.uncertainty import Uncertainty
@@ -33,9 +34,11 @@ from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import LmiProblem, he, sym_bmat
 from drake_coop.network.cooperative import CooperativeSystem
 
-__all__ = ["LAMBDA_MIN", "DEFAULT_PERFORMANCE", "analysed_system", "ExtendedSystem", "extended_system",
-           "level_scaled", "lmi_matrix", "build_lmi", "clip_lambdas", "named_lambdas", "storage_psd"]
+__all__ = ["LAMBDA_MIN", "SPARSE_MIN_STATES", "DEFAULT_PERFORMANCE", "analysed_system", "ExtendedSystem",
+           "extended_system", "level_scaled", "lmi_matrix", "build_lmi", "clip_lambdas", "named_lambdas", "storage_psd"]
 
+#: :func:`lmi_matrix` assembles systems of this many states and more by sparse products
+SPARSE_MIN_STATES = 256
 #: The lower bound on the multiplier weights that must stay strictly positive (the norm bound's).
 LAMBDA_MIN = 1e-6
 
@@ -232,15 +235,22 @@ def lmi_matrix(ext: ExtendedSystem, X, lambdas, gamma2: float) -> np.ndarray:
     A, B, C, D = ext.A, ext.B, ext.C, ext.D
     n = A.shape[0]
     m = B.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A.T @ X + X @ A
-    M[:n, n:] = X @ B
-    M[n:, :n] = B.T @ X
+    # the output weights: lambda_k P_k on atom k's rows, I on the performance rows; one product with [C D]
+    W = np.zeros((C.shape[0], C.shape[0]))
     for lam, sl, at in zip(lambdas, ext.rows, ext.atoms):
-        CD = np.hstack([C[sl], D[sl]])
-        M += lam * CD.T @ at.P @ CD
-    CDz = _performance_rows(ext)
-    M += CDz.T @ CDz
+        W[sl, sl] += lam * at.P
+    if ext.n_z:
+        W[C.shape[0] - ext.n_z:, C.shape[0] - ext.n_z:] += np.eye(ext.n_z)
+    CD = np.hstack([C, D])
+    # large loops (a team's lumped loop: block-sparse A, block-diagonal X) by sparse products
+    mat = (lambda M_: sp.csr_matrix(M_)) if n >= SPARSE_MIN_STATES else (lambda M_: M_)
+    dense = (lambda M_: M_.toarray()) if n >= SPARSE_MIN_STATES else (lambda M_: M_)
+    As, Xs, CDs = mat(A), mat(np.asarray(X, dtype=float)), mat(CD)
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = dense(As.T @ Xs + Xs @ As)
+    M[:n, n:] = dense(Xs @ mat(B))
+    M[n:, :n] = dense(mat(B).T @ Xs)
+    M += dense(CDs.T @ mat(W) @ CDs)
     M[n + ext.n_d:, n + ext.n_d:] -= gamma2 * np.eye(ext.n_w)
     return 0.5 * (M + M.T)
 

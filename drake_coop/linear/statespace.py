@@ -18,6 +18,7 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from drake_coop.errors import DimensionError, GroupError, NotWellPosedError
+from drake_coop.linear.spectrum import block_eigvals
 from drake_coop.linear.groups import (DEFAULT_INPUT, DEFAULT_OUTPUT, FAMILY_PATTERN, as_matrix, check_magnitudes,
                                      check_real, group_offsets, parse_groups)
 
@@ -225,8 +226,8 @@ class StateSpace:
         return np.linalg.eigvals(self.A) if self.n_states else np.zeros(0, complex)
 
     def is_stable(self, margin: float = 0.0) -> bool:
-        """True when every pole has real part < -margin (Hurwitz)."""
-        p = self.poles()
+        """True when every pole has real part < -margin (Hurwitz; :func:`~drake_coop.linear.spectrum.block_eigvals`)."""
+        p = block_eigvals(self.A) if self.n_states else np.zeros(0, complex)
         return bool(np.all(p.real < -margin)) if p.size else True
 
     def evaluate(self, s: complex) -> np.ndarray:

@@ -11,6 +11,7 @@ LMI at the same gamma with block-diagonal storage and the agents' lambdas;
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -26,14 +27,15 @@ from drake_coop.linear.interconnect import merge_groups
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions
+from drake_coop.parallel import map_on
 from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, content_key, cooperative_system,
                                               frozen_points, lumped_uncertainty, per_agent_uncertainty)
 from drake_coop.synthesis.coop_results import DistributedSynthesis
 from drake_coop.synthesis.mixed import FAST
 from drake_coop.linear.balance import balance_states, balanced
 
-__all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "ImpliedBound",
-           "BoundPoint"]
+__all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "implied_bounds",
+           "ImpliedBound", "BoundPoint"]
 
 
 def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
@@ -212,3 +214,36 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
             nominal = hinf_norm(HL.subsystem(outputs=groups.performance[1], inputs=groups.performance[0]))
         points.append(BoundPoint(common is not None, bool(HL.is_stable()), lumped, nominal))
     return ImpliedBound(common if common is not None else g0, g0, common is not None, points, certificates)
+
+
+@dataclass(frozen=True)
+class _BoundJob:
+    """One :func:`implied_bound` call (module level, so process and dask workers can run it)."""
+
+    result: DistributedSynthesis
+    A: object
+    which: str
+    options: object
+    lumped_check: bool
+    max_raise: float
+
+
+def _bound_job(job: _BoundJob) -> ImpliedBound:
+    return implied_bound(job.result, job.A, which=job.which, options=job.options, lumped_check=job.lumped_check,
+                         max_raise=job.max_raise)
+
+
+def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_rob"), executor=None,
+                   options: SolveOptions | None = None, lumped_check: bool = False,
+                   max_raise: float = 0.25) -> dict:
+    """:func:`implied_bound` of each controller set in ``which``, side by side on ``executor`` (an
+    Executor, a spec string or None: in-process; :func:`drake_coop.parallel.map_on`). The workers get
+    the result without the agents' synthesis histories and analyses, which the bound does not read.
+    Returns ``{which: ImpliedBound}``."""
+    for k in which:
+        if k not in ("K_nom", "K_rob"):
+            raise DimensionError(f"implied_bounds: which must name 'K_nom' or 'K_rob', got {k!r}")
+    slim = dataclasses.replace(result, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
+                                               for a in result.agents])
+    jobs = [_BoundJob(slim, A, k, options, bool(lumped_check), float(max_raise)) for k in which]
+    return dict(zip(which, map_on(executor, _bound_job, jobs)))

@@ -126,7 +126,7 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=N
     that a row's agent problem solved in an earlier row (the directed cycles' agents are the directed
     paths' followers with the same N) is not solved again; ``reused_agents`` of the entry counts them."""
     from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
-    from drake_coop.synthesis import coop_certificates
+    from drake_coop.synthesis.coop_certificates import implied_bounds
     from drake_coop.synthesis.cooperative import distributed_synthesis, lumped_synthesis
 
     spec = table_row(row)
@@ -143,10 +143,9 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=N
         res = lumped_synthesis(agents, A, unc, loop=loop)
         entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=_finite(res.gamma_nom),
                      gamma_rob=_finite(res.gamma_rob), x_size=res.x_size, k_rob_source=res.k_rob_source,
-                     gamma_rob_loop=_finite(res.gamma_rob_loop),
-                     build_s=res.timing.build_s + t_build_agents, time_nominal_s=res.timing.nominal_s,
-                     time_robust_s=res.timing.robust_s, iterations=[{"gamma": e["gamma"], "gamma_k": e["gamma_k"],
-                                                                      "time_s": e["time_s"]} for e in res.history],
+                     gamma_rob_loop=_finite(res.gamma_rob_loop), build_s=res.timing.build_s + t_build_agents,
+                     time_nominal_s=res.timing.nominal_s, time_robust_s=res.timing.robust_s,
+                     iterations=[{k: e[k] for k in ("gamma", "gamma_k", "time_s")} for e in res.history],
                      meaning="robust performance level w1 -> z1 of the lumped closed loop over the scaled edge set")
         entry["n_iterations"] = len(res.history) + 1
         entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
@@ -159,7 +158,8 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=N
                                     solved=solved)
         t_check = time.perf_counter()
         small = N <= scenario.lumped_check_max_agents
-        checks = {k: coop_certificates.implied_bound(res, A, which=k, lumped_check=small) for k in ("K_nom", "K_rob")}
+        # K_nom's and K_rob's side by side on the row's workers
+        checks = implied_bounds(res, A, lumped_check=small, executor=getattr(executor, "inner", executor))
         # best_of at the assembly: the per-agent choice keeps gamma_rob^i <= gamma_nom^i, but the common level
         # of the K_rob set can still end above that of the K_nom set; then K_nom is K_rob, and says so
         if checks["K_rob"].verified and checks["K_nom"].verified and checks["K_rob"].gamma > checks["K_nom"].gamma:
