@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from drake_coop.errors import DimensionError
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.plants import f16_cooperative as f16c
 from drake_coop.synthesis import coop_certificates as cc
@@ -104,3 +105,18 @@ def test_agents_solved_in_an_earlier_team_are_reused(path3, monkeypatch):
     out = co.distributed_synthesis(agents, A, f16c.edge_uncertainty(DESIGN), dedupe=True, solved=solved,
                                    loop=co.CooperativeLoop(max_iter=1, patience=1, analysis_tol=2e-3))
     assert len(ran) == 1 and out.solved_agents == 1 and out.reused_agents == 0
+
+
+def test_both_bounds_side_by_side_equal_the_single_calls(path3):
+    """implied_bounds runs K_nom's and K_rob's implied_bound as two jobs on an executor (the workers
+    get the result without the agents' histories): the same levels, checks and certificates."""
+    A, _, res, _ = path3
+    both = cc.implied_bounds(res, A, executor="inline")
+    assert set(both) == {"K_nom", "K_rob"}
+    for k, b in both.items():
+        one = cc.implied_bound(res, A, which=k)
+        assert b.as_dict() == one.as_dict()
+        assert b.verified and all(c.verify() for c in b.certificates)
+    assert cc.implied_bounds(res, A, which=("K_rob",))["K_rob"].gamma == both["K_rob"].gamma
+    with pytest.raises(DimensionError, match="K_nom"):
+        cc.implied_bounds(res, A, which=("K_best",))
