@@ -4,7 +4,8 @@ and the cooperative level (lumped and distributed, with the certificates of the 
 A script's cooperative synthesis: agents with the groups of :class:`CooperativeGroups` (e.g. the
 F-16 agents of :mod:`drake_coop.plants.f16_cooperative`), an adjacency and the agents'
 :class:`~drake_coop.iqc.Uncertainty`, then :func:`lumped_synthesis` or
-:func:`distributed_synthesis` (and :func:`implied_bound` for the cooperative bound of the latter).
+:func:`distributed_synthesis` (and :func:`implied_bound` for the cooperative bound of the latter, or
+:func:`implied_bounds` for those of K_nom and K_rob side by side on an executor).
 """
 
 from drake_coop.synthesis.hinf import HinfSynthesis, hinf_synthesis
@@ -16,11 +17,11 @@ from drake_coop.synthesis.coop_results import AgentSynthesis, DistributedSynthes
 from drake_coop.synthesis.mixed import mixed_robust_performance
 from drake_coop.synthesis.cooperative import CooperativeLoop, distributed_synthesis, lumped_synthesis
 from drake_coop.synthesis.coop_certificates import (BoundPoint, ImpliedBound, agent_closed_loop, assemble_certificate,
-                                                    assembled_closed_loop, implied_bound)
+                                                    assembled_closed_loop, implied_bound, implied_bounds)
 
 __all__ = ["HinfSynthesis", "hinf_synthesis", "LpvSynthesis", "lpv_synthesis", "RobustSynthesis", "analyze",
            "nominal_synthesis", "robust_synthesis", "scaled_plant", "best_of", "BestController",
            "CooperativeGroups", "g_group", "g_hat", "spatial_plant", "AgentSynthesis", "DistributedSynthesis",
            "LumpedSynthesis", "SynthesisTiming", "mixed_robust_performance", "CooperativeLoop",
            "distributed_synthesis", "lumped_synthesis", "BoundPoint", "ImpliedBound", "agent_closed_loop",
-           "assemble_certificate", "assembled_closed_loop", "implied_bound"]
+           "assemble_certificate", "assembled_closed_loop", "implied_bound", "implied_bounds"]
