@@ -7,7 +7,8 @@ and after run in the same session) and each repeat, a subprocess runs
     drake-coop nested table-2.4 --lumped-max-agents 0 --compositional-max-agents 0
         --lumped-check-max-agents 0 --simulate-rows , --executor process:2 --resume false
 
-(``--executor`` and ``--rows`` can be changed) into a temporary folder and records its wall time,
+(``--executor`` and ``--rows`` can be changed; ``--schedules rows,batch`` runs each tree with each
+``--schedule``) into a temporary folder and records its wall time,
 the CPU time of it and its workers (user + system, ``resource.getrusage`` of the children), the load
 average before and after, and from its ``results.json`` per row: ``time_s`` (the synthesis),
 ``check_s`` (the assembled certificates' checks), gamma_nom, gamma_rob and the checks' verdicts.
@@ -43,13 +44,15 @@ def _rows(results: Path) -> list:
     return out
 
 
-def _run(tree: str, executor: str, rows: str | None) -> dict:
+def _run(tree: str, executor: str, rows: str | None, schedule: str | None) -> dict:
     with tempfile.TemporaryDirectory(prefix="t24d-") as tmp:
         cmd = [sys.executable, "-m", "drake_coop.cli", "nested", "table-2.4", "--out", tmp, "--resume", "false",
                "--lumped-max-agents", "0", "--compositional-max-agents", "0", "--lumped-check-max-agents", "0",
                "--simulate-rows", ",", "--executor", executor]
         if rows:
             cmd += ["--rows", rows]
+        if schedule:
+            cmd += ["--schedule", schedule]
         env = {**os.environ, "PYTHONPATH": tree}
         load0 = os.getloadavg()
         ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -57,15 +60,16 @@ def _run(tree: str, executor: str, rows: str | None) -> dict:
         p = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        run = {"tree": tree, "wall_s": wall, "cpu_user_s": ru1.ru_utime - ru0.ru_utime,
+        run = {"tree": tree, "schedule": schedule, "wall_s": wall, "cpu_user_s": ru1.ru_utime - ru0.ru_utime,
                "cpu_system_s": ru1.ru_stime - ru0.ru_stime, "load_avg": [load0, os.getloadavg()],
                "returncode": p.returncode}
         if p.returncode:
             run["error"] = p.stderr[-3000:]
             return run
         rows_out = _rows(Path(tmp) / "results.json")
+        batch = json.loads((Path(tmp) / "results.json").read_text()).get("batch")
         run.update(rows=rows_out, synthesis_s=sum(r["time_s"] or 0.0 for r in rows_out),
-                   checks_s=sum(r["check_s"] or 0.0 for r in rows_out))
+                   checks_s=sum(r["check_s"] or 0.0 for r in rows_out), batch=batch)
         return run
 
 
@@ -75,24 +79,29 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--executor", default="process:2")
     ap.add_argument("--rows", default=None, help="comma-separated rows (default: the scenario's 14)")
+    ap.add_argument("--schedules", default="", help="comma-separated schedules to run each tree with (rows, batch; "
+                                                    "default: the scenario's)")
     ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "table24_distributed.json"))
     args = ap.parse_args(argv)
     trees = [str(Path(t).resolve()) for t in args.trees.split(",")]
     doc = {"benchmark": "table24_distributed", "target_s": TARGET_S, "executor": args.executor, "rows": args.rows,
            "cpu_count": os.cpu_count(), "runs": []}
     out = Path(args.out)
+    schedules = [x for x in args.schedules.split(",") if x] or [None]
     for _ in range(max(1, args.repeat)):
-        for tree in trees:
-            run = _run(tree, args.executor, args.rows)
+        for tree, schedule in [(t, s) for t in trees for s in schedules]:
+            run = _run(tree, args.executor, args.rows, schedule)
             doc["runs"].append(run)
             out.write_text(json.dumps(doc, indent=1))
-            print(tree, {k: run.get(k) for k in ("wall_s", "cpu_user_s", "synthesis_s", "checks_s", "returncode")},
+            print(tree, schedule, {k: run.get(k) for k in ("wall_s", "cpu_user_s", "synthesis_s", "checks_s", "batch",
+                                                           "returncode")},
                   run.get("error", "")[-300:], flush=True)
     doc["median_wall_s"] = {}
-    for tree in trees:
-        walls = sorted(r["wall_s"] for r in doc["runs"] if r["tree"] == tree and not r["returncode"])
+    for tree, schedule in [(t, s) for t in trees for s in schedules]:
+        walls = sorted(r["wall_s"] for r in doc["runs"]
+                       if r["tree"] == tree and r["schedule"] == schedule and not r["returncode"])
         if walls:
-            doc["median_wall_s"][tree] = walls[len(walls) // 2]
+            doc["median_wall_s"][f"{tree} {schedule or ''}".strip()] = walls[len(walls) // 2]
     out.write_text(json.dumps(doc, indent=1))
     return doc
 

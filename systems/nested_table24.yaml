@@ -20,6 +20,7 @@ rel_tol: 5.0e-3                # the analysis reproduces a level to ~0.5 % (bise
 backoff: 1.0e-2
 workers: 1                     # distributed agents on process:<workers>
 dedupe: true                   # identical agent problems solved once
+schedule: rows                 # batch: all distributed rows' agent problems in one map, then their checks
 lumped_max_agents: 3           # lumped only where the dissertation has it (rows 1, 4)
 lumped_check_max_agents: 2     # lumped IQC cross-check of distributed rows up to this N (slow beyond)
 resume: true                   # per-row checkpoints in the results folder

@@ -202,6 +202,7 @@ FILE_CASES = [
     ("single-max-iter-huge", "study: nested-single\nmax_iter: 100000000\n", ["'max_iter'"]),
     ("table-max-delay-inf", "study: nested-table24\nmax_delay: .inf\n", ["'max_delay'"]),
     ("table-samples-huge", "study: nested-table24\nsamples: 1000000000\n", ["'samples'"]),
+    ("table-schedule-bad", "study: nested-table24\nschedule: later\n", ["'schedule'"]),
     ("yaml-alias-bomb", "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
         f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi")) + "study: demo\n",
      ["aliases"]),

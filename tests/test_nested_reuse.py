@@ -12,6 +12,7 @@ import pytest
 
 from drake_coop.errors import DimensionError
 from drake_coop.linear.statespace import StateSpace
+from drake_coop.parallel import InlineExecutor
 from drake_coop.plants import f16_cooperative as f16c
 from drake_coop.synthesis import coop_certificates as cc
 from drake_coop.synthesis import cooperative as co
@@ -120,3 +121,38 @@ def test_both_bounds_side_by_side_equal_the_single_calls(path3):
     assert cc.implied_bounds(res, A, which=("K_rob",))["K_rob"].gamma == both["K_rob"].gamma
     with pytest.raises(DimensionError, match="K_nom"):
         cc.implied_bounds(res, A, which=("K_best",))
+
+
+def test_teams_in_one_map_equal_team_by_team(path3):
+    """distributed_syntheses: the agent problems of a path and a cycle of three in one map give the
+    results of the teams solved one after another (the same numbers), each distinct problem solved once
+    (the cycle's agents are the path's followers), and the checks of both in one map equal theirs."""
+    A_p, agents_p, res_p, _ = path3
+    A_c, agents_c = _team(CYCLE3)
+    unc = f16c.edge_uncertainty(DESIGN)
+    solved, calls = {}, []
+    teams = [{"agents": agents_p, "adjacency": A_p, "uncertainty": unc, "loop": LOOP, "dedupe": True},
+             {"agents": agents_c, "adjacency": A_c, "uncertainty": unc, "loop": LOOP, "dedupe": True}]
+    ex = InlineExecutor()
+    ex_map = ex.map
+
+    def counting_map(fn, items, on_result=None):
+        calls.append(len(items))
+        return ex_map(fn, items, on_result=on_result)
+
+    ex.map = counting_map
+    both = co.distributed_syntheses(teams, executor=ex, solved=solved)
+    assert calls == [2] and len(solved) == 2  # leader and follower; the cycle's agents are the followers
+    ref_c = co.distributed_synthesis(agents_c, A_c, unc, loop=LOOP, dedupe=True)
+    for got, ref in ((both[0], res_p), (both[1], ref_c)):
+        assert (got.gamma_nom, got.gamma_rob, got.kappa) == (ref.gamma_nom, ref.gamma_rob, ref.kappa)
+        assert all(np.array_equal(a.K_rob.A, b.K_rob.A) and np.array_equal(a.K_nom.C, b.K_nom.C)
+                   for a, b in zip(got.agents, ref.agents))
+        assert got.solved_agents == 0 and got.reused_agents == len(set(map(id, got.agents)))
+    checks = cc.implied_bounds_of(both, [A_p, A_c], executor="inline")
+    assert [sorted(c) for c in checks] == [["K_nom", "K_rob"]] * 2
+    assert checks[0]["K_rob"].as_dict() == cc.implied_bound(res_p, A_p, which="K_rob").as_dict()
+    with pytest.raises(DimensionError, match="2 results, 1 adjacencies"):
+        cc.implied_bounds_of(both, [A_p], executor="inline")
+    with pytest.raises(DimensionError, match="unknown team arguments"):
+        co.distributed_syntheses([{"agents": agents_p, "adjacency": A_p, "uncertainty": unc, "speed": 2}])

@@ -15,13 +15,16 @@ from drake_coop.synthesis.robust import (BestController, RobustSynthesis, analyz
 from drake_coop.synthesis.coop_plants import CooperativeGroups, g_group, g_hat, spatial_plant
 from drake_coop.synthesis.coop_results import AgentSynthesis, DistributedSynthesis, LumpedSynthesis, SynthesisTiming
 from drake_coop.synthesis.mixed import mixed_robust_performance
-from drake_coop.synthesis.cooperative import CooperativeLoop, distributed_synthesis, lumped_synthesis
+from drake_coop.synthesis.cooperative import (CooperativeLoop, distributed_syntheses, distributed_synthesis,
+                                              lumped_synthesis)
 from drake_coop.synthesis.coop_certificates import (BoundPoint, ImpliedBound, agent_closed_loop, assemble_certificate,
-                                                    assembled_closed_loop, implied_bound, implied_bounds)
+                                                    assembled_closed_loop, implied_bound, implied_bounds,
+                                                    implied_bounds_of)
 
 __all__ = ["HinfSynthesis", "hinf_synthesis", "LpvSynthesis", "lpv_synthesis", "RobustSynthesis", "analyze",
            "nominal_synthesis", "robust_synthesis", "scaled_plant", "best_of", "BestController",
            "CooperativeGroups", "g_group", "g_hat", "spatial_plant", "AgentSynthesis", "DistributedSynthesis",
            "LumpedSynthesis", "SynthesisTiming", "mixed_robust_performance", "CooperativeLoop",
-           "distributed_synthesis", "lumped_synthesis", "BoundPoint", "ImpliedBound", "agent_closed_loop",
-           "assemble_certificate", "assembled_closed_loop", "implied_bound", "implied_bounds"]
+           "distributed_synthesis", "distributed_syntheses", "lumped_synthesis", "BoundPoint", "ImpliedBound",
+           "agent_closed_loop", "assemble_certificate", "assembled_closed_loop", "implied_bound", "implied_bounds",
+           "implied_bounds_of"]

@@ -35,7 +35,7 @@ from drake_coop.synthesis.mixed import FAST
 from drake_coop.linear.balance import balance_states, balanced
 
 __all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "implied_bounds",
-           "ImpliedBound", "BoundPoint"]
+           "implied_bounds_of", "ImpliedBound", "BoundPoint"]
 
 
 def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
@@ -240,10 +240,30 @@ def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_r
     Executor, a spec string or None: in-process; :func:`drake_coop.parallel.map_on`). The workers get
     the result without the agents' synthesis histories and analyses, which the bound does not read.
     Returns ``{which: ImpliedBound}``."""
+    return implied_bounds_of([result], [A], which=which, executor=executor, options=options,
+                             lumped_checks=[lumped_check], max_raise=max_raise)[0]
+
+
+def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), executor=None,
+                      options: SolveOptions | None = None, lumped_checks=None, max_raise: float = 0.25) -> list:
+    """:func:`implied_bounds` of several distributed results in one map on ``executor`` (every result's
+    controller sets at once: a table of teams keeps all its workers busy). ``adjacencies`` and
+    ``lumped_checks``: one per result (default each result's adjacency, no lumped check). Returns one
+    ``{which: ImpliedBound}`` per result, in order."""
+    results = list(results)
+    adjacencies = [None] * len(results) if adjacencies is None else list(adjacencies)
+    lumped_checks = [False] * len(results) if lumped_checks is None else list(lumped_checks)
+    if not len(adjacencies) == len(lumped_checks) == len(results):
+        raise DimensionError(f"implied_bounds_of: {len(results)} results, {len(adjacencies)} adjacencies and "
+                             f"{len(lumped_checks)} lumped_checks")
     for k in which:
         if k not in ("K_nom", "K_rob"):
             raise DimensionError(f"implied_bounds: which must name 'K_nom' or 'K_rob', got {k!r}")
-    slim = dataclasses.replace(result, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
-                                               for a in result.agents])
-    jobs = [_BoundJob(slim, A, k, options, bool(lumped_check), float(max_raise)) for k in which]
-    return dict(zip(which, map_on(executor, _bound_job, jobs)))
+    jobs = []
+    for res, A, lc in zip(results, adjacencies, lumped_checks):
+        slim = dataclasses.replace(res, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
+                                                for a in res.agents])
+        jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise)) for k in which]
+    outs = map_on(executor, _bound_job, jobs)
+    n = len(which)
+    return [dict(zip(which, outs[i * n:(i + 1) * n])) for i in range(len(results))]

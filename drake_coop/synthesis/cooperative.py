@@ -60,7 +60,7 @@ from drake_coop.synthesis.coop_results import AgentSynthesis, DistributedSynthes
 from drake_coop.synthesis.mixed import FAST, mixed_analysis
 from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
-__all__ = ["CooperativeLoop", "lumped_synthesis", "distributed_synthesis"]
+__all__ = ["CooperativeLoop", "lumped_synthesis", "distributed_synthesis", "distributed_syntheses"]
 
 
 @dataclass(frozen=True)
@@ -262,17 +262,8 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
     DistributedSynthesis
     """
     tb = time.perf_counter()
-    agents, A, uncs, channel, groups, n_z = _team(agents, adjacency, uncertainty, groups)
-    kap = kappa_of(A, n_z)
-    plants = [grid_plants([G], lambda ag: spatial_plant(ag[0], kap, channel, groups)) for G in agents]
-    keys, jobs, index = {}, [], []
-    for i, p in enumerate(plants):
-        key = (np.round(np.concatenate([np.ravel(M) for s in frozen_points(p) for M in (s.A, s.B, s.C, s.D)]),
-                        12).tobytes(), next(k for k, v in enumerate(uncs) if v is uncs[i])) if dedupe else i
-        if key not in keys:
-            keys[key] = len(jobs)
-            jobs.append(_AgentJob(p, uncs[i], loop, options, groups.control, n_z))
-        index.append(keys[key])
+    A, uncs, groups, n_z, kap, plants, jobs, index = _team_jobs(agents, adjacency, uncertainty, loop, groups, options,
+                                                                dedupe)
     build = time.perf_counter() - tb
     ex, owned = as_executor(executor)
     t0 = time.perf_counter()
@@ -297,6 +288,71 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
                                 timing=SynthesisTiming(build_s=build, wall_s=wall, total_s=build + wall),
                                 solved_agents=len(todo), dedupe=bool(dedupe), executor=ex.kind,
                                 per_agent_wall_s=[o.timing.wall_s for o in outs], reused_agents=len(jobs) - len(todo))
+
+
+def _team_jobs(agents, adjacency, uncertainty, loop, groups, options, dedupe):
+    """A team's agent problems: ``(A, uncertainties, groups, n_spatial, kappa, plants, jobs, index)``,
+    ``jobs`` the distinct ones (all with ``dedupe`` False) and ``index[i]`` agent i's job."""
+    agents, A, uncs, channel, groups, n_z = _team(agents, adjacency, uncertainty, groups)
+    kap = kappa_of(A, n_z)
+    plants = [grid_plants([G], lambda ag: spatial_plant(ag[0], kap, channel, groups)) for G in agents]
+    keys, jobs, index = {}, [], []
+    for i, p in enumerate(plants):
+        key = (np.round(np.concatenate([np.ravel(M) for s in frozen_points(p) for M in (s.A, s.B, s.C, s.D)]),
+                        12).tobytes(), next(k for k, v in enumerate(uncs) if v is uncs[i])) if dedupe else i
+        if key not in keys:
+            keys[key] = len(jobs)
+            jobs.append(_AgentJob(p, uncs[i], loop, options, groups.control, n_z))
+        index.append(keys[key])
+    return A, uncs, groups, n_z, kap, plants, jobs, index
+
+
+def distributed_syntheses(teams, *, executor=None, solved: dict | None = None) -> list:
+    """:func:`distributed_synthesis` of several teams with the agent problems of all of them in one map on
+    ``executor``: each distinct problem (by content, as ``solved`` keys them; also in teams without
+    ``dedupe``) solved once, those of the largest teams first (a packing order only: every problem is
+    solved on its own), then each team assembled from them. A table of teams on a cluster then runs all
+    its agent problems at once, not team by team (two or three at a time).
+
+    Parameters
+    ----------
+    teams : list of dict
+        Each the keyword arguments of :func:`distributed_synthesis` for one team (``agents``,
+        ``adjacency``, ``uncertainty``, and optionally ``loop``, ``groups``, ``options``, ``dedupe``).
+    executor : str or Executor, optional
+        As in :func:`distributed_synthesis`.
+    solved : dict, optional
+        Agent results kept across calls (:func:`distributed_synthesis`), filled here.
+
+    Returns
+    -------
+    list of DistributedSynthesis
+        One per team, in order; each counts its agent problems as ``reused_agents`` (solved in the
+        common map, or before it) and keeps every job's wall time in ``per_agent_wall_s``.
+    """
+    solved = {} if solved is None else solved
+    allowed = {"agents", "adjacency", "uncertainty", "loop", "groups", "options", "dedupe"}
+    found = []  # (team size, key, job) of the problems not solved yet
+    for team in teams:
+        bad = set(team) - allowed
+        if bad:
+            raise DimensionError(f"distributed_syntheses: unknown team arguments {sorted(bad)}")
+        A, *_, jobs, _ = _team_jobs(team.get("agents"), team.get("adjacency"), team.get("uncertainty"),
+                                    team.get("loop", CooperativeLoop()), team.get("groups", CooperativeGroups()),
+                                    team.get("options"), team.get("dedupe", False))
+        found += [(A.shape[0], _job_key(job), job) for job in jobs]
+    pending = {}
+    for _, key, job in sorted(found, key=lambda f: -f[0]):  # stable: team order within a size
+        if key not in solved:
+            pending.setdefault(key, job)
+    ex, owned = as_executor(executor)
+    try:
+        if pending:
+            solved.update(zip(pending, ex.map(_agent_job, list(pending.values()))))
+        return [distributed_synthesis(**team, executor=ex, solved=solved) for team in teams]
+    finally:
+        if owned:
+            ex.close()
 
 
 def _job_key(job: _AgentJob) -> tuple:

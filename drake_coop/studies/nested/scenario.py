@@ -150,8 +150,9 @@ def _loop_bounds(s) -> None:
                 default_file="nested_table24.yaml",
                 summary="cooperative K_nom vs K_rob, lumped and distributed, Table 2.4 (+ N = 20, 50)",
                 command=("nested", "table-2.4"),
-                options=("rows", "executor", "workers", "resume", "lumped_max_agents", "lumped_check_max_agents",
-                         "compositional_max_agents", "compositional_loop_max_agents", "simulate_rows", "t_final"))
+                options=("rows", "executor", "workers", "schedule", "resume", "lumped_max_agents",
+                         "lumped_check_max_agents", "compositional_max_agents", "compositional_loop_max_agents",
+                         "simulate_rows", "t_final"))
 @dataclass(frozen=True)
 class NestedTable24Scenario:
     """Table 2.4: the cooperative level of the nested synthesis on DP / DG / DC graphs.
@@ -191,6 +192,12 @@ class NestedTable24Scenario:
         Deprecated alias: ``workers: N`` (N > 1) means ``executor: process:N``.
     dedupe : bool
         Solve identical agent problems once (agents with equal in-degree are identical here).
+    schedule : str
+        ``rows`` (default): the distributed rows one after another, each row's agent problems and then its
+        checks on the executor; ``batch``: the agent problems of all pending distributed rows in one map
+        and their checks in a second (:mod:`drake_coop.studies.nested.table24_batch`: the same numbers,
+        every worker busy; a row's ``time_s`` is then its assembly alone, the results' ``batch`` holds the
+        maps' wall times).
     lumped_max_agents : int
         Lumped syntheses only for rows the dissertation has and N up to this.
     compositional_max_agents : int
@@ -256,6 +263,7 @@ class NestedTable24Scenario:
     executor: str = "inline"
     workers: int = 1
     dedupe: bool = True
+    schedule: str = "rows"
     lumped_max_agents: int = 3
     lumped_check_max_agents: int = 2
     compositional_max_agents: int = 6
@@ -290,6 +298,7 @@ class NestedTable24Scenario:
         require(self.max_iter >= 1 and self.patience >= 1, "max_iter", "max_iter and patience must be >= 1")
         require(self.rel_tol > 0 and self.backoff >= 0, "rel_tol", "need rel_tol > 0 and backoff >= 0")
         require(1 <= self.workers <= 256, "workers", f"must be in [1, 256], got {self.workers}")
+        require(self.schedule in ("rows", "batch"), "schedule", f"must be rows or batch, got {self.schedule!r}")
         require_executor(self.executor)
         if self.workers != 1:  # the deprecated alias
             alias = f"process:{self.workers}"

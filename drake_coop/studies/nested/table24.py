@@ -13,7 +13,6 @@ Figs. 2.10-2.13). Simulation-only settings do not enter the checkpoint key.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -25,6 +24,7 @@ import numpy as np
 from drake_coop.linear.serialize import system_from_dict, system_to_dict
 from drake_coop.scenario import scenario_to_dict
 from drake_coop.studies.nested.reference import table_row
+from drake_coop.studies.nested.table24_batch import distributed_entry, finite_or_inf, run_distributed_batch
 
 __all__ = ["run_table24", "table_graph", "single_agent_controller", "build_agents", "design_of", "loop_of",
            "run_row"]
@@ -114,8 +114,19 @@ def loop_of(scenario):
                            backoff=scenario.backoff, handoff=scenario.lumped_handoff)
 
 
-def _finite(x):
-    return float(x) if x is not None and math.isfinite(x) else math.inf
+def _row_setup(scenario, row, method, Ks):
+    """``(entry head, agents' build time, A, agents, uncertainty, loop)`` of a (row, method)."""
+    from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
+
+    spec = table_row(row)
+    A = edge_weights(table_graph(spec.graph, spec.n_agents, row), scenario.edge_weight)
+    tb = time.perf_counter()
+    agents = build_agents(scenario, Ks, A)
+    t_build = time.perf_counter() - tb
+    paper = spec.paper(method)
+    entry = {"row": row, "graph": spec.graph, "n_agents": spec.n_agents, "method": method, "adjacency": A.tolist(),
+             "paper": paper.as_dict() if paper else None}
+    return entry, t_build, A, agents, edge_uncertainty(design_of(scenario)), loop_of(scenario)
 
 
 def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=None) -> tuple[dict, dict]:
@@ -125,25 +136,16 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=N
     of this run so far (in memory, by content: :func:`~drake_coop.synthesis.distributed_synthesis`), so
     that a row's agent problem solved in an earlier row (the directed cycles' agents are the directed
     paths' followers with the same N) is not solved again; ``reused_agents`` of the entry counts them."""
-    from drake_coop.plants.f16_cooperative import edge_uncertainty, edge_weights
     from drake_coop.synthesis.coop_certificates import implied_bounds
     from drake_coop.synthesis.cooperative import distributed_synthesis, lumped_synthesis
 
-    spec = table_row(row)
-    graph, N = spec.graph, spec.n_agents
-    A = edge_weights(table_graph(graph, N, row), scenario.edge_weight)
-    tb = time.perf_counter()
-    agents = build_agents(scenario, Ks, A)
-    t_build_agents = time.perf_counter() - tb
-    unc, loop = edge_uncertainty(design_of(scenario)), loop_of(scenario)
-    paper = spec.paper(method)
-    entry = {"row": row, "graph": graph, "n_agents": N, "method": method, "adjacency": A.tolist(),
-             "paper": paper.as_dict() if paper else None}
+    entry, t_build_agents, A, agents, unc, loop = _row_setup(scenario, row, method, Ks)
+    N = entry["n_agents"]
     if method == "lumped":
         res = lumped_synthesis(agents, A, unc, loop=loop)
-        entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=_finite(res.gamma_nom),
-                     gamma_rob=_finite(res.gamma_rob), x_size=res.x_size, k_rob_source=res.k_rob_source,
-                     gamma_rob_loop=_finite(res.gamma_rob_loop), build_s=res.timing.build_s + t_build_agents,
+        entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=finite_or_inf(res.gamma_nom),
+                     gamma_rob=finite_or_inf(res.gamma_rob), x_size=res.x_size, k_rob_source=res.k_rob_source,
+                     gamma_rob_loop=finite_or_inf(res.gamma_rob_loop), build_s=res.timing.build_s + t_build_agents,
                      time_nominal_s=res.timing.nominal_s, time_robust_s=res.timing.robust_s,
                      iterations=[{k: e[k] for k in ("gamma", "gamma_k", "time_s")} for e in res.history],
                      meaning="robust performance level w1 -> z1 of the lumped closed loop over the scaled edge set")
@@ -157,34 +159,10 @@ def run_row(scenario, row, method: str, Ks, executor=None, stored=None, solved=N
         res = distributed_synthesis(agents, A, unc, loop=loop, executor=executor, dedupe=scenario.dedupe,
                                     solved=solved)
         t_check = time.perf_counter()
-        small = N <= scenario.lumped_check_max_agents
         # K_nom's and K_rob's side by side on the row's workers
-        checks = implied_bounds(res, A, lumped_check=small, executor=getattr(executor, "inner", executor))
-        # best_of at the assembly: the per-agent choice keeps gamma_rob^i <= gamma_nom^i, but the common level
-        # of the K_rob set can still end above that of the K_nom set; then K_nom is K_rob, and says so
-        if checks["K_rob"].verified and checks["K_nom"].verified and checks["K_rob"].gamma > checks["K_nom"].gamma:
-            checks["K_rob_assembled"], checks["K_rob"] = checks["K_rob"], checks["K_nom"]
-            src = "K_nom (the assembled K_rob set certified above the K_nom set)"
-            res = dataclasses.replace(res, gamma_rob=res.gamma_nom, agents=[dataclasses.replace(
-                a, K_rob=a.K_nom, gamma_rob=a.gamma_nom, k_rob_source=src, analysis_rob=a.analysis_nom)
-                for a in res.agents])
-        entry.update(time_s=res.timing.total_s + t_build_agents, gamma_nom=_finite(checks["K_nom"].gamma),
-                     gamma_rob=_finite(checks["K_rob"].gamma), x_size=res.x_size, kappa=res.kappa,
-                     agents_max={"gamma_nom": _finite(res.gamma_nom), "gamma_rob": _finite(res.gamma_rob)},
-                     build_s=res.timing.build_s + t_build_agents, synthesis_wall_s=res.timing.wall_s,
-                     solved_agents=res.solved_agents, reused_agents=res.reused_agents, dedupe=res.dedupe,
-                     executor=res.executor,
-                     per_agent=[{"gamma_nom": _finite(a.gamma_nom), "gamma_rob": _finite(a.gamma_rob),
-                                 "gamma_rob_loop": _finite(a.gamma_rob_loop), "k_rob_source": a.k_rob_source,
-                                 "wall_s": a.timing.wall_s, "n_iterations": len(a.history) + 1}
-                                for a in res.agents],
-                     certificate_check={k: c.as_dict() for k, c in checks.items()},
-                     check_s=time.perf_counter() - t_check,
-                     meaning="the least common level, from max_i of the per-agent mixed-level certificates "
-                             "(agents_max) up, at which their assembly certifies w1 -> z1 of the interconnected "
-                             "closed loop (certificate_check.verified); max_i itself when none is found")
-        entry["n_iterations"] = max(a["n_iterations"] for a in entry["per_agent"])
-        entry["time_per_iteration_s"] = entry["time_s"] / entry["n_iterations"]
+        checks = implied_bounds(res, A, lumped_check=N <= scenario.lumped_check_max_agents,
+                                executor=getattr(executor, "inner", executor))
+        entry, res = distributed_entry(entry, res, checks, t_build_agents, time.perf_counter() - t_check)
     return entry, res
 
 
@@ -209,7 +187,8 @@ def _compositional_row(entry, scenario, agents, A, unc, executor, N, distributed
                                   max_iter=scenario.max_iter if loop else 0, patience=scenario.patience,
                                   rel_tol=scenario.rel_tol, backoff=scenario.backoff, executor=executor,
                                   options=SolveOptions(backend="clarabel", fallback=False))
-    entry.update(time_s=time.perf_counter() - t0, gamma_nom=_finite(res.gamma_nom), gamma_rob=_finite(res.gamma_rob),
+    entry.update(time_s=time.perf_counter() - t0, gamma_nom=finite_or_inf(res.gamma_nom),
+                 gamma_rob=finite_or_inf(res.gamma_rob),
                  verified=bool(res.analysis_nom.verified and res.analysis_rob.verified), k_rob_source=res.k_rob_source,
                  decomposition=res.analysis_rob.decomposition, storage_psd=res.analysis_rob.storage_psd,
                  iterations=[{k: v for k, v in h.items() if k != "synthesis_levels"} for h in res.history],
@@ -224,7 +203,7 @@ def _compositional_row(entry, scenario, agents, A, unc, executor, N, distributed
         for lab, Ks in (("K_nom", res.K_nom), ("K_rob", res.K_rob)):
             H = g_hat(agents, A).lft_lower(_block_diag(Ks), inputs="u", outputs="y")
             checks[lab] = robust_performance(H, lunc, ("w1", "z1"), scaled=True, options=fast, rel_tol=1e-3).gamma
-        entry["lumped_check"] = {"gamma_nom": _finite(checks["K_nom"]), "gamma_rob": _finite(checks["K_rob"])}
+        entry["lumped_check"] = {k.replace("K_", "gamma_"): finite_or_inf(checks[k]) for k in ("K_nom", "K_rob")}
     else:
         entry["lumped_check"] = None
         entry["lumped_check_note"] = (f"not computed: the lumped IQC analysis of N = {N} F-16 agents stops at "
@@ -258,8 +237,8 @@ def _block_diag(Ks):
 def _scenario_key(scenario) -> str:
     d = scenario_to_dict(scenario)
     # run-only and simulation-only fields: changing them reuses the syntheses
-    for k in ("rows", "resume", "workers", "executor", "name", "description", "simulate_rows", "t_final", "samples",
-              "mach_trajectory", "dead_zone", "delay_period"):
+    for k in ("rows", "resume", "workers", "executor", "schedule", "name", "description", "simulate_rows", "t_final",
+              "samples", "mach_trajectory", "dead_zone", "delay_period"):
         d.pop(k, None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -300,15 +279,22 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         _save_checkpoint(ck_path, ck)
     executor, owned = as_executor(scenario.executor)  # workers: N (deprecated) is executor process:N
     raws, solved = {}, {}  # solved: the distributed agent results of this run, by content (run_row)
+    batched = {}
     try:
+        pending = [r for r in scenario.rows if f"{r}/distributed" not in ck["entries"]]
+        if scenario.schedule == "batch" and pending:
+            say(f"table 2.4: the distributed rows {pending} as one batch")
+            batched, ck["batch"] = run_distributed_batch([_row_setup(scenario, r, "distributed", Ks) for r in pending],
+                                                         scenario, ProgressExecutor(executor, "agents"), solved)
         for row in progress(scenario.rows, "table 2.4 rows"):
             for method in scenario.methods(row):
                 tag = f"{row}/{method}"
                 if tag in ck["entries"]:
                     continue
                 say(f"table 2.4: row {row}, {method}")
-                entry, raw = run_row(scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"),
-                                     stored=ck["controllers"], solved=solved)
+                entry, raw = batched.pop(row) if method == "distributed" and row in batched else run_row(
+                    scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"),
+                    stored=ck["controllers"], solved=solved)
                 raws[tag] = raw
                 ck["entries"][tag] = entry
                 ck["controllers"][tag] = _controllers_json(raw)
@@ -323,7 +309,7 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
     sims, sim_figures, sim_notes = simulate_table_rows(scenario, ck["entries"], ck["controllers"], Ks, new_figure)
     figures.update(sim_figures)
     results = {"study": scenario.study, "scenario": scenario_to_dict(scenario), "scenario_source": source,
-               "single_agent": single, "rows": rows, "simulations": sims,
+               "single_agent": single, "rows": rows, "simulations": sims, "batch": ck.get("batch"),
                "notes": ["every gamma: robust performance level w1 -> z1 of the interconnected closed loop over the "
                          "scaled edge-uncertainty set (the nested-single notion); the paper's numbers are of its own, "
                          "unstated weights and graphs, so compare trends, not values",
@@ -336,7 +322,9 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
                          "building; time_per_iteration_s = time_s / n_iterations (the nominal synthesis counted as "
                          "one; distributed: the agent loop with most iterations) is the dissertation's own measure, "
                          "'the average of elapsed CPU times for each iteration of the algorithm' (2.4); agent "
-                         "problems solved in an earlier row of the run are reused (reused_agents), not timed again",
+                         "problems solved in an earlier row of the run are reused (reused_agents), not timed again; "
+                         "with schedule: batch every distributed row's agents and checks were solved in two maps "
+                         "over all rows (batch: their wall times), and a row's time_s is its assembly alone",
                          "simulations: Drake runs (drake_coop.systems.nested_flight) of K_nom and K_rob with the "
                          "delays (2.56) on the edges, the plants following mach_trajectory, the leader's unit step "
                          "to every agent; step metrics against r0 = 1 (2 % band)"] + sim_notes}
