@@ -127,7 +127,7 @@ def test_teams_in_one_map_equal_team_by_team(path3):
     """distributed_syntheses: the agent problems of a path and a cycle of three in one map give the
     results of the teams solved one after another (the same numbers), each distinct problem solved once
     (the cycle's agents are the path's followers), and the checks of both in one map equal theirs."""
-    A_p, agents_p, res_p, _ = path3
+    A_p, agents_p, res_p, solved_p = path3
     A_c, agents_c = _team(CYCLE3)
     unc = f16c.edge_uncertainty(DESIGN)
     solved, calls = {}, []
@@ -143,7 +143,7 @@ def test_teams_in_one_map_equal_team_by_team(path3):
     ex.map = counting_map
     both = co.distributed_syntheses(teams, executor=ex, solved=solved)
     assert calls == [2] and len(solved) == 2  # leader and follower; the cycle's agents are the followers
-    ref_c = co.distributed_synthesis(agents_c, A_c, unc, loop=LOOP, dedupe=True)
+    ref_c = co.distributed_synthesis(agents_c, A_c, unc, loop=LOOP, dedupe=True, solved=dict(solved_p))  # as a table
     for got, ref in ((both[0], res_p), (both[1], ref_c)):
         assert (got.gamma_nom, got.gamma_rob, got.kappa) == (ref.gamma_nom, ref.gamma_rob, ref.kappa)
         assert all(np.array_equal(a.K_rob.A, b.K_rob.A) and np.array_equal(a.K_nom.C, b.K_nom.C)
@@ -156,3 +156,30 @@ def test_teams_in_one_map_equal_team_by_team(path3):
         cc.implied_bounds_of(both, [A_p], executor="inline")
     with pytest.raises(DimensionError, match="unknown team arguments"):
         co.distributed_syntheses([{"agents": agents_p, "adjacency": A_p, "uncertainty": unc, "speed": 2}])
+
+
+def test_a_batch_of_rows_gives_the_row_by_row_entries(path3):
+    """The study's batch schedule (run_distributed_batch) gives each row the entry of the row-by-row
+    path (distributed_entry on its own synthesis and checks): the same gammas, verdicts and per-agent
+    numbers; only the timing fields differ."""
+    from types import SimpleNamespace
+
+    from drake_coop.studies.nested.table24_batch import distributed_entry, run_distributed_batch
+
+    A_p, agents_p, res_p, solved = path3
+    A_c, agents_c = _team(CYCLE3)
+    unc = f16c.edge_uncertainty(DESIGN)
+    sc = SimpleNamespace(dedupe=True, lumped_check_max_agents=0)
+    rows = [({"row": r, "n_agents": 3}, 0.0, A, ag, unc, LOOP) for r, A, ag in ((1, A_p, agents_p), (2, A_c, agents_c))]
+    out, batch = run_distributed_batch(rows, sc, executor="inline")
+    assert sorted(out) == [1, 2] and batch["agent_jobs"] == 2 and batch["rows"] == [1, 2]
+    timing = {"time_s", "build_s", "synthesis_wall_s", "check_s", "time_per_iteration_s", "solved_agents",
+              "reused_agents", "batch", "per_agent"}
+    for (r, A, ag) in ((1, A_p, agents_p), (2, A_c, agents_c)):
+        res = co.distributed_synthesis(ag, A, unc, loop=LOOP, dedupe=True, solved=dict(solved))  # solved already
+        ref, _ = distributed_entry({"row": r, "n_agents": 3}, res, cc.implied_bounds(res, A), 0.0, 0.0)
+        got = out[r][0]
+        assert got["batch"] is True and got["check_s"] is None
+        assert {k: v for k, v in got.items() if k not in timing} == {k: v for k, v in ref.items() if k not in timing}
+        assert [{k: v for k, v in a.items() if k != "wall_s"} for a in got["per_agent"]] == \
+            [{k: v for k, v in a.items() if k != "wall_s"} for a in ref["per_agent"]]
