@@ -264,6 +264,11 @@ def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), ex
         slim = dataclasses.replace(res, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
                                                 for a in res.agents])
         jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise)) for k in which]
-    outs = map_on(executor, _bound_job, jobs)
+    # the largest teams first (a packing order: their checks take longest); results in the given order
+    order = sorted(range(len(jobs)), key=lambda j: -len(jobs[j].result.agents))
+    done = map_on(executor, _bound_job, [jobs[j] for j in order])
+    outs = [None] * len(jobs)
+    for j, out in zip(order, done):
+        outs[j] = out
     n = len(which)
     return [dict(zip(which, outs[i * n:(i + 1) * n])) for i in range(len(results))]
