@@ -278,24 +278,25 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         ck["single"] = {"controllers": [system_to_dict(K) for K in Ks], "info": single}
         _save_checkpoint(ck_path, ck)
     executor, owned = as_executor(scenario.executor)  # workers: N (deprecated) is executor process:N
-    raws, solved = {}, {}  # solved: the distributed agent results of this run, by content (run_row)
-    batched = {}
+    solved = {}  # the distributed agent results of this run, by content (run_row)
     try:
         pending = [r for r in scenario.rows if f"{r}/distributed" not in ck["entries"]]
         if scenario.schedule == "batch" and pending:
             say(f"table 2.4: the distributed rows {pending} as one batch")
             batched, ck["batch"] = run_distributed_batch([_row_setup(scenario, r, "distributed", Ks) for r in pending],
                                                          scenario, ProgressExecutor(executor, "agents"), solved)
+            for row, (entry, raw) in batched.items():  # checkpointed at once: the batch is the long part
+                ck["entries"][f"{row}/distributed"] = entry
+                ck["controllers"][f"{row}/distributed"] = _controllers_json(raw)
+            _save_checkpoint(ck_path, ck)
         for row in progress(scenario.rows, "table 2.4 rows"):
             for method in scenario.methods(row):
                 tag = f"{row}/{method}"
                 if tag in ck["entries"]:
                     continue
                 say(f"table 2.4: row {row}, {method}")
-                entry, raw = batched.pop(row) if method == "distributed" and row in batched else run_row(
-                    scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"),
-                    stored=ck["controllers"], solved=solved)
-                raws[tag] = raw
+                entry, raw = run_row(scenario, row, method, Ks, ProgressExecutor(executor, f"row {row} agents"),
+                                     stored=ck["controllers"], solved=solved)
                 ck["entries"][tag] = entry
                 ck["controllers"][tag] = _controllers_json(raw)
                 _save_checkpoint(ck_path, ck)
@@ -339,8 +340,10 @@ def run_table24(scenario, out_dir="results/nested-table24", source: str = ""):
         extra = f", kappa {e['kappa']:.3g}, certificate {'verified' if chk.get('verified') else 'NOT verified'}" \
             if e["method"] == "distributed" else ""
         summary[f"row {e['row']} {e['graph']} N={e['n_agents']} {e['method']}"] = (
-            f"gamma_nom {e['gamma_nom']:.4g} / gamma_rob {e['gamma_rob']:.4g}, {e['time_s']:.1f} s "
-            f"({e.get('time_per_iteration_s', float('nan')):.1f} s per iteration), X {e['x_size']}"
+            f"gamma_nom {e['gamma_nom']:.4g} / gamma_rob {e['gamma_rob']:.4g}, "
+            + ("agents solved in the batch" if e.get("batch") else
+               f"{e['time_s']:.1f} s ({e.get('time_per_iteration_s', float('nan')):.1f} s per iteration)")
+            + f", X {e['x_size']}"
             f"{extra} | {ptxt}")
     for sim in sims:
         summary[f"simulation row {sim['row']} {sim['method']} ({sim['figure'] or '-'})"] = summary_line(sim)
