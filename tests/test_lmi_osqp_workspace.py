@@ -425,3 +425,35 @@ def test_written_hessian_is_the_programs_in_every_memory_layout():
     np.testing.assert_array_equal(written["C"], ws._data.P)
     np.testing.assert_array_equal(written["F"], ws._data.P)
     np.testing.assert_array_equal(written["strided"], ws._data.P)
+
+
+def test_screened_rows_give_the_full_qps_solution():
+    """Screening (rows left out first, the full QP when one is violated) solves every QP of a
+    sequence like the unscreened workspace: the rows loosened (every relaxed solution accepted at
+    the lowest level), then tightened (rejected, solved one level up or in full, from the
+    relaxed solution); the level follows the groups active in the last solution."""
+    prog, x, h = _random_qp(2, m_eq=0)
+    lin = h["lin"]
+    e = lin.evaluator()
+    lo, hi = e.lower_bound().copy(), e.upper_bound().copy()
+    groups = [(lin, [0, 1, 2, 3]), (lin, [4, 5, 6, 7])]
+    ws = OsqpWorkspace(prog, TIGHT, screened=groups)
+    plain = OsqpWorkspace(prog, TIGHT)
+    assert len(ws.screens) == 2 and ws.level == 2             # the full QP first
+    levels = []
+    for widen in (10.0, 10.0, 10.0, 0.0, 10.0, 0.0, 0.0):
+        e.UpdateLowerBound(lo - widen)
+        e.UpdateUpperBound(hi + widen)
+        r, ref = ws.solve(), plain.solve()
+        levels.append(ws.level)
+        assert r.success
+        np.testing.assert_allclose(r.x, ref.x, atol=1e-6)
+        assert r.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-9)
+        A_x = h["A"] @ r.x
+        assert np.all(A_x <= e.upper_bound() + 1e-6) and np.all(A_x >= e.lower_bound() - 1e-6)
+    assert ws.screens[0].accepted >= 2 and sum(sc.rejected for sc in ws.screens) >= 1
+    assert levels[1] == 0 and levels[-1] >= 1                # nothing active when widened; rows active at the end
+    ws.reset_warm_start()
+    assert ws.level == 2
+    with pytest.raises(DimensionError):
+        OsqpWorkspace(prog, TIGHT, screened=[(h["box"], None)])         # not a linear constraint

@@ -72,9 +72,10 @@ def test_warm_start_carries_the_last_slacks():
     """The warm start's slacks are the last solution's (not zero): with the approach constraint's
     slack active (a start behind and above the deck, moving fast), every warm step needs fewer
     OSQP iterations than with the slacks started at zero, and applies the same inputs; reset()
-    forgets them."""
-    def run(zero_slacks):
-        mpc = LinearMpc(P, LmpcOptions())
+    forgets them. (On the full QP: screened, these steps solve the QP without the soft rows, whose
+    slacks are set by their bounds alone, in fewer iterations either way.)"""
+    def run(zero_slacks, screen_rows=False):
+        mpc = LinearMpc(P, LmpcOptions(screen_rows=screen_rows))
         x = np.zeros(12)
         x[0], x[2], x[3] = -1.5, -1.0, 2.5
         rover, u, out = np.array([0.0, 0.0, 0.0, 0.5, 0.0]), P.hover_input(), []
@@ -99,3 +100,6 @@ def test_warm_start_carries_the_last_slacks():
     np.testing.assert_allclose([s.u for s in carried], [s.u for s in zeroed], atol=1e-3)
     mpc.reset()
     assert not mpc._guess.any()
+    _, screened = run(False, screen_rows=True)
+    assert np.all(np.array([s.iterations for s in screened[1:]]) <= it_c)
+    np.testing.assert_allclose([s.u for s in screened], [s.u for s in carried], atol=1e-9)

@@ -58,6 +58,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError, SolverUnavailableError
 from drake_coop.lmi.osqp_native import NativeOsqp
+from drake_coop.lmi.osqp_screen import RowScreen
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
 
@@ -93,14 +94,24 @@ class OsqpWorkspace:
     settings : OsqpSettings, optional
     variable_scale : array_like (num_vars,), optional
         Positive scale ``s``: OSQP solves in ``z = x / s``; results are in ``x``.
+    screened : list of (binding, rows), optional
+        Groups of rows screened (:class:`~drake_coop.lmi.osqp_screen.RowScreen`): ``rows`` (local
+        indices, None: all) of the linear constraint ``binding``. Level ``j`` leaves groups ``j, j+1,
+        ..`` out; each solve starts at the level above the last group active in the last solution
+        (the full QP at first and after a rebuild) and moves up while a left-out row is violated
+        (exact: a solution that satisfies the rows left out solves the full QP).
 
     Attributes
     ----------
     n_setups : int
         OSQP set-ups so far (1 + rebuilds).
+    screens : list of RowScreen
+        The relaxed solvers, one per level below the full QP (empty without ``screened``).
+    level : int
+        The level the next solve starts at (``len(screens)``: the full QP).
     """
 
-    def __init__(self, prog, settings: OsqpSettings | None = None, variable_scale=None):
+    def __init__(self, prog, settings: OsqpSettings | None = None, variable_scale=None, screened=None):
         try:
             import osqp  # noqa: F401
         except ImportError as exc:                      # pragma: no cover - osqp is a dependency
@@ -116,6 +127,7 @@ class OsqpWorkspace:
         self.n_setups = 0
         self._x = self._y = None
         self._pending = set()                   # linear constraints whose binding awaits sync_program
+        self._screened, self.screens, self.level = list(screened or []), [], 0
         self.rebuild()
 
     def rebuild(self) -> float:
@@ -137,6 +149,14 @@ class OsqpWorkspace:
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
         self._solver = NativeOsqp(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())   # QDLDL
+        self._full_pending = set()              # data keys not yet passed to the full solver
+        self._group = np.full(qp.m, -1)
+        for g, (b, local) in enumerate(self._screened):
+            rows = qp.constraint_rows(b)
+            self._group[rows if local is None else rows[np.asarray(local, int)]] = g
+        self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
+                                  As.data, d.l, d.u, **self.settings.osqp_kwargs()) for j in range(len(self._screened))]
+        self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
             self._x = None
@@ -154,6 +174,7 @@ class OsqpWorkspace:
     def reset_warm_start(self) -> None:
         """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
         self._x, self._y = np.zeros(self._qp.n), np.zeros(self._qp.m)
+        self.level = len(self.screens)
 
     @property
     def last_dual(self):
@@ -193,13 +214,27 @@ class OsqpWorkspace:
         else:
             self._update(self._data, self._dirty)
         self._dirty, self._need_read = set(), False
-        self._warm_start(x0, y0)
         t2 = time.perf_counter()
-        info, iterations, retries = self._run()
+        level, iterations, info = (len(self.screens) if rebuilt else self.level), 0, None
+        while level < len(self.screens):
+            info, x, y, it, violated = self._solve_relaxed(self.screens[level], x0, y0)
+            iterations += it
+            if violated is None:
+                break
+            x0, y0 = x, y                               # the next level up, from this solution
+            level = max(level + 1, int(self._group[violated].max()) + 1)
+        if level == len(self.screens):
+            self._pass_full(self._full_pending)
+            self._warm_start(x0, y0)
+            info, it, retries = self._run(self._solver)
+            iterations += it
+            x, y = self._solver.x(), self._solver.y()
+        if self.screens:                                # next: above the last group active now
+            active = self._group[np.flatnonzero(y)] if info.status_val in (1, 2) else [len(self.screens) - 1]
+            self.level = int(np.max(active, initial=-1)) + 1
         solve_s = time.perf_counter() - t2
         s = self.variable_scale
         ok = info.status_val in (1, 2)                  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
-        x, y = self._solver.x(), self._solver.y()
         if not self._unit:
             x *= s
         if ok:
@@ -209,10 +244,34 @@ class OsqpWorkspace:
                           int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s,
                           self._osqp_update_s, rebuilt, self.prog)
 
-    def _run(self):
+    def _solve_relaxed(self, sc, x0, y0):
+        """The QP of ``sc`` (screened rows left out): ``(info, x, y, iterations, violated)``, ``x``
+        scaled (unscaled when rejected), ``y`` full; ``violated`` the screened rows violated (None:
+        accepted), all of them when not solved."""
+        d = self._data
+        A = d.A if self._unit else d.A * self._a_fac
+        t0 = time.perf_counter()
+        sc.update((), d.P if self._unit else d.P * self._p_fac, d.q if self._unit else d.q * self.variable_scale,
+                  A, d.l, d.u)
+        self._osqp_update_s += time.perf_counter() - t0
+        x = self._x if x0 is None else np.asarray(x0, float)
+        y = self._y if y0 is None else np.asarray(y0, float)
+        if x is not None or y is not None:
+            sc.solver.warm_start(None if x is None else (x if self._unit else x / self.variable_scale),
+                                 None if y is None else y.take(sc.rows_keep))
+        info, iterations, _ = self._run(sc.solver)
+        x, y = sc.solver.x(), sc.full_dual(sc.solver.y(), self._qp.m)
+        violated = sc.violated(x, A, d.l, d.u) if info.status_val in (1, 2) else sc.rows_chk
+        if violated.size == 0:
+            sc.accepted += 1
+            return info, x, y, iterations, None
+        sc.rejected += 1
+        return info, (x if self._unit else x * self.variable_scale), y, iterations, violated
+
+    def _run(self, osqp):
         """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
         (``settings.polish_retries``); ``(OSQP's info, total iterations, retries)``."""
-        st, osqp = self.settings, self._solver
+        st = self.settings
         with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
             info = osqp.solve()
             iterations, k = int(info.iter), 0
@@ -247,11 +306,21 @@ class OsqpWorkspace:
     def _update(self, d, keys=None, everything=False) -> None:
         """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern), or
         the parts named in ``keys`` ("q", "lu", "P", "A"), or everything."""
-        d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
+        d0 = self._data
         if keys is None:
             keys = {"q", "lu", "P", "A"} if everything else {k for k, same in (
                 ("q", _same(d.q, d0.q)), ("lu", _same(d.l, d0.l) and _same(d.u, d0.u)), ("P", _same(d.P, d0.P)),
                 ("A", _same(d.A, d0.A))) if not same}
+        self._data = d
+        self._full_pending |= set(keys)
+        for sc in self.screens:                 # the relaxed solvers take them at their next solve
+            sc.pending |= set(keys)
+        if self.level == len(self.screens):
+            self._pass_full(self._full_pending)
+
+    def _pass_full(self, keys) -> None:
+        """Pass the full solver the parts ``keys`` of the current data."""
+        d, s, kw, unit = self._data, self.variable_scale, {}, self._unit
         if "q" in keys:
             kw["q"] = d.q if unit else d.q * s
         if "lu" in keys:
@@ -263,8 +332,8 @@ class OsqpWorkspace:
         if kw:
             t0 = time.perf_counter()
             self._solver.update(**kw)
-            self._osqp_update_s = time.perf_counter() - t0
-        self._data = d
+            self._osqp_update_s += time.perf_counter() - t0
+        self._full_pending = set()
 
     # -------------------------------------------------- updates through the workspace
     def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:

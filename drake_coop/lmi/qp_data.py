@@ -157,6 +157,13 @@ class QpData:
         constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
         return self._where.get(id(binding.evaluator()))
 
+    def constraint_rows(self, binding) -> np.ndarray:
+        """The rows of ``A`` that the linear constraint ``binding`` fills (as read)."""
+        where = self.locate(binding)
+        if where is None or where[0] != "cons":
+            raise DimensionError("QpData.constraint_rows: the binding is not a linear constraint of the program")
+        return np.arange(self._row0[where[1]], self._row0[where[1] + 1])
+
     def constraint_evaluator(self, k: int):
         """The evaluator of linear constraint ``k`` (in the order read)."""
         return self._cons_e[k]

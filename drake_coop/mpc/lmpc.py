@@ -172,7 +172,9 @@ class LinearMpc:
         if o.solver == "osqp" and o.qp_backend == "workspace":
             from drake_coop.lmi.osqp_workspace import OsqpWorkspace
 
-            self._workspace = OsqpWorkspace(prog, osqp_settings(o.eps))
+            app = (self._keep % (self._n_box + self._n_app)) >= self._n_box      # kept rows: approach rows
+            groups = [(self._lin, np.flatnonzero(app)), (self._lin, np.flatnonzero(~app))]
+            self._workspace = OsqpWorkspace(prog, osqp_settings(o.eps), screened=groups if o.screen_rows else None)
         else:
             self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
         self._u_min, self._u_max = self.params.input_bounds()

@@ -64,6 +64,11 @@ class LmpcOptions:
         OSQP through a persistent :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace` (set up
         once, updated in place, warm-started primal and dual), or through Drake's ``OsqpSolver``
         (set up anew every step, primal warm start). Clarabel always runs through Drake.
+    screen_rows : bool
+        Workspace only: solve the QP first without the soft state rows, and with them only when
+        that solution violates one of them or the last solution had one active
+        (:class:`~drake_coop.lmi.osqp_screen.RowScreen`; exact: a solution that satisfies the rows
+        left out solves the full QP).
     """
 
     horizon: int = 14
@@ -83,6 +88,7 @@ class LmpcOptions:
     solver: QpSolverName = "osqp"
     eps: float = 1e-3
     qp_backend: QpBackend = "workspace"
+    screen_rows: bool = True
 
     def __post_init__(self):
         check_choice("LmpcOptions", "solver", self.solver, QpSolverName)

@@ -1,0 +1,128 @@
+"""Row screening for an :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: the QP solved first
+without some of its constraint rows, the full QP only when the solution violates one of them.
+
+Leaving rows out of a convex QP relaxes it: its optimum is at most the full QP's, and a solution
+of the relaxed QP that satisfies the rows left out is feasible for the full QP, hence optimal for
+it (the left-out rows are inactive, their duals zero: the relaxed QP's KKT conditions are the full
+QP's). :class:`RowScreen` holds a second persistent OSQP solver for the QP without the screened
+rows (their KKT entries are most of what OSQP factorizes when they are many and dense, as the
+soft state rows of the condensed MPC), the check of the screened rows at its solution (one sparse
+product), and the indices that take its data from the workspace's. The result is exact: a
+solution that violates a screened row, however little, is not accepted, and the full QP is then
+solved, warm-started from it.
+
+Examples
+--------
+>>> import numpy as np
+>>> from pydrake.solvers import MathematicalProgram
+>>> from drake_coop.lmi import OsqpSettings, OsqpWorkspace
+>>> prog = MathematicalProgram()
+>>> x = prog.NewContinuousVariables(2, "x")
+>>> _ = prog.AddQuadraticCost(np.eye(2), np.array([-1.0, -1.0]), x, is_convex=True)
+>>> row = prog.AddLinearConstraint(np.array([[1.0, 1.0]]), [-np.inf], [5.0], x)
+>>> ws = OsqpWorkspace(prog, OsqpSettings(eps_abs=1e-8, eps_rel=1e-8), screened=[(row, None)])
+>>> r = ws.solve()                                   # the full QP first; the row is inactive
+>>> r = ws.solve()                                   # x = (1, 1) satisfies x0 + x1 <= 5
+>>> np.round(r.x, 6).tolist(), ws.screens[0].accepted
+([1.0, 1.0], 1)
+>>> row.evaluator().UpdateUpperBound([1.0])
+>>> r = ws.solve()                                   # violated: the full QP is solved
+>>> np.round(r.x, 6).tolist(), ws.screens[0].rejected, ws.level
+([0.5, 0.5], 1, 1)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse
+
+from drake_coop.errors import DimensionError
+from drake_coop.lmi.osqp_native import NativeOsqp
+
+__all__ = ["RowScreen"]
+
+
+class RowScreen:
+    """The QP of a :class:`~drake_coop.lmi.qp_data.QpData` without the rows ``rows`` (see the
+    module docstring), set up once on the workspace's current (scaled) data.
+
+    Parameters
+    ----------
+    A_pattern : scipy.sparse.csc_matrix
+        The workspace's constraint pattern (m x n).
+    rows : array_like of int
+        The screened rows of ``A``.
+    P, q, A, l, u : numpy.ndarray
+        The data OSQP is given (``P`` and ``A`` as data on their patterns, already scaled).
+    P_pattern : scipy.sparse.csc_matrix
+    **osqp_kwargs
+        OSQP settings.
+
+    Attributes
+    ----------
+    accepted, rejected : int
+        Relaxed solutions accepted / rejected so far.
+    """
+
+    def __init__(self, A_pattern, rows, P_pattern, P, q, A, l, u, **osqp_kwargs):
+        m, n = A_pattern.shape
+        mask = np.zeros(m, bool)
+        rows = np.asarray(rows, int)
+        if rows.size and (rows.min() < 0 or rows.max() >= m):
+            raise DimensionError(f"RowScreen: screened rows must lie in [0, {m}), got {rows.min()}..{rows.max()}")
+        mask[rows] = True
+        entry_row = A_pattern.indices
+        keep_e = ~mask[entry_row]
+        self.rows_keep, self.rows_chk = np.flatnonzero(~mask), np.flatnonzero(mask)
+        self.a_keep = np.flatnonzero(keep_e)                          # relaxed A's data from A's
+        new_row = np.cumsum(~mask) - 1
+        cols = np.repeat(np.arange(n), np.diff(A_pattern.indptr))
+        indptr = np.searchsorted(cols[self.a_keep], np.arange(n + 1))
+        A_red = scipy.sparse.csc_matrix((A[self.a_keep], new_row[entry_row[self.a_keep]].astype(np.int32), indptr),
+                                        shape=(self.rows_keep.size, n))
+        # the check: the screened rows as a CSR matrix whose data is a gather from A's
+        chk_e = np.flatnonzero(~keep_e)
+        chk_row = np.searchsorted(self.rows_chk, entry_row[chk_e])
+        order = np.lexsort((cols[chk_e], chk_row))
+        self.a_chk = chk_e[order]
+        indptr_c = np.searchsorted(chk_row[order], np.arange(self.rows_chk.size + 1))
+        self.check_matrix = scipy.sparse.csr_matrix((A[self.a_chk], cols[self.a_chk].astype(np.int32), indptr_c),
+                                                    shape=(self.rows_chk.size, n))
+        Ps = P_pattern.copy()
+        Ps.data = np.array(P, float)
+        self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
+        self._red_a = A[self.a_keep].copy()                           # the relaxed A's data OSQP holds
+        self.pending: set = set()                                     # data keys not yet passed
+        self.accepted, self.rejected = 0, 0
+
+    def update(self, keys, P, q, A, l, u) -> None:
+        """Pass the relaxed solver the parts named in ``keys`` (and pending ones) of the current
+        data; the relaxed ``A``'s values only when they changed."""
+        keys = self.pending | set(keys)
+        self.pending = set()
+        kw = {}
+        if "q" in keys:
+            kw["q"] = q
+        if "lu" in keys:
+            kw["l"], kw["u"] = l.take(self.rows_keep), u.take(self.rows_keep)
+        if "P" in keys:
+            kw["Px"] = P
+        if "A" in keys:
+            red = A.take(self.a_keep)
+            if red.tobytes() != self._red_a.tobytes():
+                kw["Ax"] = self._red_a = red
+        if kw:
+            self.solver.update(**kw)
+
+    def violated(self, x, A, l, u) -> np.ndarray:
+        """The screened rows (indices into the full ``A``) that do not hold at ``x`` (scaled
+        variables), exactly: not ``l <= A_rows x <= u``."""
+        A.take(self.a_chk, out=self.check_matrix.data)
+        v = self.check_matrix @ x
+        return self.rows_chk[(v > u.take(self.rows_chk)) | (v < l.take(self.rows_chk))]
+
+    def full_dual(self, y_red, m: int) -> np.ndarray:
+        """The full QP's dual of a relaxed solution: zero on the screened rows."""
+        y = np.zeros(m)
+        y[self.rows_keep] = y_red
+        return y
