@@ -152,7 +152,10 @@ class OsqpWorkspace:
         self._full_pending = set()              # data keys not yet passed to the full solver
         self._group = np.full(qp.m, -1)
         for g, (b, local) in enumerate(self._screened):
-            rows = qp.constraint_rows(b)
+            where = qp.locate(b)
+            if where is None or where[0] != "cons":
+                raise DimensionError(f"OsqpWorkspace: screened group {g} is not a linear constraint of the program")
+            rows = np.arange(qp.row_offsets[where[1]], qp.row_offsets[where[1] + 1])
             self._group[rows if local is None else rows[np.asarray(local, int)]] = g
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
                                   As.data, d.l, d.u, **self.settings.osqp_kwargs()) for j in range(len(self._screened))]

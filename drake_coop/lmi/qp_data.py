@@ -69,6 +69,8 @@ class QpData:
         The patterns (values 1).
     counts : tuple
         ``(variables, costs, constraints)`` of the program when read (:meth:`structure_counts`).
+    row_offsets : list of int
+        Linear constraint ``k`` (in the order read) fills rows ``row_offsets[k]:row_offsets[k + 1]``.
     """
 
     def __init__(self, prog, hessian_pattern: Literal["dense", "nonzero"] = "dense"):
@@ -146,7 +148,7 @@ class QpData:
                        for v, plain in zip(self._var_idx[0], self._p_plain)]
         nb = np.bincount(np.concatenate(self._box_rows), minlength=self.m) if self._box_rows else np.zeros(self.m, int)
         self._box_own = [plain and bool(np.all(nb[r] == 1)) for r, plain in zip(self._box_rows, self._box_plain)]
-        self._row0 = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
+        self.row_offsets = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
         self._where = {id(e): (kind, k) for kind, group in (("quad", self._quad_e), ("cons", self._cons_e),
                                                              ("box", self._boxes_e)) for k, e in enumerate(group)}
         self._p_gather = [_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
@@ -156,13 +158,6 @@ class QpData:
         """``(kind, index)`` of ``binding`` among the program's quadratic costs (``"quad"``), linear
         constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
         return self._where.get(id(binding.evaluator()))
-
-    def constraint_rows(self, binding) -> np.ndarray:
-        """The rows of ``A`` that the linear constraint ``binding`` fills (as read)."""
-        where = self.locate(binding)
-        if where is None or where[0] != "cons":
-            raise DimensionError("QpData.constraint_rows: the binding is not a linear constraint of the program")
-        return np.arange(self._row0[where[1]], self._row0[where[1] + 1])
 
     def constraint_evaluator(self, k: int):
         """The evaluator of linear constraint ``k`` (in the order read)."""
@@ -195,7 +190,7 @@ class QpData:
                 or not _equal(A.indices, indices)):
             return False
         values.A[self._a_dest[k]] = A.data
-        r0, r1 = self._row0[k], self._row0[k + 1]
+        r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
         values.l[r0:r1], values.u[r0:r1] = lb, ub
         return True
 
@@ -205,7 +200,7 @@ class QpData:
         import scipy.sparse
 
         shape, indptr, indices = self._a_key[k]
-        r0, r1 = self._row0[k], self._row0[k + 1]
+        r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
         A = scipy.sparse.csc_matrix((values.A[self._a_dest[k]], np.frombuffer(indices, np.int32).copy(),
                                      np.frombuffer(indptr, np.int32).copy()), shape=shape)
         return A, values.l[r0:r1].copy(), values.u[r0:r1].copy()
@@ -261,10 +256,7 @@ class QpData:
             _add(q, v, u, e.a())
             const += e.b()
         lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
-        if self._one is not None:
-            A = self._read_one(lo, hi)
-        else:
-            A = self._read_all(lo, hi)
+        A = self._read_one(lo, hi) if self._one is not None else self._read_all(lo, hi)
         for e, rows, plain in zip(self._boxes_e, self._box_rows, self._box_plain):
             if plain:
                 lo[rows] = np.maximum(lo[rows], e.lower_bound())
@@ -288,9 +280,8 @@ class QpData:
         return A
 
     def _read_all(self, lo, hi) -> np.ndarray:
-        A = np.zeros(self._nnz[1])
+        A, r0 = np.zeros(self._nnz[1]), 0
         A[self._a_box] = 1.0
-        r0 = 0
         for k, (e, dest, dense) in enumerate(zip(self._cons_e, self._a_dest, self._a_dense)):
             if dense is not None:
                 D = e.GetDenseA()
@@ -316,9 +307,8 @@ class QpData:
     def hessian_outside_pattern(self) -> bool:
         """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``).
 
-        After :meth:`read` it checks the Hessians that read saw; a Hessian bitwise equal to one
-        checked before is not checked again (the costs whose Hessian never changes, the usual
-        case of a program updated in place, cost one memory comparison each)."""
+        After :meth:`read` it checks the Hessians that read saw; one bitwise equal to one checked
+        before is not checked again (a Hessian that never changes costs one memory comparison)."""
         now = getattr(self, "_q_now", None) or [b.evaluator().Q() for b in self._quad]
         if not hasattr(self, "_q_checked"):
             self._q_checked = [None] * len(self._quad)
