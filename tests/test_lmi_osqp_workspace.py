@@ -457,3 +457,36 @@ def test_screened_rows_give_the_full_qps_solution():
     assert ws.level == 2
     with pytest.raises(DimensionError):
         OsqpWorkspace(prog, TIGHT, screened=[(h["box"], None)])         # not a linear constraint
+
+
+def test_deferred_cost_writes_reach_the_program_at_sync():
+    """defer_program_writes: a symmetric Hessian goes to OSQP at once and to the binding at
+    sync_program, bitwise; a non-symmetric one is written to the binding at once (Drake's
+    symmetrized Hessian), superseding the deferred write."""
+    rng = np.random.default_rng(2)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(12, "x")
+    cost = prog.AddQuadraticCost(np.eye(12), np.ones(12), x, is_convex=True)
+    prog.AddLinearConstraint(scipy.sparse.csc_matrix(rng.standard_normal((4, 12))), -np.ones(4), np.ones(4), x)
+    prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True}))
+    ws.solve()
+    old = cost.evaluator().Q().copy()
+    L = rng.standard_normal((12, 12))
+    Q, b = L @ L.T + np.eye(12), rng.standard_normal(12)
+    Q = 0.5 * (Q + Q.T)                                                        # exactly symmetric
+    ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c(), True)
+    np.testing.assert_array_equal(cost.evaluator().Q(), old)                   # not written yet
+    res = ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), Q)
+    np.testing.assert_array_equal(cost.evaluator().b(), b)
+    np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    ws.update_quadratic_cost(cost, 2.0 * Q, b, cost.evaluator().c(), True)    # deferred ...
+    N = Q + np.triu(np.ones((12, 12)), 1)                                      # ... then non-symmetric: now
+    ws.update_quadratic_cost(cost, N, b, cost.evaluator().c(), True)
+    np.testing.assert_allclose(cost.evaluator().Q(), 0.5 * (N + N.T), atol=1e-15)
+    res = ws.solve()
+    ws.sync_program()
+    np.testing.assert_allclose(cost.evaluator().Q(), 0.5 * (N + N.T), atol=1e-15)
+    np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)

@@ -22,6 +22,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 
 import numpy as np
@@ -29,7 +30,7 @@ import scipy.sparse
 
 from drake_coop.errors import OptionError
 
-__all__ = ["NativeOsqp"]
+__all__ = ["NativeOsqp", "solve_polished"]
 
 _RENAMED = {"polish": "polishing", "warm_start": "warm_starting"}
 
@@ -108,3 +109,39 @@ class NativeOsqp:
     def y(self) -> np.ndarray:
         """A copy of the last dual solution."""
         return np.array(self.solver.solution.y, float)
+
+
+class _Silent:
+    """A stdout that drops what OSQP prints regardless of ``verbose``."""
+
+    def write(self, text):
+        return len(text)
+
+    def flush(self):
+        pass
+
+
+_SILENT = _Silent()
+
+
+def solve_polished(osqp: NativeOsqp, settings):
+    """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
+    (``settings.polish_retries``, ``retry_factor``: an
+    :class:`~drake_coop.lmi.osqp_settings.OsqpSettings`); ``(OSQP's info, total iterations,
+    retries)``. OSQP's "Polishing not needed" (printed regardless of ``verbose``) is dropped."""
+    st = settings
+    with contextlib.redirect_stdout(_SILENT):
+        info = osqp.solve()
+        iterations, k = int(info.iter), 0
+        while st.polishing and info.status_polish < 0 and k < st.polish_retries:
+            f = st.retry_factor ** (k + 1)
+            if max(info.prim_res, info.dual_res) <= st.eps_abs * f:
+                break                               # as accurate as a retry would stop at
+            k += 1
+            osqp.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
+            osqp.warm_start(osqp.x(), osqp.y())
+            info = osqp.solve()
+            iterations += int(info.iter)
+        if k:
+            osqp.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+    return info, iterations, k

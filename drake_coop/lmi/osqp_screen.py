@@ -33,11 +33,13 @@ Examples
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse
 
 from drake_coop.errors import DimensionError
-from drake_coop.lmi.osqp_native import NativeOsqp
+from drake_coop.lmi.osqp_native import NativeOsqp, solve_polished
 
 __all__ = ["RowScreen"]
 
@@ -126,3 +128,26 @@ class RowScreen:
         y = np.zeros(m)
         y[self.rows_keep] = y_red
         return y
+
+    def solve(self, d, p_fac, a_fac, scale, x, y, settings):
+        """Update with the workspace's data ``d`` (a :class:`~drake_coop.lmi.qp_data.QpValues`;
+        ``p_fac``, ``a_fac``, ``scale``: its variable scaling) and solve the relaxed QP from ``x``,
+        ``y`` (unscaled, full size; None: OSQP's own). Returns ``(info, x, y, iterations,
+        violated, update seconds)``: ``x`` scaled when accepted (unscaled when rejected), ``y``
+        full, ``violated`` the screened rows violated (None: accepted; all when not solved)."""
+        unit = p_fac is None or bool(np.all(scale == 1.0))
+        A = d.A if unit else d.A * a_fac
+        t0 = time.perf_counter()
+        self.update((), d.P if unit else d.P * p_fac, d.q if unit else d.q * scale, A, d.l, d.u)
+        upd_s = time.perf_counter() - t0
+        if x is not None or y is not None:
+            self.solver.warm_start(None if x is None else (x if unit else x / scale),
+                                   None if y is None else y.take(self.rows_keep))
+        info, iterations, _ = solve_polished(self.solver, settings)
+        x, y = self.solver.x(), self.full_dual(self.solver.y(), d.l.size)
+        violated = self.violated(x, A, d.l, d.u) if info.status_val in (1, 2) else self.rows_chk
+        if violated.size == 0:
+            self.accepted += 1
+            return info, x, y, iterations, None, upd_s
+        self.rejected += 1
+        return info, (x if unit else x * scale), y, iterations, violated, upd_s

@@ -51,13 +51,12 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import time
 
 import numpy as np
 
 from drake_coop.errors import DimensionError, SolverUnavailableError
-from drake_coop.lmi.osqp_native import NativeOsqp
+from drake_coop.lmi.osqp_native import NativeOsqp, solve_polished
 from drake_coop.lmi.osqp_screen import RowScreen
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
@@ -68,19 +67,6 @@ def _same(a, b) -> bool:
     """Bitwise equal arrays of the same size (a memory comparison that stops at the first
     difference; a -0.0 for a 0.0 counts as a change, which only costs an update)."""
     return a.tobytes() == b.tobytes()
-
-
-class _Silent:
-    """A stdout that drops what OSQP prints regardless of ``verbose``."""
-
-    def write(self, text):
-        return len(text)
-
-    def flush(self):
-        pass
-
-
-_SILENT = _Silent()
 
 
 class OsqpWorkspace:
@@ -170,8 +156,13 @@ class OsqpWorkspace:
     def sync_program(self) -> None:
         """Write the deferred updates (``settings.defer_program_writes``) into the program's
         bindings: afterwards they hold exactly the data OSQP was given."""
-        for k in sorted(self._pending):
-            self._qp.constraint_evaluator(k).UpdateCoefficients(*self._qp.linear_constraint_values(self._data, k))
+        for p in sorted(self._pending, key=str):
+            if p[0] == "quad":
+                e = self._qp.constraint_evaluator(p[1], "quad")
+                e.UpdateCoefficients(*self._qp.quadratic_cost_values(self._data, p[1]), e.c(), p[2])
+            else:
+                self._qp.constraint_evaluator(p[1]).UpdateCoefficients(
+                    *self._qp.linear_constraint_values(self._data, p[1]))
         self._pending.clear()
 
     def reset_warm_start(self) -> None:
@@ -220,8 +211,11 @@ class OsqpWorkspace:
         t2 = time.perf_counter()
         level, iterations, info = (len(self.screens) if rebuilt else self.level), 0, None
         while level < len(self.screens):
-            info, x, y, it, violated = self._solve_relaxed(self.screens[level], x0, y0)
-            iterations += it
+            x = self._x if x0 is None else np.asarray(x0, float)
+            y = self._y if y0 is None else np.asarray(y0, float)
+            info, x, y, it, violated, upd_s = self.screens[level].solve(self._data, self._p_fac, self._a_fac,
+                                                                        self.variable_scale, x, y, self.settings)
+            iterations, self._osqp_update_s = iterations + it, self._osqp_update_s + upd_s
             if violated is None:
                 break
             x0, y0 = x, y                               # the next level up, from this solution
@@ -229,12 +223,12 @@ class OsqpWorkspace:
         if level == len(self.screens):
             self._pass_full(self._full_pending)
             self._warm_start(x0, y0)
-            info, it, retries = self._run(self._solver)
+            info, it, retries = solve_polished(self._solver, self.settings)
             iterations += it
             x, y = self._solver.x(), self._solver.y()
         if self.screens:                                # next: above the last group active now
-            active = self._group[np.flatnonzero(y)] if info.status_val in (1, 2) else [len(self.screens) - 1]
-            self.level = int(np.max(active, initial=-1)) + 1
+            ok = info.status_val in (1, 2)
+            self.level = int(self._group[y != 0].max(initial=-1)) + 1 if ok else len(self.screens)
         solve_s = time.perf_counter() - t2
         s = self.variable_scale
         ok = info.status_val in (1, 2)                  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
@@ -246,50 +240,6 @@ class OsqpWorkspace:
         return OsqpResult(x, y, str(info.status), bool(ok), iterations, objective, info.status_polish == 1,
                           int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s,
                           self._osqp_update_s, rebuilt, self.prog)
-
-    def _solve_relaxed(self, sc, x0, y0):
-        """The QP of ``sc`` (screened rows left out): ``(info, x, y, iterations, violated)``, ``x``
-        scaled (unscaled when rejected), ``y`` full; ``violated`` the screened rows violated (None:
-        accepted), all of them when not solved."""
-        d = self._data
-        A = d.A if self._unit else d.A * self._a_fac
-        t0 = time.perf_counter()
-        sc.update((), d.P if self._unit else d.P * self._p_fac, d.q if self._unit else d.q * self.variable_scale,
-                  A, d.l, d.u)
-        self._osqp_update_s += time.perf_counter() - t0
-        x = self._x if x0 is None else np.asarray(x0, float)
-        y = self._y if y0 is None else np.asarray(y0, float)
-        if x is not None or y is not None:
-            sc.solver.warm_start(None if x is None else (x if self._unit else x / self.variable_scale),
-                                 None if y is None else y.take(sc.rows_keep))
-        info, iterations, _ = self._run(sc.solver)
-        x, y = sc.solver.x(), sc.full_dual(sc.solver.y(), self._qp.m)
-        violated = sc.violated(x, A, d.l, d.u) if info.status_val in (1, 2) else sc.rows_chk
-        if violated.size == 0:
-            sc.accepted += 1
-            return info, x, y, iterations, None
-        sc.rejected += 1
-        return info, (x if self._unit else x * self.variable_scale), y, iterations, violated
-
-    def _run(self, osqp):
-        """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
-        (``settings.polish_retries``); ``(OSQP's info, total iterations, retries)``."""
-        st = self.settings
-        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
-            info = osqp.solve()
-            iterations, k = int(info.iter), 0
-            while st.polishing and info.status_polish < 0 and k < st.polish_retries:
-                f = st.retry_factor ** (k + 1)
-                if max(info.prim_res, info.dual_res) <= st.eps_abs * f:
-                    break                               # as accurate as a retry would stop at
-                k += 1
-                osqp.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
-                osqp.warm_start(osqp.x(), osqp.y())
-                info = osqp.solve()
-                iterations += int(info.iter)
-            if k:
-                osqp.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
-        return info, iterations, k
 
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's
@@ -342,9 +292,20 @@ class OsqpWorkspace:
     def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:
         """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
         workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
-        binding holds then (Drake symmetrizes ``Q``)."""
-        e = binding.evaluator()
+        binding holds then (Drake symmetrizes ``Q``). Under ``settings.defer_program_writes`` a
+        symmetric ``Q`` (numpy, the same ``c``) is written into the workspace's data at once and
+        into the binding at :meth:`sync_program`."""
+        e, st = binding.evaluator(), self.settings
         same_c = e.c() == c
+        where = self._qp.locate(binding)
+        if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
+                and where[0] == "quad" and isinstance(Q, np.ndarray) and Q.ndim == 2 and (Q == Q.T).all()
+                and self._qp.write_quadratic_cost(self._data, where[1], Q, b)):
+            self._dirty.update(("P", "q"))              # symmetric: the Hessian Drake would hold
+            self._pending.add(("quad", where[1], is_convex))
+            return
+        if where is not None and where[0] == "quad":
+            self._pending = {p for p in self._pending if p[:2] != ("quad", where[1])}
         e.UpdateCoefficients(Q, b, c, is_convex)
         self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
 
@@ -359,10 +320,10 @@ class OsqpWorkspace:
         if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
                 and where[0] == "cons" and self._qp.write_linear_constraint(self._data, where[1], A, lb, ub)):
             self._dirty.update(("A", "lu"))
-            self._pending.add(where[1])                 # the binding at sync_program
+            self._pending.add(("cons", where[1]))       # the binding at sync_program
             return
         if where is not None and where[0] == "cons":
-            self._pending.discard(where[1])             # superseded by this write
+            self._pending.discard(("cons", where[1]))   # superseded by this write
         binding.evaluator().UpdateCoefficients(A, lb, ub)
         self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
 

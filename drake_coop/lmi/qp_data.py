@@ -35,6 +35,7 @@ from typing import Literal
 import numpy as np
 
 from drake_coop.errors import DimensionError, OptionError
+from drake_coop.lmi.qp_patterns import csc_pattern, refuse_non_qp
 
 __all__ = ["QpData", "QpValues"]
 
@@ -74,12 +75,9 @@ class QpData:
     """
 
     def __init__(self, prog, hessian_pattern: Literal["dense", "nonzero"] = "dense"):
-        from pydrake.solvers import LinearConstraint, LinearCost, QuadraticCost
-        from pydrake.symbolic import Variable
-
         if hessian_pattern not in ("dense", "nonzero"):
             raise OptionError(f"QpData: hessian_pattern = {hessian_pattern!r}, expected 'dense' or 'nonzero'")
-        _refuse_non_qp(prog, Variable, (QuadraticCost, LinearCost), LinearConstraint)
+        refuse_non_qp(prog)
         self.n = n = prog.num_vars()
         self._quad = list(prog.quadratic_costs())
         self._lin = list(prog.linear_costs())
@@ -103,7 +101,7 @@ class QpData:
             cols.append(np.maximum(v[a], v[c]))
             self._p_src.append(c * v.size + a)          # Q(a, c) in column-major order (Eigen's)
             self._p_w.append(np.where((a != c) & (v[a] == v[c]), 2.0, 1.0))
-        self.P_pattern, self._p_dest = _pattern(rows, cols, n, n)
+        self.P_pattern, self._p_dest = csc_pattern(rows, cols, n, n)
         # A: the constraints' stored sparse entries, then one row per variable bounded by a box
         rows, cols, self._a_key, self._a_flat = [], [], [], []
         r0 = 0
@@ -121,7 +119,7 @@ class QpData:
         self.m = r0 + bounded.size
         rows.append(np.arange(r0, self.m))
         cols.append(bounded)
-        self.A_pattern, self._a_dest = _pattern(rows, cols, self.m, n)
+        self.A_pattern, self._a_dest = csc_pattern(rows, cols, self.m, n)
         self._a_box = self._a_dest.pop()                      # the boxes' entries: constant 1
         self._nnz = (self.P_pattern.nnz, self.A_pattern.nnz)
         self._var_idx = [[idx(b) for b in group] for group in (self._quad, self._lin)]
@@ -159,9 +157,19 @@ class QpData:
         constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
         return self._where.get(id(binding.evaluator()))
 
-    def constraint_evaluator(self, k: int):
-        """The evaluator of linear constraint ``k`` (in the order read)."""
-        return self._cons_e[k]
+    def constraint_evaluator(self, k: int, kind: str = "cons"):
+        """The evaluator of linear constraint ``k`` (in the order read; ``kind="quad"``: of
+        quadratic cost ``k``)."""
+        return (self._cons_e if kind == "cons" else self._quad_e)[k]
+
+    def quadratic_cost_values(self, values: QpValues, k: int) -> tuple:
+        """``(Q, b)`` of quadratic cost ``k`` as ``values`` hold them (``Q`` symmetric, from ``P``'s
+        upper triangle): the inverse of :meth:`write_quadratic_cost`."""
+        nv = self._var_idx[0][k].size
+        U = np.zeros(nv * nv)
+        U[self._p_src[k]] = values.P[self._p_dest[k]]           # Q(a, c), a <= c, in F order
+        U = U.reshape(nv, nv).T
+        return U + np.triu(U, 1).T, values.q[self._var_idx[0][k]].copy()
 
     def write_quadratic_cost(self, values: QpValues, k: int, Q, b) -> bool:
         """Write quadratic cost ``k``'s new ``Q`` and ``b`` into ``values`` (in place); False (nothing
@@ -216,11 +224,9 @@ class QpData:
 
     @staticmethod
     def _dense_reader(shape_flat, dest):
-        """``(shape, flat indices)`` for reading a constraint's matrix dense (a copy cheaper than
-        pybind's scipy conversion when the matrix is small), or None."""
+        """``(shape, flat indices)`` for reading a small constraint matrix dense, or None."""
         shape, flat = shape_flat
-        small = shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096
-        return (shape, flat) if small and _distinct(dest) else None
+        return (shape, flat) if shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096 and _distinct(dest) else None
 
     @staticmethod
     def structure_counts(prog) -> tuple:
@@ -360,38 +366,3 @@ def _equal(a, key: bytes) -> bool:
     """The index array ``a`` equals the one stored as ``key`` (int32 bytes, as scipy stores it)."""
     a = np.asarray(a)
     return a.dtype == np.int32 and a.nbytes == len(key) and a.tobytes() == key
-
-
-def _pattern(rows, cols, m, n):
-    """The CSC pattern (sorted, unique) of all ``(rows, cols)`` pairs and, for each group, the
-    position of each of its pairs in the pattern's data array."""
-    import scipy.sparse
-
-    r = np.concatenate(rows) if rows else np.zeros(0, int)
-    c = np.concatenate(cols) if cols else np.zeros(0, int)
-    key = np.sort(c.astype(np.int64) * m + r)              # CSC order: by column, then row
-    uniq = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
-    col = uniq // max(m, 1)
-    indptr = np.searchsorted(col, np.arange(n + 1))
-    M = scipy.sparse.csc_matrix((np.ones(uniq.size), (uniq % max(m, 1)).astype(np.int32), indptr), shape=(m, n))
-    dest = [np.searchsorted(uniq, cc.astype(np.int64) * m + rr) for rr, cc in zip(rows, cols)]
-    return M, dest
-
-
-def _refuse_non_qp(prog, Variable, costs, linear) -> None:
-    for b in prog.GetAllCosts():
-        e = b.evaluator()
-        if not isinstance(e, costs):
-            raise OptionError(f"QpData: cost {type(e).__name__} ({e.get_description() or b}) is not a quadratic or "
-                              f"linear cost; a QP takes QuadraticCost and LinearCost only")
-        if hasattr(e, "is_convex") and not e.is_convex():
-            raise OptionError(f"QpData: quadratic cost {e.get_description() or b} is not convex")
-    for b in prog.GetAllConstraints():
-        e = b.evaluator()
-        if not isinstance(e, linear):           # LinearEqualityConstraint and BoundingBoxConstraint derive from it
-            raise OptionError(f"QpData: constraint {type(e).__name__} ({e.get_description() or b}) is not linear; a "
-                              f"QP takes LinearConstraint, LinearEqualityConstraint and BoundingBoxConstraint only")
-    kinds = {v.get_type() for v in prog.decision_variables()}
-    if kinds - {Variable.Type.CONTINUOUS}:
-        raise OptionError(f"QpData: the program has {sorted(str(k) for k in kinds)} variables; a QP takes continuous "
-                          f"variables only")

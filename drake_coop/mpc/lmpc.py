@@ -319,7 +319,7 @@ class LinearMpc:
         c_values = tq.step(Bf, wr, Qc, self._bc)
         self._Q_diag += self._RD_c                           # a view of Qc's diagonal
         ws = self._workspace
-        if ws is not None:                                  # the program's binding and OSQP's data
+        if ws is not None:                                  # OSQP's data (the binding when read)
             ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True)
         else:
             self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
