@@ -21,34 +21,32 @@ a pyramid ``kappa |p_xy - p_dock,xy| <= h + h_0`` around the deck's vertical axi
 above the touchdown height) and a descent-rate limit ``v_down <= v_td + h / tau``, so the vehicle
 can only come down over the deck and touches it at no more than ``v_td``.
 
-The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at
-hover; exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on
-``z``, updated every step; the slacks' constant one), one bounding box and one linear constraint
-over ``[z; s]``; :meth:`LinearMpc.solve` only updates their coefficients and bounds in place and
-re-solves it. By default (``qp_backend="workspace"``) through an
-:class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up once, warm-started from the
-shifted previous plan, the last slacks and the previous dual solution, rebuilt explicitly when the docking point
-appears or disappears (the constraint pattern changes); the step's cost, constraint and bounds
-go through the workspace's update methods, which update the program's bindings and OSQP's data
-together (no re-reading of the program per step); with ``qp_backend="drake"`` through Drake's
-``OsqpSolver``, which sets OSQP up anew on every Solve and takes the shifted plan as a primal
-warm start.
+The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at hover;
+exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on ``z``, updated
+every step; the slacks' constant one), one bounding box and one linear constraint over ``[z; s]``;
+:meth:`LinearMpc.solve` only updates their coefficients and bounds in place and re-solves it. By default
+(``qp_backend="workspace"``) through an :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set
+up once, warm-started from the shifted previous plan, the last slacks and the previous dual solution,
+rebuilt explicitly when the docking point appears or disappears (the constraint pattern changes); the
+step's cost, constraint and bounds go through the workspace's update methods, which update the program's
+bindings and OSQP's data together (no re-reading of the program per step); with ``qp_backend="drake"``
+through Drake's ``OsqpSolver``, which sets OSQP up anew on every Solve and takes the shifted plan as a
+primal warm start.
 
 Per step (all exact, tested against the direct construction from :meth:`LinearMpc.linearize` and
 :func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form
-call; the powers ``A^t [B D, d]`` by the recursion; from them alone, by the block-Toeplitz
-structure of ``H`` (:meth:`~drake_coop.mpc.condensed.ToeplitzQp.step`: one product
-``[S; P; C_all] A^t B D``, one batched Gram product ``B_a^T [S, P] B_b`` and cumulative sums along
-its block diagonals), the Hessian, the gradient and the constraint entries, with the objective
-scale folded into the weights; the
-constraint matrix passed as a CSC matrix on its structural sparsity pattern (boolean products of
-the Jacobians' patterns), its values gathered from those entries, and without the approach rows'
-entries when no docking point is given (the NMPC-tracking steps of the long-range case: those rows
-are zero then, and their stored zeros were a third of what OSQP factorizes and multiplies); the
-eight rows of step 1 without any ``z`` entry (tilt and position do not depend on ``Delta u_0``
-after one Euler step) are bounds on their slack instead of rows;
-``X`` of the solution is computed when read (figures: ``benchmarks/docking.py``, the README).
-"""
+call, written into the Euler model with the drift as a 13th state; the powers ``A^t B D`` and the drift
+sums by one recursion; from them alone, by the block-Toeplitz structure of ``H``
+(:meth:`~drake_coop.mpc.condensed.ToeplitzQp.step`: one product ``[S; P; C_all] A^t B D``, one batched
+Gram product ``B_a^T [S, P] B_b`` and cumulative sums along its block diagonals), the Hessian, the
+gradient and the constraint entries, with the objective scale folded into the weights; the constraint
+matrix passed as a CSC matrix on its structural sparsity pattern (boolean products of the Jacobians'
+patterns), its values gathered from those entries, and without the approach rows' entries when no
+docking point is given (the NMPC-tracking steps of the long-range case: those rows are zero then, and
+their stored zeros were a third of what OSQP factorizes and multiplies); the eight rows of step 1
+without any ``z`` entry (tilt and position do not depend on ``Delta u_0`` after one Euler step) are
+bounds on their slack instead of rows; ``X`` of the solution is computed when read (figures:
+``benchmarks/docking.py``, the README). """
 
 from __future__ import annotations
 
@@ -64,8 +62,9 @@ from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
 from drake_coop.mpc.soft_constraints import soft_constraint_rows
 from drake_coop.mpc.task_priority import state_subset_tasks
-from drake_coop.plants.quadrotor import (N_U, N_X, QuadrotorParams, quadrotor_dynamics, quadrotor_jacobians,
-                                         quadrotor_jacobians_closed_form, quadrotor_linearization)
+from drake_coop.plants.quadrotor import (JACOBIAN_A_ENTRIES, JACOBIAN_B_ENTRIES, N_U, N_X, QuadrotorParams,
+                                         quadrotor_dynamics, quadrotor_jacobians, quadrotor_jacobians_closed_form,
+                                         quadrotor_linearization, quadrotor_linearization_entries)
 
 __all__ = ["LinearMpc", "hover_dare"]
 
@@ -128,11 +127,10 @@ class LinearMpc:
         # Two exact rescalings of the QP, both from the hover Hessian (computed once):
         # * the objective is divided by its largest diagonal entry, so that OSQP's absolute
         #   tolerances mean something (the raw Hessian spans 1e5);
-        # * the variable is z = Delta U / D with D one scale per input channel (thrust, three
-        #   torques): the thrust's curvature is 1e-4 of the torques', and without this OSQP at
-        #   eps = 1e-3 left the thrust increment as wrong as the increment itself (measured against
-        #   Clarabel on recorded docking states: median error 0.105 N vs 7e-4 N with the scaling,
-        #   and fewer iterations).
+        # * the variable is z = Delta U / D with D one scale per input channel (thrust, three torques):
+        #   the thrust's curvature is 1e-4 of the torques', and without this OSQP at eps = 1e-3 left the
+        #   thrust increment as wrong as the increment itself (against Clarabel on recorded docking
+        #   states: median error 0.105 N vs 7e-4 N with the scaling, and fewer iterations).
         H0 = prediction_matrices(A_h, B_h, M).all_H
         hess0 = np.diag(2.0 * (H0.T @ self._WQ @ H0 + self._Rbig))
         self._scale = float(np.max(hess0))
@@ -156,8 +154,6 @@ class LinearMpc:
         self._Q_diag = self._Qc.reshape(-1)[::Mm + 1]
         self._guess = np.zeros(Mm + 2)                      # [z; s]: the shifted plan, the last slacks
         self._guess_z = self._guess[:Mm].reshape(M, m)
-        self._A_d = np.zeros((n, n))
-        self._A_diag = self._A_d.reshape(-1)[::n + 1]
         self._bc = np.zeros(Mm)
         self._cost = prog.AddQuadraticCost(self._Qc, self._bc, self._dU, is_convex=True)
         self._slack_cost = prog.AddQuadraticCost(2 * rho * np.eye(2), np.full(2, rho), self._s, is_convex=True)
@@ -179,7 +175,6 @@ class LinearMpc:
             self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
         self._u_min, self._u_max = self.params.input_bounds()
         self._lb_z, self._ub_z = self._lb[:M * m].reshape(M, m), self._ub[:M * m].reshape(M, m)   # views
-        self._dt_dm = o.dt * self._dm
         self._zmin, self._zmax = self._u_min / self._dm, self._u_max / self._dm
         self._U_prev = None
         self.n_builds = 1
@@ -203,11 +198,20 @@ class LinearMpc:
         self._PM_c = self.P_M * c
         self._W_g, self._Q_g, self._PM_g = -2.0 * c * W, 2.0 * c * Qx, -2.0 * c * self.P_M
         self._RD_c = 2.0 * o.r * self._D ** 2 * c
-        # Z[t] = A^t [B dm, d] (t = 0..M-1); Bf = [B_0 .. B_(M-1)] (n, M m), B_t = A^t B dm, from
-        # which the Toeplitz structure of H gives the Hessian, gradient and constraint entries
-        self._Zc = np.zeros((M, n, m + 1))
+        # the Euler model (5.5) with the drift as a 13th state, A_a = [[I + dt A_c, dt f], [0, 1]] and
+        # Z[0] = [[dt B_c dm, 0], [0, 1]]: Z[t] = A_a^t Z[0] = [[A^t B dm, Gd[t]], [0, 1]] (t = 0..M,
+        # Gd[t] = sum_{s<t} A^s d), written from the linearization's entries in one gather;
+        # Bf = [B_0 .. B_(M-1)] (n, M m), from which the Toeplitz structure of H gives the QP
+        na = (n + 1) ** 2
+        self._buf = np.zeros(na + (M + 1) * (n + 1) * (m + 1))
+        self._A_a, self._Zc = self._buf[:na].reshape(n + 1, n + 1), self._buf[na:].reshape(M + 1, n + 1, m + 1)
+        np.fill_diagonal(self._A_a, 1.0)
+        self._Zc[0, n, m] = 1.0
+        (ra, ca), (rb, cb) = (np.divmod(np.array(e), k) for e, k in ((JACOBIAN_A_ENTRIES, n), (JACOBIAN_B_ENTRIES, m)))
+        self._lin_idx = np.concatenate([np.arange(n) * (n + 1) + n, ra * (n + 1) + ca, na + rb * (m + 1) + cb])
+        self._lin_scale = np.concatenate([np.full(n + ra.size, o.dt), o.dt * self._dm[cb]])
+        self._lin_off = np.concatenate([np.zeros(n), ra == ca, np.zeros(rb.size)])       # the identity's diagonal
         self._Bf = np.zeros((n, M, m))
-        self._Gd = np.zeros((M + 1, n))
         self._S2, self._P2 = 2.0 * self._S_c, 2.0 * self._PM_c
         self._tq = ToeplitzQp(M, n, m, self._C_all)
         self._tq.set_weights(self._S2, self._P2)
@@ -300,17 +304,13 @@ class LinearMpc:
                                  f"got {x.shape}, {u_c.shape}, {x_ref.shape}")
         # (5.5) at (x, u_c) and the prediction (5.11)-(5.12) in the scaled input z: the same
         # matrices as ``linearize`` (tested), by the recursion Z[t] = A Z[t-1]
-        f, Ac, Bc = quadrotor_linearization(x, u_c, self.params)
-        dt, Z = o.dt, self._Zc
-        A = np.multiply(Ac, dt, out=self._A_d)
-        self._A_diag += 1.0                                  # a view of A's diagonal
-        np.multiply(Bc, self._dt_dm, out=Z[0, :, :m])
-        np.multiply(f, dt, out=Z[0, :, m])
-        powers_times(A, Z)
-        self._Bf[:] = Z[:, :, :m].transpose(1, 0, 2)
+        Z = self._Zc
+        v = np.multiply(quadrotor_linearization_entries(x, u_c, self.params), self._lin_scale)
+        self._buf.put(self._lin_idx, np.add(v, self._lin_off, out=v))
+        powers_times(self._A_a, Z)
+        self._Bf[:] = Z[:M, :n, :m].transpose(1, 0, 2)
         Bf = self._Bf.reshape(n, Mm)
-        Gd = self._Gd                                       # drift part Gd[r] = sum_{t<r} A^t d
-        np.cumsum(Z[:, :, m], axis=0, out=Gd[1:])
+        Gd = Z[:, :n, m]                                    # drift part Gd[r] = sum_{t<r} A^t d
         # cost (5.9), scaled, and the constraint entries C A^t B D
         Qc, tq = self._Qc, self._tq
         e0 = x_ref[1:] - x - Gd[1:]
@@ -374,7 +374,7 @@ class LinearMpc:
             s = np.full(2, np.nan)
         self._U_prev = U
         cost = cost * self._scale if ok else float("nan")
-        prediction = (x + Gd, Z[:, :, :m].copy(), U, u_c.copy(), self._dm)    # X when read (u_c copied)
+        prediction = (x + Gd, Z[:M, :n, :m].copy(), U, u_c.copy(), self._dm)    # X when read (u_c copied)
         return LmpcSolution(U[0].copy(), U, ok, s, solve_ms, 1e3 * (time.perf_counter() - t0), iters, cost, prediction)
 
     def _solve_qp(self, guess, warm_start: bool):

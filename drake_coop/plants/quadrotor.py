@@ -39,7 +39,8 @@ from drake_coop.errors import DimensionError
 
 __all__ = [
     "QuadrotorParams", "quadrotor_dynamics", "quadrotor_jacobians", "quadrotor_jacobians_closed_form",
-    "quadrotor_linearization", "rotation_zyx",
+    "quadrotor_linearization", "quadrotor_linearization_entries", "JACOBIAN_A_ENTRIES", "JACOBIAN_B_ENTRIES",
+    "rotation_zyx",
     "euler_rate_matrix", "euler_from_rotation", "quadrotor_state_from_plant", "plant_pose_from_state",
     "rotor_mixer", "R_NED_FROM_WORLD", "N_X", "N_U", "POSITION", "VELOCITY", "ATTITUDE", "BODY_RATES",
     "HORIZONTAL", "DOWN", "V_HORIZONTAL", "V_DOWN", "ROLL", "PITCH", "YAW", "TILT", "YAW_RATE", "STATE_GROUPS", "THRUST", "TORQUE",
@@ -196,46 +197,53 @@ def quadrotor_jacobians_closed_form(x, u, params: QuadrotorParams | None = None)
     return A, B
 
 
-def quadrotor_linearization(x, u, params: QuadrotorParams | None = None):
-    """``(f, df/dx, df/du)`` of (5.1) at ``(x, u)`` in closed form (floats only), sharing one set
-    of trigonometric values: the right-hand side of :func:`quadrotor_dynamics` and the Jacobians of
-    :func:`quadrotor_jacobians` (both tested against those references)."""
+#: Flat (row-major) indices of the nonzero entries of ``df/dx`` (12 x 12) and ``df/du`` (12 x 4) in
+#: the order :func:`quadrotor_linearization_entries` lists them (after the 12 entries of ``f``).
+JACOBIAN_A_ENTRIES = (3, 16, 29, 42, 43, 44, 54, 55, 56, 66, 67, 78, 79, 81, 82, 83, 90, 94, 95, 102, 103, 106, 107,
+                      118, 119, 129, 131, 141, 142)
+JACOBIAN_B_ENTRIES = (12, 16, 20, 37, 42, 47)
+
+
+def quadrotor_linearization_entries(x, u, params: QuadrotorParams | None = None) -> list:
+    """``f`` (12) of (5.1) at ``(x, u)`` and the structurally nonzero entries of ``df/dx`` and
+    ``df/du`` (at :data:`JACOBIAN_A_ENTRIES`, :data:`JACOBIAN_B_ENTRIES`) as one list of floats, from
+    one set of trigonometric values (for a caller that writes them into its own buffers)."""
     p = QuadrotorParams() if params is None else params
-    x, u = np.asarray(x, float), np.asarray(u, float)
     _check(x, u)
-    _, _, _, v0, v1, v2, phi, th, psi, w0, w1, w2 = x.tolist()
-    f0 = float(u[0])
+    _, _, _, v0, v1, v2, phi, th, psi, w0, w1, w2 = (x.tolist() if isinstance(x, np.ndarray) else
+                                                     [float(t) for t in x])
+    u0, u1, u2, u3 = u.tolist() if isinstance(u, np.ndarray) else [float(t) for t in u]
     cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(th), math.sin(th), math.cos(psi), math.sin(psi)
     tt, ict = st / ct, 1.0 / ct
     mass = p.mass
     J0, J1, J2 = (float(j) for j in p.inertia)          # w_dot_k = (tau_k - (w x J w)_k) / J_k
-    c2 = (cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf)     # third column of C(eta)
-    k = -f0 / mass                                       # acc = k C[:, 2] + g e3
-    f = np.array([v0, v1, v2, k * c2[0], k * c2[1], k * c2[2] + p.gravity,
-                  w0 + (sf * w1 + cf * w2) * tt, cf * w1 - sf * w2, (sf * w1 + cf * w2) * ict,
-                  (float(u[1]) - (J2 - J1) * w1 * w2) / J0, (float(u[2]) - (J0 - J2) * w2 * w0) / J1,
-                  (float(u[3]) - (J1 - J0) * w0 * w1) / J2])
-    # A and B from flat lists (row-major), one array each: the same entries as slice assignments,
-    # without numpy's per-assignment overhead (15 assignments were half of this function's time)
-    a = [0.0] * (N_X * N_X)
-    a[3], a[16], a[29] = 1.0, 1.0, 1.0                   # d p / d v (rows 0-2, columns 3-5)
-    a[42], a[43], a[44] = k * (-cp * st * sf + sp * cf), k * cp * ct * cf, k * (-sp * st * cf + cp * sf)
-    a[54], a[55], a[56] = k * (-sp * st * sf - cp * cf), k * sp * ct * cf, k * (cp * st * cf + sp * sf)
-    a[66], a[67] = k * (-ct * sf), k * (-st * cf)        # d v_dot / d (phi, theta, psi), rows 3-5
-    a[78], a[79] = (cf * w1 - sf * w2) * tt, (sf * w1 + cf * w2) * ict * ict
-    a[81], a[82], a[83] = 1.0, sf * tt, cf * tt          # d eta_dot / d (phi, theta), / d omega, rows 6-8
-    a[90], a[93], a[94], a[95] = -sf * w1 - cf * w2, 0.0, cf, -sf
-    a[102], a[103] = (cf * w1 - sf * w2) * ict, (sf * w1 + cf * w2) * st * ict * ict
-    a[105], a[106], a[107] = 0.0, sf * ict, cf * ict
-    a[118], a[119] = -(J2 - J1) * w2 / J0, -(J2 - J1) * w1 / J0     # d omega_dot / d omega, rows 9-11
-    a[129], a[131] = -(J0 - J2) * w2 / J1, -(J0 - J2) * w0 / J1
-    a[141], a[142] = -(J1 - J0) * w1 / J2, -(J1 - J0) * w0 / J2
-    b = [0.0] * (N_X * N_U)
-    b[12], b[16], b[20] = -c2[0] / mass, -c2[1] / mass, -c2[2] / mass   # d v_dot / d thrust
-    b[37], b[42], b[47] = 1.0 / J0, 1.0 / J1, 1.0 / J2                   # d omega_dot / d tau
-    A = np.array(a).reshape(N_X, N_X)
-    B = np.array(b).reshape(N_X, N_U)
-    return f, A, B
+    c20, c21, c22 = cp * st * cf + sp * sf, sp * st * cf - cp * sf, ct * cf     # third column of C(eta)
+    k = -u0 / mass                                       # acc = k C[:, 2] + g e3
+    r1, r2 = sf * w1 + cf * w2, cf * w1 - sf * w2
+    return [v0, v1, v2, k * c20, k * c21, k * c22 + p.gravity, w0 + r1 * tt, r2, r1 * ict,
+            (u1 - (J2 - J1) * w1 * w2) / J0, (u2 - (J0 - J2) * w2 * w0) / J1, (u3 - (J1 - J0) * w0 * w1) / J2,
+            # df/dx: d p / d v; d v_dot / d (phi, theta, psi); d eta_dot / d (phi, theta), / d omega; d omega_dot
+            1.0, 1.0, 1.0,
+            k * (-cp * st * sf + sp * cf), k * cp * ct * cf, k * (-sp * st * cf + cp * sf),
+            k * (-sp * st * sf - cp * cf), k * sp * ct * cf, k * c20, k * (-ct * sf), k * (-st * cf),
+            r2 * tt, r1 * ict * ict, 1.0, sf * tt, cf * tt, -r1, cf, -sf, r2 * ict, r1 * st * ict * ict, sf * ict,
+            cf * ict, -(J2 - J1) * w2 / J0, -(J2 - J1) * w1 / J0, -(J0 - J2) * w2 / J1, -(J0 - J2) * w0 / J1,
+            -(J1 - J0) * w1 / J2, -(J1 - J0) * w0 / J2,
+            # df/du: d v_dot / d thrust, d omega_dot / d tau
+            -c20 / mass, -c21 / mass, -c22 / mass, 1.0 / J0, 1.0 / J1, 1.0 / J2]
+
+
+def quadrotor_linearization(x, u, params: QuadrotorParams | None = None):
+    """``(f, df/dx, df/du)`` of (5.1) at ``(x, u)`` in closed form (floats only), sharing one set
+    of trigonometric values: the right-hand side of :func:`quadrotor_dynamics` and the Jacobians of
+    :func:`quadrotor_jacobians` (both tested against those references), from
+    :func:`quadrotor_linearization_entries`."""
+    v = quadrotor_linearization_entries(np.asarray(x, float), np.asarray(u, float), params)
+    nA = len(JACOBIAN_A_ENTRIES)
+    A, B = np.zeros(N_X * N_X), np.zeros(N_X * N_U)
+    A.put(JACOBIAN_A_ENTRIES, v[N_X:N_X + nA])
+    B.put(JACOBIAN_B_ENTRIES, v[N_X + nA:])
+    return np.array(v[:N_X]), A.reshape(N_X, N_X), B.reshape(N_X, N_U)
 
 
 def euler_from_rotation(R) -> np.ndarray:
