@@ -460,7 +460,7 @@ def test_screened_rows_give_the_full_qps_solution():
 
 
 def test_deferred_cost_writes_reach_the_program_at_sync():
-    """defer_program_writes: a symmetric Hessian goes to OSQP at once and to the binding at
+    """defer_program_writes: box bounds and a symmetric Hessian go to OSQP at once and to the binding at
     sync_program, bitwise; a non-symmetric one is written to the binding at once (Drake's
     symmetrized Hessian), superseding the deferred write."""
     rng = np.random.default_rng(2)
@@ -468,9 +468,11 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     x = prog.NewContinuousVariables(12, "x")
     cost = prog.AddQuadraticCost(np.eye(12), np.ones(12), x, is_convex=True)
     prog.AddLinearConstraint(scipy.sparse.csc_matrix(rng.standard_normal((4, 12))), -np.ones(4), np.ones(4), x)
-    prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
+    box = prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
     ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True}))
     ws.solve()
+    ws.set_bounds(box, np.full(12, -0.5), np.full(12, 0.75))                   # deferred too
+    np.testing.assert_array_equal(box.evaluator().upper_bound(), np.ones(12))
     old = cost.evaluator().Q().copy()
     L = rng.standard_normal((12, 12))
     Q, b = L @ L.T + np.eye(12), rng.standard_normal(12)
@@ -481,6 +483,8 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     ws.sync_program()
     np.testing.assert_array_equal(cost.evaluator().Q(), Q)
     np.testing.assert_array_equal(cost.evaluator().b(), b)
+    np.testing.assert_array_equal(box.evaluator().lower_bound(), np.full(12, -0.5))
+    np.testing.assert_array_equal(box.evaluator().upper_bound(), np.full(12, 0.75))
     np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
     ws.update_quadratic_cost(cost, 2.0 * Q, b, cost.evaluator().c(), True)    # deferred ...
     N = Q + np.triu(np.ones((12, 12)), 1)                                      # ... then non-symmetric: now

@@ -71,8 +71,9 @@ class OsqpSettings:
         ``update_linear_constraint``, ``set_bounds``), which update the program's binding and the
         workspace's data together -- for a caller that changes the program only through them.
     defer_program_writes : bool
-        With ``reread = False``: :meth:`OsqpWorkspace.update_linear_constraint` and (for a
-        symmetric Hessian) :meth:`OsqpWorkspace.update_quadratic_cost` write the workspace's data
+        With ``reread = False``: :meth:`OsqpWorkspace.update_linear_constraint`,
+        :meth:`OsqpWorkspace.set_bounds` and (for a symmetric Hessian)
+        :meth:`OsqpWorkspace.update_quadratic_cost` write the workspace's data
         at once but the binding (pybind's conversion of the matrix and Drake's copy, the largest
         part of the update) only at :meth:`OsqpWorkspace.sync_program`, which
         :meth:`OsqpWorkspace.rebuild` calls first; the program then holds exactly what OSQP was

@@ -160,6 +160,8 @@ class OsqpWorkspace:
             if p[0] == "quad":
                 e = self._qp.constraint_evaluator(p[1], "quad")
                 e.UpdateCoefficients(*self._qp.quadratic_cost_values(self._data, p[1]), e.c(), p[2])
+            elif p[0] == "box":
+                self._qp.constraint_evaluator(p[1], "box").set_bounds(*self._qp.bounds_values(self._data, p[1]))
             else:
                 self._qp.constraint_evaluator(p[1]).UpdateCoefficients(
                     *self._qp.linear_constraint_values(self._data, p[1]))
@@ -328,7 +330,17 @@ class OsqpWorkspace:
         self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
 
     def set_bounds(self, binding, lb, ub) -> None:
-        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows."""
+        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows (the
+        binding's at :meth:`sync_program` under ``settings.defer_program_writes``)."""
+        st = self.settings
+        where = self._qp.locate(binding)
+        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
+                and where[0] == "box" and self._qp.write_bounds(self._data, where[1], lb, ub)):
+            self._dirty.add("lu")
+            self._pending.add(("box", where[1]))
+            return
+        if where is not None and where[0] == "box":
+            self._pending.discard(("box", where[1]))
         binding.evaluator().set_bounds(lb, ub)
         self._write(self._qp.write_bounds, binding, "box", ("lu",), True, lb, ub)
 

@@ -158,9 +158,9 @@ class QpData:
         return self._where.get(id(binding.evaluator()))
 
     def constraint_evaluator(self, k: int, kind: str = "cons"):
-        """The evaluator of linear constraint ``k`` (in the order read; ``kind="quad"``: of
-        quadratic cost ``k``)."""
-        return (self._cons_e if kind == "cons" else self._quad_e)[k]
+        """The evaluator of linear constraint ``k`` (in the order read; ``kind="quad"``, ``"box"``: of
+        quadratic cost, bounding box ``k``)."""
+        return {"cons": self._cons_e, "quad": self._quad_e, "box": self._boxes_e}[kind][k]
 
     def quadratic_cost_values(self, values: QpValues, k: int) -> tuple:
         """``(Q, b)`` of quadratic cost ``k`` as ``values`` hold them (``Q`` symmetric, from ``P``'s
@@ -221,6 +221,10 @@ class QpData:
         rows = self._box_rows[k]
         values.l[rows], values.u[rows] = lb, ub
         return True
+
+    def bounds_values(self, values: QpValues, k: int) -> tuple:
+        """``(lb, ub)`` of bounding box ``k`` as ``values`` hold them: the inverse of :meth:`write_bounds`."""
+        return values.l[self._box_rows[k]], values.u[self._box_rows[k]]
 
     @staticmethod
     def _dense_reader(shape_flat, dest):
