@@ -460,9 +460,9 @@ def test_screened_rows_give_the_full_qps_solution():
 
 
 def test_deferred_cost_writes_reach_the_program_at_sync():
-    """defer_program_writes: box bounds and a symmetric Hessian go to OSQP at once and to the binding at
-    sync_program, bitwise; a non-symmetric one is written to the binding at once (Drake's
-    symmetrized Hessian), superseding the deferred write."""
+    """defer_program_writes: box bounds and a Hessian go to OSQP at once and to the binding at
+    sync_program, bitwise (a non-symmetric Hessian as Drake symmetrizes it); a cost with another
+    constant is written to the binding at once."""
     rng = np.random.default_rng(2)
     prog = MathematicalProgram()
     x = prog.NewContinuousVariables(12, "x")
@@ -486,11 +486,13 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     np.testing.assert_array_equal(box.evaluator().lower_bound(), np.full(12, -0.5))
     np.testing.assert_array_equal(box.evaluator().upper_bound(), np.full(12, 0.75))
     np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
-    ws.update_quadratic_cost(cost, 2.0 * Q, b, cost.evaluator().c(), True)    # deferred ...
-    N = Q + np.triu(np.ones((12, 12)), 1)                                      # ... then non-symmetric: now
+    N = Q + np.triu(rng.standard_normal((12, 12)), 1)                           # non-symmetric: symmetrized
     ws.update_quadratic_cost(cost, N, b, cost.evaluator().c(), True)
-    np.testing.assert_allclose(cost.evaluator().Q(), 0.5 * (N + N.T), atol=1e-15)
     res = ws.solve()
+    data = ws._data.P.copy()
     ws.sync_program()
-    np.testing.assert_allclose(cost.evaluator().Q(), 0.5 * (N + N.T), atol=1e-15)
+    np.testing.assert_array_equal(cost.evaluator().Q(), (N + N.T) / 2)        # as Drake stores it
+    np.testing.assert_array_equal(data, ws._qp.read().P)                       # and what OSQP was given
     np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c() + 1.0, True)     # another constant: at once
+    assert cost.evaluator().c() == pytest.approx(1.0 + 0.0)

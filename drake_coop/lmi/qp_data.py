@@ -151,6 +151,9 @@ class QpData:
                                                              ("box", self._boxes_e)) for k, e in enumerate(group)}
         self._p_gather = [_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
                                                                                   self._var_idx[0])]
+        # the entries Q(a, c) (a <= c) and Q(c, a) in C order, in the order of _p_dest
+        self._p_src_t = list(self._p_src)                  # F order of Q(a, c) = C order of Q(c, a)
+        self._p_src_c = [(s % v.size) * v.size + s // v.size for s, v in zip(self._p_src, self._var_idx[0])]
 
     def locate(self, binding) -> tuple:
         """``(kind, index)`` of ``binding`` among the program's quadratic costs (``"quad"``), linear
@@ -171,9 +174,10 @@ class QpData:
         U = U.reshape(nv, nv).T
         return U + np.triu(U, 1).T, values.q[self._var_idx[0][k]].copy()
 
-    def write_quadratic_cost(self, values: QpValues, k: int, Q, b) -> bool:
-        """Write quadratic cost ``k``'s new ``Q`` and ``b`` into ``values`` (in place); False (nothing
-        written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
+    def write_quadratic_cost(self, values: QpValues, k: int, Q, b, symmetrize: bool = False) -> bool:
+        """Write quadratic cost ``k``'s new ``Q`` (``symmetrize``: ``(Q + Q^T) / 2``, as Drake stores it)
+        and ``b`` into ``values`` (in place); False (nothing written) when the cost shares entries of
+        ``P`` or ``q`` with another cost: read instead."""
         if not self._q_own[k]:
             return False
         Q = np.asarray(Q, float)
@@ -181,7 +185,13 @@ class QpData:
         if Q.shape != (nv, nv):
             return False
         span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
-        if span is not None and Q.flags.c_contiguous:       # and no buffering); one gather, no copy of Q
+        if symmetrize:                                      # and no buffering); one gather, no copy of Q
+            flat = Q.ravel()
+            h = flat.take(self._p_src_c[k], mode="clip")
+            h += flat.take(self._p_src_t[k], mode="clip")
+            h *= 0.5
+            values.P[self._p_dest[k]] = h
+        elif span is not None and Q.flags.c_contiguous:
             Q.reshape(-1).take(src_c, out=values.P[span], mode="clip")
         elif span is not None and Q.flags.f_contiguous:
             Q.T.reshape(-1).take(src_f, out=values.P[span], mode="clip")
