@@ -1,25 +1,24 @@
 """The implicit linear MPC (5.8)-(5.12): one condensed QP, built once, updated in place every step.
 
-Every step the quadrotor model (5.1) is linearized (closed-form Jacobians, equal to Drake
-AutoDiff's) at the current state ``x_c`` and the previous input ``u_c = u(t-1)`` and
-Euler-discretized (5.5, with its drift). The decision
-variable is ``Delta U`` (5.10) (and two slacks ``s`` of the soft state constraints); the predicted
-states follow from (5.11)-(5.12). The cost (5.9) is
+Every step the quadrotor model (5.1) is linearized (closed-form Jacobians, equal to Drake AutoDiff's) at
+the current state ``x_c`` and the previous input ``u_c = u(t-1)`` and Euler-discretized (5.5, with its
+drift). The decision variable is ``Delta U`` (5.10) (and two slacks ``s`` of the soft state
+constraints); the predicted states follow from (5.11)-(5.12). The cost (5.9) is
 
     sum_{m=1}^{M-1} e_m^T W e_m + Delta x_m^T Q Delta x_m  +  sum_{m=0}^{M-1} Delta u_m^T R Delta u_m
         + e_M^T P_M e_M + rho (s + s^T s),
 
-with ``e_m = x_ref,m - x_m``, ``W`` the task-priority weight (5.25) built from
-``Q_s = DARE(A_h, B_h, Q, R)`` (Table 5.1a, hover linearization) and ``P_M = DARE(A_h, B_h, W, R)``
-the cost-to-go of the stage cost at hover (our terminal weight; (5.12) gives the terminal state
-but the dissertation does not say how it is weighed). ``Q`` and ``R`` act on the deviations from
-the linearization point, as the decision variable of (5.9) is ``Delta u``.
+with ``e_m = x_ref,m - x_m``, ``W`` the task-priority weight (5.25) built from ``Q_s = DARE(A_h, B_h, Q,
+R)`` (Table 5.1a, hover linearization) and ``P_M = DARE(A_h, B_h, W, R)`` the cost-to-go of the stage
+cost at hover (our terminal weight; (5.12) gives the terminal state but the dissertation does not say
+how it is weighed). ``Q`` and ``R`` act on the deviations from the linearization point, as the decision
+variable of (5.9) is ``Delta u``.
 
-Constraints: input bounds (box on ``Delta U``), soft state bounds (tilt, body rates, speeds) and,
-when a docking point is given, the *approach constraint* the dissertation's conclusion asks for:
-a pyramid ``kappa |p_xy - p_dock,xy| <= h + h_0`` around the deck's vertical axis (``h``: height
-above the touchdown height) and a descent-rate limit ``v_down <= v_td + h / tau``, so the vehicle
-can only come down over the deck and touches it at no more than ``v_td``.
+Constraints: input bounds (box on ``Delta U``), soft state bounds (tilt, body rates, speeds) and, when a
+docking point is given, the *approach constraint* the dissertation's conclusion asks for: a pyramid
+``kappa |p_xy - p_dock,xy| <= h + h_0`` around the deck's vertical axis (``h``: height above the
+touchdown height) and a descent-rate limit ``v_down <= v_td + h / tau``, so the vehicle can only come
+down over the deck and touches it at no more than ``v_td``.
 
 The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input channel, fixed at hover;
 exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on ``z``, updated
@@ -62,7 +61,7 @@ from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
 from drake_coop.mpc.soft_constraints import soft_constraint_rows
 from drake_coop.mpc.task_priority import state_subset_tasks
-from drake_coop.plants.quadrotor import (JACOBIAN_A_ENTRIES, JACOBIAN_B_ENTRIES, N_U, N_X, QuadrotorParams,
+from drake_coop.plants.quadrotor import (JACOBIAN_A_ENTRIES, JACOBIAN_B_ENTRIES, N_U, N_X, V_DOWN, QuadrotorParams,
                                          quadrotor_dynamics, quadrotor_jacobians, quadrotor_jacobians_closed_form,
                                          quadrotor_linearization, quadrotor_linearization_entries)
 
@@ -168,8 +167,11 @@ class LinearMpc:
         if o.solver == "osqp" and o.qp_backend == "workspace":
             from drake_coop.lmi.osqp_workspace import OsqpWorkspace
 
-            app = (self._keep % (self._n_box + self._n_app)) >= self._n_box      # kept rows: approach rows
-            groups = [(self._lin, np.flatnonzero(app)), (self._lin, np.flatnonzero(~app))]
+            # screened groups, the most often active first: descent-rate rows, vertical-speed bounds,
+            # the approach pyramid, the other state bounds (kept rows' row j of their step)
+            j = self._keep % (self._n_box + self._n_app)
+            app, vert = j >= self._n_box, self._C_all[j, V_DOWN] != 0
+            groups = [(self._lin, np.flatnonzero(g)) for g in (app & vert, ~app & vert, app & ~vert, ~app & ~vert)]
             self._workspace = OsqpWorkspace(prog, osqp_settings(o.eps), screened=groups if o.screen_rows else None)
         else:
             self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
@@ -351,10 +353,7 @@ class LinearMpc:
         else:
             for j, rows in enumerate(self._const_rows):
                 lb[Mm + j] = max(0.0, -float(b[rows].min())) if rows.size else 0.0
-        if ws is not None:
-            ws.set_bounds(self._box, lb, ub)
-        else:
-            self._box_e.set_bounds(lb, ub)
+        ws.set_bounds(self._box, lb, ub) if ws is not None else self._box_e.set_bounds(lb, ub)
         guess = None
         if warm_start and self._U_prev is not None:
             guess, g = self._guess, self._guess_z               # its slacks: the last solution's
