@@ -103,3 +103,17 @@ def test_warm_start_carries_the_last_slacks():
     _, screened = run(False, screen_rows=True)
     assert np.all(np.array([s.iterations for s in screened[1:]]) <= it_c)
     np.testing.assert_allclose([s.u for s in screened], [s.u for s in carried], atol=1e-9)
+
+
+def test_screened_rows_apply_the_unscreened_inputs(replay):
+    """Row screening (the QP solved first without the soft rows, or with only the groups active in
+    the last solution) applies the inputs of the unscreened workspace within OSQP's tolerance, and
+    most settled steps are solved without any soft row."""
+    calls = _record()
+    plain = LinearMpc(P, LmpcOptions(screen_rows=False))
+    paths, out = replay
+    u_plain = np.array([plain.solve(x, u, ref, dock=dock).u for x, u, ref, dock in calls])
+    u = np.array([s.u for s in out["workspace"]])
+    np.testing.assert_allclose(u, u_plain, atol=1e-4)
+    ws = paths["workspace"]._workspace
+    assert len(ws.screens) == 4 and ws.screens[0].accepted >= 10
