@@ -494,5 +494,9 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     np.testing.assert_array_equal(cost.evaluator().Q(), (N + N.T) / 2)        # as Drake stores it
     np.testing.assert_array_equal(data, ws._qp.read().P)                       # and what OSQP was given
     np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    ws.update_quadratic_cost(cost, 3.0 * Q, b, cost.evaluator().c(), True, symmetric=True)   # as it is
+    ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), 3.0 * Q)
     ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c() + 1.0, True)     # another constant: at once
     assert cost.evaluator().c() == pytest.approx(1.0 + 0.0)

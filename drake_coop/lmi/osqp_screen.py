@@ -82,14 +82,11 @@ class RowScreen:
         indptr = np.searchsorted(cols[self.a_keep], np.arange(n + 1))
         A_red = scipy.sparse.csc_matrix((A[self.a_keep], new_row[entry_row[self.a_keep]].astype(np.int32), indptr),
                                         shape=(self.rows_keep.size, n))
-        # the check: the screened rows as a CSR matrix whose data is a gather from A's
-        chk_e = np.flatnonzero(~keep_e)
-        chk_row = np.searchsorted(self.rows_chk, entry_row[chk_e])
-        order = np.lexsort((cols[chk_e], chk_row))
-        self.a_chk = chk_e[order]
-        indptr_c = np.searchsorted(chk_row[order], np.arange(self.rows_chk.size + 1))
-        self.check_matrix = scipy.sparse.csr_matrix((A[self.a_chk], cols[self.a_chk].astype(np.int32), indptr_c),
-                                                    shape=(self.rows_chk.size, n))
+        # the check: the whole A on its pattern, its data the workspace's (no copy), and the mask
+        # of the screened rows
+        self.check_matrix = scipy.sparse.csc_matrix((np.array(A, float), A_pattern.indices, A_pattern.indptr),
+                                                    shape=(m, n))
+        self._mask = mask
         Ps = P_pattern.copy()
         Ps.data = np.array(P, float)
         self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
@@ -119,9 +116,10 @@ class RowScreen:
     def violated(self, x, A, l, u) -> np.ndarray:
         """The screened rows (indices into the full ``A``) that do not hold at ``x`` (scaled
         variables), exactly: not ``l <= A_rows x <= u``."""
-        A.take(self.a_chk, out=self.check_matrix.data)
+        self.check_matrix.data = A
         v = self.check_matrix @ x
-        return self.rows_chk[(v > u.take(self.rows_chk)) | (v < l.take(self.rows_chk))]
+        bad = (v > u) | (v < l)
+        return np.flatnonzero(np.logical_and(bad, self._mask, out=bad))
 
     def full_dual(self, y_red, m: int) -> np.ndarray:
         """The full QP's dual of a relaxed solution: zero on the screened rows."""

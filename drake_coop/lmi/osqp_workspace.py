@@ -291,17 +291,18 @@ class OsqpWorkspace:
         self._full_pending = set()
 
     # -------------------------------------------------- updates through the workspace
-    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:
+    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None, symmetric: bool = False) -> None:
         """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
         workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
         binding holds then (Drake symmetrizes ``Q``). Under ``settings.defer_program_writes`` (and the
         same ``c``) ``(Q + Q^T) / 2`` is written into the workspace's data at once and into the
-        binding at :meth:`sync_program`."""
+        binding at :meth:`sync_program`; ``symmetric=True``: the caller guarantees ``Q`` exactly
+        symmetric, and its upper triangle is written as it is (one gather)."""
         e, st = binding.evaluator(), self.settings
         same_c = e.c() == c
         where = self._qp.locate(binding)
         if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
-                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b, symmetrize=True)):
+                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b, symmetrize=not symmetric)):
             self._dirty.update(("P", "q"))              # symmetrized: the Hessian Drake would hold
             self._pending.add(("quad", where[1], is_convex))
             return

@@ -322,7 +322,7 @@ class LinearMpc:
         self._Q_diag += self._RD_c                           # a view of Qc's diagonal
         ws = self._workspace
         if ws is not None:                                  # OSQP's data (the binding when read)
-            ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True)
+            ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True, symmetric=True)    # exactly (ToeplitzQp)
         else:
             self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
