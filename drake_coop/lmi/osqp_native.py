@@ -22,8 +22,8 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import importlib
+import sys
 
 import numpy as np
 import scipy.sparse
@@ -129,8 +129,9 @@ def solve_polished(osqp: NativeOsqp, settings):
     (``settings.polish_retries``, ``retry_factor``: an
     :class:`~drake_coop.lmi.osqp_settings.OsqpSettings`); ``(OSQP's info, total iterations,
     retries)``. OSQP's "Polishing not needed" (printed regardless of ``verbose``) is dropped."""
-    st = settings
-    with contextlib.redirect_stdout(_SILENT):
+    st, stdout = settings, sys.stdout
+    sys.stdout = _SILENT                            # (contextlib.redirect_stdout, without its objects)
+    try:
         info = osqp.solve()
         iterations, k = int(info.iter), 0
         while st.polishing and info.status_polish < 0 and k < st.polish_retries:
@@ -144,4 +145,6 @@ def solve_polished(osqp: NativeOsqp, settings):
             iterations += int(info.iter)
         if k:
             osqp.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+    finally:
+        sys.stdout = stdout
     return info, iterations, k

@@ -82,11 +82,9 @@ class RowScreen:
         indptr = np.searchsorted(cols[self.a_keep], np.arange(n + 1))
         A_red = scipy.sparse.csc_matrix((A[self.a_keep], new_row[entry_row[self.a_keep]].astype(np.int32), indptr),
                                         shape=(self.rows_keep.size, n))
-        # the check: the whole A on its pattern, its data the workspace's (no copy), and the mask
-        # of the screened rows
-        self.check_matrix = scipy.sparse.csc_matrix((np.array(A, float), A_pattern.indices, A_pattern.indptr),
-                                                    shape=(m, n))
-        self._mask = mask
+        # the check: A x from A's data as row sums (bincount: no sparse-matrix object per product),
+        # and the mask of the screened rows
+        self._entry_row, self._entry_col, self._mask = entry_row.astype(np.intp), cols, mask
         Ps = P_pattern.copy()
         Ps.data = np.array(P, float)
         self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
@@ -116,8 +114,8 @@ class RowScreen:
     def violated(self, x, A, l, u) -> np.ndarray:
         """The screened rows (indices into the full ``A``) that do not hold at ``x`` (scaled
         variables), exactly: not ``l <= A_rows x <= u``."""
-        self.check_matrix.data = A
-        v = self.check_matrix @ x
+        w = x.take(self._entry_col, mode="clip")
+        v = np.bincount(self._entry_row, weights=np.multiply(w, A, out=w), minlength=l.size)
         bad = (v > u) | (v < l)
         return np.flatnonzero(np.logical_and(bad, self._mask, out=bad))
 
@@ -127,13 +125,12 @@ class RowScreen:
         y[self.rows_keep] = y_red
         return y
 
-    def solve(self, d, p_fac, a_fac, scale, x, y, settings):
+    def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False):
         """Update with the workspace's data ``d`` (a :class:`~drake_coop.lmi.qp_data.QpValues`;
-        ``p_fac``, ``a_fac``, ``scale``: its variable scaling) and solve the relaxed QP from ``x``,
+        ``p_fac``, ``a_fac``, ``scale``: its variable scaling, ``unit``: all ones) and solve the relaxed QP from ``x``,
         ``y`` (unscaled, full size; None: OSQP's own). Returns ``(info, x, y, iterations,
         violated, update seconds)``: ``x`` scaled when accepted (unscaled when rejected), ``y``
         full, ``violated`` the screened rows violated (None: accepted; all when not solved)."""
-        unit = p_fac is None or bool(np.all(scale == 1.0))
         A = d.A if unit else d.A * a_fac
         t0 = time.perf_counter()
         self.update((), d.P if unit else d.P * p_fac, d.q if unit else d.q * scale, A, d.l, d.u)

@@ -216,7 +216,8 @@ class OsqpWorkspace:
             x = self._x if x0 is None else np.asarray(x0, float)
             y = self._y if y0 is None else np.asarray(y0, float)
             info, x, y, it, violated, upd_s = self.screens[level].solve(self._data, self._p_fac, self._a_fac,
-                                                                        self.variable_scale, x, y, self.settings)
+                                                                        self.variable_scale, x, y, self.settings,
+                                                                        self._unit)
             iterations, self._osqp_update_s = iterations + it, self._osqp_update_s + upd_s
             if violated is None:
                 break
@@ -229,8 +230,12 @@ class OsqpWorkspace:
             iterations += it
             x, y = self._solver.x(), self._solver.y()
         if self.screens:                                # next: above the last group active now
-            ok = info.status_val in (1, 2)
-            self.level = int(self._group[y != 0].max(initial=-1)) + 1 if ok else len(self.screens)
+            if info.status_val not in (1, 2):
+                self.level = len(self.screens)
+            elif level > 0:                             # (accepted at level 0: no screened row active)
+                self.level = int(self._group[y != 0].max(initial=-1)) + 1
+            else:
+                self.level = 0
         solve_s = time.perf_counter() - t2
         s = self.variable_scale
         ok = info.status_val in (1, 2)                  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
