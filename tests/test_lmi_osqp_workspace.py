@@ -500,3 +500,42 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     np.testing.assert_array_equal(cost.evaluator().Q(), 3.0 * Q)
     ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c() + 1.0, True)     # another constant: at once
     assert cost.evaluator().c() == pytest.approx(1.0 + 0.0)
+
+
+def test_lazy_constraint_matrix_is_evaluated_only_when_needed():
+    """A constraint matrix given as a callable (with its product for the screening check) is not
+    evaluated while the relaxed QP without its rows is accepted, is evaluated for the full QP and at
+    sync_program, and every solve equals the eager workspace's."""
+    prog, x, h = _random_qp(5, m_eq=0)
+    lin, A = h["lin"], h["A"].copy()
+    A.sort_indices()
+    e = lin.evaluator()
+    lo, hi = e.lower_bound().copy(), e.upper_bound().copy()
+    st = OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True})
+    ws = OsqpWorkspace(prog, st, screened=[(lin, None)])
+    eager = OsqpWorkspace(prog, st)
+    calls = []
+
+    def fill():
+        calls.append(1)
+        return A
+
+    rng = np.random.default_rng(1)
+    evaluated = []
+    for widen in (10.0, 10.0, 0.0, 10.0):
+        A.data = A.data * (1.0 + 0.1 * rng.standard_normal(A.nnz))
+        before = len(calls)
+        ws.update_linear_constraint(lin, fill, lo - widen, hi + widen, product=lambda v: A @ v)
+        eager.update_linear_constraint(lin, A, lo - widen, hi + widen)
+        r, ref = ws.solve(), eager.solve()
+        np.testing.assert_allclose(r.x, ref.x, atol=1e-6)
+        evaluated.append(len(calls) > before)
+    # the full QP first; then relaxed and accepted (not evaluated); tightened: rejected, the full
+    # QP; its rows active, the full QP again
+    assert evaluated == [True, False, True, True] and ws.screens[0].rejected == 1
+    ws.update_linear_constraint(lin, fill, lo - 10.0, hi + 10.0, product=lambda v: A @ v)
+    n = len(calls)
+    ws.sync_program()                                               # evaluated for the binding
+    assert len(calls) == n + 1
+    np.testing.assert_array_equal(e.GetDenseA(), A.toarray())
+    np.testing.assert_allclose(e.upper_bound(), hi + 10.0)

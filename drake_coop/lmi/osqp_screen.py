@@ -85,6 +85,7 @@ class RowScreen:
         # the check: A x from A's data as row sums (bincount: no sparse-matrix object per product),
         # and the mask of the screened rows
         self._entry_row, self._entry_col, self._mask = entry_row.astype(np.intp), cols, mask
+        self._subsets = {}
         Ps = P_pattern.copy()
         Ps.data = np.array(P, float)
         self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
@@ -111,11 +112,26 @@ class RowScreen:
         if kw:
             self.solver.update(**kw)
 
-    def violated(self, x, A, l, u) -> np.ndarray:
+    def violated(self, x, A, l, u, covered=()) -> np.ndarray:
         """The screened rows (indices into the full ``A``) that do not hold at ``x`` (scaled
-        variables), exactly: not ``l <= A_rows x <= u``."""
-        w = x.take(self._entry_col, mode="clip")
-        v = np.bincount(self._entry_row, weights=np.multiply(w, A, out=w), minlength=l.size)
+        variables), exactly: not ``l <= A_rows x <= u``; ``covered``: ``(r0, r1, f)``, rows whose
+        ``A x`` is ``f(x)`` (their data in ``A`` not used)."""
+        key = tuple(c[0] for c in covered)
+        sub = self._subsets.get(key)
+        if sub is None:                                 # the entries of the other screened rows
+            rows = self._mask.copy()
+            for r0, r1, _ in covered:
+                rows[r0:r1] = False
+            e = np.flatnonzero(rows[self._entry_row])
+            sub = self._subsets[key] = (e, self._entry_row[e], self._entry_col[e])
+        e, er, ec = sub
+        if e.size:
+            w = x.take(ec, mode="clip")
+            v = np.bincount(er, weights=np.multiply(w, A.take(e, mode="clip"), out=w), minlength=l.size)
+        else:
+            v = np.zeros(l.size)
+        for r0, r1, f in covered:
+            v[r0:r1] = f(x)
         bad = (v > u) | (v < l)
         return np.flatnonzero(np.logical_and(bad, self._mask, out=bad))
 
@@ -125,12 +141,13 @@ class RowScreen:
         y[self.rows_keep] = y_red
         return y
 
-    def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False):
+    def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False, covered=()):
         """Update with the workspace's data ``d`` (a :class:`~drake_coop.lmi.qp_data.QpValues`;
         ``p_fac``, ``a_fac``, ``scale``: its variable scaling, ``unit``: all ones) and solve the relaxed QP from ``x``,
         ``y`` (unscaled, full size; None: OSQP's own). Returns ``(info, x, y, iterations,
         violated, update seconds)``: ``x`` scaled when accepted (unscaled when rejected), ``y``
-        full, ``violated`` the screened rows violated (None: accepted; all when not solved)."""
+        full, ``violated`` the screened rows violated (None: accepted; all when not solved);
+        ``covered`` as in :meth:`violated`."""
         A = d.A if unit else d.A * a_fac
         t0 = time.perf_counter()
         self.update((), d.P if unit else d.P * p_fac, d.q if unit else d.q * scale, A, d.l, d.u)
@@ -140,7 +157,7 @@ class RowScreen:
                                    None if y is None else y.take(self.rows_keep))
         info, iterations, _ = solve_polished(self.solver, settings)
         x, y = self.solver.x(), self.full_dual(self.solver.y(), d.l.size)
-        violated = self.violated(x, A, d.l, d.u) if info.status_val in (1, 2) else self.rows_chk
+        violated = self.violated(x, A, d.l, d.u, covered) if info.status_val in (1, 2) else self.rows_chk
         if violated.size == 0:
             self.accepted += 1
             return info, x, y, iterations, None, upd_s

@@ -58,6 +58,7 @@ import numpy as np
 from drake_coop.errors import DimensionError, SolverUnavailableError
 from drake_coop.lmi.osqp_native import NativeOsqp, solve_polished
 from drake_coop.lmi.osqp_screen import RowScreen
+from drake_coop.lmi.osqp_updates import WorkspaceUpdates
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
 
@@ -69,7 +70,7 @@ def _same(a, b) -> bool:
     return a.tobytes() == b.tobytes()
 
 
-class OsqpWorkspace:
+class OsqpWorkspace(WorkspaceUpdates):
     """One OSQP workspace for a QP held in a MathematicalProgram (see the module docstring).
 
     Parameters
@@ -112,7 +113,8 @@ class OsqpWorkspace:
         self.variable_scale = s
         self.n_setups = 0
         self._x = self._y = None
-        self._pending = set()                   # linear constraints whose binding awaits sync_program
+        self._pending = set()                   # bindings whose write awaits sync_program
+        self._lazy = {}                         # linear constraint -> (matrix callable, product callable)
         self._screened, self.screens, self.level = list(screened or []), [], 0
         self.rebuild()
 
@@ -143,6 +145,8 @@ class OsqpWorkspace:
                 raise DimensionError(f"OsqpWorkspace: screened group {g} is not a linear constraint of the program")
             rows = np.arange(qp.row_offsets[where[1]], qp.row_offsets[where[1] + 1])
             self._group[rows if local is None else rows[np.asarray(local, int)]] = g
+        self._keeps = [{k for k in range(len(qp.row_offsets) - 1)
+                        if np.any(self._group[qp.row_offsets[k]:qp.row_offsets[k + 1]] < j)} for j in range(len(self._screened))]
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
                                   As.data, d.l, d.u, **self.settings.osqp_kwargs()) for j in range(len(self._screened))]
         self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
@@ -152,20 +156,6 @@ class OsqpWorkspace:
         if self._y is not None and self._y.size != qp.m:
             self._y = None
         return time.perf_counter() - t0
-
-    def sync_program(self) -> None:
-        """Write the deferred updates (``settings.defer_program_writes``) into the program's
-        bindings: afterwards they hold exactly the data OSQP was given."""
-        for p in sorted(self._pending, key=str):
-            if p[0] == "quad":
-                e = self._qp.constraint_evaluator(p[1], "quad")
-                e.UpdateCoefficients(*self._qp.quadratic_cost_values(self._data, p[1]), e.c(), p[2])
-            elif p[0] == "box":
-                self._qp.constraint_evaluator(p[1], "box").set_bounds(*self._qp.bounds_values(self._data, p[1]))
-            else:
-                self._qp.constraint_evaluator(p[1]).UpdateCoefficients(
-                    *self._qp.linear_constraint_values(self._data, p[1]))
-        self._pending.clear()
 
     def reset_warm_start(self) -> None:
         """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
@@ -215,9 +205,11 @@ class OsqpWorkspace:
         while level < len(self.screens):
             x = self._x if x0 is None else np.asarray(x0, float)
             y = self._y if y0 is None else np.asarray(y0, float)
+            if self._lazy and not self._lazy.keys().isdisjoint(self._keeps[level]):
+                self._materialize()                     # this level keeps rows of a lazy matrix
             info, x, y, it, violated, upd_s = self.screens[level].solve(self._data, self._p_fac, self._a_fac,
                                                                         self.variable_scale, x, y, self.settings,
-                                                                        self._unit)
+                                                                        self._unit, self._covered_rows(not self._unit))
             iterations, self._osqp_update_s = iterations + it, self._osqp_update_s + upd_s
             if violated is None:
                 break
@@ -279,7 +271,9 @@ class OsqpWorkspace:
             self._pass_full(self._full_pending)
 
     def _pass_full(self, keys) -> None:
-        """Pass the full solver the parts ``keys`` of the current data."""
+        """Pass the full solver the parts ``keys`` of the current data (lazy matrices evaluated)."""
+        self._materialize()
+        keys = keys | self._full_pending
         d, s, kw, unit = self._data, self.variable_scale, {}, self._unit
         if "q" in keys:
             kw["q"] = d.q if unit else d.q * s
@@ -294,69 +288,6 @@ class OsqpWorkspace:
             self._solver.update(**kw)
             self._osqp_update_s += time.perf_counter() - t0
         self._full_pending = set()
-
-    # -------------------------------------------------- updates through the workspace
-    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None, symmetric: bool = False) -> None:
-        """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
-        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
-        binding holds then (Drake symmetrizes ``Q``). Under ``settings.defer_program_writes`` (and the
-        same ``c``) ``(Q + Q^T) / 2`` is written into the workspace's data at once and into the
-        binding at :meth:`sync_program`; ``symmetric=True``: the caller guarantees ``Q`` exactly
-        symmetric, and its upper triangle is written as it is (one gather)."""
-        e, st = binding.evaluator(), self.settings
-        same_c = e.c() == c
-        where = self._qp.locate(binding)
-        if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
-                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b, symmetrize=not symmetric)):
-            self._dirty.update(("P", "q"))              # symmetrized: the Hessian Drake would hold
-            self._pending.add(("quad", where[1], is_convex))
-            return
-        if where is not None and where[0] == "quad":
-            self._pending = {p for p in self._pending if p[:2] != ("quad", where[1])}
-        e.UpdateCoefficients(Q, b, c, is_convex)
-        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
-
-    def update_linear_constraint(self, binding, A, lb, ub) -> None:
-        """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
-        rows of ``A``, ``l`` and ``u`` with it. A scipy CSC ``A`` on the pattern the workspace read
-        is written directly (the binding deferred to :meth:`sync_program` under
-        ``settings.defer_program_writes``); anything else is read from the program at the next
-        solve."""
-        st = self.settings
-        where = self._qp.locate(binding)
-        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
-                and where[0] == "cons" and self._qp.write_linear_constraint(self._data, where[1], A, lb, ub)):
-            self._dirty.update(("A", "lu"))
-            self._pending.add(("cons", where[1]))       # the binding at sync_program
-            return
-        if where is not None and where[0] == "cons":
-            self._pending.discard(("cons", where[1]))   # superseded by this write
-        binding.evaluator().UpdateCoefficients(A, lb, ub)
-        self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
-
-    def set_bounds(self, binding, lb, ub) -> None:
-        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows (the
-        binding's at :meth:`sync_program` under ``settings.defer_program_writes``)."""
-        st = self.settings
-        where = self._qp.locate(binding)
-        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
-                and where[0] == "box" and self._qp.write_bounds(self._data, where[1], lb, ub)):
-            self._dirty.add("lu")
-            self._pending.add(("box", where[1]))
-            return
-        if where is not None and where[0] == "box":
-            self._pending.discard(("box", where[1]))
-        binding.evaluator().set_bounds(lb, ub)
-        self._write(self._qp.write_bounds, binding, "box", ("lu",), True, lb, ub)
-
-    def _write(self, write, binding, kind: str, keys, ok: bool, *values) -> None:
-        if self.settings.reread or self._need_read:
-            return                                          # the next solve reads the program
-        where = self._qp.locate(binding)
-        if ok and where is not None and where[0] == kind and write(self._data, where[1], *values):
-            self._dirty.update(keys)
-        else:                                               # shared entries, another pattern, ...
-            self._need_read = True
 
     def _warm_start(self, x0, y0) -> None:
         if not self.settings.warm_start and x0 is None and y0 is None:

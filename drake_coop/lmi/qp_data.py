@@ -72,6 +72,8 @@ class QpData:
         ``(variables, costs, constraints)`` of the program when read (:meth:`structure_counts`).
     row_offsets : list of int
         Linear constraint ``k`` (in the order read) fills rows ``row_offsets[k]:row_offsets[k + 1]``.
+    constraint_variables : list of numpy.ndarray
+        The indices of linear constraint ``k``'s variables.
     """
 
     def __init__(self, prog, hessian_pattern: Literal["dense", "nonzero"] = "dense"):
@@ -105,8 +107,10 @@ class QpData:
         # A: the constraints' stored sparse entries, then one row per variable bounded by a box
         rows, cols, self._a_key, self._a_flat = [], [], [], []
         r0 = 0
+        self.constraint_variables = []                  # the variables' indices of each linear constraint
         for b in self._cons:
             v, S = idx(b), b.evaluator().get_sparse_A()
+            self.constraint_variables.append(v)
             self._a_key.append(_csc_key(S))
             S = S.tocoo()
             self._a_flat.append((S.shape, S.col.astype(np.int64) * S.shape[0] + S.row))   # column-major
@@ -202,14 +206,17 @@ class QpData:
 
     def write_linear_constraint(self, values: QpValues, k: int, A, lb, ub) -> bool:
         """Write linear constraint ``k``'s new matrix (scipy CSC on the stored pattern read at set-up,
-        sorted indices) and bounds into ``values``; False when ``A`` is not on that pattern."""
+        sorted indices; None: unchanged) and bounds (None: unchanged) into ``values``; False when
+        ``A`` is not on that pattern."""
         shape, indptr, indices = self._a_key[k]
-        if (getattr(A, "format", None) != "csc" or A.shape != shape or not _equal(A.indptr, indptr)
-                or not _equal(A.indices, indices)):
-            return False
-        values.A[self._a_dest[k]] = A.data
-        r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
-        values.l[r0:r1], values.u[r0:r1] = lb, ub
+        if A is not None:
+            if (getattr(A, "format", None) != "csc" or A.shape != shape or not _equal(A.indptr, indptr)
+                    or not _equal(A.indices, indices)):
+                return False
+            values.A[self._a_dest[k]] = A.data
+        if lb is not None:
+            r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
+            values.l[r0:r1], values.u[r0:r1] = lb, ub
         return True
 
     def linear_constraint_values(self, values: QpValues, k: int) -> tuple:

@@ -224,6 +224,10 @@ class ToeplitzQp:
         self._cb[q * Mm] = -1.0                              # the slack entries
         self.SLACK, self.ZERO = q * Mm, q * Mm + 1
         self._values = self._cb                              # the last constraint buffer computed
+        # row products: Zs[(t, i), r] = z[(r - t) m + i] (zero for t > r), from z padded with a zero
+        t, i, r = np.meshgrid(np.arange(M), np.arange(m), np.arange(M), indexing="ij")
+        self._shift = np.where(r >= t, (r - t) * m + i, Mm).reshape(Mm, M)
+        self._zpad = np.zeros(Mm + 1)
 
     def set_weights(self, S, P) -> None:
         """Fix the stage weight ``S`` and terminal weight ``P`` (n x n) for :meth:`step`."""
@@ -272,6 +276,19 @@ class ToeplitzQp:
         np.matmul(w, Bf, out=self._V[:-1].reshape(M, M * m))
         self._V.take(self._g_idx, out=self._G, mode="clip").reshape(M, M, m).sum(axis=1, out=out.reshape(M, m))
         return out
+
+    @property
+    def values(self) -> np.ndarray:
+        """The constraint buffer of the last :meth:`step` or :meth:`constraint_values`."""
+        return self._values
+
+    def row_products(self, z) -> np.ndarray:
+        """``[C H_1 z, .., C H_M z]`` as an (M, q) array for the constraint entries of the last
+        :meth:`step` or :meth:`constraint_values` (``z`` shifted by one gather, then one product
+        with the ``C B_t`` blocks)."""
+        q, Mm = self.q, self.M * self.m
+        self._zpad[:Mm] = z
+        return (self._values[:q * Mm].reshape(q, Mm) @ self._zpad.take(self._shift, mode="clip")).T
 
     def constraint_values(self, Bf) -> np.ndarray:
         """The buffer ``[C B_0 .. C B_(M-1) (row-major), -1, 0]`` that :meth:`entry_index` indexes."""

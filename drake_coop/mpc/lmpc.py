@@ -58,6 +58,7 @@ from drake_coop.errors import DimensionError
 from drake_coop.mpc.condensed import ToeplitzQp, powers_times, prediction_matrices, prediction_pattern
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
+from drake_coop.mpc.lmpc_rows import RowMatrices
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
 from drake_coop.mpc.soft_constraints import soft_constraint_rows
 from drake_coop.mpc.task_priority import state_subset_tasks
@@ -251,22 +252,9 @@ class LinearMpc:
         # dock: those rows are zero in z and bounded by +inf; Drake passes stored zeros on to
         # OSQP, which would carry them, 1495 of the 4797 entries at M = 14, through its
         # factorizations and every iteration)
-        nodock = pat.copy()
-        nodock.reshape(M, nb + na, Mm + 2)[:, nb:, :Mm] = False
-        self._A_csc, self._A_take = self._csc_on_pattern(pat[self._keep])
-        self._A_csc_nodock, self._A_take_nodock = self._csc_on_pattern(nodock[self._keep])
-
-    def _csc_on_pattern(self, pat):
-        """A CSC matrix on the boolean pattern ``pat`` of the kept rows and the index of each of its
-        entries into the buffer of :meth:`ToeplitzQp.constraint_values`."""
-        import scipy.sparse
-
-        A_csc = scipy.sparse.csc_matrix(pat.astype(float))
-        A_csc.sort_indices()
-        rows, cols = A_csc.indices, np.repeat(np.arange(pat.shape[1]), np.diff(A_csc.indptr))
-        take = self._tq.entry_index(self._keep[rows], cols)
-        A_csc.data[:] = self._tq.constraint_values(np.zeros((N_X, self.M * N_U)))[take]
-        return A_csc, take
+        self._rows = RowMatrices(self._tq, pat[self._keep], self._keep, nb, na)
+        (self._A_csc, self._A_csc_nodock), (self._A_take, self._A_take_nodock) = (
+            (d[True], d[False]) for d in (self._rows.csc, self._rows.take))
 
     # ------------------------------------------------------------------ per step
     def linearize(self, x, u_c):
@@ -297,7 +285,7 @@ class LinearMpc:
             Pass the shifted previous plan to OSQP.
         """
         t0 = time.perf_counter()
-        M, n, m, o = self.M, N_X, N_U, self.options
+        M, n, m = self.M, N_X, N_U
         Mm = M * m
         x, u_c = np.asarray(x, float), np.asarray(u_c, float)
         x_ref = np.asarray(x_ref, float)
@@ -318,7 +306,7 @@ class LinearMpc:
         e0 = x_ref[1:] - x - Gd[1:]
         wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
         wr[M - 1] = self._PM_g @ e0[M - 1]
-        c_values = tq.step(Bf, wr, Qc, self._bc)
+        tq.step(Bf, wr, Qc, self._bc)
         self._Q_diag += self._RD_c                           # a view of Qc's diagonal
         ws = self._workspace
         if ws is not None:                                  # OSQP's data (the binding when read)
@@ -329,21 +317,20 @@ class LinearMpc:
         b = self._c_all - (x + Gd[1:]) @ self._C_all.T
         if dock is not None:
             b[:, self._n_box:] += np.asarray(dock, float)[1:] @ self._K_app.T
-            A_csc, take = self._A_csc, self._A_take
         else:                                               # approach rows: -s_1 <= inf
             b[:, self._n_box:] = np.inf
-            A_csc, take = self._A_csc_nodock, self._A_take_nodock
         b = b.ravel()
-        c_values.take(take, out=A_csc.data, mode="clip")
+        rows = self._rows
         if ws is None or self._ws_dock != (dock is not None):
             if ws is not None:
                 ws.sync_program()                           # deferred writes first, then this one
-            self._lin_e.UpdateCoefficients(A_csc, self._lin_lb, b[self._keep])
+            rows.select(dock is not None)
+            self._lin_e.UpdateCoefficients(rows.fill(), self._lin_lb, b[self._keep])
             if ws is not None:
                 ws.rebuild()                                # on the other pattern (explicitly)
                 self._ws_dock = dock is not None
-        else:
-            ws.update_linear_constraint(self._lin, A_csc, self._lin_lb, b[self._keep])
+        else:                                               # the matrix when OSQP needs it
+            ws.update_linear_constraint(self._lin, rows.fill, self._lin_lb, b[self._keep], product=rows.product)
         lb, ub, uz = self._lb, self._ub, u_c / self._dm
         np.subtract(self._zmin, uz, out=self._lb_z)
         np.subtract(self._zmax, uz, out=self._ub_z)

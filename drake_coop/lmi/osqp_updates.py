@@ -1,0 +1,137 @@
+"""The update methods of :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: a binding's new
+coefficients written into the program and into the workspace's data together, or into the data at
+once and the binding at :meth:`WorkspaceUpdates.sync_program` (``OsqpSettings.defer_program_writes``).
+
+A constraint matrix may also be given *lazily*: a callable returning it (a CSC matrix on the
+pattern read at set-up), called only when OSQP needs the values (the full QP, a screened level
+that keeps rows of the binding, :meth:`WorkspaceUpdates.sync_program`), with a second callable
+``product(x)`` for ``A x`` (the screening check of its rows). Both must describe the data of
+that update until the next one.
+"""
+
+from __future__ import annotations
+
+from drake_coop.errors import DimensionError
+
+__all__ = ["WorkspaceUpdates"]
+
+
+class WorkspaceUpdates:
+    """Mixin of :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace` (its update methods)."""
+
+    def sync_program(self) -> None:
+        """Write the deferred updates (``settings.defer_program_writes``) into the program's
+        bindings: afterwards they hold exactly the data OSQP was given."""
+        self._materialize()
+        for p in sorted(self._pending, key=str):
+            if p[0] == "quad":
+                e = self._qp.constraint_evaluator(p[1], "quad")
+                e.UpdateCoefficients(*self._qp.quadratic_cost_values(self._data, p[1]), e.c(), p[2])
+            elif p[0] == "box":
+                self._qp.constraint_evaluator(p[1], "box").set_bounds(*self._qp.bounds_values(self._data, p[1]))
+            else:
+                self._qp.constraint_evaluator(p[1]).UpdateCoefficients(
+                    *self._qp.linear_constraint_values(self._data, p[1]))
+        self._pending.clear()
+
+    # -------------------------------------------------- updates through the workspace
+    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None, symmetric: bool = False) -> None:
+        """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
+        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
+        binding holds then (Drake symmetrizes ``Q``). Under ``settings.defer_program_writes`` (and the
+        same ``c``) ``(Q + Q^T) / 2`` is written into the workspace's data at once and into the
+        binding at :meth:`sync_program`; ``symmetric=True``: the caller guarantees ``Q`` exactly
+        symmetric, and its upper triangle is written as it is (one gather)."""
+        e, st = binding.evaluator(), self.settings
+        same_c = e.c() == c
+        where = self._qp.locate(binding)
+        if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
+                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b, symmetrize=not symmetric)):
+            self._dirty.update(("P", "q"))              # symmetrized: the Hessian Drake would hold
+            self._pending.add(("quad", where[1], is_convex))
+            return
+        if where is not None and where[0] == "quad":
+            self._pending = {p for p in self._pending if p[:2] != ("quad", where[1])}
+        e.UpdateCoefficients(Q, b, c, is_convex)
+        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
+
+    def update_linear_constraint(self, binding, A, lb, ub, product=None) -> None:
+        """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
+        rows of ``A``, ``l`` and ``u`` with it. A scipy CSC ``A`` on the pattern the workspace read
+        is written directly (the binding deferred to :meth:`sync_program` under
+        ``settings.defer_program_writes``); anything else is read from the program at the next
+        solve. ``A`` may be a callable returning the matrix, with ``product(x)`` the rows' ``A x`` for
+        the binding's variables ``x`` (see the module docstring): evaluated when needed (under
+        ``settings.defer_program_writes``; otherwise at once)."""
+        st = self.settings
+        where = self._qp.locate(binding)
+        deferrable = (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
+                      and where[0] == "cons")
+        if callable(A) and deferrable and product is not None:
+            self._qp.write_linear_constraint(self._data, where[1], None, lb, ub)
+            self._lazy[where[1]] = (A, product)
+            self._dirty.add("lu")
+            self._pending.add(("cons", where[1]))
+            return
+        if where is not None and where[0] == "cons":
+            self._lazy.pop(where[1], None)              # superseded
+        if callable(A):
+            A = A()
+        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
+                and where[0] == "cons" and self._qp.write_linear_constraint(self._data, where[1], A, lb, ub)):
+            self._dirty.update(("A", "lu"))
+            self._pending.add(("cons", where[1]))       # the binding at sync_program
+            return
+        if where is not None and where[0] == "cons":
+            self._pending.discard(("cons", where[1]))   # superseded by this write
+        binding.evaluator().UpdateCoefficients(A, lb, ub)
+        self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
+
+    def set_bounds(self, binding, lb, ub) -> None:
+        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows (the
+        binding's at :meth:`sync_program` under ``settings.defer_program_writes``)."""
+        st = self.settings
+        where = self._qp.locate(binding)
+        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
+                and where[0] == "box" and self._qp.write_bounds(self._data, where[1], lb, ub)):
+            self._dirty.add("lu")
+            self._pending.add(("box", where[1]))
+            return
+        if where is not None and where[0] == "box":
+            self._pending.discard(("box", where[1]))
+        binding.evaluator().set_bounds(lb, ub)
+        self._write(self._qp.write_bounds, binding, "box", ("lu",), True, lb, ub)
+
+    def _write(self, write, binding, kind: str, keys, ok: bool, *values) -> None:
+        if self.settings.reread or self._need_read:
+            return                                          # the next solve reads the program
+        where = self._qp.locate(binding)
+        if ok and where is not None and where[0] == kind and write(self._data, where[1], *values):
+            self._dirty.update(keys)
+        else:                                               # shared entries, another pattern, ...
+            self._need_read = True
+
+
+    def _materialize(self) -> None:
+        """Evaluate the lazy constraint matrices into the data, to be passed to every solver."""
+        if not self._lazy:
+            return
+        for k, (fill, _) in self._lazy.items():
+            if not self._qp.write_linear_constraint(self._data, k, fill(), None, None):
+                raise DimensionError(f"OsqpWorkspace: the lazy matrix of linear constraint {k} is not on the "
+                                     f"pattern read at set-up")
+        self._lazy = {}
+        self._full_pending.add("A")
+        for sc in self.screens:
+            sc.pending.add("A")
+
+    def _covered_rows(self, scaled: bool) -> list:
+        """``(r0, r1, f)`` for each lazy constraint: its rows and ``f(x)`` their ``A x`` at the full
+        (``scaled``: OSQP's scaled) variables."""
+        out = []
+        for k, (_, product) in self._lazy.items():
+            v = self._qp.constraint_variables[k]
+            s = self.variable_scale
+            f = (lambda x, p=product, v=v, s=s: p((x * s).take(v))) if scaled else (lambda x, p=product, v=v: p(x.take(v)))
+            out.append((self._qp.row_offsets[k], self._qp.row_offsets[k + 1], f))
+        return out
