@@ -274,6 +274,7 @@ def test_toeplitz_qp_data_equal_the_stacked_prediction_products():
     np.testing.assert_allclose(grad2, Hs1.T @ w.ravel(), atol=1e-12)
     np.testing.assert_allclose(values, tq.constraint_values(Bf), atol=1e-13)
     np.testing.assert_allclose(tq2.dense_rows(), tq.dense_rows(), atol=1e-13)
+    np.testing.assert_allclose(tq2.row_products(dU).ravel(), tq.dense_rows() @ dU, atol=1e-12)   # without the rows
     with pytest.raises(DimensionError):
         tq2.set_weights(S[:-1], Pm)
 

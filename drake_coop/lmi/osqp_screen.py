@@ -85,7 +85,7 @@ class RowScreen:
         # the check: A x from A's data as row sums (bincount: no sparse-matrix object per product),
         # and the mask of the screened rows
         self._entry_row, self._entry_col, self._mask = entry_row.astype(np.intp), cols, mask
-        self._subsets = {}
+        self._subsets, self._none = {}, np.zeros(0, np.intp)
         Ps = P_pattern.copy()
         Ps.data = np.array(P, float)
         self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
@@ -123,17 +123,22 @@ class RowScreen:
             for r0, r1, _ in covered:
                 rows[r0:r1] = False
             e = np.flatnonzero(rows[self._entry_row])
-            sub = self._subsets[key] = (e, self._entry_row[e], self._entry_col[e])
-        e, er, ec = sub
+            sub = self._subsets[key] = (e, self._entry_row[e], self._entry_col[e], rows)
+        e, er, ec, rows = sub
+        out = []
         if e.size:
             w = x.take(ec, mode="clip")
             v = np.bincount(er, weights=np.multiply(w, A.take(e, mode="clip"), out=w), minlength=l.size)
-        else:
-            v = np.zeros(l.size)
+            bad = (v > u) | (v < l)
+            out.append(np.flatnonzero(np.logical_and(bad, rows, out=bad)))
         for r0, r1, f in covered:
-            v[r0:r1] = f(x)
-        bad = (v > u) | (v < l)
-        return np.flatnonzero(np.logical_and(bad, self._mask, out=bad))
+            v = f(x)
+            bad = v > u[r0:r1]
+            bad |= v < l[r0:r1]
+            bad &= self._mask[r0:r1]
+            if bad.any():
+                out.append(np.flatnonzero(bad) + r0)
+        return out[0] if len(out) == 1 else (np.concatenate(out) if out else self._none)
 
     def full_dual(self, y_red, m: int) -> np.ndarray:
         """The full QP's dual of a relaxed solution: zero on the screened rows."""

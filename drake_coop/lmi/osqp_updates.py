@@ -132,6 +132,11 @@ class WorkspaceUpdates:
         for k, (_, product) in self._lazy.items():
             v = self._qp.constraint_variables[k]
             s = self.variable_scale
-            f = (lambda x, p=product, v=v, s=s: p((x * s).take(v))) if scaled else (lambda x, p=product, v=v: p(x.take(v)))
+            if scaled:
+                f = lambda x, p=product, v=v, s=s: p((x * s).take(v))      # noqa: E731
+            elif self._vars_in_order[k]:
+                f = product                                                 # all variables, in order
+            else:
+                f = lambda x, p=product, v=v: p(x.take(v))                 # noqa: E731
             out.append((self._qp.row_offsets[k], self._qp.row_offsets[k + 1], f))
         return out

@@ -138,6 +138,7 @@ class OsqpWorkspace(WorkspaceUpdates):
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
         self._solver = NativeOsqp(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())   # QDLDL
         self._full_pending = set()              # data keys not yet passed to the full solver
+        self._vars_in_order = [v.size == qp.n and bool(np.all(v == np.arange(qp.n))) for v in qp.constraint_variables]
         self._group = np.full(qp.m, -1)
         for g, (b, local) in enumerate(self._screened):
             where = qp.locate(b)

@@ -224,9 +224,9 @@ class ToeplitzQp:
         self._cb[q * Mm] = -1.0                              # the slack entries
         self.SLACK, self.ZERO = q * Mm, q * Mm + 1
         self._values = self._cb                              # the last constraint buffer computed
-        # row products: Zs[(t, i), r] = z[(r - t) m + i] (zero for t > r), from z padded with a zero
-        t, i, r = np.meshgrid(np.arange(M), np.arange(m), np.arange(M), indexing="ij")
-        self._shift = np.where(r >= t, (r - t) * m + i, Mm).reshape(Mm, M)
+        # row products: Zs[r, (t, i)] = z[(r - t) m + i] (zero for t > r), from z padded with a zero
+        r, t, i = np.meshgrid(np.arange(M), np.arange(M), np.arange(m), indexing="ij")
+        self._shift = np.where(r >= t, (r - t) * m + i, Mm).reshape(M, Mm)
         self._zpad = np.zeros(Mm + 1)
 
     def set_weights(self, S, P) -> None:
@@ -288,7 +288,7 @@ class ToeplitzQp:
         with the ``C B_t`` blocks)."""
         q, Mm = self.q, self.M * self.m
         self._zpad[:Mm] = z
-        return (self._values[:q * Mm].reshape(q, Mm) @ self._zpad.take(self._shift, mode="clip")).T
+        return self._zpad.take(self._shift, mode="clip") @ self._values[:q * Mm].reshape(q, Mm).T
 
     def constraint_values(self, Bf) -> np.ndarray:
         """The buffer ``[C B_0 .. C B_(M-1) (row-major), -1, 0]`` that :meth:`entry_index` indexes."""

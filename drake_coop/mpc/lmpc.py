@@ -199,7 +199,7 @@ class LinearMpc:
         # -2 c sum_r H_r^T (W_r e0_r - Q_r Gd_r) (H in z, e0 = x_ref - x - Gd)
         self._S_c = (W + Qx) * c                              # stage weights of steps 1..M-1
         self._PM_c = self.P_M * c
-        self._W_g, self._Q_g, self._PM_g = -2.0 * c * W, 2.0 * c * Qx, -2.0 * c * self.P_M
+        self._W_g, self._PM_g = -2.0 * c * W, -2.0 * c * self.P_M
         self._RD_c = 2.0 * o.r * self._D ** 2 * c
         # the Euler model (5.5) with the drift as a 13th state, A_a = [[I + dt A_c, dt f], [0, 1]] and
         # Z[0] = [[dt B_c dm, 0], [0, 1]]: Z[t] = A_a^t Z[0] = [[A^t B dm, Gd[t]], [0, 1]] (t = 0..M,
@@ -218,6 +218,16 @@ class LinearMpc:
         self._S2, self._P2 = 2.0 * self._S_c, 2.0 * self._PM_c
         self._tq = ToeplitzQp(M, n, m, self._C_all)
         self._tq.set_weights(self._S2, self._P2)
+        # per step r, [x_ref_r - x, Gd_r, dock_r] times Kw gives the gradient weights w_r (stage,
+        # terminal: w = W_g (x_ref - x - Gd) + Q_g Gd = W_g (x_ref - x) + S2 Gd) and the rows' right-hand
+        # side part -C Gd + [0; K_app dock] (one product)
+        q, nb = self._C_all.shape[0], self._n_box
+        self._Y, self._YK = np.zeros((M, 2 * n + 3)), np.zeros((M, 2 * n + q))
+        Kw = np.zeros((2 * n + 3, 2 * n + q))
+        Kw[:n, :n], Kw[:n, n:2 * n] = self._W_g, self._PM_g
+        Kw[n:2 * n, :n], Kw[n:2 * n, n:2 * n], Kw[n:2 * n, 2 * n:] = self._S2, self._P2, -self._C_all.T
+        Kw[2 * n:, 2 * n + nb:] = self._K_app.T
+        self._Kw = Kw
         # constraint rows (M, 15): [C_all H_r z, -1 in the slack column of the row's group]; a CSC
         # matrix on the structural pattern (the entries of A^t B that can be nonzero: boolean
         # products of the patterns of the Jacobians of (5.1)) whose data is gathered every step
@@ -302,10 +312,13 @@ class LinearMpc:
         Bf = self._Bf.reshape(n, Mm)
         Gd = Z[:, :n, m]                                    # drift part Gd[r] = sum_{t<r} A^t d
         # cost (5.9), scaled, and the constraint entries C A^t B D
-        Qc, tq = self._Qc, self._tq
-        e0 = x_ref[1:] - x - Gd[1:]
-        wr = e0 @ self._W_g + Gd[1:] @ self._Q_g
-        wr[M - 1] = self._PM_g @ e0[M - 1]
+        Qc, tq, Y = self._Qc, self._tq, self._Y
+        np.subtract(x_ref[1:], x, out=Y[:, :n])
+        Y[:, n:2 * n] = Gd[1:]
+        Y[:, 2 * n:] = 0.0 if dock is None else np.asarray(dock, float)[1:]
+        YK = np.matmul(Y, self._Kw, out=self._YK)
+        wr = YK[:, :n]
+        wr[M - 1] = YK[M - 1, n:2 * n]                      # the terminal weight
         tq.step(Bf, wr, Qc, self._bc)
         self._Q_diag += self._RD_c                           # a view of Qc's diagonal
         ws = self._workspace
@@ -314,10 +327,9 @@ class LinearMpc:
         else:
             self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
-        b = self._c_all - (x + Gd[1:]) @ self._C_all.T
-        if dock is not None:
-            b[:, self._n_box:] += np.asarray(dock, float)[1:] @ self._K_app.T
-        else:                                               # approach rows: -s_1 <= inf
+        b = YK[:, 2 * n:]
+        b += self._c_all - self._C_all @ x
+        if dock is None:                                    # approach rows: -s_1 <= inf
             b[:, self._n_box:] = np.inf
         b = b.ravel()
         rows = self._rows
