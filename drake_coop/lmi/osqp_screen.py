@@ -89,6 +89,8 @@ class RowScreen:
         Ps = P_pattern.copy()
         Ps.data = np.array(P, float)
         self.solver = NativeOsqp(Ps, q, A_red, l[self.rows_keep], u[self.rows_keep], **osqp_kwargs)
+        k = self.rows_keep                                            # one run of rows: slices, not gathers
+        self._keep = slice(int(k[0]), int(k[-1]) + 1) if k.size and k[-1] - k[0] + 1 == k.size else k
         self._red_a = A[self.a_keep].copy()                           # the relaxed A's data OSQP holds
         self.pending: set = set()                                     # data keys not yet passed
         self.accepted, self.rejected = 0, 0
@@ -102,7 +104,7 @@ class RowScreen:
         if "q" in keys:
             kw["q"] = q
         if "lu" in keys:
-            kw["l"], kw["u"] = l.take(self.rows_keep), u.take(self.rows_keep)
+            kw["l"], kw["u"] = l[self._keep], u[self._keep]
         if "P" in keys:
             kw["Px"] = P
         if "A" in keys:
@@ -143,7 +145,7 @@ class RowScreen:
     def full_dual(self, y_red, m: int) -> np.ndarray:
         """The full QP's dual of a relaxed solution: zero on the screened rows."""
         y = np.zeros(m)
-        y[self.rows_keep] = y_red
+        y[self._keep] = y_red
         return y
 
     def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False, covered=()):
@@ -159,7 +161,7 @@ class RowScreen:
         upd_s = time.perf_counter() - t0
         if x is not None or y is not None:
             self.solver.warm_start(None if x is None else (x if unit else x / scale),
-                                   None if y is None else y.take(self.rows_keep))
+                                   None if y is None else y[self._keep])
         info, iterations, _ = solve_polished(self.solver, settings)
         x, y = self.solver.x(), self.full_dual(self.solver.y(), d.l.size)
         violated = self.violated(x, A, d.l, d.u, covered) if info.status_val in (1, 2) else self.rows_chk
