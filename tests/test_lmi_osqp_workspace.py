@@ -498,6 +498,15 @@ def test_deferred_cost_writes_reach_the_program_at_sync():
     ws.solve()
     ws.sync_program()
     np.testing.assert_array_equal(cost.evaluator().Q(), 3.0 * Q)
+    idx = ws.hessian_entries(cost)                                             # the upper triangle's entries
+    assert idx.size == 78 and np.all(idx // 12 <= idx % 12)
+    ws.update_quadratic_cost(cost, (2.0 * Q).ravel()[idx], b, cost.evaluator().c(), True, entries=True)
+    ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), 2.0 * Q)
+    plain = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))
+    plain.update_quadratic_cost(cost, Q.ravel()[idx], b, cost.evaluator().c(), True, entries=True)   # not deferred
+    np.testing.assert_array_equal(cost.evaluator().Q(), Q)
     ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c() + 1.0, True)     # another constant: at once
     assert cost.evaluator().c() == pytest.approx(1.0 + 0.0)
 

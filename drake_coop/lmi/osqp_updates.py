@@ -11,6 +11,8 @@ that update until the next one.
 
 from __future__ import annotations
 
+import numpy as np
+
 from drake_coop.errors import DimensionError
 
 __all__ = ["WorkspaceUpdates"]
@@ -35,23 +37,33 @@ class WorkspaceUpdates:
         self._pending.clear()
 
     # -------------------------------------------------- updates through the workspace
-    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None, symmetric: bool = False) -> None:
+    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None, symmetric: bool = False,
+                              entries: bool = False) -> None:
         """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
         workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
         binding holds then (Drake symmetrizes ``Q``). Under ``settings.defer_program_writes`` (and the
         same ``c``) ``(Q + Q^T) / 2`` is written into the workspace's data at once and into the
         binding at :meth:`sync_program`; ``symmetric=True``: the caller guarantees ``Q`` exactly
-        symmetric, and its upper triangle is written as it is (one gather)."""
+        symmetric, and its upper triangle is written as it is (one gather); ``entries=True``: ``Q``
+        holds only the entries at :meth:`hessian_entries`, in that order (deferred: one copy)."""
         e, st = binding.evaluator(), self.settings
         same_c = e.c() == c
         where = self._qp.locate(binding)
         if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
-                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b, symmetrize=not symmetric)):
+                and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b,
+                                                                         symmetrize=not symmetric, entries=entries)):
             self._dirty.update(("P", "q"))              # symmetrized: the Hessian Drake would hold
             self._pending.add(("quad", where[1], is_convex))
             return
         if where is not None and where[0] == "quad":
             self._pending = {p for p in self._pending if p[:2] != ("quad", where[1])}
+        if entries:                                     # the matrix from its upper triangle's entries
+            idx = self.hessian_entries(binding)
+            n = int(np.sqrt(e.Q().size))
+            U = np.zeros(n * n)
+            U[idx] = Q
+            U = U.reshape(n, n)
+            Q = U + np.triu(U, 1).T
         e.UpdateCoefficients(Q, b, c, is_convex)
         self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
 
@@ -111,6 +123,12 @@ class WorkspaceUpdates:
         else:                                               # shared entries, another pattern, ...
             self._need_read = True
 
+
+    def hessian_entries(self, binding):
+        """Flat (C-order) indices into the quadratic cost ``binding``'s ``Q`` of the entries that
+        ``update_quadratic_cost(..., entries=True)`` takes, in that order (None: not available)."""
+        where = self._qp.locate(binding)
+        return self._qp.hessian_entries(where[1]) if where is not None and where[0] == "quad" else None
 
     def _materialize(self) -> None:
         """Evaluate the lazy constraint matrices into the data, to be passed to every solver."""

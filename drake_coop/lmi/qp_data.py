@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 
 from drake_coop.errors import DimensionError, OptionError
-from drake_coop.lmi.qp_patterns import csc_pattern, refuse_non_qp
+from drake_coop.lmi.qp_patterns import cost_gather, csc_pattern, refuse_non_qp
 
 __all__ = ["QpData", "QpValues"]
 
@@ -153,7 +153,7 @@ class QpData:
         self.row_offsets = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
         self._where = {id(e): (kind, k) for kind, group in (("quad", self._quad_e), ("cons", self._cons_e),
                                                              ("box", self._boxes_e)) for k, e in enumerate(group)}
-        self._p_gather = [_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
+        self._p_gather = [cost_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
                                                                                   self._var_idx[0])]
         # the entries Q(a, c) (a <= c) and Q(c, a) in C order, in the order of _p_dest
         self._p_src_t = list(self._p_src)                  # F order of Q(a, c) = C order of Q(c, a)
@@ -178,18 +178,33 @@ class QpData:
         U = U.reshape(nv, nv).T
         return U + np.triu(U, 1).T, values.q[self._var_idx[0][k]].copy()
 
-    def write_quadratic_cost(self, values: QpValues, k: int, Q, b, symmetrize: bool = False) -> bool:
-        """Write quadratic cost ``k``'s new ``Q`` (``symmetrize``: ``(Q + Q^T) / 2``, as Drake stores it)
-        and ``b`` into ``values`` (in place); False (nothing written) when the cost shares entries of
-        ``P`` or ``q`` with another cost: read instead."""
+    def hessian_entries(self, k: int):
+        """Flat (C-order) indices into quadratic cost ``k``'s ``Q`` of the entries (upper triangle)
+        that its run of ``P``'s data holds, in that order; None when they are not one run of their
+        own (see :meth:`write_quadratic_cost`'s ``entries``)."""
+        span, src_c, _ = self._p_gather[k]
+        return src_c if span is not None and self._q_own[k] else None
+
+    def write_quadratic_cost(self, values: QpValues, k: int, Q, b, symmetrize: bool = False,
+                             entries: bool = False) -> bool:
+        """Write quadratic cost ``k``'s new ``Q`` (``symmetrize``: ``(Q + Q^T) / 2``, as Drake stores it;
+        ``entries``: ``Q`` holds only the entries at :meth:`hessian_entries`, in that order) and ``b``
+        into ``values`` (in place); False (nothing written) when the cost shares entries of ``P``
+        or ``q`` with another cost: read instead."""
         if not self._q_own[k]:
             return False
+        span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
+        if entries:                                         # and no buffering); one gather, no copy of Q
+            if span is None or np.shape(Q) != (src_c.size,):
+                return False
+            values.P[span] = Q
+            values.q[self._var_idx[0][k]] = b
+            return True
         Q = np.asarray(Q, float)
         nv = self._var_idx[0][k].size
         if Q.shape != (nv, nv):
             return False
-        span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
-        if symmetrize:                                      # and no buffering); one gather, no copy of Q
+        if symmetrize:
             flat = Q.ravel()
             h = flat.take(self._p_src_c[k], mode="clip")
             h += flat.take(self._p_src_t[k], mode="clip")
@@ -349,21 +364,6 @@ class QpData:
                 return True
             self._q_checked[i] = key
         return False
-
-
-def _gather(src, dest, nv: int) -> tuple:
-    """``(span, src_c, src_f)`` for writing a quadratic cost's entries into ``P``'s data in one
-    gather: the slice of ``P``'s data its entries fill (None unless they fill one contiguous run)
-    and, in that order, their flat indices into ``Q`` in C order and into ``Q.T`` in C order (i.e.
-    ``Q`` in F order)."""
-    if dest.size == 0:
-        return None, None, None
-    order = np.argsort(dest, kind="stable")
-    d = dest[order]
-    if d[-1] - d[0] + 1 != d.size or not _distinct(d):
-        return None, None, None
-    col, row = np.divmod(src[order], nv)               # src: Q(row, col) in F order
-    return slice(int(d[0]), int(d[-1]) + 1), row * nv + col, src[order]
 
 
 def _distinct(a) -> bool:

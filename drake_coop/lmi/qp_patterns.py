@@ -1,5 +1,6 @@
-"""Helpers of :class:`~drake_coop.lmi.qp_data.QpData`: the CSC pattern of index pairs, and the
-refusal of a program that is not a convex QP.
+"""Helpers of :class:`~drake_coop.lmi.qp_data.QpData`: the CSC pattern of index pairs, the gather
+that writes a quadratic cost's entries into ``P``'s data, and the refusal of a program that is not
+a convex QP.
 
 Examples
 --------
@@ -14,7 +15,7 @@ import numpy as np
 
 from drake_coop.errors import OptionError
 
-__all__ = ["csc_pattern", "refuse_non_qp"]
+__all__ = ["cost_gather", "csc_pattern", "refuse_non_qp"]
 
 
 def csc_pattern(rows, cols, m, n):
@@ -56,3 +57,18 @@ def refuse_non_qp(prog) -> None:
     if kinds - {Variable.Type.CONTINUOUS}:
         raise OptionError(f"QpData: the program has {sorted(str(k) for k in kinds)} variables; a QP takes continuous "
                           f"variables only")
+
+
+def cost_gather(src, dest, nv: int) -> tuple:
+    """``(span, src_c, src_f)`` for writing a quadratic cost's entries into ``P``'s data in one
+    gather: the slice of ``P``'s data its entries fill (None unless they fill one contiguous run)
+    and, in that order, their flat indices into ``Q`` in C order and into ``Q.T`` in C order (i.e.
+    ``Q`` in F order)."""
+    if dest.size == 0:
+        return None, None, None
+    order = np.argsort(dest, kind="stable")
+    d = dest[order]
+    if d[-1] - d[0] + 1 != d.size or np.any(d[1:] == d[:-1]):
+        return None, None, None
+    col, row = np.divmod(src[order], nv)               # src: Q(row, col) in F order
+    return slice(int(d[0]), int(d[-1]) + 1), row * nv + col, src[order]

@@ -241,10 +241,21 @@ class ToeplitzQp:
         self._G2 = np.zeros(2 * Mm * Mm + 1)               # [B^T S B, B^T P B] (row-major), then 0
         self._d2 = np.where(self._d_idx == Mm * Mm, 2 * Mm * Mm, self._d_idx)
         self._p2 = self._p_idx + Mm * Mm
+        self._hp, self._hc = self._p2, self._c_idx                 # the Hessian entries step computes
+
+    def set_hessian_entries(self, entries=None) -> None:
+        """Make :meth:`step` compute only the Hessian's entries at the flat (C-order) indices
+        ``entries`` into a vector (None: the whole matrix, the default)."""
+        if entries is None:
+            self._hp, self._hc = self._p2, self._c_idx
+        else:
+            e = np.asarray(entries, np.intp)
+            self._hp, self._hc = self._p2[e], self._c_idx[e]
 
     def step(self, Bf, w, hess, grad) -> np.ndarray:
-        """:meth:`hessian` (into ``hess``), :meth:`gradient` (into ``grad``) and
-        :meth:`constraint_values` (returned) for the weights of :meth:`set_weights`."""
+        """:meth:`hessian` (into ``hess``: the matrix, or the vector of the entries of
+        :meth:`set_hessian_entries`), :meth:`gradient` (into ``grad``) and :meth:`constraint_values`
+        (returned) for the weights of :meth:`set_weights`."""
         M, n, Mm = self.M, self.n, self.M * self.m
         KB, G2 = self._KB, self._G2
         np.matmul(self._K, Bf, out=KB[:-2].reshape(-1, Mm))
@@ -252,8 +263,8 @@ class ToeplitzQp:
         G2.take(self._d2, out=self._D.reshape(-1), mode="clip")
         np.matmul(self._L, self._D.reshape(M, -1), out=self._Cc[1:].reshape(M, -1))     # cumulative sums
         flat = hess.reshape(-1)
-        G2.take(self._p2, out=flat, mode="clip")
-        flat += self._Cc.reshape(-1).take(self._c_idx, out=self._tmp, mode="clip")
+        G2.take(self._hp, out=flat, mode="clip")
+        flat += self._Cc.reshape(-1).take(self._hc, out=self._tmp[:flat.size], mode="clip")
         self.gradient(Bf, w, grad)
         self._values = KB[2 * n * Mm:]
         return self._values

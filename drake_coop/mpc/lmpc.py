@@ -55,16 +55,16 @@ import time
 import numpy as np
 
 from drake_coop.errors import DimensionError
-from drake_coop.mpc.condensed import ToeplitzQp, powers_times, prediction_matrices, prediction_pattern
+from drake_coop.mpc.condensed import ToeplitzQp, powers_times, prediction_matrices
 from drake_coop.mpc.discretize import euler_linearize
 from drake_coop.mpc.lmpc_options import LmpcOptions, LmpcSolution
-from drake_coop.mpc.lmpc_rows import RowMatrices
+from drake_coop.mpc.lmpc_rows import RowMatrices, structural_pattern
 from drake_coop.mpc.qp_solvers import make_qp_solver, osqp_settings
 from drake_coop.mpc.soft_constraints import soft_constraint_rows
 from drake_coop.mpc.task_priority import state_subset_tasks
 from drake_coop.plants.quadrotor import (JACOBIAN_A_ENTRIES, JACOBIAN_B_ENTRIES, N_U, N_X, V_DOWN, QuadrotorParams,
                                          quadrotor_dynamics, quadrotor_jacobians, quadrotor_jacobians_closed_form,
-                                         quadrotor_linearization, quadrotor_linearization_entries)
+                                         quadrotor_linearization_entries)
 
 __all__ = ["LinearMpc", "hover_dare"]
 
@@ -176,11 +176,22 @@ class LinearMpc:
             self._workspace = OsqpWorkspace(prog, osqp_settings(o.eps), screened=groups if o.screen_rows else None)
         else:
             self._solver, self._solver_options = make_qp_solver(o.solver, o.eps)
+        self._hess_e = None
+        if self._workspace is not None:
+            self._use_hessian_entries()
         self._u_min, self._u_max = self.params.input_bounds()
         self._lb_z, self._ub_z = self._lb[:M * m].reshape(M, m), self._ub[:M * m].reshape(M, m)   # views
         self._zmin, self._zmax = self._u_min / self._dm, self._u_max / self._dm
         self._U_prev = None
         self.n_builds = 1
+
+    def _use_hessian_entries(self) -> None:
+        """Compute only the Hessian entries the workspace holds (upper triangle, its order)."""
+        e = self._hess_e = self._workspace.hessian_entries(self._cost)
+        self._tq.set_hessian_entries(e)
+        if e is not None:
+            r, c = np.divmod(e, self.M * N_U)
+            self._hu, self._RD_e = np.zeros(e.size), np.where(r == c, self._RD_c[r], 0.0)
 
     @property
     def prog(self):
@@ -228,25 +239,9 @@ class LinearMpc:
         Kw[n:2 * n, :n], Kw[n:2 * n, n:2 * n], Kw[n:2 * n, 2 * n:] = self._S2, self._P2, -self._C_all.T
         Kw[2 * n:, 2 * n + nb:] = self._K_app.T
         self._Kw = Kw
-        # constraint rows (M, 15): [C_all H_r z, -1 in the slack column of the row's group]; a CSC
-        # matrix on the structural pattern (the entries of A^t B that can be nonzero: boolean
-        # products of the patterns of the Jacobians of (5.1)) whose data is gathered every step
+        # constraint rows (M, 15): a CSC matrix on the structural pattern, its data gathered every step
         nb, na = self._n_box, self._n_app
-        shape = (M, nb + na, Mm + 2)
-        pat_a, pat_b = np.eye(n, dtype=bool), np.zeros((n, m), bool)
-        rng = np.random.default_rng(0)
-        for _ in range(3):
-            x = rng.uniform(-0.5, 0.5, n)
-            u = self.params.hover_input() + rng.uniform(-0.5, 0.5, m)
-            _, Ac, Bc = quadrotor_linearization(x, u, self.params)
-            pat_a |= Ac != 0
-            pat_b |= Bc != 0
-        Hp = prediction_pattern(pat_a, pat_b, M)[1:].astype(int)
-        pat = np.zeros(shape, bool)
-        pat[:, :, :Mm] = (np.abs(self._C_all) @ Hp) > 0
-        pat[:, :nb, Mm], pat[:, nb:, Mm + 1] = True, True
-        pat = pat.reshape(-1, Mm + 2)
-        self._A_pattern = pat
+        self._A_pattern = pat = structural_pattern(self.params, self._C_all, nb, M)
         # rows without any z entry (step 1's tilt and position rows: B does not reach them) only
         # bound their slack, s_j >= -b_i: they become bounds of the bounding box (exact)
         const = ~pat[:, :Mm].any(axis=1)
@@ -319,13 +314,18 @@ class LinearMpc:
         YK = np.matmul(Y, self._Kw, out=self._YK)
         wr = YK[:, :n]
         wr[M - 1] = YK[M - 1, n:2 * n]                      # the terminal weight
-        tq.step(Bf, wr, Qc, self._bc)
-        self._Q_diag += self._RD_c                           # a view of Qc's diagonal
         ws = self._workspace
-        if ws is not None:                                  # OSQP's data (the binding when read)
-            ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True, symmetric=True)    # exactly (ToeplitzQp)
+        if self._hess_e is not None:                        # OSQP's data (the binding when read)
+            tq.step(Bf, wr, self._hu, self._bc)
+            self._hu += self._RD_e
+            ws.update_quadratic_cost(self._cost, self._hu, self._bc, 0.0, True, entries=True)
         else:
-            self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
+            tq.step(Bf, wr, Qc, self._bc)
+            self._Q_diag += self._RD_c                       # a view of Qc's diagonal
+            if ws is not None:                              # exactly symmetric (ToeplitzQp)
+                ws.update_quadratic_cost(self._cost, Qc, self._bc, 0.0, True, symmetric=True)
+            else:
+                self._cost_e.UpdateCoefficients(Qc, self._bc, 0.0, True)
         # soft constraint rows on steps 1..M
         b = YK[:, 2 * n:]
         b += self._c_all - self._C_all @ x
@@ -341,6 +341,7 @@ class LinearMpc:
             if ws is not None:
                 ws.rebuild()                                # on the other pattern (explicitly)
                 self._ws_dock = dock is not None
+                self._use_hessian_entries()
         else:                                               # the matrix when OSQP needs it
             ws.update_linear_constraint(self._lin, rows.fill, self._lin_lb, b[self._keep], product=rows.product)
         lb, ub, uz = self._lb, self._ub, u_c / self._dm

@@ -25,7 +25,32 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse
 
-__all__ = ["RowMatrices"]
+from drake_coop.mpc.condensed import prediction_pattern
+from drake_coop.plants.quadrotor import N_U, N_X, quadrotor_linearization
+
+__all__ = ["RowMatrices", "structural_pattern"]
+
+
+def structural_pattern(params, C_all, n_box: int, M: int) -> np.ndarray:
+    """The pattern (M q, M m + 2) of the stacked rows ``[C_all H_r z, -1 in the slack column of the
+    row's group]`` (``q`` rows per step, the first ``n_box`` on slack 0): the entries of ``A^t B``
+    that can be nonzero, boolean products of the patterns of the Jacobians of (5.1) (sampled at
+    three random states and inputs around hover)."""
+    n, m, Mm = N_X, N_U, M * N_U
+    pat_a, pat_b = np.eye(n, dtype=bool), np.zeros((n, m), bool)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x = rng.uniform(-0.5, 0.5, n)
+        u = params.hover_input() + rng.uniform(-0.5, 0.5, m)
+        _, Ac, Bc = quadrotor_linearization(x, u, params)
+        pat_a |= Ac != 0
+        pat_b |= Bc != 0
+    Hp = prediction_pattern(pat_a, pat_b, M)[1:].astype(int)
+    q = C_all.shape[0]
+    pat = np.zeros((M, q, Mm + 2), bool)
+    pat[:, :, :Mm] = (np.abs(C_all) @ Hp) > 0
+    pat[:, :n_box, Mm], pat[:, n_box:, Mm + 1] = True, True
+    return pat.reshape(-1, Mm + 2)
 
 
 class RowMatrices:
