@@ -171,6 +171,9 @@ def _lmpc_paths(calls, repeats):
                         row["u"].append(s.u)
     n = len(calls)
     out = {"calls": n, "repeats": repeats}
+    counts = mpcs["after"]._workspace.screen_counts    # the last repeat's row screening
+    out["screening_last_repeat"] = {"accepted_per_level": [a for a, _ in counts],
+                                    "rejected_per_level": [r for _, r in counts]}
     for name, row in rows.items():
         step, solve, cpu = np.array(row["step"]), np.array(row["solve"]), np.array(row["cpu_step"])
         compiled = np.array(row["cpu_qp"]) if name == "before" else \

@@ -115,7 +115,7 @@ class OsqpWorkspace(WorkspaceUpdates):
         self._x = self._y = None
         self._pending = set()                   # bindings whose write awaits sync_program
         self._lazy = {}                         # linear constraint -> (matrix callable, product callable)
-        self._screened, self.screens, self.level = list(screened or []), [], 0
+        self._screened, self.screens, self.level, self._counts = list(screened or []), [], 0, []
         self.rebuild()
 
     def rebuild(self) -> float:
@@ -148,6 +148,8 @@ class OsqpWorkspace(WorkspaceUpdates):
             self._group[rows if local is None else rows[np.asarray(local, int)]] = g
         self._keeps = [{k for k in range(len(qp.row_offsets) - 1)
                         if np.any(self._group[qp.row_offsets[k]:qp.row_offsets[k + 1]] < j)} for j in range(len(self._screened))]
+        self._counts = [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)] or \
+            [(0, 0)] * len(self._screened)
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
                                   As.data, d.l, d.u, **self.settings.osqp_kwargs()) for j in range(len(self._screened))]
         self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
@@ -157,6 +159,11 @@ class OsqpWorkspace(WorkspaceUpdates):
         if self._y is not None and self._y.size != qp.m:
             self._y = None
         return time.perf_counter() - t0
+
+    @property
+    def screen_counts(self) -> list:
+        """``(accepted, rejected)`` relaxed solutions per level since construction (rebuilds included)."""
+        return [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)]
 
     def reset_warm_start(self) -> None:
         """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
