@@ -82,6 +82,9 @@ class OsqpSettings:
         On every solve, compare the program's numbers of variables, costs and constraints with
         the set-up's (pybind copies every binding to count them: ~10 us); False: the number of
         variables only, for a caller that rebuilds explicitly whenever it adds a binding.
+    screen_check_termination : int
+        ``check_termination`` of the screened levels' relaxed QPs (0: the same as the full QP's;
+        their residuals cost little when the screened rows are most of ``A``).
     """
 
     eps_abs: float = 1e-3
@@ -104,6 +107,7 @@ class OsqpSettings:
     reread: bool = True
     defer_program_writes: bool = False
     check_structure: bool = True
+    screen_check_termination: int = 0
 
     def __post_init__(self):
         for name, kind in (("hessian_pattern", HessianPattern), ("on_pattern_change", PatternPolicy)):
@@ -112,6 +116,8 @@ class OsqpSettings:
         if not (0 < self.retry_factor < 1 and self.polish_retries >= 0):
             raise OptionError(f"OsqpSettings: retry_factor must be in (0, 1) and polish_retries >= 0, got "
                               f"{self.retry_factor}, {self.polish_retries}")
+        if self.screen_check_termination < 0:
+            raise OptionError(f"OsqpSettings: screen_check_termination must be >= 0, got {self.screen_check_termination}")
         if not (self.eps_abs >= 0 and self.eps_rel >= 0 and self.max_iter >= 1):
             raise OptionError(f"OsqpSettings: eps_abs, eps_rel must be >= 0 and max_iter >= 1, got "
                               f"{self.eps_abs}, {self.eps_rel}, {self.max_iter}")

@@ -150,8 +150,10 @@ class OsqpWorkspace(WorkspaceUpdates):
                         if np.any(self._group[qp.row_offsets[k]:qp.row_offsets[k + 1]] < j)} for j in range(len(self._screened))]
         self._counts = [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)] or \
             [(0, 0)] * len(self._screened)
+        kw = self.settings.osqp_kwargs()
+        kw["check_termination"] = self.settings.screen_check_termination or kw["check_termination"]
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
-                                  As.data, d.l, d.u, **self.settings.osqp_kwargs()) for j in range(len(self._screened))]
+                                  As.data, d.l, d.u, **kw) for j in range(len(self._screened))]
         self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:

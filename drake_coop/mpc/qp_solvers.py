@@ -82,10 +82,14 @@ def osqp_settings(eps: float = 1e-3):
     (``LinearMpc.prog``) instead of every step (pybind's conversion of the 202 x 58 sparse matrix
     and Drake's copy and finiteness check: ~20-40 us of the step); ``check_structure = False``:
     the LMPC adds no binding after its construction and rebuilds the workspace itself when the
-    constraint pattern changes (2-3 % of the step: the count copies every binding).
+    constraint pattern changes (2-3 % of the step: the count copies every binding);
+    ``screen_check_termination = 1``: the relaxed QPs of the LMPC's row screening (without the soft
+    rows, or with the groups active in the last solution) test termination every iteration, their
+    residuals being cheap (on the 343 recorded calls: iterations median 8 -> 5, mean 7.5 -> 5.4 on
+    long range; instructions per settled step 2.62M -> 2.48M, callgrind; inputs unchanged).
     """
     from drake_coop.lmi.osqp_workspace import OsqpSettings
 
     return OsqpSettings(eps_abs=eps, eps_rel=eps, max_iter=10000, adaptive_rho_interval=25, check_termination=4,
                         polishing=True, polish_refine_iter=0, scaling=0, polish_retries=2,
-                        reread=False, defer_program_writes=True, check_structure=False)
+                        reread=False, defer_program_writes=True, check_structure=False, screen_check_termination=1)
