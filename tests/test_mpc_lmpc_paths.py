@@ -116,4 +116,5 @@ def test_screened_rows_apply_the_unscreened_inputs(replay):
     u = np.array([s.u for s in out["workspace"]])
     np.testing.assert_allclose(u, u_plain, atol=1e-4)
     ws = paths["workspace"]._workspace
-    assert len(ws.screens) == 4 and ws.screens[0].accepted >= 10
+    assert len(ws.screens) == 4 and ws.screen_counts[0][0] >= 10
+    assert [sc.solver.settings.check_termination for sc in ws.screens] == [1, 4, 4, 4]

@@ -83,8 +83,9 @@ class OsqpSettings:
         the set-up's (pybind copies every binding to count them: ~10 us); False: the number of
         variables only, for a caller that rebuilds explicitly whenever it adds a binding.
     screen_check_termination : int
-        ``check_termination`` of the screened levels' relaxed QPs (0: the same as the full QP's;
-        their residuals cost little when the screened rows are most of ``A``).
+        ``check_termination`` of the lowest screened level's relaxed QP, without any screened row
+        (0: the same as the full QP's; its residuals cost little when the screened rows are most
+        of ``A``).
     """
 
     eps_abs: float = 1e-3

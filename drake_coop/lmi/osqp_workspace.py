@@ -151,9 +151,9 @@ class OsqpWorkspace(WorkspaceUpdates):
         self._counts = [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)] or \
             [(0, 0)] * len(self._screened)
         kw = self.settings.osqp_kwargs()
-        kw["check_termination"] = self.settings.screen_check_termination or kw["check_termination"]
+        kw0 = {**kw, "check_termination": self.settings.screen_check_termination or kw["check_termination"]}
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
-                                  As.data, d.l, d.u, **kw) for j in range(len(self._screened))]
+                                  As.data, d.l, d.u, **(kw0 if j == 0 else kw)) for j in range(len(self._screened))]
         self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
