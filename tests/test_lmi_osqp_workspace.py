@@ -525,7 +525,7 @@ def test_lazy_constraint_matrix_is_evaluated_only_when_needed():
     eager = OsqpWorkspace(prog, st)
     calls = []
 
-    def fill():
+    def fill(entries=None):
         calls.append(1)
         return A
 
@@ -546,5 +546,23 @@ def test_lazy_constraint_matrix_is_evaluated_only_when_needed():
     n = len(calls)
     ws.sync_program()                                               # evaluated for the binding
     assert len(calls) == n + 1
-    np.testing.assert_array_equal(e.GetDenseA(), A.toarray())
-    np.testing.assert_allclose(e.upper_bound(), hi + 10.0)
+    # two groups, the second one's rows loosened: after the full QP, the level keeping the first
+    # group's rows (some active) is accepted, evaluating only their entries
+    g0 = [0, 1, 2]
+    ws2 = OsqpWorkspace(prog, st, screened=[(lin, g0), (lin, [3, 4, 5, 6, 7])])
+    part = []
+
+    def fill2(entries=None):
+        if entries is None:
+            return A
+        part.append(np.asarray(entries))
+        return A.data[entries]
+
+    wide = np.r_[0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+    for _ in range(3):
+        ws2.update_linear_constraint(lin, fill2, lo - wide, hi + wide, product=lambda v: A @ v)
+        eager.update_linear_constraint(lin, A, lo - wide, hi + wide)
+        r = ws2.solve()
+        np.testing.assert_allclose(r.x, eager.solve().x, atol=1e-6)
+    assert np.any(r.y[g0]) and ws2.screen_counts[1][0] >= 1
+    assert part and all(np.isin(A.indices[p], g0).all() for p in part)

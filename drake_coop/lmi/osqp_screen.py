@@ -95,9 +95,10 @@ class RowScreen:
         self.pending: set = set()                                     # data keys not yet passed
         self.accepted, self.rejected = 0, 0
 
-    def update(self, keys, P, q, A, l, u) -> None:
+    def update(self, keys, P, q, A, l, u, part=()) -> None:
         """Pass the relaxed solver the parts named in ``keys`` (and pending ones) of the current
-        data; the relaxed ``A``'s values only when they changed."""
+        data; the relaxed ``A``'s values only when they changed (``part``: ``(positions, values)``
+        in the relaxed ``A``'s data that replace ``A``'s there, unscaled)."""
         keys = self.pending | set(keys)
         self.pending = set()
         kw = {}
@@ -107,8 +108,10 @@ class RowScreen:
             kw["l"], kw["u"] = l[self._keep], u[self._keep]
         if "P" in keys:
             kw["Px"] = P
-        if "A" in keys:
+        if "A" in keys or part:
             red = A.take(self.a_keep)
+            for pos, vals in part:
+                red[pos] = vals
             if red.tobytes() != self._red_a.tobytes():
                 kw["Ax"] = self._red_a = red
         if kw:
@@ -148,16 +151,18 @@ class RowScreen:
         y[self._keep] = y_red
         return y
 
-    def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False, covered=()):
+    def solve(self, d, p_fac, a_fac, scale, x, y, settings, unit: bool = False, covered=(), part=()):
         """Update with the workspace's data ``d`` (a :class:`~drake_coop.lmi.qp_data.QpValues`;
         ``p_fac``, ``a_fac``, ``scale``: its variable scaling, ``unit``: all ones) and solve the relaxed QP from ``x``,
         ``y`` (unscaled, full size; None: OSQP's own). Returns ``(info, x, y, iterations,
         violated, update seconds)``: ``x`` scaled when accepted (unscaled when rejected), ``y``
         full, ``violated`` the screened rows violated (None: accepted; all when not solved);
-        ``covered`` as in :meth:`violated`."""
+        ``covered`` as in :meth:`violated`, ``part`` as in :meth:`update`."""
         A = d.A if unit else d.A * a_fac
         t0 = time.perf_counter()
-        self.update((), d.P if unit else d.P * p_fac, d.q if unit else d.q * scale, A, d.l, d.u)
+        if part and not unit:
+            part = [(pos, vals * a_fac[self.a_keep[pos]]) for pos, vals in part]
+        self.update((), d.P if unit else d.P * p_fac, d.q if unit else d.q * scale, A, d.l, d.u, part)
         upd_s = time.perf_counter() - t0
         if x is not None or y is not None:
             self.solver.warm_start(None if x is None else (x if unit else x / scale),

@@ -3,10 +3,11 @@ coefficients written into the program and into the workspace's data together, or
 once and the binding at :meth:`WorkspaceUpdates.sync_program` (``OsqpSettings.defer_program_writes``).
 
 A constraint matrix may also be given *lazily*: a callable returning it (a CSC matrix on the
-pattern read at set-up), called only when OSQP needs the values (the full QP, a screened level
-that keeps rows of the binding, :meth:`WorkspaceUpdates.sync_program`), with a second callable
-``product(x)`` for ``A x`` (the screening check of its rows). Both must describe the data of
-that update until the next one.
+pattern read at set-up), called only when OSQP needs the values (the full QP,
+:meth:`WorkspaceUpdates.sync_program`; called with ``entries``, indices of its stored entries in
+CSC order, it returns only their values: for a screened level that keeps some of its rows), with
+a second callable ``product(x)`` for ``A x`` (the screening check of its rows). Both must
+describe the data of that update until the next one.
 """
 
 from __future__ import annotations

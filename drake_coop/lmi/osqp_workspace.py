@@ -148,12 +148,18 @@ class OsqpWorkspace(WorkspaceUpdates):
             self._group[rows if local is None else rows[np.asarray(local, int)]] = g
         self._keeps = [{k for k in range(len(qp.row_offsets) - 1)
                         if np.any(self._group[qp.row_offsets[k]:qp.row_offsets[k + 1]] < j)} for j in range(len(self._screened))]
+        owner_k, owner_i = np.full(qp.A_pattern.nnz, -1), np.zeros(qp.A_pattern.nnz, np.intp)
+        for k in range(len(qp.row_offsets) - 1):
+            owner_k[qp.constraint_entries(k)], owner_i[qp.constraint_entries(k)] = k, np.arange(qp.constraint_entries(k).size)
         self._counts = [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)] or \
             [(0, 0)] * len(self._screened)
         kw = self.settings.osqp_kwargs()
         kw0 = {**kw, "check_termination": self.settings.screen_check_termination or kw["check_termination"]}
         self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
                                   As.data, d.l, d.u, **(kw0 if j == 0 else kw)) for j in range(len(self._screened))]
+        # per level and kept constraint: (positions in the relaxed A's data, the constraint's entries)
+        self._partial = [{k: (np.flatnonzero(owner_k[sc.a_keep] == k), owner_i[sc.a_keep[owner_k[sc.a_keep] == k]])
+                          for k in keep} for sc, keep in zip(self.screens, self._keeps)]
         self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
@@ -215,11 +221,12 @@ class OsqpWorkspace(WorkspaceUpdates):
         while level < len(self.screens):
             x = self._x if x0 is None else np.asarray(x0, float)
             y = self._y if y0 is None else np.asarray(y0, float)
-            if self._lazy and not self._lazy.keys().isdisjoint(self._keeps[level]):
-                self._materialize()                     # this level keeps rows of a lazy matrix
+            part = [(pos, self._lazy[k][0](local)) for k, (pos, local) in self._partial[level].items()
+                    if k in self._lazy]                 # the kept entries of a lazy matrix, evaluated
             info, x, y, it, violated, upd_s = self.screens[level].solve(self._data, self._p_fac, self._a_fac,
                                                                         self.variable_scale, x, y, self.settings,
-                                                                        self._unit, self._covered_rows(not self._unit))
+                                                                        self._unit, self._covered_rows(not self._unit),
+                                                                        part)
             iterations, self._osqp_update_s = iterations + it, self._osqp_update_s + upd_s
             if violated is None:
                 break

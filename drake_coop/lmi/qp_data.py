@@ -178,6 +178,10 @@ class QpData:
         U = U.reshape(nv, nv).T
         return U + np.triu(U, 1).T, values.q[self._var_idx[0][k]].copy()
 
+    def constraint_entries(self, k: int) -> np.ndarray:
+        """Positions in ``A``'s data of linear constraint ``k``'s stored entries (in its CSC order)."""
+        return self._a_dest[k]
+
     def hessian_entries(self, k: int):
         """Flat (C-order) indices into quadratic cost ``k``'s ``Q`` of the entries (upper triangle)
         that its run of ``P``'s data holds, in that order; None when they are not one run of their

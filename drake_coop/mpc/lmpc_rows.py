@@ -102,8 +102,11 @@ class RowMatrices:
         self.dock = bool(dock)
         return self.csc[self.dock]
 
-    def fill(self):
-        """The matrix of the pattern in use with the values of the last Toeplitz step."""
+    def fill(self, entries=None):
+        """The matrix of the pattern in use with the values of the last Toeplitz step (``entries``:
+        only the values of those of its stored entries, in CSC order)."""
+        if entries is not None:
+            return self.tq.values.take(self.take[self.dock].take(entries), mode="clip")
         A = self.csc[self.dock]
         self.tq.values.take(self.take[self.dock], out=A.data, mode="clip")
         return A
