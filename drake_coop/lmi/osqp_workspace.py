@@ -9,8 +9,10 @@ every :meth:`OsqpWorkspace.solve` re-reads the bindings' evaluators (after ``Upd
 ``UpdateLowerBound``, ``set_bounds`` ...), passes OSQP only what changed (``q``, ``l``, ``u``, the
 values of ``P`` and ``A`` on their fixed sparsity pattern), and warm-starts primal *and* dual
 from the previous solution. The program stays the model: the workspace changes it only in its
-update methods, which write the binding and OSQP's data together (a constraint's binding at
-:meth:`OsqpWorkspace.sync_program` under ``OsqpSettings.defer_program_writes``).
+update methods (:mod:`~drake_coop.lmi.osqp_updates`), which write the binding and OSQP's data
+together (the binding at :meth:`OsqpWorkspace.sync_program` under
+``OsqpSettings.defer_program_writes``; a constraint matrix may be given lazily). With ``screened``
+row groups it solves each QP first without them (:mod:`~drake_coop.lmi.osqp_screen`; exact).
 
 The data OSQP receives is the program's QP ``min 0.5 x^T P x + q^T x  s.t.  l <= A x <= u`` with
 ``P`` the sum of the quadratic costs' Hessians (upper triangle), ``A`` the linear constraints (in

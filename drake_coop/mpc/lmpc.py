@@ -24,28 +24,33 @@ The QP is solved in scaled variables ``z = Delta U / D`` (one scale per input ch
 exact). The MathematicalProgram is built in ``__init__``, with two quadratic costs (on ``z``, updated
 every step; the slacks' constant one), one bounding box and one linear constraint over ``[z; s]``;
 :meth:`LinearMpc.solve` only updates their coefficients and bounds in place and re-solves it. By default
-(``qp_backend="workspace"``) through an :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set
-up once, warm-started from the shifted previous plan, the last slacks and the previous dual solution,
-rebuilt explicitly when the docking point appears or disappears (the constraint pattern changes); the
-step's cost, constraint and bounds go through the workspace's update methods, which update the program's
-bindings and OSQP's data together (no re-reading of the program per step); with ``qp_backend="drake"``
-through Drake's ``OsqpSolver``, which sets OSQP up anew on every Solve and takes the shifted plan as a
-primal warm start.
+(``qp_backend="workspace"``) through an :class:`~drake_coop.lmi.osqp_workspace.OsqpWorkspace`: OSQP set up
+once, warm-started from the shifted previous plan, the last slacks and the previous dual solution, rebuilt
+explicitly when the docking point appears or disappears (the constraint pattern changes); the step's cost,
+constraint and bounds go to OSQP through the workspace's update methods and reach the program's bindings
+when it is read (``prog``); with ``qp_backend="drake"`` through Drake's ``OsqpSolver``, which sets OSQP up
+anew on every Solve and takes the shifted plan as a primal warm start. The workspace screens the soft rows
+(``LmpcOptions.screen_rows``, :class:`~drake_coop.lmi.osqp_screen.RowScreen`): each step's QP is solved
+first without them (or with only the groups active in the last solution: descent-rate rows, vertical-speed
+bounds, approach pyramid, other state bounds), the full QP only when a left-out row is violated (exact);
+their matrix is evaluated only when OSQP needs it (:class:`~drake_coop.mpc.lmpc_rows.RowMatrices`), the
+check reads the Toeplitz row products.
 
 Per step (all exact, tested against the direct construction from :meth:`LinearMpc.linearize` and
-:func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form
-call, written into the Euler model with the drift as a 13th state; the powers ``A^t B D`` and the drift
-sums by one recursion; from them alone, by the block-Toeplitz structure of ``H``
+:func:`~drake_coop.mpc.condensed.prediction_matrices`): ``f`` and both Jacobians in one closed-form call,
+written into the Euler model with the drift as a 13th state; the powers ``A^t B D`` and the drift sums by
+one recursion; from them alone, by the block-Toeplitz structure of ``H``
 (:meth:`~drake_coop.mpc.condensed.ToeplitzQp.step`: one product ``[S; P; C_all] A^t B D``, one batched
 Gram product ``B_a^T [S, P] B_b`` and cumulative sums along its block diagonals), the Hessian, the
 gradient and the constraint entries, with the objective scale folded into the weights; the constraint
 matrix passed as a CSC matrix on its structural sparsity pattern (boolean products of the Jacobians'
-patterns), its values gathered from those entries, and without the approach rows' entries when no
-docking point is given (the NMPC-tracking steps of the long-range case: those rows are zero then, and
-their stored zeros were a third of what OSQP factorizes and multiplies); the eight rows of step 1
-without any ``z`` entry (tilt and position do not depend on ``Delta u_0`` after one Euler step) are
-bounds on their slack instead of rows; ``X`` of the solution is computed when read (figures:
-``benchmarks/docking.py``, the README). """
+patterns), its values gathered from those entries, and without the approach rows' entries when no docking
+point is given (the NMPC-tracking steps of the long-range case: those rows are zero then, and their stored
+zeros were a third of what OSQP factorizes and multiplies); the eight rows of step 1 without any ``z``
+entry (tilt and position do not depend on ``Delta u_0`` after one Euler step) are bounds on their slack
+instead of rows; ``X`` of the solution is computed when read (figures: ``benchmarks/docking.py``, the
+README).
+"""
 
 from __future__ import annotations
 
@@ -253,10 +258,7 @@ class LinearMpc:
         else:
             self._const_cat = self._const_at = None
         self._neg_s = np.zeros(2)
-        # two CSC matrices: with the approach rows' z entries (dock given) and without them (no
-        # dock: those rows are zero in z and bounded by +inf; Drake passes stored zeros on to
-        # OSQP, which would carry them, 1495 of the 4797 entries at M = 14, through its
-        # factorizations and every iteration)
+        # two CSC matrices: with the approach rows' z entries, and without them (no dock: see RowMatrices)
         self._rows = RowMatrices(self._tq, pat[self._keep], self._keep, nb, na)
         (self._A_csc, self._A_csc_nodock), (self._A_take, self._A_take_nodock) = (
             (d[True], d[False]) for d in (self._rows.csc, self._rows.take))
@@ -297,8 +299,7 @@ class LinearMpc:
         if x.shape != (n,) or u_c.shape != (m,) or x_ref.shape != (M + 1, n):
             raise DimensionError(f"LMPC.solve: expected x ({n},), u_c ({m},), x_ref ({M + 1}, {n}); "
                                  f"got {x.shape}, {u_c.shape}, {x_ref.shape}")
-        # (5.5) at (x, u_c) and the prediction (5.11)-(5.12) in the scaled input z: the same
-        # matrices as ``linearize`` (tested), by the recursion Z[t] = A Z[t-1]
+        # (5.5) at (x, u_c) and (5.11)-(5.12) in z: the matrices of ``linearize`` (tested), Z[t] = A_a Z[t-1]
         Z = self._Zc
         v = np.multiply(quadrotor_linearization_entries(x, u_c, self.params), self._lin_scale)
         self._buf.put(self._lin_idx, np.add(v, self._lin_off, out=v))

@@ -1,7 +1,9 @@
 """The LMPC's soft-constraint matrix as OSQP data: a CSC matrix on its structural pattern whose
 values are gathered from :class:`~drake_coop.mpc.condensed.ToeplitzQp`'s constraint entries, on
 two patterns (with the approach rows' ``z`` entries, and without them when no docking point is
-given), evaluated when the QP backend needs them (:meth:`RowMatrices.fill`), and the rows' values
+given: those rows are zero in ``z`` and bounded by +inf then, and Drake passes stored zeros on to
+OSQP, which would carry them, 1495 of the 4797 entries at M = 14, through its factorizations and
+every iteration), evaluated when the QP backend needs them (:meth:`RowMatrices.fill`), and the rows' values
 ``A [z; s]`` from the Toeplitz structure without the matrix (:meth:`RowMatrices.product`: the
 row-screening check, :class:`~drake_coop.lmi.osqp_screen.RowScreen`).
 
