@@ -134,6 +134,8 @@ class QpData:
         # every cost writes its own entries of P: assign instead of accumulating
         self._p_disjoint = _distinct(np.concatenate(self._p_dest)) if self._p_dest else True
         self._box_plain = [_distinct(r) for r in self._box_rows]
+        self._box_runs = [slice(int(r[0]), int(r[-1]) + 1) if r.size and np.array_equal(r, np.arange(r[0], r[-1] + 1))
+                          else r for r in self._box_rows]
         self._a_dense = [self._dense_reader(S, d) for S, d in zip(self._a_flat, self._a_dest)]
         # one dense constraint (the usual condensed MPC): A's values in one gather from a buffer
         # holding its dense matrix and a 1 for the boxes' entries
@@ -254,7 +256,7 @@ class QpData:
         its variables (the tightest bounds of both are needed: read instead)."""
         if not self._box_own[k]:
             return False
-        rows = self._box_rows[k]
+        rows = self._box_runs[k]                            # a slice when the rows are one run
         values.l[rows], values.u[rows] = lb, ub
         return True
 
