@@ -425,3 +425,144 @@ def test_written_hessian_is_the_programs_in_every_memory_layout():
     np.testing.assert_array_equal(written["C"], ws._data.P)
     np.testing.assert_array_equal(written["F"], ws._data.P)
     np.testing.assert_array_equal(written["strided"], ws._data.P)
+
+
+def test_screened_rows_give_the_full_qps_solution():
+    """Screening (rows left out first, the full QP when one is violated) solves every QP of a
+    sequence like the unscreened workspace: the rows loosened (every relaxed solution accepted at
+    the lowest level), then tightened (rejected, solved one level up or in full, from the
+    relaxed solution); the level follows the groups active in the last solution."""
+    prog, x, h = _random_qp(2, m_eq=0)
+    lin = h["lin"]
+    e = lin.evaluator()
+    lo, hi = e.lower_bound().copy(), e.upper_bound().copy()
+    groups = [(lin, [0, 1, 2, 3]), (lin, [4, 5, 6, 7])]
+    ws = OsqpWorkspace(prog, TIGHT, screened=groups)
+    plain = OsqpWorkspace(prog, TIGHT)
+    assert len(ws.screens) == 2 and ws.level == 2             # the full QP first
+    levels = []
+    for widen in (10.0, 10.0, 10.0, 0.0, 10.0, 0.0, 0.0):
+        e.UpdateLowerBound(lo - widen)
+        e.UpdateUpperBound(hi + widen)
+        r, ref = ws.solve(), plain.solve()
+        levels.append(ws.level)
+        assert r.success
+        np.testing.assert_allclose(r.x, ref.x, atol=1e-6)
+        assert r.objective == pytest.approx(ref.objective, rel=1e-6, abs=1e-9)
+        A_x = h["A"] @ r.x
+        assert np.all(A_x <= e.upper_bound() + 1e-6) and np.all(A_x >= e.lower_bound() - 1e-6)
+    assert ws.screens[0].accepted >= 2 and sum(sc.rejected for sc in ws.screens) >= 1
+    assert levels[1] == 0 and levels[-1] >= 1                # nothing active when widened; rows active at the end
+    ws.reset_warm_start()
+    assert ws.level == 2
+    with pytest.raises(DimensionError):
+        OsqpWorkspace(prog, TIGHT, screened=[(h["box"], None)])         # not a linear constraint
+
+
+def test_deferred_cost_writes_reach_the_program_at_sync():
+    """defer_program_writes: box bounds and a Hessian go to OSQP at once and to the binding at
+    sync_program, bitwise (a non-symmetric Hessian as Drake symmetrizes it); a cost with another
+    constant is written to the binding at once."""
+    rng = np.random.default_rng(2)
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(12, "x")
+    cost = prog.AddQuadraticCost(np.eye(12), np.ones(12), x, is_convex=True)
+    prog.AddLinearConstraint(scipy.sparse.csc_matrix(rng.standard_normal((4, 12))), -np.ones(4), np.ones(4), x)
+    box = prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
+    ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True}))
+    ws.solve()
+    ws.set_bounds(box, np.full(12, -0.5), np.full(12, 0.75))                   # deferred too
+    np.testing.assert_array_equal(box.evaluator().upper_bound(), np.ones(12))
+    old = cost.evaluator().Q().copy()
+    L = rng.standard_normal((12, 12))
+    Q, b = L @ L.T + np.eye(12), rng.standard_normal(12)
+    Q = 0.5 * (Q + Q.T)                                                        # exactly symmetric
+    ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c(), True)
+    np.testing.assert_array_equal(cost.evaluator().Q(), old)                   # not written yet
+    res = ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), Q)
+    np.testing.assert_array_equal(cost.evaluator().b(), b)
+    np.testing.assert_array_equal(box.evaluator().lower_bound(), np.full(12, -0.5))
+    np.testing.assert_array_equal(box.evaluator().upper_bound(), np.full(12, 0.75))
+    np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    N = Q + np.triu(rng.standard_normal((12, 12)), 1)                           # non-symmetric: symmetrized
+    ws.update_quadratic_cost(cost, N, b, cost.evaluator().c(), True)
+    res = ws.solve()
+    data = ws._data.P.copy()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), (N + N.T) / 2)        # as Drake stores it
+    np.testing.assert_array_equal(data, ws._qp.read().P)                       # and what OSQP was given
+    np.testing.assert_allclose(res.x, _drake(prog).GetSolution(), atol=1e-6)
+    ws.update_quadratic_cost(cost, 3.0 * Q, b, cost.evaluator().c(), True, symmetric=True)   # as it is
+    ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), 3.0 * Q)
+    idx = ws.hessian_entries(cost)                                             # the upper triangle's entries
+    assert idx.size == 78 and np.all(idx // 12 <= idx % 12)
+    ws.update_quadratic_cost(cost, (2.0 * Q).ravel()[idx], b, cost.evaluator().c(), True, entries=True)
+    ws.solve()
+    ws.sync_program()
+    np.testing.assert_array_equal(cost.evaluator().Q(), 2.0 * Q)
+    plain = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False}))
+    plain.update_quadratic_cost(cost, Q.ravel()[idx], b, cost.evaluator().c(), True, entries=True)   # not deferred
+    np.testing.assert_array_equal(cost.evaluator().Q(), Q)
+    ws.update_quadratic_cost(cost, Q, b, cost.evaluator().c() + 1.0, True)     # another constant: at once
+    assert cost.evaluator().c() == pytest.approx(1.0 + 0.0)
+
+
+def test_lazy_constraint_matrix_is_evaluated_only_when_needed():
+    """A constraint matrix given as a callable (with its product for the screening check) is not
+    evaluated while the relaxed QP without its rows is accepted, is evaluated for the full QP and at
+    sync_program, and every solve equals the eager workspace's."""
+    prog, x, h = _random_qp(5, m_eq=0)
+    lin, A = h["lin"], h["A"].copy()
+    A.sort_indices()
+    e = lin.evaluator()
+    lo, hi = e.lower_bound().copy(), e.upper_bound().copy()
+    st = OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": True})
+    ws = OsqpWorkspace(prog, st, screened=[(lin, None)])
+    eager = OsqpWorkspace(prog, st)
+    calls = []
+
+    def fill(entries=None):
+        calls.append(1)
+        return A
+
+    rng = np.random.default_rng(1)
+    evaluated = []
+    for widen in (10.0, 10.0, 0.0, 10.0):
+        A.data = A.data * (1.0 + 0.1 * rng.standard_normal(A.nnz))
+        before = len(calls)
+        ws.update_linear_constraint(lin, fill, lo - widen, hi + widen, product=lambda v: A @ v)
+        eager.update_linear_constraint(lin, A, lo - widen, hi + widen)
+        r, ref = ws.solve(), eager.solve()
+        np.testing.assert_allclose(r.x, ref.x, atol=1e-6)
+        evaluated.append(len(calls) > before)
+    # the full QP first; then relaxed and accepted (not evaluated); tightened: rejected, the full
+    # QP; its rows active, the full QP again
+    assert evaluated == [True, False, True, True] and ws.screens[0].rejected == 1
+    ws.update_linear_constraint(lin, fill, lo - 10.0, hi + 10.0, product=lambda v: A @ v)
+    n = len(calls)
+    ws.sync_program()                                               # evaluated for the binding
+    assert len(calls) == n + 1
+    # two groups, the second one's rows loosened: after the full QP, the level keeping the first
+    # group's rows (some active) is accepted, evaluating only their entries
+    g0 = [0, 1, 2]
+    ws2 = OsqpWorkspace(prog, st, screened=[(lin, g0), (lin, [3, 4, 5, 6, 7])])
+    part = []
+
+    def fill2(entries=None):
+        if entries is None:
+            return A
+        part.append(np.asarray(entries))
+        return A.data[entries]
+
+    wide = np.r_[0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+    for _ in range(3):
+        ws2.update_linear_constraint(lin, fill2, lo - wide, hi + wide, product=lambda v: A @ v)
+        eager.update_linear_constraint(lin, A, lo - wide, hi + wide)
+        r = ws2.solve()
+        np.testing.assert_allclose(r.x, eager.solve().x, atol=1e-6)
+    assert np.any(r.y[g0]) and ws2.screen_counts[1][0] >= 1
+    assert part and all(np.isin(A.indices[p], g0).all() for p in part)

@@ -9,8 +9,10 @@ every :meth:`OsqpWorkspace.solve` re-reads the bindings' evaluators (after ``Upd
 ``UpdateLowerBound``, ``set_bounds`` ...), passes OSQP only what changed (``q``, ``l``, ``u``, the
 values of ``P`` and ``A`` on their fixed sparsity pattern), and warm-starts primal *and* dual
 from the previous solution. The program stays the model: the workspace changes it only in its
-update methods, which write the binding and OSQP's data together (a constraint's binding at
-:meth:`OsqpWorkspace.sync_program` under ``OsqpSettings.defer_program_writes``).
+update methods (:mod:`~drake_coop.lmi.osqp_updates`), which write the binding and OSQP's data
+together (the binding at :meth:`OsqpWorkspace.sync_program` under
+``OsqpSettings.defer_program_writes``; a constraint matrix may be given lazily). With ``screened``
+row groups it solves each QP first without them (:mod:`~drake_coop.lmi.osqp_screen`; exact).
 
 The data OSQP receives is the program's QP ``min 0.5 x^T P x + q^T x  s.t.  l <= A x <= u`` with
 ``P`` the sum of the quadratic costs' Hessians (upper triangle), ``A`` the linear constraints (in
@@ -51,13 +53,14 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import time
 
 import numpy as np
 
 from drake_coop.errors import DimensionError, SolverUnavailableError
-from drake_coop.lmi.osqp_native import NativeOsqp
+from drake_coop.lmi.osqp_native import NativeOsqp, solve_polished
+from drake_coop.lmi.osqp_screen import RowScreen
+from drake_coop.lmi.osqp_updates import WorkspaceUpdates
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.qp_data import QpData
 
@@ -69,20 +72,7 @@ def _same(a, b) -> bool:
     return a.tobytes() == b.tobytes()
 
 
-class _Silent:
-    """A stdout that drops what OSQP prints regardless of ``verbose``."""
-
-    def write(self, text):
-        return len(text)
-
-    def flush(self):
-        pass
-
-
-_SILENT = _Silent()
-
-
-class OsqpWorkspace:
+class OsqpWorkspace(WorkspaceUpdates):
     """One OSQP workspace for a QP held in a MathematicalProgram (see the module docstring).
 
     Parameters
@@ -93,14 +83,24 @@ class OsqpWorkspace:
     settings : OsqpSettings, optional
     variable_scale : array_like (num_vars,), optional
         Positive scale ``s``: OSQP solves in ``z = x / s``; results are in ``x``.
+    screened : list of (binding, rows), optional
+        Groups of rows screened (:class:`~drake_coop.lmi.osqp_screen.RowScreen`): ``rows`` (local
+        indices, None: all) of the linear constraint ``binding``. Level ``j`` leaves groups ``j, j+1,
+        ..`` out; each solve starts at the level above the last group active in the last solution
+        (the full QP at first and after a rebuild) and moves up while a left-out row is violated
+        (exact: a solution that satisfies the rows left out solves the full QP).
 
     Attributes
     ----------
     n_setups : int
         OSQP set-ups so far (1 + rebuilds).
+    screens : list of RowScreen
+        The relaxed solvers, one per level below the full QP (empty without ``screened``).
+    level : int
+        The level the next solve starts at (``len(screens)``: the full QP).
     """
 
-    def __init__(self, prog, settings: OsqpSettings | None = None, variable_scale=None):
+    def __init__(self, prog, settings: OsqpSettings | None = None, variable_scale=None, screened=None):
         try:
             import osqp  # noqa: F401
         except ImportError as exc:                      # pragma: no cover - osqp is a dependency
@@ -115,7 +115,9 @@ class OsqpWorkspace:
         self.variable_scale = s
         self.n_setups = 0
         self._x = self._y = None
-        self._pending = set()                   # linear constraints whose binding awaits sync_program
+        self._pending = set()                   # bindings whose write awaits sync_program
+        self._lazy = {}                         # linear constraint -> (matrix callable, product callable)
+        self._screened, self.screens, self.level, self._counts = list(screened or []), [], 0, []
         self.rebuild()
 
     def rebuild(self) -> float:
@@ -137,6 +139,30 @@ class OsqpWorkspace:
         Ps, As = qp.P_pattern.copy(), qp.A_pattern.copy()
         Ps.data, As.data = d.P * self._p_fac, d.A * self._a_fac
         self._solver = NativeOsqp(Ps, d.q * s, As, d.l, d.u, **self.settings.osqp_kwargs())   # QDLDL
+        self._full_pending = set()              # data keys not yet passed to the full solver
+        self._vars_in_order = [v.size == qp.n and bool(np.all(v == np.arange(qp.n))) for v in qp.constraint_variables]
+        self._group = np.full(qp.m, -1)
+        for g, (b, local) in enumerate(self._screened):
+            where = qp.locate(b)
+            if where is None or where[0] != "cons":
+                raise DimensionError(f"OsqpWorkspace: screened group {g} is not a linear constraint of the program")
+            rows = np.arange(qp.row_offsets[where[1]], qp.row_offsets[where[1] + 1])
+            self._group[rows if local is None else rows[np.asarray(local, int)]] = g
+        self._keeps = [{k for k in range(len(qp.row_offsets) - 1)
+                        if np.any(self._group[qp.row_offsets[k]:qp.row_offsets[k + 1]] < j)} for j in range(len(self._screened))]
+        owner_k, owner_i = np.full(qp.A_pattern.nnz, -1), np.zeros(qp.A_pattern.nnz, np.intp)
+        for k in range(len(qp.row_offsets) - 1):
+            owner_k[qp.constraint_entries(k)], owner_i[qp.constraint_entries(k)] = k, np.arange(qp.constraint_entries(k).size)
+        self._counts = [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)] or \
+            [(0, 0)] * len(self._screened)
+        kw = self.settings.osqp_kwargs()
+        kw0 = {**kw, "check_termination": self.settings.screen_check_termination or kw["check_termination"]}
+        self.screens = [RowScreen(qp.A_pattern, np.flatnonzero(self._group >= j), qp.P_pattern, Ps.data, d.q * s,
+                                  As.data, d.l, d.u, **(kw0 if j == 0 else kw)) for j in range(len(self._screened))]
+        # per level and kept constraint: (positions in the relaxed A's data, the constraint's entries)
+        self._partial = [{k: (np.flatnonzero(owner_k[sc.a_keep] == k), owner_i[sc.a_keep[owner_k[sc.a_keep] == k]])
+                          for k in keep} for sc, keep in zip(self.screens, self._keeps)]
+        self.level = len(self.screens)          # the full QP first (nothing known of the active rows)
         self.n_setups += 1
         if self._x is not None and self._x.size != qp.n:
             self._x = None
@@ -144,16 +170,15 @@ class OsqpWorkspace:
             self._y = None
         return time.perf_counter() - t0
 
-    def sync_program(self) -> None:
-        """Write the deferred updates (``settings.defer_program_writes``) into the program's
-        bindings: afterwards they hold exactly the data OSQP was given."""
-        for k in sorted(self._pending):
-            self._qp.constraint_evaluator(k).UpdateCoefficients(*self._qp.linear_constraint_values(self._data, k))
-        self._pending.clear()
+    @property
+    def screen_counts(self) -> list:
+        """``(accepted, rejected)`` relaxed solutions per level since construction (rebuilds included)."""
+        return [(a + sc.accepted, r + sc.rejected) for (a, r), sc in zip(self._counts, self.screens)]
 
     def reset_warm_start(self) -> None:
         """Start the next solve from zero, primal and dual (as a fresh workspace would)."""
         self._x, self._y = np.zeros(self._qp.n), np.zeros(self._qp.m)
+        self.level = len(self.screens)
 
     @property
     def last_dual(self):
@@ -193,13 +218,38 @@ class OsqpWorkspace:
         else:
             self._update(self._data, self._dirty)
         self._dirty, self._need_read = set(), False
-        self._warm_start(x0, y0)
         t2 = time.perf_counter()
-        info, iterations, retries = self._run()
+        level, iterations, info = (len(self.screens) if rebuilt else self.level), 0, None
+        while level < len(self.screens):
+            x = self._x if x0 is None else np.asarray(x0, float)
+            y = self._y if y0 is None else np.asarray(y0, float)
+            part = [(pos, self._lazy[k][0](local)) for k, (pos, local) in self._partial[level].items()
+                    if k in self._lazy]                 # the kept entries of a lazy matrix, evaluated
+            info, x, y, it, violated, upd_s = self.screens[level].solve(self._data, self._p_fac, self._a_fac,
+                                                                        self.variable_scale, x, y, self.settings,
+                                                                        self._unit, self._covered_rows(not self._unit),
+                                                                        part)
+            iterations, self._osqp_update_s = iterations + it, self._osqp_update_s + upd_s
+            if violated is None:
+                break
+            x0, y0 = x, y                               # the next level up, from this solution
+            level = max(level + 1, int(self._group[violated].max()) + 1)
+        if level == len(self.screens):
+            self._pass_full(self._full_pending)
+            self._warm_start(x0, y0)
+            info, it, retries = solve_polished(self._solver, self.settings)
+            iterations += it
+            x, y = self._solver.x(), self._solver.y()
+        if self.screens:                                # next: above the last group active now
+            if info.status_val not in (1, 2):
+                self.level = len(self.screens)
+            elif level > 0:                             # (accepted at level 0: no screened row active)
+                self.level = int(self._group[y != 0].max(initial=-1)) + 1
+            else:
+                self.level = 0
         solve_s = time.perf_counter() - t2
         s = self.variable_scale
         ok = info.status_val in (1, 2)                  # OSQP_SOLVED, OSQP_SOLVED_INACCURATE
-        x, y = self._solver.x(), self._solver.y()
         if not self._unit:
             x *= s
         if ok:
@@ -208,26 +258,6 @@ class OsqpWorkspace:
         return OsqpResult(x, y, str(info.status), bool(ok), iterations, objective, info.status_polish == 1,
                           int(info.status_polish), solve_s, setup_s, t2 - t0 - setup_s,
                           self._osqp_update_s, rebuilt, self.prog)
-
-    def _run(self):
-        """OSQP's solve, retried from its own iterate at tighter tolerances while polishing fails
-        (``settings.polish_retries``); ``(OSQP's info, total iterations, retries)``."""
-        st, osqp = self.settings, self._solver
-        with contextlib.redirect_stdout(_SILENT):         # "Polishing not needed" ignores verbose
-            info = osqp.solve()
-            iterations, k = int(info.iter), 0
-            while st.polishing and info.status_polish < 0 and k < st.polish_retries:
-                f = st.retry_factor ** (k + 1)
-                if max(info.prim_res, info.dual_res) <= st.eps_abs * f:
-                    break                               # as accurate as a retry would stop at
-                k += 1
-                osqp.update_settings(eps_abs=st.eps_abs * f, eps_rel=st.eps_rel * f)
-                osqp.warm_start(osqp.x(), osqp.y())
-                info = osqp.solve()
-                iterations += int(info.iter)
-            if k:
-                osqp.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
-        return info, iterations, k
 
     def _read(self):
         """The bindings' values, or None (an error under ``"raise"``) when they left the set-up's
@@ -247,11 +277,23 @@ class OsqpWorkspace:
     def _update(self, d, keys=None, everything=False) -> None:
         """Pass OSQP what differs from the data it holds (vectors; matrix values on the pattern), or
         the parts named in ``keys`` ("q", "lu", "P", "A"), or everything."""
-        d0, s, kw, unit = self._data, self.variable_scale, {}, self._unit
+        d0 = self._data
         if keys is None:
             keys = {"q", "lu", "P", "A"} if everything else {k for k, same in (
                 ("q", _same(d.q, d0.q)), ("lu", _same(d.l, d0.l) and _same(d.u, d0.u)), ("P", _same(d.P, d0.P)),
                 ("A", _same(d.A, d0.A))) if not same}
+        self._data = d
+        self._full_pending |= set(keys)
+        for sc in self.screens:                 # the relaxed solvers take them at their next solve
+            sc.pending |= set(keys)
+        if self.level == len(self.screens):
+            self._pass_full(self._full_pending)
+
+    def _pass_full(self, keys) -> None:
+        """Pass the full solver the parts ``keys`` of the current data (lazy matrices evaluated)."""
+        self._materialize()
+        keys = keys | self._full_pending
+        d, s, kw, unit = self._data, self.variable_scale, {}, self._unit
         if "q" in keys:
             kw["q"] = d.q if unit else d.q * s
         if "lu" in keys:
@@ -263,50 +305,8 @@ class OsqpWorkspace:
         if kw:
             t0 = time.perf_counter()
             self._solver.update(**kw)
-            self._osqp_update_s = time.perf_counter() - t0
-        self._data = d
-
-    # -------------------------------------------------- updates through the workspace
-    def update_quadratic_cost(self, binding, Q, b, c: float = 0.0, is_convex=None) -> None:
-        """``binding.evaluator().UpdateCoefficients(Q, b, c, is_convex)`` on the program, and the
-        workspace's ``P`` and ``q`` with it (see ``OsqpSettings.reread``), from the Hessian the
-        binding holds then (Drake symmetrizes ``Q``)."""
-        e = binding.evaluator()
-        same_c = e.c() == c
-        e.UpdateCoefficients(Q, b, c, is_convex)
-        self._write(self._qp.write_quadratic_cost, binding, "quad", ("P", "q"), same_c, e.Q(), b)
-
-    def update_linear_constraint(self, binding, A, lb, ub) -> None:
-        """``binding.evaluator().UpdateCoefficients(A, lb, ub)`` on the program, and the workspace's
-        rows of ``A``, ``l`` and ``u`` with it. A scipy CSC ``A`` on the pattern the workspace read
-        is written directly (the binding deferred to :meth:`sync_program` under
-        ``settings.defer_program_writes``); anything else is read from the program at the next
-        solve."""
-        st = self.settings
-        where = self._qp.locate(binding)
-        if (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
-                and where[0] == "cons" and self._qp.write_linear_constraint(self._data, where[1], A, lb, ub)):
-            self._dirty.update(("A", "lu"))
-            self._pending.add(where[1])                 # the binding at sync_program
-            return
-        if where is not None and where[0] == "cons":
-            self._pending.discard(where[1])             # superseded by this write
-        binding.evaluator().UpdateCoefficients(A, lb, ub)
-        self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
-
-    def set_bounds(self, binding, lb, ub) -> None:
-        """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows."""
-        binding.evaluator().set_bounds(lb, ub)
-        self._write(self._qp.write_bounds, binding, "box", ("lu",), True, lb, ub)
-
-    def _write(self, write, binding, kind: str, keys, ok: bool, *values) -> None:
-        if self.settings.reread or self._need_read:
-            return                                          # the next solve reads the program
-        where = self._qp.locate(binding)
-        if ok and where is not None and where[0] == kind and write(self._data, where[1], *values):
-            self._dirty.update(keys)
-        else:                                               # shared entries, another pattern, ...
-            self._need_read = True
+            self._osqp_update_s += time.perf_counter() - t0
+        self._full_pending = set()
 
     def _warm_start(self, x0, y0) -> None:
         if not self.settings.warm_start and x0 is None and y0 is None:

@@ -35,6 +35,7 @@ from typing import Literal
 import numpy as np
 
 from drake_coop.errors import DimensionError, OptionError
+from drake_coop.lmi.qp_patterns import cost_gather, csc_pattern, refuse_non_qp
 
 __all__ = ["QpData", "QpValues"]
 
@@ -69,15 +70,16 @@ class QpData:
         The patterns (values 1).
     counts : tuple
         ``(variables, costs, constraints)`` of the program when read (:meth:`structure_counts`).
+    row_offsets : list of int
+        Linear constraint ``k`` (in the order read) fills rows ``row_offsets[k]:row_offsets[k + 1]``.
+    constraint_variables : list of numpy.ndarray
+        The indices of linear constraint ``k``'s variables.
     """
 
     def __init__(self, prog, hessian_pattern: Literal["dense", "nonzero"] = "dense"):
-        from pydrake.solvers import LinearConstraint, LinearCost, QuadraticCost
-        from pydrake.symbolic import Variable
-
         if hessian_pattern not in ("dense", "nonzero"):
             raise OptionError(f"QpData: hessian_pattern = {hessian_pattern!r}, expected 'dense' or 'nonzero'")
-        _refuse_non_qp(prog, Variable, (QuadraticCost, LinearCost), LinearConstraint)
+        refuse_non_qp(prog)
         self.n = n = prog.num_vars()
         self._quad = list(prog.quadratic_costs())
         self._lin = list(prog.linear_costs())
@@ -101,12 +103,14 @@ class QpData:
             cols.append(np.maximum(v[a], v[c]))
             self._p_src.append(c * v.size + a)          # Q(a, c) in column-major order (Eigen's)
             self._p_w.append(np.where((a != c) & (v[a] == v[c]), 2.0, 1.0))
-        self.P_pattern, self._p_dest = _pattern(rows, cols, n, n)
+        self.P_pattern, self._p_dest = csc_pattern(rows, cols, n, n)
         # A: the constraints' stored sparse entries, then one row per variable bounded by a box
         rows, cols, self._a_key, self._a_flat = [], [], [], []
         r0 = 0
+        self.constraint_variables = []                  # the variables' indices of each linear constraint
         for b in self._cons:
             v, S = idx(b), b.evaluator().get_sparse_A()
+            self.constraint_variables.append(v)
             self._a_key.append(_csc_key(S))
             S = S.tocoo()
             self._a_flat.append((S.shape, S.col.astype(np.int64) * S.shape[0] + S.row))   # column-major
@@ -119,7 +123,7 @@ class QpData:
         self.m = r0 + bounded.size
         rows.append(np.arange(r0, self.m))
         cols.append(bounded)
-        self.A_pattern, self._a_dest = _pattern(rows, cols, self.m, n)
+        self.A_pattern, self._a_dest = csc_pattern(rows, cols, self.m, n)
         self._a_box = self._a_dest.pop()                      # the boxes' entries: constant 1
         self._nnz = (self.P_pattern.nnz, self.A_pattern.nnz)
         self._var_idx = [[idx(b) for b in group] for group in (self._quad, self._lin)]
@@ -130,6 +134,8 @@ class QpData:
         # every cost writes its own entries of P: assign instead of accumulating
         self._p_disjoint = _distinct(np.concatenate(self._p_dest)) if self._p_dest else True
         self._box_plain = [_distinct(r) for r in self._box_rows]
+        self._box_runs = [slice(int(r[0]), int(r[-1]) + 1) if r.size and np.array_equal(r, np.arange(r[0], r[-1] + 1))
+                          else r for r in self._box_rows]
         self._a_dense = [self._dense_reader(S, d) for S, d in zip(self._a_flat, self._a_dest)]
         # one dense constraint (the usual condensed MPC): A's values in one gather from a buffer
         # holding its dense matrix and a 1 for the boxes' entries
@@ -146,32 +152,71 @@ class QpData:
                        for v, plain in zip(self._var_idx[0], self._p_plain)]
         nb = np.bincount(np.concatenate(self._box_rows), minlength=self.m) if self._box_rows else np.zeros(self.m, int)
         self._box_own = [plain and bool(np.all(nb[r] == 1)) for r, plain in zip(self._box_rows, self._box_plain)]
-        self._row0 = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
+        self.row_offsets = np.cumsum([0] + [k[0][0] for k in self._a_key]).tolist()
         self._where = {id(e): (kind, k) for kind, group in (("quad", self._quad_e), ("cons", self._cons_e),
                                                              ("box", self._boxes_e)) for k, e in enumerate(group)}
-        self._p_gather = [_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
+        self._p_gather = [cost_gather(src, dest, int(v.size)) for src, dest, v in zip(self._p_src, self._p_dest,
                                                                                   self._var_idx[0])]
+        # the entries Q(a, c) (a <= c) and Q(c, a) in C order, in the order of _p_dest
+        self._p_src_t = list(self._p_src)                  # F order of Q(a, c) = C order of Q(c, a)
+        self._p_src_c = [(s % v.size) * v.size + s // v.size for s, v in zip(self._p_src, self._var_idx[0])]
 
     def locate(self, binding) -> tuple:
         """``(kind, index)`` of ``binding`` among the program's quadratic costs (``"quad"``), linear
         constraints (``"cons"``) and bounding boxes (``"box"``) as read; None if it is not one of them."""
         return self._where.get(id(binding.evaluator()))
 
-    def constraint_evaluator(self, k: int):
-        """The evaluator of linear constraint ``k`` (in the order read)."""
-        return self._cons_e[k]
+    def constraint_evaluator(self, k: int, kind: str = "cons"):
+        """The evaluator of linear constraint ``k`` (in the order read; ``kind="quad"``, ``"box"``: of
+        quadratic cost, bounding box ``k``)."""
+        return {"cons": self._cons_e, "quad": self._quad_e, "box": self._boxes_e}[kind][k]
 
-    def write_quadratic_cost(self, values: QpValues, k: int, Q, b) -> bool:
-        """Write quadratic cost ``k``'s new ``Q`` and ``b`` into ``values`` (in place); False (nothing
-        written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
+    def quadratic_cost_values(self, values: QpValues, k: int) -> tuple:
+        """``(Q, b)`` of quadratic cost ``k`` as ``values`` hold them (``Q`` symmetric, from ``P``'s
+        upper triangle): the inverse of :meth:`write_quadratic_cost`."""
+        nv = self._var_idx[0][k].size
+        U = np.zeros(nv * nv)
+        U[self._p_src[k]] = values.P[self._p_dest[k]]           # Q(a, c), a <= c, in F order
+        U = U.reshape(nv, nv).T
+        return U + np.triu(U, 1).T, values.q[self._var_idx[0][k]].copy()
+
+    def constraint_entries(self, k: int) -> np.ndarray:
+        """Positions in ``A``'s data of linear constraint ``k``'s stored entries (in its CSC order)."""
+        return self._a_dest[k]
+
+    def hessian_entries(self, k: int):
+        """Flat (C-order) indices into quadratic cost ``k``'s ``Q`` of the entries (upper triangle)
+        that its run of ``P``'s data holds, in that order; None when they are not one run of their
+        own (see :meth:`write_quadratic_cost`'s ``entries``)."""
+        span, src_c, _ = self._p_gather[k]
+        return src_c if span is not None and self._q_own[k] else None
+
+    def write_quadratic_cost(self, values: QpValues, k: int, Q, b, symmetrize: bool = False,
+                             entries: bool = False) -> bool:
+        """Write quadratic cost ``k``'s new ``Q`` (``symmetrize``: ``(Q + Q^T) / 2``, as Drake stores it;
+        ``entries``: ``Q`` holds only the entries at :meth:`hessian_entries`, in that order) and ``b``
+        into ``values`` (in place); False (nothing written) when the cost shares entries of ``P``
+        or ``q`` with another cost: read instead."""
         if not self._q_own[k]:
             return False
+        span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
+        if entries:                                         # and no buffering); one gather, no copy of Q
+            if span is None or np.shape(Q) != (src_c.size,):
+                return False
+            values.P[span] = Q
+            values.q[self._var_idx[0][k]] = b
+            return True
         Q = np.asarray(Q, float)
         nv = self._var_idx[0][k].size
         if Q.shape != (nv, nv):
             return False
-        span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
-        if span is not None and Q.flags.c_contiguous:       # and no buffering); one gather, no copy of Q
+        if symmetrize:
+            flat = Q.ravel()
+            h = flat.take(self._p_src_c[k], mode="clip")
+            h += flat.take(self._p_src_t[k], mode="clip")
+            h *= 0.5
+            values.P[self._p_dest[k]] = h
+        elif span is not None and Q.flags.c_contiguous:
             Q.reshape(-1).take(src_c, out=values.P[span], mode="clip")
         elif span is not None and Q.flags.f_contiguous:
             Q.T.reshape(-1).take(src_f, out=values.P[span], mode="clip")
@@ -182,14 +227,17 @@ class QpData:
 
     def write_linear_constraint(self, values: QpValues, k: int, A, lb, ub) -> bool:
         """Write linear constraint ``k``'s new matrix (scipy CSC on the stored pattern read at set-up,
-        sorted indices) and bounds into ``values``; False when ``A`` is not on that pattern."""
+        sorted indices; None: unchanged) and bounds (None: unchanged) into ``values``; False when
+        ``A`` is not on that pattern."""
         shape, indptr, indices = self._a_key[k]
-        if (getattr(A, "format", None) != "csc" or A.shape != shape or not _equal(A.indptr, indptr)
-                or not _equal(A.indices, indices)):
-            return False
-        values.A[self._a_dest[k]] = A.data
-        r0, r1 = self._row0[k], self._row0[k + 1]
-        values.l[r0:r1], values.u[r0:r1] = lb, ub
+        if A is not None:
+            if (getattr(A, "format", None) != "csc" or A.shape != shape or not _equal(A.indptr, indptr)
+                    or not _equal(A.indices, indices)):
+                return False
+            values.A[self._a_dest[k]] = A.data
+        if lb is not None:
+            r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
+            values.l[r0:r1], values.u[r0:r1] = lb, ub
         return True
 
     def linear_constraint_values(self, values: QpValues, k: int) -> tuple:
@@ -198,7 +246,7 @@ class QpData:
         import scipy.sparse
 
         shape, indptr, indices = self._a_key[k]
-        r0, r1 = self._row0[k], self._row0[k + 1]
+        r0, r1 = self.row_offsets[k], self.row_offsets[k + 1]
         A = scipy.sparse.csc_matrix((values.A[self._a_dest[k]], np.frombuffer(indices, np.int32).copy(),
                                      np.frombuffer(indptr, np.int32).copy()), shape=shape)
         return A, values.l[r0:r1].copy(), values.u[r0:r1].copy()
@@ -208,17 +256,19 @@ class QpData:
         its variables (the tightest bounds of both are needed: read instead)."""
         if not self._box_own[k]:
             return False
-        rows = self._box_rows[k]
+        rows = self._box_runs[k]                            # a slice when the rows are one run
         values.l[rows], values.u[rows] = lb, ub
         return True
 
+    def bounds_values(self, values: QpValues, k: int) -> tuple:
+        """``(lb, ub)`` of bounding box ``k`` as ``values`` hold them: the inverse of :meth:`write_bounds`."""
+        return values.l[self._box_rows[k]], values.u[self._box_rows[k]]
+
     @staticmethod
     def _dense_reader(shape_flat, dest):
-        """``(shape, flat indices)`` for reading a constraint's matrix dense (a copy cheaper than
-        pybind's scipy conversion when the matrix is small), or None."""
+        """``(shape, flat indices)`` for reading a small constraint matrix dense, or None."""
         shape, flat = shape_flat
-        small = shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096
-        return (shape, flat) if small and _distinct(dest) else None
+        return (shape, flat) if shape[0] * shape[1] <= 16 * max(flat.size, 1) + 4096 and _distinct(dest) else None
 
     @staticmethod
     def structure_counts(prog) -> tuple:
@@ -254,10 +304,7 @@ class QpData:
             _add(q, v, u, e.a())
             const += e.b()
         lo, hi = np.full(self.m, -np.inf), np.full(self.m, np.inf)
-        if self._one is not None:
-            A = self._read_one(lo, hi)
-        else:
-            A = self._read_all(lo, hi)
+        A = self._read_one(lo, hi) if self._one is not None else self._read_all(lo, hi)
         for e, rows, plain in zip(self._boxes_e, self._box_rows, self._box_plain):
             if plain:
                 lo[rows] = np.maximum(lo[rows], e.lower_bound())
@@ -281,9 +328,8 @@ class QpData:
         return A
 
     def _read_all(self, lo, hi) -> np.ndarray:
-        A = np.zeros(self._nnz[1])
+        A, r0 = np.zeros(self._nnz[1]), 0
         A[self._a_box] = 1.0
-        r0 = 0
         for k, (e, dest, dense) in enumerate(zip(self._cons_e, self._a_dest, self._a_dense)):
             if dense is not None:
                 D = e.GetDenseA()
@@ -309,9 +355,8 @@ class QpData:
     def hessian_outside_pattern(self) -> bool:
         """A quadratic cost has a nonzero outside ``P``'s pattern (possible with ``"nonzero"``).
 
-        After :meth:`read` it checks the Hessians that read saw; a Hessian bitwise equal to one
-        checked before is not checked again (the costs whose Hessian never changes, the usual
-        case of a program updated in place, cost one memory comparison each)."""
+        After :meth:`read` it checks the Hessians that read saw; one bitwise equal to one checked
+        before is not checked again (a Hessian that never changes costs one memory comparison)."""
         now = getattr(self, "_q_now", None) or [b.evaluator().Q() for b in self._quad]
         if not hasattr(self, "_q_checked"):
             self._q_checked = [None] * len(self._quad)
@@ -325,21 +370,6 @@ class QpData:
                 return True
             self._q_checked[i] = key
         return False
-
-
-def _gather(src, dest, nv: int) -> tuple:
-    """``(span, src_c, src_f)`` for writing a quadratic cost's entries into ``P``'s data in one
-    gather: the slice of ``P``'s data its entries fill (None unless they fill one contiguous run)
-    and, in that order, their flat indices into ``Q`` in C order and into ``Q.T`` in C order (i.e.
-    ``Q`` in F order)."""
-    if dest.size == 0:
-        return None, None, None
-    order = np.argsort(dest, kind="stable")
-    d = dest[order]
-    if d[-1] - d[0] + 1 != d.size or not _distinct(d):
-        return None, None, None
-    col, row = np.divmod(src[order], nv)               # src: Q(row, col) in F order
-    return slice(int(d[0]), int(d[-1]) + 1), row * nv + col, src[order]
 
 
 def _distinct(a) -> bool:
@@ -363,38 +393,3 @@ def _equal(a, key: bytes) -> bool:
     """The index array ``a`` equals the one stored as ``key`` (int32 bytes, as scipy stores it)."""
     a = np.asarray(a)
     return a.dtype == np.int32 and a.nbytes == len(key) and a.tobytes() == key
-
-
-def _pattern(rows, cols, m, n):
-    """The CSC pattern (sorted, unique) of all ``(rows, cols)`` pairs and, for each group, the
-    position of each of its pairs in the pattern's data array."""
-    import scipy.sparse
-
-    r = np.concatenate(rows) if rows else np.zeros(0, int)
-    c = np.concatenate(cols) if cols else np.zeros(0, int)
-    key = np.sort(c.astype(np.int64) * m + r)              # CSC order: by column, then row
-    uniq = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
-    col = uniq // max(m, 1)
-    indptr = np.searchsorted(col, np.arange(n + 1))
-    M = scipy.sparse.csc_matrix((np.ones(uniq.size), (uniq % max(m, 1)).astype(np.int32), indptr), shape=(m, n))
-    dest = [np.searchsorted(uniq, cc.astype(np.int64) * m + rr) for rr, cc in zip(rows, cols)]
-    return M, dest
-
-
-def _refuse_non_qp(prog, Variable, costs, linear) -> None:
-    for b in prog.GetAllCosts():
-        e = b.evaluator()
-        if not isinstance(e, costs):
-            raise OptionError(f"QpData: cost {type(e).__name__} ({e.get_description() or b}) is not a quadratic or "
-                              f"linear cost; a QP takes QuadraticCost and LinearCost only")
-        if hasattr(e, "is_convex") and not e.is_convex():
-            raise OptionError(f"QpData: quadratic cost {e.get_description() or b} is not convex")
-    for b in prog.GetAllConstraints():
-        e = b.evaluator()
-        if not isinstance(e, linear):           # LinearEqualityConstraint and BoundingBoxConstraint derive from it
-            raise OptionError(f"QpData: constraint {type(e).__name__} ({e.get_description() or b}) is not linear; a "
-                              f"QP takes LinearConstraint, LinearEqualityConstraint and BoundingBoxConstraint only")
-    kinds = {v.get_type() for v in prog.decision_variables()}
-    if kinds - {Variable.Type.CONTINUOUS}:
-        raise OptionError(f"QpData: the program has {sorted(str(k) for k in kinds)} variables; a QP takes continuous "
-                          f"variables only")

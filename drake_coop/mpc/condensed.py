@@ -224,6 +224,10 @@ class ToeplitzQp:
         self._cb[q * Mm] = -1.0                              # the slack entries
         self.SLACK, self.ZERO = q * Mm, q * Mm + 1
         self._values = self._cb                              # the last constraint buffer computed
+        # row products: Zs[r, (t, i)] = z[(r - t) m + i] (zero for t > r), from z padded with a zero
+        r, t, i = np.meshgrid(np.arange(M), np.arange(M), np.arange(m), indexing="ij")
+        self._shift = np.where(r >= t, (r - t) * m + i, Mm).reshape(M, Mm)
+        self._zpad = np.zeros(Mm + 1)
 
     def set_weights(self, S, P) -> None:
         """Fix the stage weight ``S`` and terminal weight ``P`` (n x n) for :meth:`step`."""
@@ -237,10 +241,21 @@ class ToeplitzQp:
         self._G2 = np.zeros(2 * Mm * Mm + 1)               # [B^T S B, B^T P B] (row-major), then 0
         self._d2 = np.where(self._d_idx == Mm * Mm, 2 * Mm * Mm, self._d_idx)
         self._p2 = self._p_idx + Mm * Mm
+        self._hp, self._hc = self._p2, self._c_idx                 # the Hessian entries step computes
+
+    def set_hessian_entries(self, entries=None) -> None:
+        """Make :meth:`step` compute only the Hessian's entries at the flat (C-order) indices
+        ``entries`` into a vector (None: the whole matrix, the default)."""
+        if entries is None:
+            self._hp, self._hc = self._p2, self._c_idx
+        else:
+            e = np.asarray(entries, np.intp)
+            self._hp, self._hc = self._p2[e], self._c_idx[e]
 
     def step(self, Bf, w, hess, grad) -> np.ndarray:
-        """:meth:`hessian` (into ``hess``), :meth:`gradient` (into ``grad``) and
-        :meth:`constraint_values` (returned) for the weights of :meth:`set_weights`."""
+        """:meth:`hessian` (into ``hess``: the matrix, or the vector of the entries of
+        :meth:`set_hessian_entries`), :meth:`gradient` (into ``grad``) and :meth:`constraint_values`
+        (returned) for the weights of :meth:`set_weights`."""
         M, n, Mm = self.M, self.n, self.M * self.m
         KB, G2 = self._KB, self._G2
         np.matmul(self._K, Bf, out=KB[:-2].reshape(-1, Mm))
@@ -248,8 +263,8 @@ class ToeplitzQp:
         G2.take(self._d2, out=self._D.reshape(-1), mode="clip")
         np.matmul(self._L, self._D.reshape(M, -1), out=self._Cc[1:].reshape(M, -1))     # cumulative sums
         flat = hess.reshape(-1)
-        G2.take(self._p2, out=flat, mode="clip")
-        flat += self._Cc.reshape(-1).take(self._c_idx, out=self._tmp, mode="clip")
+        G2.take(self._hp, out=flat, mode="clip")
+        flat += self._Cc.reshape(-1).take(self._hc, out=self._tmp[:flat.size], mode="clip")
         self.gradient(Bf, w, grad)
         self._values = KB[2 * n * Mm:]
         return self._values
@@ -272,6 +287,19 @@ class ToeplitzQp:
         np.matmul(w, Bf, out=self._V[:-1].reshape(M, M * m))
         self._V.take(self._g_idx, out=self._G, mode="clip").reshape(M, M, m).sum(axis=1, out=out.reshape(M, m))
         return out
+
+    @property
+    def values(self) -> np.ndarray:
+        """The constraint buffer of the last :meth:`step` or :meth:`constraint_values`."""
+        return self._values
+
+    def row_products(self, z) -> np.ndarray:
+        """``[C H_1 z, .., C H_M z]`` as an (M, q) array for the constraint entries of the last
+        :meth:`step` or :meth:`constraint_values` (``z`` shifted by one gather, then one product
+        with the ``C B_t`` blocks)."""
+        q, Mm = self.q, self.M * self.m
+        self._zpad[:Mm] = z
+        return self._zpad.take(self._shift, mode="clip") @ self._values[:q * Mm].reshape(q, Mm).T
 
     def constraint_values(self, Bf) -> np.ndarray:
         """The buffer ``[C B_0 .. C B_(M-1) (row-major), -1, 0]`` that :meth:`entry_index` indexes."""
