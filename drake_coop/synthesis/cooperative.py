@@ -262,9 +262,13 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
     DistributedSynthesis
     """
     tb = time.perf_counter()
-    A, uncs, groups, n_z, kap, plants, jobs, index = _team_jobs(agents, adjacency, uncertainty, loop, groups, options,
-                                                                dedupe)
-    build = time.perf_counter() - tb
+    built = _team_jobs(agents, adjacency, uncertainty, loop, groups, options, dedupe)
+    return _run_team(built, time.perf_counter() - tb, executor, solved, dedupe)
+
+
+def _run_team(built, build: float, executor, solved, dedupe) -> DistributedSynthesis:
+    """The agent jobs of a team (:func:`_team_jobs`) not in ``solved`` run on ``executor``; the result."""
+    A, uncs, groups, n_z, kap, plants, jobs, index = built
     ex, owned = as_executor(executor)
     t0 = time.perf_counter()
     job_keys = [_job_key(job) for job in jobs] if solved is not None else [None] * len(jobs)
@@ -284,7 +288,8 @@ def distributed_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Coo
     ref = frozen_points(plants[0])[0]
     return DistributedSynthesis(kappa=kap, gamma_nom=max(a.gamma_nom for a in per),
                                 gamma_rob=max(a.gamma_rob for a in per), agents=per, plants=plants,
-                                uncertainty=uncs, adjacency=A, groups=groups, n_spatial=n_z, x_size=ref.n_states + filter_states(ref, uncs[0]),
+                                uncertainty=uncs, adjacency=A, groups=groups, n_spatial=n_z,
+                                x_size=ref.n_states + filter_states(ref, uncs[0]),
                                 timing=SynthesisTiming(build_s=build, wall_s=wall, total_s=build + wall),
                                 solved_agents=len(todo), dedupe=bool(dedupe), executor=ex.kind,
                                 per_agent_wall_s=[o.timing.wall_s for o in outs], reused_agents=len(jobs) - len(todo))
@@ -332,15 +337,17 @@ def distributed_syntheses(teams, *, executor=None, solved: dict | None = None) -
     """
     solved = {} if solved is None else solved
     allowed = {"agents", "adjacency", "uncertainty", "loop", "groups", "options", "dedupe"}
-    found = []  # (team size, key, job) of the problems not solved yet
+    found, builds = [], []  # (team size, key, job) of every team's problems; each team's jobs, built once
     for team in teams:
         bad = set(team) - allowed
         if bad:
             raise DimensionError(f"distributed_syntheses: unknown team arguments {sorted(bad)}")
-        A, *_, jobs, _ = _team_jobs(team.get("agents"), team.get("adjacency"), team.get("uncertainty"),
-                                    team.get("loop", CooperativeLoop()), team.get("groups", CooperativeGroups()),
-                                    team.get("options"), team.get("dedupe", False))
-        found += [(A.shape[0], _job_key(job), job) for job in jobs]
+        tb = time.perf_counter()
+        built = _team_jobs(team.get("agents"), team.get("adjacency"), team.get("uncertainty"),
+                           team.get("loop", CooperativeLoop()), team.get("groups", CooperativeGroups()),
+                           team.get("options"), team.get("dedupe", False))
+        builds.append((built, time.perf_counter() - tb, team.get("dedupe", False)))
+        found += [(built[0].shape[0], _job_key(job), job) for job in built[6]]
     pending = {}
     for _, key, job in sorted(found, key=lambda f: -f[0]):  # stable: team order within a size
         if key not in solved:
@@ -349,7 +356,7 @@ def distributed_syntheses(teams, *, executor=None, solved: dict | None = None) -
     try:
         if pending:
             solved.update(zip(pending, ex.map(_agent_job, list(pending.values()))))
-        return [distributed_synthesis(**team, executor=ex, solved=solved) for team in teams]
+        return [_run_team(built, build, ex, solved, dedupe) for built, build, dedupe in builds]
     finally:
         if owned:
             ex.close()
