@@ -566,3 +566,44 @@ def test_lazy_constraint_matrix_is_evaluated_only_when_needed():
         np.testing.assert_allclose(r.x, eager.solve().x, atol=1e-6)
     assert np.any(r.y[g0]) and ws2.screen_counts[1][0] >= 1
     assert part and all(np.isin(A.indices[p], g0).all() for p in part)
+
+def test_linear_term_and_equality_updates_reach_osqp_and_the_program():
+    """update_quadratic_cost(binding, None, b): the Hessian stays, only q changes (deferred: written
+    at sync_program; otherwise at once); an equality constraint's deferred write reaches its binding
+    (its UpdateCoefficients takes (A, b)), and lb != ub for it is refused."""
+    from drake_coop.lmi.osqp_updates import update_linear_coefficients
+
+    rng = np.random.default_rng(5)
+    n = 6
+    L = rng.standard_normal((n, n))
+    Q = L @ L.T + np.eye(n)
+    for defer in (True, False):
+        prog = MathematicalProgram()
+        x = prog.NewContinuousVariables(n, "x")
+        cost = prog.AddQuadraticCost(Q, np.zeros(n), x, is_convex=True)
+        A0 = scipy.sparse.csc_matrix(rng.standard_normal((2, n)))
+        eq = prog.AddLinearEqualityConstraint(A0, np.zeros(2), x)
+        prog.AddBoundingBoxConstraint(-1.0, 1.0, x)
+        ws = OsqpWorkspace(prog, OsqpSettings(**{**TIGHT.__dict__, "reread": False, "defer_program_writes": defer}))
+        ws.solve()
+        b, c = rng.standard_normal(n), rng.standard_normal(2) * 0.1
+        A = A0.copy()
+        A.data = rng.standard_normal(A.nnz)
+        ws.update_quadratic_cost(cost, None, b, 0.0, True)
+        ws.update_linear_constraint(eq, A, c, c)
+        np.testing.assert_array_equal(cost.evaluator().b(), np.zeros(n) if defer else b)
+        res = ws.solve()
+        ws.sync_program()
+        np.testing.assert_array_equal(cost.evaluator().b(), b)
+        np.testing.assert_allclose(cost.evaluator().Q(), Q, rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(eq.evaluator().GetDenseA(), A.toarray())
+        np.testing.assert_array_equal(eq.evaluator().upper_bound(), c)
+        np.testing.assert_allclose(res.x, _drake(prog).GetSolution(x), atol=1e-6)
+        with pytest.raises(DimensionError, match="lb == ub"):
+            ws.update_linear_constraint(eq, A, c, c + 1.0)
+    with pytest.raises(DimensionError, match="lb == ub"):
+        update_linear_coefficients(eq.evaluator(), A, c, c + 1.0)
+    lin = prog.AddLinearConstraint(np.ones((1, n)), [-1.0], [1.0], x)
+    update_linear_coefficients(lin.evaluator(), 2.0 * np.ones((1, n)), [-0.5], [0.5])
+    np.testing.assert_array_equal(lin.evaluator().GetDenseA(), 2.0 * np.ones((1, n)))
+    np.testing.assert_array_equal(lin.evaluator().upper_bound(), [0.5])

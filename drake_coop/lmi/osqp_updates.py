@@ -16,7 +16,30 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 
-__all__ = ["WorkspaceUpdates"]
+__all__ = ["WorkspaceUpdates", "update_linear_coefficients"]
+
+
+def update_linear_coefficients(evaluator, A, lb, ub) -> None:
+    """``evaluator.UpdateCoefficients`` of a linear constraint: ``(A, lb, ub)``, or for a
+    ``LinearEqualityConstraint`` (whose method takes ``(A, b)``) ``(A, lb)`` with ``lb`` equal to ``ub``.
+
+    Raises
+    ------
+    DimensionError
+        Different bounds for an equality constraint.
+    """
+    if _is_equality(evaluator):
+        if lb is not ub and not np.array_equal(lb, ub):
+            raise DimensionError("update_linear_coefficients: an equality constraint needs lb == ub")
+        evaluator.UpdateCoefficients(A, lb)
+    else:
+        evaluator.UpdateCoefficients(A, lb, ub)
+
+
+def _is_equality(evaluator) -> bool:
+    from pydrake.solvers import LinearEqualityConstraint
+
+    return isinstance(evaluator, LinearEqualityConstraint)
 
 
 class WorkspaceUpdates:
@@ -33,8 +56,8 @@ class WorkspaceUpdates:
             elif p[0] == "box":
                 self._qp.constraint_evaluator(p[1], "box").set_bounds(*self._qp.bounds_values(self._data, p[1]))
             else:
-                self._qp.constraint_evaluator(p[1]).UpdateCoefficients(
-                    *self._qp.linear_constraint_values(self._data, p[1]))
+                update_linear_coefficients(self._qp.constraint_evaluator(p[1]),
+                                           *self._qp.linear_constraint_values(self._data, p[1]))
         self._pending.clear()
 
     # -------------------------------------------------- updates through the workspace
@@ -46,18 +69,28 @@ class WorkspaceUpdates:
         same ``c``) ``(Q + Q^T) / 2`` is written into the workspace's data at once and into the
         binding at :meth:`sync_program`; ``symmetric=True``: the caller guarantees ``Q`` exactly
         symmetric, and its upper triangle is written as it is (one gather); ``entries=True``: ``Q``
-        holds only the entries at :meth:`hessian_entries`, in that order (deferred: one copy)."""
+        holds only the entries at :meth:`hessian_entries`, in that order (deferred: one copy).
+        ``Q=None``: the Hessian the binding holds stays and only ``b`` changes (OSQP is given ``q``
+        alone, without a refactorization)."""
         e, st = binding.evaluator(), self.settings
         same_c = e.c() == c
         where = self._qp.locate(binding)
+        keys = ("q",) if Q is None else ("P", "q")
         if (st.defer_program_writes and same_c and not (st.reread or self._need_read) and where is not None
                 and where[0] == "quad" and self._qp.write_quadratic_cost(self._data, where[1], Q, b,
                                                                          symmetrize=not symmetric, entries=entries)):
-            self._dirty.update(("P", "q"))              # symmetrized: the Hessian Drake would hold
+            self._dirty.update(keys)                    # symmetrized: the Hessian Drake would hold
             self._pending.add(("quad", where[1], is_convex))
             return
+        deferred = False
         if where is not None and where[0] == "quad":
-            self._pending = {p for p in self._pending if p[:2] != ("quad", where[1])}
+            kept = {p for p in self._pending if p[:2] != ("quad", where[1])}
+            deferred, self._pending = len(kept) < len(self._pending), kept
+        if Q is None:                                   # a deferred Hessian: the data's, as sync would write it
+            e.UpdateCoefficients(self._qp.quadratic_cost_values(self._data, where[1])[0] if deferred else e.Q(),
+                                 b, c, is_convex)
+            self._write(self._qp.write_quadratic_cost, binding, "quad", keys, same_c, None, b)
+            return
         if entries:                                     # the matrix from its upper triangle's entries
             idx = self.hessian_entries(binding)
             n = int(np.sqrt(e.Q().size))
@@ -75,9 +108,12 @@ class WorkspaceUpdates:
         ``settings.defer_program_writes``); anything else is read from the program at the next
         solve. ``A`` may be a callable returning the matrix, with ``product(x)`` the rows' ``A x`` for
         the binding's variables ``x`` (see the module docstring): evaluated when needed (under
-        ``settings.defer_program_writes``; otherwise at once)."""
+        ``settings.defer_program_writes``; otherwise at once). An equality constraint takes
+        ``lb == ub`` (a :class:`~drake_coop.errors.DimensionError` otherwise)."""
         st = self.settings
         where = self._qp.locate(binding)
+        if lb is not ub and _is_equality(binding.evaluator()) and not np.array_equal(lb, ub):
+            raise DimensionError("update_linear_constraint: an equality constraint needs lb == ub")
         deferrable = (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
                       and where[0] == "cons")
         if callable(A) and deferrable and product is not None:
@@ -97,7 +133,7 @@ class WorkspaceUpdates:
             return
         if where is not None and where[0] == "cons":
             self._pending.discard(("cons", where[1]))   # superseded by this write
-        binding.evaluator().UpdateCoefficients(A, lb, ub)
+        update_linear_coefficients(binding.evaluator(), A, lb, ub)
         self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
 
     def set_bounds(self, binding, lb, ub) -> None:

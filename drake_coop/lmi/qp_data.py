@@ -195,10 +195,13 @@ class QpData:
                              entries: bool = False) -> bool:
         """Write quadratic cost ``k``'s new ``Q`` (``symmetrize``: ``(Q + Q^T) / 2``, as Drake stores it;
         ``entries``: ``Q`` holds only the entries at :meth:`hessian_entries`, in that order) and ``b``
-        into ``values`` (in place); False (nothing written) when the cost shares entries of ``P``
-        or ``q`` with another cost: read instead."""
+        into ``values`` (in place; ``Q`` None: the Hessian unchanged, ``b`` alone); False (nothing
+        written) when the cost shares entries of ``P`` or ``q`` with another cost: read instead."""
         if not self._q_own[k]:
             return False
+        if Q is None:
+            values.q[self._var_idx[0][k]] = b
+            return True
         span, src_c, src_f = self._p_gather[k]              # gathers in range (mode "clip": no checks
         if entries:                                         # and no buffering); one gather, no copy of Q
             if span is None or np.shape(Q) != (src_c.size,):
