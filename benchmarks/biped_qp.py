@@ -17,8 +17,10 @@
    of a walk) is reported apart and left out of the medians and p95s; ``drake_before`` is Drake's
    OsqpSolver with the force QP's settings before this change (eps 1e-5), ``drake`` with today's.
    The QP timings are the solver call (``QpSolver.solve``: reading the program, updating the
-   workspace, OSQP); ``call_cpu_*`` is the whole ``solve`` of the QP class (also building the
-   program's data from the agents' terms), without the set-ups.
+   workspace, OSQP) with the solver's update methods called since the previous solve (the force
+   QP's deferred writes of its new data; Drake: writing the bindings); ``call_cpu_*`` is the whole
+   ``solve`` of the QP class (also building the program's data from the agents' terms), without
+   the set-ups.
 
 Run ``PYTHONPATH=. python benchmarks/biped_qp.py [--steps 24] [--repeats 3] [--out FILE]``.
 """

@@ -8,6 +8,7 @@ from scipy.linalg import expm
 
 from drake_coop.biped.contact_qp import ContactQP, lipm_matrices
 from drake_coop.biped.force_qp import FRICTION_SCALE, ForceQP
+from drake_coop.biped.qp_backend import QpSolver
 from drake_coop.biped.swing_qp import SwingQP
 from drake_coop.biped.walking import PhasePlanner, WalkSettings
 from drake_coop.errors import DimensionError, InfeasibleError
@@ -139,3 +140,130 @@ def test_force_qp_warm_starts_line_up_with_the_program_and_keep_the_solution():
     assert x[0] == 12.0 and x[24] == 3 * 12 + 21 and y[0] == 7.0 and y[14] == 3 * 7 + 24 and y.size == 2 * 37
     with pytest.raises(DimensionError):
         nominal_start(np.zeros((4, 24)), np.zeros((4, 21)))
+
+
+def _small_qp():
+    """min 0.5 x^T Q x + b^T x s.t. A x = c, |x| <= 10 (the box inactive) over 4 variables."""
+    from pydrake.solvers import MathematicalProgram
+
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(4, "x")
+    Q = np.diag([2.0, 3.0, 4.0, 5.0]) + 0.5
+    cost = prog.AddQuadraticCost(Q, np.zeros(4), x, is_convex=True)
+    eq = prog.AddLinearEqualityConstraint(np.zeros((2, 4)), np.zeros(2), x)
+    box = prog.AddBoundingBoxConstraint(-10.0, 10.0, x)
+    return prog, x, Q, cost, eq, box
+
+
+def _kkt(Q, b, A, c):
+    """The equality-constrained QP's solution from its KKT system."""
+    n, m = Q.shape[0], A.shape[0]
+    K = np.block([[Q, A.T], [A, np.zeros((m, m))]])
+    return np.linalg.solve(K, np.r_[-b, c])[:n]
+
+
+def test_deferred_updates_reach_every_slot_and_the_program():
+    """defer_program_writes: each slot's workspace solves the QP of the latest updates (the other
+    slot's included), equal to the KKT solution; the program holds them only after sync_program;
+    the update methods' time is part of the next solve's timing; the Drake backend writes at once."""
+    import scipy.sparse as sp
+
+    A1 = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 1.0]])
+    A2 = np.array([[1.0, 2.0, 0.0, 0.0], [0.0, 1.0, 0.0, -1.0]])
+    c1, c2 = np.array([1.0, 2.0]), np.array([-1.0, 0.5])
+    b1, b2 = np.array([1.0, -1.0, 0.5, 0.0]), np.array([0.0, 2.0, -1.0, 1.0])
+    pattern = sp.csc_matrix(np.ones((2, 4)))
+    opts = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": 1, "max_iter": 100000}
+    for backend, defer in (("workspace", True), ("workspace", False), ("drake", True)):
+        prog, x, Q, cost, eq, box = _small_qp()
+        qp = QpSolver(prog, x, {**opts, "defer_program_writes": defer}, backend)
+        assert qp.deferred == (backend == "workspace" and defer)
+
+        def csc(A):
+            M = pattern.copy()
+            M.data = A.ravel(order="F").copy()
+            return M
+
+        timings = []
+        qp.update_linear_constraint(eq, csc(A1), c1, c1)
+        qp.update_quadratic_cost(cost, None, b1)
+        r = qp.solve("a", timings)
+        np.testing.assert_allclose(r.x, _kkt(Q, b1, A1, c1), atol=1e-7)
+        qp.update_linear_constraint(eq, csc(A2), c2, c2)
+        r = qp.solve("b", timings)                         # a new slot: built from the synced program
+        np.testing.assert_allclose(r.x, _kkt(Q, b1, A2, c2), atol=1e-7)
+        qp.update_quadratic_cost(cost, None, b2)
+        in_program = cost.evaluator().b().copy()
+        r = qp.solve("a", timings)                         # slot a takes A2, c2 and b2
+        np.testing.assert_allclose(r.x, _kkt(Q, b2, A2, c2), atol=1e-7)
+        np.testing.assert_array_equal(in_program, b1 if qp.deferred else b2)
+        assert timings[-1].update_ms > 0 and timings[-1].wall_ms >= timings[-1].solver_ms
+        qp.sync_program()
+        np.testing.assert_array_equal(eq.evaluator().GetDenseA(), A2)
+        np.testing.assert_array_equal(eq.evaluator().lower_bound(), c2)
+        np.testing.assert_array_equal(cost.evaluator().b(), b2)
+        np.testing.assert_array_equal(cost.evaluator().Q(), Q)        # the Hessian kept
+        qp.set_bounds(box, np.full(4, -10.0), np.full(4, 0.2))      # x_3 <= 0.2 active (x_3 = 0.39 before)
+        r = qp.solve("b")
+        e3 = np.array([[0.0, 0.0, 1.0, 0.0]])
+        np.testing.assert_allclose(r.x, _kkt(Q, b2, np.r_[A2, e3], np.r_[c2, 0.2]), atol=1e-7)
+
+
+def test_force_qp_program_holds_the_deferred_data():
+    """ForceQP.program(n): after deferred solves the bindings hold what the workspace was given (the
+    same as the path that writes them on every solve), and Drake's OsqpSolver on that program
+    gives the workspace's force plan."""
+    from dataclasses import replace
+
+    from pydrake.solvers import OsqpSolver, SolverOptions
+
+    from drake_coop.biped.force_qp import OSQP_OPTIONS
+
+    pl, plan = _plan("workspace")
+    u = np.array([0.1, 0.0])
+    n = len(plan.terms)
+    fast = ForceQP(0.05, 0.7)
+    direct = ForceQP(0.05, 0.7, osqp_options={k: v for k, v in OSQP_OPTIONS.items() if k != "defer_program_writes"})
+    for q in (fast, direct):
+        q.solve(plan.terms, plan.nominal, u, plan.omega_ref, slot="R")
+        q.solve(plan.terms[1:], plan.nominal[1:], u, plan.omega_ref, slot="R")
+        last = q.solve(plan.terms, plan.nominal, 0.5 * u, plan.omega_ref, slot="L")
+    assert fast._progs[n]["qp"].deferred and not direct._progs[n]["qp"].deferred
+    pf, pd = fast.program(n), direct.program(n)
+    for a, b in zip(pf.GetAllConstraints(), pd.GetAllConstraints()):
+        np.testing.assert_array_equal(a.evaluator().lower_bound(), b.evaluator().lower_bound())
+        np.testing.assert_array_equal(a.evaluator().upper_bound(), b.evaluator().upper_bound())
+        if hasattr(a.evaluator(), "GetDenseA"):
+            np.testing.assert_array_equal(a.evaluator().GetDenseA(), b.evaluator().GetDenseA())
+    for a, b in zip(pf.quadratic_costs(), pd.quadratic_costs()):
+        np.testing.assert_array_equal(a.evaluator().b(), b.evaluator().b())
+        np.testing.assert_array_equal(a.evaluator().Q(), b.evaluator().Q())
+    opts = SolverOptions()
+    for k, v in (("eps_abs", 1e-9), ("eps_rel", 1e-9), ("polishing", 1), ("max_iter", 100000)):
+        opts.SetOption(OsqpSolver.id(), k, v)
+    res = OsqpSolver().Solve(pf, None, opts)
+    assert res.is_success()
+    e = fast._progs[n]
+    y = e["P"] @ res.GetSolution(e["allv"])
+    F = y[e["nx"]:].reshape(n - 1, 21)[:, 12:15]
+    np.testing.assert_allclose(F, last.F, atol=1e-5)
+    np.testing.assert_allclose(last.F, direct.solve(plan.terms, plan.nominal, 0.5 * u, plan.omega_ref, slot="L").F,
+                               atol=1e-9)
+
+
+def test_pattern_matrix_is_scipys_matrix_of_the_entries():
+    from drake_coop.biped.force_pattern import PatternMatrix
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(3)
+    flat = rng.choice(7 * 5, size=12, replace=False)
+    r, c = flat % 7, flat // 7
+    m = PatternMatrix(r, c, (7, 5))
+    for _ in range(2):
+        v = rng.standard_normal(12)
+        v[0] = 0.0
+        M = m.set(v)
+        np.testing.assert_array_equal(M.toarray(), sp.coo_matrix((v, (r, c)), shape=(7, 5)).toarray())
+        assert M.nnz == 12 and M.has_sorted_indices
+    with pytest.raises(DimensionError):
+        PatternMatrix([0, 0], [1, 1], (2, 2))

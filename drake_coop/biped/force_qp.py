@@ -36,8 +36,12 @@ give the same solution).
 Solving (:mod:`drake_coop.biped.qp_backend`). Every kind of row is one binding over all steps (the
 dynamics, the contact, the friction pyramid, the swing boxes), the Hessian (fixed per N, no
 state-input terms) one cost on the states and one per step on the inputs, and the updated
-matrices keep a fixed sparsity pattern. By default the QP runs on a persistent OSQP workspace per N
-and stance leg, warm-started (:mod:`~drake_coop.biped.force_start`); OSQP: eps 1e-3 with polishing
+matrices keep a fixed sparsity pattern (:mod:`~drake_coop.biped.force_pattern`). By default the QP
+runs on a persistent OSQP workspace per N and stance leg, warm-started
+(:mod:`~drake_coop.biped.force_start`); the per-solve updates go through the solver's update methods
+with ``defer_program_writes`` (the workspace's data written directly, the program's bindings when
+:meth:`ForceQP.program` is called: the same data, without converting it for Drake and reading it
+back on every solve, 0.3 ms at N = 6); OSQP: eps 1e-3 with polishing
 (the polished solution is the active-set one: the same as at eps 1e-5, to round-off, on every call
 of a recorded closed loop; should polishing fail, ADMM continues at 1e-4 and 1e-5 and polishes
 again) and the rho update every 25 iterations (OSQP's default times it by the setup time, which on
@@ -50,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_coop.biped.force_pattern import OnesTerms, PatternMatrix
 from drake_coop.biped.force_start import nominal_start, shifted_start
 from drake_coop.errors import DimensionError, InfeasibleError, OptionError
 
@@ -60,7 +65,7 @@ FRICTION_SCALE = 0.707
 
 #: OSQP settings of the force QP
 OSQP_OPTIONS = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": 1, "polish_retries": 2, "adaptive_rho_interval": 25,
-                "max_iter": 40000}
+                "max_iter": 40000, "defer_program_writes": True}
 
 #: x_k (24) = _T z_k with z_k = [x_B (6), theta_C_dot (3), theta_S_dot (3)]: the base parts of x_C, x_S are x_B
 _T = np.zeros((24, 12))
@@ -111,26 +116,6 @@ class ForcePlan:
     cooperation_residual: float = 0.0
     iterations: int = 0
     solve_cpu_ms: float = 0.0
-
-
-class _Ones:
-    """Agent terms with every structurally possible entry 1 (for the sparsity patterns)."""
-
-    def __init__(self, n: int = 6):
-        self.M = self.C = np.ones((n, n))
-        self.G = np.ones(n)
-        self.Jc = np.ones((3, n))
-
-    def leg(self):
-        return _Ones(9)
-
-
-def _on_pattern(values: np.ndarray, pattern):
-    """A CSC matrix of ``values`` on the fixed ``pattern`` ``(rows, columns, shape)``, zeros stored."""
-    import scipy.sparse as sp
-
-    r, c, shape = pattern
-    return sp.csc_matrix((values, (r, c)), shape=shape)
 
 
 class ForceQP:
@@ -246,7 +231,7 @@ class ForceQP:
         # fixed sparsity patterns of the updated constraint matrices (explicit zeros kept): the
         # structural nonzeros of the agents' blocks, whatever the values at a state (zero
         # velocities zero the Coriolis terms, theta_0 = 0 zeros Jacobian entries)
-        ones = _Ones()
+        ones = OnesTerms()
         A1 = np.abs(self._blocks(ones, ones.leg(), ones.leg())[0]) > 0
         T1 = np.abs(T) > 0
         dyn_local, rows, cols = [], [], []
@@ -259,10 +244,11 @@ class ForceQP:
             r, cc = np.nonzero(np.hstack(Ab))
             dyn_local.append((r, cc))
             rows.append(24 * k + r), cols.append(np.concatenate(colmap)[cc])
-        dyn_pattern = (np.concatenate(rows), np.concatenate(cols), (24 * (n - 1), nr))
+        dyn_pattern = PatternMatrix(np.concatenate(rows), np.concatenate(cols), (24 * (n - 1), nr))
         cr, cc = np.nonzero(np.ones((3, 9)))
-        contact_pattern = (np.concatenate([3 * i + cr for i in range(len(csteps))]),
-                           np.concatenate([9 * i + cc for i in range(len(csteps))]), (3 * len(csteps), ccols.size))
+        contact_pattern = PatternMatrix(np.concatenate([3 * i + cr for i in range(len(csteps))]),
+                                        np.concatenate([9 * i + cc for i in range(len(csteps))]),
+                                        (3 * len(csteps), ccols.size))
         e = dict(prog=prog, dyn=dyn, contact=contact, init=init, swing=swing, cost=cost, Hr=Hr, P=P,
                  dyn_local=dyn_local, dyn_pattern=dyn_pattern, contact_pattern=contact_pattern, csteps=csteps,
                  cmask=(cr, cc),
@@ -270,6 +256,13 @@ class ForceQP:
                  qp=QpSolver(prog, allv, self.osqp_options, self.backend, n))
         self._progs[n] = e
         return e
+
+    def program(self, n: int):
+        """The MathematicalProgram of horizon ``n`` (built if needed), its bindings holding the data
+        of the last solve (deferred updates written first)."""
+        e = self._program(n)
+        e["qp"].sync_program()
+        return e["prog"]
 
     def _hessian(self, n: int) -> np.ndarray:
         """Hessian of (6.57)-(6.60) and our regularization over the full variables of horizon n."""
@@ -313,7 +306,7 @@ class ForceQP:
         ("substituting q_a and x into the agent dynamics", Fig. 6.11's 0F_C); rows per step."""
         out = []
         for k, (A, b) in enumerate(blocks):
-            r = b - A[:, :48] @ np.r_[x0[k], x0[k + 1]]
+            r = b - A[:, :48] @ np.concatenate([x0[k], x0[k + 1]])
             out.append(np.linalg.lstsq(A[:, 48:], r, rcond=None)[0])
         return np.array(out)
 
@@ -353,15 +346,17 @@ class ForceQP:
                 b = b - A[:, :24] @ x0[0]              # x_0 is the measured state
             r, c = e["dyn_local"][k]
             vals.append(np.hstack(Ab)[r, c]), rhs.append(b)
-        e["dyn"].evaluator().UpdateCoefficients(_on_pattern(np.concatenate(vals), e["dyn_pattern"]), np.concatenate(rhs))
+        qp = e["qp"]                    # (the updates: deferred to the workspace, see qp_backend)
+        rhs = np.concatenate(rhs)
+        qp.update_linear_constraint(e["dyn"], e["dyn_pattern"].set(np.concatenate(vals)), rhs, rhs)
         cr, cc = e["cmask"]
         cvals = np.concatenate([terms[k][1].Jc[cr, cc] for k in e["csteps"]])
-        e["contact"].evaluator().UpdateCoefficients(_on_pattern(cvals, e["contact_pattern"]),
-                                                   np.zeros(3 * len(e["csteps"])))
+        zc = np.zeros(3 * len(e["csteps"]))
+        qp.update_linear_constraint(e["contact"], e["contact_pattern"].set(cvals), zc, zc)
         if e["init"] is not None:
-            e["init"].evaluator().set_bounds(x0[0], x0[0])
+            qp.set_bounds(e["init"], x0[0], x0[0])
         sw = np.concatenate([x0[k, 21:24] for k in range(1, n)])
-        e["swing"].evaluator().set_bounds(*((sw, sw) if self.fix_swing else (-np.inf * np.ones(sw.size), np.inf * np.ones(sw.size))))
+        qp.set_bounds(e["swing"], *((sw, sw) if self.fix_swing else (np.full(sw.size, -np.inf), np.full(sw.size, np.inf))))
         u0 = self.nominal_inputs(blocks, x0)
         w = self.w
         lin = np.zeros(e["nx"] + e["nu"])
@@ -375,7 +370,7 @@ class ForceQP:
         lin[e["nx"]:] -= 2 * w.q_force * u0.ravel()
         lr = e["P"].T @ lin + (e["PtH0"] @ x0[0] if k0 else 0.0)
         for sl, cost in e["cost"]:
-            cost.evaluator().UpdateCoefficients(e["Hr"][sl, sl], lr[sl], 0.0, True)
+            qp.update_quadratic_cost(cost, None, lr[sl])          # the Hessian is fixed per N
         start = None
         if self.warm in ("shift", "nominal") and self.eliminate and self._last is not None \
                 and self._last[:2] == (n + 1, slot):
@@ -392,7 +387,7 @@ class ForceQP:
             y[:24] = x0[0]
         X = y[:e["nx"]].reshape(n, 24)
         U = y[e["nx"]:].reshape(n - 1, 21)
-        resid = max(float(np.max(np.abs(A @ np.r_[X[k], X[k + 1], U[k]] - b))) for k, (A, b) in enumerate(blocks))
-        coop = float(np.max(np.abs(np.r_[X[:, 0:6] - X[:, 6:12], X[:, 0:6] - X[:, 15:21]])))
+        resid = max(float(np.max(np.abs(A @ np.concatenate([X[k], X[k + 1], U[k]]) - b))) for k, (A, b) in enumerate(blocks))
+        coop = float(np.max(np.abs(np.concatenate([X[:, 0:6] - X[:, 6:12], X[:, 0:6] - X[:, 15:21]]))))
         return ForcePlan(X[:, 0:6], X[:, 6:15], X[:, 15:24], U[:, 12:15], U[:, 0:6], U[:, 6:12], U[:, 15:18],
                          U[:, 18:21], u0[:, 12:15], resid, r.timing.wall_ms, coop, r.iterations, r.timing.cpu_ms)
