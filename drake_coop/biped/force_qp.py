@@ -44,8 +44,12 @@ with ``defer_program_writes`` (the workspace's data written directly, the progra
 back on every solve, 0.3 ms at N = 6); OSQP: eps 1e-3 with polishing
 (the polished solution is the active-set one: the same as at eps 1e-5, to round-off, on every call
 of a recorded closed loop; should polishing fail, ADMM continues at 1e-4 and 1e-5 and polishes
-again) and the rho update every 25 iterations (OSQP's default times it by the setup time, which on
-a loaded machine changes the iteration count).
+again), the rho update every 25 iterations (OSQP's default times it by the setup time, which on
+a loaded machine changes the iteration count) and 5 Ruiz equilibration passes instead of 10: OSQP
+redoes them on every matrix update, here every solve (0.115 of its 0.17 ms update at N = 6), and
+passes 6-10 barely change the scaling (on a recorded 24-step closed loop, ADMM iterations mean /
+p95 / max 33.2 / 50 / 175 against 32.7 / 50 / 175; the plans within 1.4e-13 of Drake's OsqpSolver
+at eps 1e-5, the walk's metrics within 2e-15).
 """
 
 from __future__ import annotations
@@ -65,7 +69,7 @@ FRICTION_SCALE = 0.707
 
 #: OSQP settings of the force QP
 OSQP_OPTIONS = {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": 1, "polish_retries": 2, "adaptive_rho_interval": 25,
-                "max_iter": 40000, "defer_program_writes": True}
+                "max_iter": 40000, "defer_program_writes": True, "scaling": 5}
 
 #: x_k (24) = _T z_k with z_k = [x_B (6), theta_C_dot (3), theta_S_dot (3)]: the base parts of x_C, x_S are x_B
 _T = np.zeros((24, 12))
@@ -143,7 +147,8 @@ class ForceQP:
         solution moved one step on, primal ("shift", default) or primal and dual ("nominal");
         otherwise the slot's last solution ("shift", "slot") or the nominal trajectory with the
         slot's dual ("nominal"). Same polished plans; ADMM iterations mean / p95 over a recorded
-        24-step closed loop 32.7 / 50 ("shift"), 34.1 / 75 ("nominal").
+        24-step closed loop 33.2 / 50 ("shift"), 31.1 / 89 ("nominal"), 31.8 / 50 ("slot") (32.7 / 50,
+        34.1 / 75 with 10 Ruiz passes).
 
     Attributes
     ----------
