@@ -223,16 +223,14 @@ class ForceQP:
         P[nx:, nzs * (n - k0):] = np.eye(nu)
         H = self._hessian(n)
         Hr = P.T @ H @ P
-        # the Hessian has no state-input terms: one cost on the states, one per step on its inputs
-        # (Drake stores a cost's Hessian dense and the workspace reads it on every solve)
+        # the Hessian has no state-input terms: one cost on the states, one on the inputs (Drake
+        # stores a cost's Hessian dense; the workspace keeps its nonzeros and, with deferred
+        # writes, updates only the linear terms: one update per cost and solve)
         nzv = nzs * (n - k0)
         if np.any(Hr[:nzv, nzv:]):
             raise AssertionError("ForceQP: the reduced Hessian couples states and inputs")   # pragma: no cover
-        blocks_c = [(slice(0, nzv), prog.AddQuadraticCost(Hr[:nzv, :nzv], np.zeros(nzv), allv[:nzv], is_convex=True))]
-        for k in range(n - 1):
-            sl = slice(nzv + 21 * k, nzv + 21 * k + 21)
-            blocks_c.append((sl, prog.AddQuadraticCost(Hr[sl, sl], np.zeros(21), allv[sl], is_convex=True)))
-        cost = blocks_c
+        cost = [(sl, prog.AddQuadraticCost(Hr[sl, sl], np.zeros(sl.stop - sl.start), allv[sl], is_convex=True))
+                for sl in (slice(0, nzv), slice(nzv, nr))]
         # fixed sparsity patterns of the updated constraint matrices (explicit zeros kept): the
         # structural nonzeros of the agents' blocks, whatever the values at a state (zero
         # velocities zero the Coriolis terms, theta_0 = 0 zeros Jacobian entries)
