@@ -36,6 +36,7 @@ class OnesTerms:
         self.Jc = np.ones((3, n))
 
     def leg(self) -> OnesTerms:
+        """The terms of a leg agent (n = 9)."""
         return OnesTerms(9)
 
 
