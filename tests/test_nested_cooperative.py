@@ -92,7 +92,11 @@ def test_distributed_certificates_imply_cooperative_bound(path2, distributed):
         assert len(chk.certificates) == 1 and chk.certificates[0].verify()
         pt = chk.points[0]
         assert pt.stable
-        assert set(chk.as_dict()) == {"gamma", "agents_max", "verified", "points"}
+        assert set(chk.as_dict()) == {"gamma", "agents_max", "verified", "points", "tried"}
+        assert (chk.gamma, True) in chk.tried
+        refused = [lv for lv, ok in chk.tried if not ok and lv < chk.gamma]
+        if refused:                                                        # the step holding it was closed
+            assert chk.gamma <= max(refused) * (1 + cc.BOUND_RESOLUTION) * (1 + 1e-12)
         if not check:
             assert pt.lumped_gamma is None and set(chk.as_dict()["points"][0]) == {"verified", "stable"}
             continue
@@ -100,6 +104,45 @@ def test_distributed_certificates_imply_cooperative_bound(path2, distributed):
         # and the nominal H-inf norm below that
         assert pt.nominal_hinf <= pt.lumped_gamma * (1 + 1e-3)
         assert pt.lumped_gamma <= chk.gamma * (1 + 2e-3)
+
+
+@pytest.mark.parametrize("threshold", [1.0 + 5e-7, 1.0 + 2.5e-3, 1.0 + 0.023, 1.0 + 0.2])
+def test_implied_bound_closes_the_ladder_step(path2, distributed, monkeypatch, threshold):
+    """Where the assembled certificates first verify above the ladder's first level, the bound is the
+    least certified level to within BOUND_RESOLUTION of a refused one (not the ladder's step, which
+    doubles); resolution=None keeps the ladder's level. Assembly stubbed: certified iff level >=
+    threshold * agents_max."""
+    A, _ = path2
+    g0 = distributed.gamma_rob
+
+    class _Cert:
+        def __init__(self, ok):
+            self.ok = ok
+
+        def verify(self):
+            return self.ok
+
+    calls = []
+
+    def assemble(cls, A_, kap, uncs, level, options, **kw):
+        calls.append(level)
+        return _Cert(level >= threshold * g0), []
+
+    monkeypatch.setattr(cc, "assemble_certificate", assemble)
+    ladder = cc.implied_bound(distributed, A, which="K_rob", resolution=None)
+    fine = cc.implied_bound(distributed, A, which="K_rob")
+    for chk in (ladder, fine):
+        assert chk.verified and chk.gamma >= threshold * g0 and (chk.gamma, True) in chk.tried
+    steps = [g0 * (1 + 1e-6)] + [g0 * (1 + 1e-3 * 2 ** k) for k in range(9)]
+    assert ladder.gamma == min(s for s in steps if s >= threshold * g0)     # the first step that verifies
+    assert fine.gamma <= ladder.gamma
+    below = max([lv for lv, ok in fine.tried if not ok], default=None)
+    if below is None:
+        assert fine.gamma == ladder.gamma                                    # the first step held it
+    else:
+        assert below < threshold * g0 <= fine.gamma <= below * (1 + cc.BOUND_RESOLUTION) * (1 + 1e-12)
+    with pytest.raises(DimensionError, match="resolution"):
+        cc.implied_bound(distributed, A, which="K_rob", resolution=1.5)
 
 
 def _leader_dc(agents, A, controllers):

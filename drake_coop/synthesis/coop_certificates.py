@@ -35,7 +35,10 @@ from drake_coop.synthesis.mixed import FAST
 from drake_coop.linear.balance import balance_states, balanced
 
 __all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "implied_bounds",
-           "implied_bounds_of", "ImpliedBound", "BoundPoint"]
+           "implied_bounds_of", "ImpliedBound", "BoundPoint", "BOUND_RESOLUTION"]
+
+#: the relative gap to which :func:`implied_bound` closes the step of its ladder that holds the bound
+BOUND_RESOLUTION = 1e-3
 
 
 def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
@@ -155,6 +158,8 @@ class ImpliedBound:
     points : list of BoundPoint
     certificates : list of RobustCertificate
         The assembled lumped certificates at the common level, one per grid point (empty if none).
+    tried : list of (float, bool)
+        Every common level tried, in order, and whether it was certified at every grid point.
     """
 
     gamma: float
@@ -162,16 +167,18 @@ class ImpliedBound:
     verified: bool
     points: list = field(default_factory=list)
     certificates: list = field(default_factory=list, repr=False)
+    tried: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        """The plain-data form the studies write (``gamma, agents_max, verified, points``)."""
+        """The plain-data form the studies write (``gamma, agents_max, verified, points, tried``)."""
         return {"gamma": self.gamma, "agents_max": self.agents_max, "verified": self.verified,
-                "points": [p.as_dict() for p in self.points]}
+                "points": [p.as_dict() for p in self.points],
+                "tried": [[float(level), bool(ok)] for level, ok in self.tried]}
 
 
 def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom", "K_rob"] = "K_rob",
                   options: SolveOptions | None = None, lumped_check: bool = False,
-                  max_raise: float = 0.25) -> ImpliedBound:
+                  max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION) -> ImpliedBound:
     """The cooperative bound implied by a distributed result (LTI plants or each grid point): the
     least common level, from ``gamma = max_i gamma_i`` up, at which the per-agent certificates
     assemble into a verified lumped certificate. The scaled-set notion is not monotone in the
@@ -180,9 +187,18 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
     so the levels ``gamma (1 + 1e-6)`` and then ``gamma (1 + 1e-3 * 2^k)`` up to
     ``gamma (1 + max_raise)`` are tried. ``A``: the adjacency (default the result's). With
     ``lumped_check`` also the lumped IQC analysis of the assembled closed loop (independent number,
-    must be <= the bound) and its nominal H-inf norm."""
+    must be <= the bound) and its nominal H-inf norm.
+
+    ``resolution``: when the first certified level of that ladder is not its first, the gap to the
+    refused level below it is bisected (geometric midpoints) until the certified and the refused
+    level are within this relative distance; the bound is the least level certified. The ladder's
+    steps double, so without this the bound sits up to a whole step (3.2 % at the sixth) above a
+    certified level, and which step it lands on moves with the last digits of the controllers. None:
+    the ladder alone. ``ImpliedBound.tried`` lists every level tried and its verdict."""
     if which not in ("K_nom", "K_rob"):
         raise DimensionError(f"implied_bound: which must be 'K_nom' or 'K_rob', got {which!r}")
+    if resolution is not None and not (0.0 < resolution < 1.0):
+        raise DimensionError(f"implied_bound: resolution must be in (0, 1) or None, got {resolution!r}")
     A = result.adjacency if A is None else A
     g0 = result.gamma_rob if which == "K_rob" else result.gamma_nom
     if not math.isfinite(g0):
@@ -194,13 +210,35 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
     Ks, groups, n_z = getattr(result, which), result.groups, result.n_spatial
     loops = [[agent_closed_loop(frozen_points(p)[k], frozen_points(K)[k], groups.control)
               for p, K in zip(result.plants, Ks)] for k in range(len(frozen_points(result.plants[0])))]
-    common, certificates = None, []
+    tried = []
+
+    def certified(level):
+        """The assembled certificates at ``level`` (every grid point), or None where one fails."""
+        certs = []
+        for cls in loops:
+            c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z)[0]
+            if c is None or not c.verify():
+                tried.append((level, False))
+                return None
+            certs.append(c)
+        tried.append((level, True))
+        return certs
+
+    common, certificates, below = None, [], None
     for level in levels:  # the least level certified at every grid point
-        certs = [assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z)[0]
-                 for cls in loops]
-        if all(c is not None and c.verify() for c in certs):
+        certs = certified(level)
+        if certs is not None:
             common, certificates = level, certs
             break
+        below = level
+    if common is not None and below is not None and resolution is not None:
+        while common > below * (1.0 + resolution):
+            mid = math.sqrt(below * common)
+            certs = certified(mid)
+            if certs is not None:
+                common, certificates = mid, certs
+            else:
+                below = mid
     points = []
     for cls in loops:
         HL = assembled_closed_loop(cls, A, kap, uncs, groups, n_z)
@@ -213,7 +251,7 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
                                         rel_tol=1e-3).gamma
             nominal = hinf_norm(HL.subsystem(outputs=groups.performance[1], inputs=groups.performance[0]))
         points.append(BoundPoint(common is not None, bool(HL.is_stable()), lumped, nominal))
-    return ImpliedBound(common if common is not None else g0, g0, common is not None, points, certificates)
+    return ImpliedBound(common if common is not None else g0, g0, common is not None, points, certificates, tried)
 
 
 @dataclass(frozen=True)
@@ -226,26 +264,28 @@ class _BoundJob:
     options: object
     lumped_check: bool
     max_raise: float
+    resolution: float | None = BOUND_RESOLUTION
 
 
 def _bound_job(job: _BoundJob) -> ImpliedBound:
     return implied_bound(job.result, job.A, which=job.which, options=job.options, lumped_check=job.lumped_check,
-                         max_raise=job.max_raise)
+                         max_raise=job.max_raise, resolution=job.resolution)
 
 
 def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_rob"), executor=None,
                    options: SolveOptions | None = None, lumped_check: bool = False,
-                   max_raise: float = 0.25) -> dict:
+                   max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION) -> dict:
     """:func:`implied_bound` of each controller set in ``which``, side by side on ``executor`` (an
     Executor, a spec string or None: in-process; :func:`drake_coop.parallel.map_on`). The workers get
     the result without the agents' synthesis histories and analyses, which the bound does not read.
     Returns ``{which: ImpliedBound}``."""
     return implied_bounds_of([result], [A], which=which, executor=executor, options=options,
-                             lumped_checks=[lumped_check], max_raise=max_raise)[0]
+                             lumped_checks=[lumped_check], max_raise=max_raise, resolution=resolution)[0]
 
 
 def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), executor=None,
-                      options: SolveOptions | None = None, lumped_checks=None, max_raise: float = 0.25) -> list:
+                      options: SolveOptions | None = None, lumped_checks=None, max_raise: float = 0.25,
+                      resolution: float | None = BOUND_RESOLUTION) -> list:
     """:func:`implied_bounds` of several distributed results in one map on ``executor`` (every result's
     controller sets at once: a table of teams keeps all its workers busy). ``adjacencies`` and
     ``lumped_checks``: one per result (default each result's adjacency, no lumped check). Returns one
@@ -263,7 +303,7 @@ def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), ex
     for res, A, lc in zip(results, adjacencies, lumped_checks):
         slim = dataclasses.replace(res, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
                                                 for a in res.agents])
-        jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise)) for k in which]
+        jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise), resolution) for k in which]
     # the largest teams first (a packing order: their checks take longest); results in the given order
     order = sorted(range(len(jobs)), key=lambda j: -len(jobs[j].result.agents))
     done = map_on(executor, _bound_job, [jobs[j] for j in order])
