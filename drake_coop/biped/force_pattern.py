@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from drake_coop.errors import DimensionError
+from drake_coop.lmi.qp_patterns import csc_pattern
 
 __all__ = ["OnesTerms", "PatternMatrix"]
 
@@ -56,15 +57,14 @@ class PatternMatrix:
     """
 
     def __init__(self, rows, cols, shape):
-        import scipy.sparse as sp
-
         rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
-        self.order = np.lexsort((rows, cols))           # CSC order: by column, then row
-        if np.any(np.diff(cols[self.order] * shape[0] + rows[self.order]) == 0):
+        # the pattern and each entry's place in its data: the workspace's own construction
+        self.matrix, (dest,) = csc_pattern([rows], [cols], *shape)
+        if self.matrix.nnz != rows.size:
             raise DimensionError("PatternMatrix: an entry repeats")
-        indptr = np.r_[0, np.cumsum(np.bincount(cols, minlength=shape[1]))].astype(np.int32)
-        self.matrix = sp.csc_matrix((np.zeros(rows.size), rows[self.order].astype(np.int32), indptr), shape=shape)
-        self.matrix.sort_indices()
+        self.order = np.empty_like(dest)                 # data[k] = values[order[k]]: one gather per set
+        self.order[dest] = np.arange(dest.size)
+        self.matrix.data[:] = 0.0
 
     def set(self, values):
         """Write ``values`` (in the order of the entries given) into :attr:`matrix`; returns it."""
