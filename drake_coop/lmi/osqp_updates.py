@@ -112,7 +112,7 @@ class WorkspaceUpdates:
         ``lb == ub`` (a :class:`~drake_coop.errors.DimensionError` otherwise)."""
         st = self.settings
         where = self._qp.locate(binding)
-        if lb is not ub and _is_equality(binding.evaluator()) and not np.array_equal(lb, ub):
+        if lb is not ub and self._is_equality(binding) and not np.array_equal(lb, ub):
             raise DimensionError("update_linear_constraint: an equality constraint needs lb == ub")
         deferrable = (st.defer_program_writes and not (st.reread or self._need_read) and where is not None
                       and where[0] == "cons")
@@ -135,6 +135,14 @@ class WorkspaceUpdates:
             self._pending.discard(("cons", where[1]))   # superseded by this write
         update_linear_coefficients(binding.evaluator(), A, lb, ub)
         self._write(self._qp.write_linear_constraint, binding, "cons", ("A", "lu"), True, A, lb, ub)
+
+    def _is_equality(self, binding) -> bool:
+        """Whether ``binding`` is a linear equality constraint, kept per binding (the LMPC updates its
+        rows every step: the type check, a pybind call and an isinstance, cost ~3 us each time)."""
+        hit = self._equality.get(id(binding))
+        if hit is None or hit[0] is not binding:            # (the binding kept: its id is not reused)
+            hit = self._equality[id(binding)] = (binding, _is_equality(binding.evaluator()))
+        return hit[1]
 
     def set_bounds(self, binding, lb, ub) -> None:
         """``binding.evaluator().set_bounds(lb, ub)`` of a bounding box, and the workspace's rows (the

@@ -117,6 +117,7 @@ class OsqpWorkspace(WorkspaceUpdates):
         self._x = self._y = None
         self._pending = set()                   # bindings whose write awaits sync_program
         self._lazy = {}                         # linear constraint -> (matrix callable, product callable)
+        self._equality = {}                     # id(binding) -> (binding, is an equality): once per binding
         self._screened, self.screens, self.level, self._counts = list(screened or []), [], 0, []
         self.rebuild()
 
