@@ -22,6 +22,17 @@ that loop:
 Each is the median of ``--repeat`` runs. Writes JSON (``--out``).
 
     python benchmarks/kyp_grid.py --trees .,/tmp/base --out /tmp/kyp_grid.json
+
+``--backends clarabel,drake-clarabel,scs,csdp`` (this checkout only) instead solves one and the same
+grid SDP (:func:`drake_coop.iqc.kyp_sdp.grid_problem`; for CSDP with ``t >= -1e3``, see ``_solve_with``; at each level of ``LEVELS``: its binding
+frequencies after :func:`~drake_coop.iqc.kyp_sdp.grid_sdp`, and with ``--backend-grids binding,start``
+also the whole start grid) with each backend through its MathematicalProgram: wall and solver time,
+iterations, status, the margin t and whether the certificate re-verifies. Beside them clarabel on the
+relaxation with the real parts ``Re Phi(w) <= 0`` of the Hermitian blocks (half their size, not the
+grid SDP: a lower bound on its cost had clarabel a Hermitian cone), and clarabel's time per
+interior-point iteration on the first k blocks of the start grid (k = 1, 2, 4, 8, ...).
+
+    python benchmarks/kyp_grid.py --backends clarabel,drake-clarabel,scs,csdp --out /tmp/kyp_backends.json
 """
 
 from __future__ import annotations
@@ -34,6 +45,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from drake_coop.report.atomic import atomic_write_text
 
 LEVELS = (0.2, 0.12)
 
@@ -146,22 +159,127 @@ def _measure(loop: Path, repeat: int) -> dict:
     return res
 
 
+def _solve_with(problem, backend: str, repeat: int) -> dict:
+    """``problem`` solved by ``backend`` (no fallback), the median of ``repeat`` runs."""
+    from drake_coop.errors import InfeasibleError
+    from drake_coop.lmi import SolveOptions
+
+    opts = SolveOptions(backend=backend, fallback=False, refine=backend != "clarabel")
+    if backend == "csdp":
+        # a lower bound on the margin, far below every margin here (|t| < 1): a free t is removed by Drake's
+        # CSDP by a null-space computation first (minutes more). Only there: the same bound handed to
+        # clarabel ended its start-grid SDP at level 0.12 after 29 iterations "Solved" at t 2.8 % low
+        problem = problem.with_lmis([])
+        problem.add_linear(problem.variables["t"].expr, ">=", -1e3, name="t >= -1e3")
+    runs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        try:
+            res = problem.solve(opts)
+        except InfeasibleError as exc:  # a failed solve (status and message), timed like the others
+            runs.append({"wall_s": time.perf_counter() - t0, "status": f"failed: {str(exc)[:160]}"})
+            continue
+        runs.append({"wall_s": time.perf_counter() - t0, "solve_s": res.solve_s, "build_s": res.build_s,
+                     "iterations": res.iterations, "status": res.status.name, "solver_status": res.solver_status,
+                     "t": float(res.values["t"]), "verified": bool(res.certificate.verify()),
+                     "worst_margin": float(res.certificate.worst)})
+    runs.sort(key=lambda r: r["wall_s"])
+    return {**runs[len(runs) // 2], "walls_s": [r["wall_s"] for r in runs]}
+
+
+def _real_part_problem(pieces, omegas, lam_lo):
+    """The relaxation ``Re Phi(w_i, lambda) + t I <= 0`` of the grid SDP on ``omegas`` (real m x m blocks in
+    place of the 2m x 2m embeddings): timing only, a lower bound on the cost of a Hermitian cone."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    from drake_coop.iqc.kyp_sdp import grid_problem
+    from drake_coop.lmi.affine import AffineMatrix
+    from drake_coop.lmi.problem import LmiConstraint
+
+    prob = grid_problem(pieces, [], lam_lo)  # the shared part alone
+    S = pieces.stack(np.asarray(omegas, float)).real
+    for i, w in enumerate(omegas):
+        mats = S[:, i]
+        n = mats.shape[1]
+        G = AffineMatrix(-mats[0], sp.csr_matrix(-mats[1:].reshape(len(mats) - 1, n * n).T), prob)
+        prob.lmis.append(LmiConstraint(f"Re w={w:.4g}", G, 0.0, "<="))
+    return prob
+
+
+def _backends(loop: Path, backends, grids, repeat: int) -> dict:
+    """The grid SDPs of row 1's loop solved by each backend (module docstring, ``--backends``)."""
+    import numpy as np
+
+    from drake_coop.iqc import kyp
+    from drake_coop.iqc.core import extended_system, level_scaled
+    from drake_coop.iqc.kyp_sdp import FrequencyPieces, grid_problem, grid_sdp
+    from drake_coop.linear import StateSpace
+    from drake_coop.linear.balance import balanced
+    from drake_coop.lmi import SolveOptions
+
+    d = json.loads(loop.read_text())
+    H = balanced(StateSpace(d["A"], d["B"], d["C"], d["D"], inputs=[tuple(g) for g in d["inputs"]],
+                            outputs=[tuple(g) for g in d["outputs"]]))
+    unc = _uncertainty()
+    out = {"levels": {}}
+    for gamma in LEVELS:
+        ext = level_scaled(extended_system(H, unc, ("w1", "z1"), v_scale=1.0 / gamma), gamma)
+        pieces = FrequencyPieces(ext)
+        start = np.concatenate([kyp.frequency_grid(ext.A), [np.inf]])
+        lam_lo = np.array([kyp.LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
+        hint = {}
+        grid_sdp(pieces, start[:-1], lam_lo, SolveOptions(backend="clarabel", fallback=False), hint=hint)
+        sets = {"binding": np.asarray(hint["active"], float), "start": start}
+        entry = {"states": ext.n_states, "channel_inputs": int(ext.B.shape[1]), "multipliers": len(ext.atoms)}
+        for name in grids:
+            pts = sets[name]
+            prob = grid_problem(pieces, pts, lam_lo)
+            row = {"frequencies": pts.tolist(), "blocks": sorted(c.size for c in prob.lmis),
+                   "backends": {b: _solve_with(prob, b, repeat) for b in backends}}
+            row["real_part_relaxation_clarabel"] = _solve_with(_real_part_problem(pieces, pts, lam_lo), "clarabel",
+                                                               repeat)
+            entry[name] = row
+        per_it = {}
+        k = 1
+        while k <= start.size:
+            r = _solve_with(grid_problem(pieces, start[:k], lam_lo), "clarabel", repeat)
+            if r.get("iterations"):
+                per_it[str(k)] = {"solve_s": r["solve_s"], "iterations": r["iterations"],
+                                  "ms_per_iteration": 1e3 * r["solve_s"] / r["iterations"]}
+            k *= 2
+        entry["clarabel_per_iteration_by_blocks"] = per_it
+        out["levels"][str(gamma)] = entry
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trees", default=".", help="comma-separated source trees (each holding drake_coop/)")
     ap.add_argument("--loop", default=str(Path(tempfile.gettempdir()) / "kyp_grid_row1_loop.json"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default=str(Path(tempfile.gettempdir()) / "kyp_grid.json"))
+    ap.add_argument("--backends", help="comma-separated backends: solve the same grid SDPs with each (this tree)")
+    ap.add_argument("--backend-grids", default="binding", help="binding and/or start (comma-separated)")
     ap.add_argument("--measure", help=argparse.SUPPRESS)  # internal: run in one tree, print JSON
     args = ap.parse_args(argv)
     loop = Path(args.loop)
     if args.measure:
         print(json.dumps(_measure(loop, args.repeat)))
         return None
+    grids = [g for g in args.backend_grids.split(",") if g]
+    if args.backends and (not grids or set(grids) - {"binding", "start"}):
+        ap.error(f"--backend-grids: binding and/or start, got {args.backend_grids!r}")
     if not loop.exists():
         t0 = time.perf_counter()
         make_loop(loop)
         print(f"loop generated in {time.perf_counter() - t0:.1f} s: {loop}", flush=True)
+    if args.backends:
+        doc = {"benchmark": "kyp_grid backends", "loop": str(loop), "repeat": args.repeat,
+               "load_avg": os.getloadavg(), **_backends(loop, args.backends.split(","), grids, args.repeat),
+               "load_avg_end": os.getloadavg()}
+        atomic_write_text(Path(args.out), json.dumps(doc, indent=1))
+        return doc
     doc = {"benchmark": "kyp_grid", "loop": str(loop), "repeat": args.repeat, "load_avg": os.getloadavg(),
            "trees": {}}
     for tree in args.trees.split(","):
@@ -175,7 +293,7 @@ def main(argv=None):
             doc["trees"][root] = json.loads(out.stdout.strip().splitlines()[-1])
         print(root, json.dumps(doc["trees"][root])[:600], flush=True)
     doc["load_avg_end"] = os.getloadavg()
-    Path(args.out).write_text(json.dumps(doc, indent=1))
+    atomic_write_text(Path(args.out), json.dumps(doc, indent=1))
     return doc
 
 

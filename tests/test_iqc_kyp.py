@@ -165,6 +165,32 @@ def test_grid_sdp_workspace_is_the_program_sdp(kind, t_fixed):
     assert all(c.min_eig(x) >= -1e-6 * max(1.0, np.abs(c.G.const).max()) for c in cert.problem.lmis)
 
 
+@pytest.mark.parametrize("t_fixed", [None, "half"])
+def test_grid_problem_is_the_grid_sdp_on_those_frequencies(t_fixed):
+    """grid_problem: the grid SDP on exactly the given frequencies as one LmiProblem (any backend can
+    solve it): one block per frequency, real m x m at 0 and inf, the 2m x 2m embedding elsewhere, and
+    its solution is the grid SDP's on those frequencies (same margin and multipliers)."""
+    from drake_coop.iqc.kyp_sdp import _subset_sdp, grid_problem
+    from drake_coop.lmi import SolveOptions
+
+    ext, pieces, pts, S, lam_lo = _grid_sdp_data(plant(2), UNCERTAINTIES["delay"], 1.3)
+    opts = SolveOptions(refine=False)
+    t0, _, _ = _subset_sdp(pieces, pts, S, lam_lo, opts, None, "economical")
+    tf = None if t_fixed is None else 0.5 * t0
+    t, lam, _ = _subset_sdp(pieces, pts, S, lam_lo, opts, tf, "economical")
+    prob = grid_problem(pieces, pts, lam_lo, tf)
+    m = ext.B.shape[1]
+    real = ~np.isfinite(pts) | (pts == 0.0)
+    assert [c.size for c in prob.lmis] == [m if r else 2 * m for r in real]
+    res = prob.solve(SolveOptions(backend="clarabel", fallback=False, refine=False))
+    assert res.certificate.verify()
+    assert float(res.values["t"]) == pytest.approx(t, rel=1e-6, abs=1e-9)
+    if tf is not None:
+        assert float(res.values["t"]) == pytest.approx(tf, rel=1e-9)
+    scale = max(1.0, np.abs(lam).max())
+    assert np.allclose(np.asarray(res.values["lambda"]).ravel(), lam, rtol=1e-4, atol=1e-5 * scale)
+
+
 def test_economical_witness_has_few_rounds_and_the_level_is_unchanged(monkeypatch):
     """The economical witness (a search's last, optional step) gets ECONOMICAL_ROUNDS grid rounds at
     most; the level and its certificate are the search's either way."""

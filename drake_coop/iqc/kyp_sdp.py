@@ -17,7 +17,7 @@ from drake_coop.lmi import LmiProblem, LmiWorkspace, SolveOptions
 from drake_coop.lmi.affine import AffineMatrix
 from drake_coop.lmi.problem import LmiConstraint
 
-__all__ = ["FrequencyPieces", "grid_sdp", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL", "MODAL_COND"]
+__all__ = ["FrequencyPieces", "grid_sdp", "grid_problem", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL", "MODAL_COND"]
 
 _CHUNK = 64  # frequencies per batched resolvent solve
 #: the cap on every weight when the norm-bound weights are maximized (``objective="norm_bound"``):
@@ -199,6 +199,17 @@ def grid_sdp(pieces: FrequencyPieces, omegas, lam_lo, options, t_fixed: float | 
     if hint is not None:
         hint["active"] = pts[sub & (top > -0.5 * max(abs(tt), 1e-9))]
     return t, lam, solve_s
+
+
+def grid_problem(pieces: FrequencyPieces, omegas, lam_lo, t_fixed: float | None = None,
+                 objective: str = "economical") -> LmiProblem:
+    """The SDP that :func:`grid_sdp` solves on exactly the frequencies ``omegas`` (no active set; inf
+    allowed) as one :class:`~drake_coop.lmi.LmiProblem`: the shared part and every frequency's LMI, the
+    data clarabel is handed there. For solving the same grid SDP with another backend, or looking at its
+    blocks (``benchmarks/kyp_grid.py`` compares the backends on it)."""
+    pts = np.asarray(omegas, float)
+    ws = _shared_part(pieces, lam_lo, t_fixed, objective, {})
+    return ws.step_problem(_frequency_lmis(ws.problem, pts, pieces.stack(pts)))
 
 
 def _shared_part(pieces: FrequencyPieces, lam_lo, t_fixed, objective, cache: dict):
