@@ -202,6 +202,37 @@ def test_kappa_certificate_of_2_3_2_is_above_the_compositional_one_and_loses_lar
     assert math.isfinite(levels[2][1]) and levels[4][1] == math.inf      # kappa grows like N^(1/4)
 
 
+def test_kappa_certificate_on_the_fixed_set_closes_the_common_level_to_rel_tol(monkeypatch):
+    """On the fixed set the common level of 2.3.2 climbs its ladder from the agents' largest level, and the
+    step that holds it is bisected to rel_tol: with the common check refused below a threshold inside the
+    fifth step (the real check above it), the least common level certified is within rel_tol above it."""
+    import drake_coop.iqc.compositional.kappa as kappa_mod
+    from drake_coop.plants.teams import heterogeneous_team
+
+    A = np.array([[0.0, 0.0], [0.5, 0.0]])
+    coop = CooperativeSystem(heterogeneous_team(4, "mixed", seed=1)[:2], A).with_edge_uncertainty(
+        EdgeUncertainty(max_delay=0.2))
+    real, calls, threshold = kappa_mod.certify_fixed, [], 1.0115
+
+    def check(datas, Qs, Ts, *rest):
+        calls.append(float(np.abs(Qs[0]).max()))   # the supply scales with the common level
+        if calls[-1] / calls[0] < threshold:
+            return None, "refused below the test's threshold"
+        cert, note = real(datas, Qs, Ts, *rest)
+        calls[-1] = (calls[-1], cert is not None and cert.checked)
+        return cert, note
+
+    monkeypatch.setattr(kappa_mod, "certify_fixed", check)
+    kap = kappa_performance(coop, options=FAST, rel_tol=1e-3)
+    assert kap.verified and kap.certificate.verify()
+    first = calls[0]
+    ratios = [(c[0] / first, c[1]) if isinstance(c, tuple) else (c / first, False) for c in calls]
+    level = min(r for r, ok in ratios if ok)
+    assert threshold <= level <= threshold * (1 + 1e-3)
+    assert max(r for r, ok in ratios if not ok and r < level) * (1 + 1e-3) >= level
+    assert len(ratios) >= 8   # five ladder steps, then the bisection inside the step of 0.8 % .. 1.6 %
+
+
 @pytest.mark.parametrize("spec", ["process:2", "dask:2"])
 def test_admm_on_an_executor_gives_the_inline_result_exactly(spec):
     pytest.importorskip("dask.distributed") if spec.startswith("dask") else None

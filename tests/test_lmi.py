@@ -353,3 +353,35 @@ def test_feasibility_level_search_failures_retried_or_refused():
     assert 0.7 <= out2[1] <= 0.7 * (1 + 1e-3)
     assert len(calls2) < len(calls)
     assert not any(math.isclose(b, a * (1 + 0.25e-3)) for a, b in zip(calls2, calls2[1:]))
+
+
+@pytest.mark.parametrize("threshold", [1.0, 1.0005, 1.013, 1.2, 2.0])
+def test_ladder_level_is_the_first_certified_step_closed_to_the_resolution(threshold):
+    """ladder_level: the first step of the ladder at or above the test's threshold; with a resolution
+    the step is bisected until a refused level lies within it below the level returned; every level
+    tried is listed, in order, with its verdict; nothing certified gives None."""
+    from drake_coop.errors import DimensionError
+    from drake_coop.lmi import ladder_level
+
+    levels = [1.0 + (1e-6 if k == 0 else 1e-3 * 2 ** (k - 1)) for k in range(9)]
+
+    def certify(g):
+        return ("cert", g) if g >= threshold else None
+
+    level, res, tried = ladder_level(certify, levels)
+    first = next((g for g in levels if g >= threshold), None)
+    assert level == first and (res is None) == (first is None)
+    assert [g for g, _ in tried] == levels[:levels.index(first) + 1 if first else None]
+    level, res, tried = ladder_level(certify, levels, 1e-3)
+    if first is None:
+        assert level is None and res is None and all(not ok for _, ok in tried)
+        return
+    assert res == ("cert", level) and threshold <= level <= first
+    assert all(ok == (g >= threshold) for g, ok in tried)
+    refused_below = [g for g, ok in tried if not ok and g < level]
+    if first == levels[0]:
+        assert len(tried) == 1
+    else:
+        assert level <= max(refused_below) * (1 + 1e-3)
+    with pytest.raises(DimensionError):
+        ladder_level(certify, levels, 1.5)

@@ -8,8 +8,8 @@ quasi-convex level problems.
 
 from drake_coop.lmi.affine import AffineMatrix, bmat, he, sym_bmat
 from drake_coop.lmi.certificate import acceptance_margin, definiteness, strictly_negative, strictly_positive
-from drake_coop.lmi.bisection import (BisectionResult, bisect, feasibility_level_search, margin_level_search,
-                                     secant_level_search)
+from drake_coop.lmi.bisection import (BisectionResult, bisect, feasibility_level_search, ladder_level,
+                                     margin_level_search, secant_level_search)
 from drake_coop.lmi.hinf import HinfBound, HinfCertificate, bounded_real_matrix, hinf_bound
 from drake_coop.lmi.osqp_settings import OsqpResult, OsqpSettings
 from drake_coop.lmi.osqp_workspace import OsqpWorkspace
@@ -21,7 +21,7 @@ from drake_coop.lmi.solver import (BACKENDS, Certificate, LmiResult, SolveOption
                                   available_backends, require_verified, solve)
 
 __all__ = [
-    "AffineMatrix", "bmat", "he", "sym_bmat", "BisectionResult", "bisect", "feasibility_level_search", "margin_level_search", "secant_level_search", "HinfBound", "HinfCertificate",
+    "AffineMatrix", "bmat", "he", "sym_bmat", "BisectionResult", "bisect", "feasibility_level_search", "ladder_level", "margin_level_search", "secant_level_search", "HinfBound", "HinfCertificate",
     "bounded_real_matrix", "hinf_bound", "LmiProblem", "LmiWorkspace", "BACKENDS", "Certificate", "LmiResult",
     "SolveOptions", "SolveStatus", "available_backends", "require_verified", "solve",
     "OsqpResult", "OsqpSettings", "OsqpWorkspace",

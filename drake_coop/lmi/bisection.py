@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
 from drake_coop.errors import DimensionError, InfeasibleError
 
 __all__ = ["bisect", "bisect_from", "secant_level_search", "margin_level_search", "feasibility_level_search",
-           "BisectionResult"]
+           "ladder_level", "BisectionResult"]
 
 
 @dataclass
@@ -147,7 +148,6 @@ def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float
     least certified level (``witness``), ``lower`` is only the solver's (uncertified) bound.
     Raises InfeasibleError if no level is certified after ``expand`` doublings.
     """
-    import math
 
     if not (start > 0 and math.isfinite(start)):
         raise DimensionError(f"secant_level_search: need a finite start > 0, got {start}")
@@ -234,7 +234,6 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
     >>> bool(2.0 <= out.upper <= 2.0 * (1 + 1e-3)), len(out.history) <= 5
     (True, True)
     """
-    import math
 
     if not (start > 0 and math.isfinite(start) and start > lo):
         raise DimensionError(f"margin_level_search: need a finite start > max(lo, 0), got start={start}, lo={lo}")
@@ -346,3 +345,46 @@ def feasibility_level_search(probe, start: float = 1.0, rel_tol: float = 1e-3, g
     if out.witness is None:
         raise InfeasibleError(f"no level up to {gamma_max:g} is certified")
     return out.witness
+
+
+def ladder_level(certify: Callable[[float], object], levels, resolution: float | None = None):
+    """The least of the ascending ``levels`` at which ``certify(level)`` gives a result (not None), for
+    tests that are not monotone in the level, so that no bracket can be trusted below the first
+    certified step (a common level at which per-agent certificates assemble: an agent certified at its
+    own level can fail at a larger common one). With ``resolution``, when that step is not the first,
+    the gap to the refused step below it is bisected (geometric midpoints) until the least level
+    certified and the largest refused one below it are within ``resolution`` (relative).
+
+    Returns ``(level, result, tried)``: ``level`` None (and ``result`` None) when no step certified;
+    ``tried`` every level tried, in order, with whether it was certified.
+
+    >>> ladder_level(lambda g: g if g >= 1.3 else None, [1.0, 1.1, 1.2, 1.4], 0.01)[0] > 1.29
+    True
+    >>> ladder_level(lambda g: None, [1.0, 2.0])
+    (None, None, [(1.0, False), (2.0, False)])
+    """
+    if resolution is not None and not (0.0 < resolution < 1.0):
+        raise DimensionError(f"ladder_level: resolution must be in (0, 1) or None, got {resolution!r}")
+    tried = []
+
+    def attempt(level):
+        out = certify(level)
+        tried.append((level, out is not None))
+        return out
+
+    common, result, below = None, None, None
+    for level in levels:
+        out = attempt(level)
+        if out is not None:
+            common, result = level, out
+            break
+        below = level
+    if common is not None and below is not None and resolution is not None:
+        while common > below * (1.0 + resolution):
+            mid = math.sqrt(below * common)
+            out = attempt(mid)
+            if out is not None:
+                common, result = mid, out
+            else:
+                below = mid
+    return common, result, tried

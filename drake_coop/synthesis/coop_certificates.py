@@ -26,7 +26,7 @@ from drake_coop.iqc.scaled import level_scaled, scaled_margin
 from drake_coop.linear.interconnect import merge_groups
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
-from drake_coop.lmi import SolveOptions
+from drake_coop.lmi import SolveOptions, ladder_level
 from drake_coop.parallel import map_on
 from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroups, content_key, cooperative_system,
                                               frozen_points, lumped_uncertainty, per_agent_uncertainty)
@@ -210,7 +210,6 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
     Ks, groups, n_z = getattr(result, which), result.groups, result.n_spatial
     loops = [[agent_closed_loop(frozen_points(p)[k], frozen_points(K)[k], groups.control)
               for p, K in zip(result.plants, Ks)] for k in range(len(frozen_points(result.plants[0])))]
-    tried = []
 
     def certified(level):
         """The assembled certificates at ``level`` (every grid point), or None where one fails."""
@@ -218,27 +217,13 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
         for cls in loops:
             c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z)[0]
             if c is None or not c.verify():
-                tried.append((level, False))
                 return None
             certs.append(c)
-        tried.append((level, True))
         return certs
 
-    common, certificates, below = None, [], None
-    for level in levels:  # the least level certified at every grid point
-        certs = certified(level)
-        if certs is not None:
-            common, certificates = level, certs
-            break
-        below = level
-    if common is not None and below is not None and resolution is not None:
-        while common > below * (1.0 + resolution):
-            mid = math.sqrt(below * common)
-            certs = certified(mid)
-            if certs is not None:
-                common, certificates = mid, certs
-            else:
-                below = mid
+    # the least level certified at every grid point
+    common, certificates, tried = ladder_level(certified, levels, resolution)
+    certificates = certificates or []
     points = []
     for cls in loops:
         HL = assembled_closed_loop(cls, A, kap, uncs, groups, n_z)

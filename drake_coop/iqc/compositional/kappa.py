@@ -25,6 +25,7 @@ import numpy as np
 
 from drake_coop.iqc.compositional.coupling import coupling_structure
 from drake_coop.iqc.compositional.fixed import certify_fixed, certify_scaled
+from drake_coop.lmi import ladder_level
 
 __all__ = ["kappa_supplies", "kappa_certificate"]
 
@@ -73,7 +74,9 @@ def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, execu
     rates fixed. ``refused``: a list that gets ``True`` when that search certified nothing and the
     solver refused its grid relaxation at the largest level probed -- then the equivalent LMIs
     (strict KYP lemma; the grid SDP is a relaxation of them) are refused there too, and by
-    monotonicity below it, so a caller need not solve them."""
+    monotonicity below it, so a caller need not solve them. On the fixed set the common level climbs a
+    ladder from the agents' largest (``1e-6``, then ``1e-3 * 2^k`` above it), and the step that holds it
+    is closed by bisection to ``rel_tol`` (:func:`~drake_coop.lmi.ladder_level`)."""
     n_w1 = [d.n_w1 for d in datas]
     st = coupling_structure(in_neighbors, n_z, n_w1, "agents")
     Qs = kappa_supplies(adjacency, in_neighbors, n_z, n_w1, kappa)
@@ -111,14 +114,20 @@ def kappa_certificate(datas, adjacency, in_neighbors, n_z, kappa, nominal, execu
     if bad:
         return None, f"agents {bad[:10]} have no level certified with the supply rates of 2.3.2"
     g0 = max(o["g"] for o in outs)
-    note = ""
-    for k in range(9):   # the least common level: the supply scales with it, so max_i of the agents' may fail
-        g2 = g0 * (1 + (1e-6 if k == 0 else 1e-3 * 2 ** (k - 1)))
-        scaled_Q = [g2 * Q for Q in Qs]
-        cert, note = certify_fixed(datas, scaled_Q, [g2 * T for T in Ts], st, nominal, executor, options, backoff)
-        if cert is not None and cert.checked:
-            return cert, ""
-    return None, note or "no common level certified"
+    notes = [""]
+
+    def common(g2):
+        cert, notes[0] = certify_fixed(datas, [g2 * Q for Q in Qs], [g2 * T for T in Ts], st, nominal, executor,
+                                       options, backoff)
+        return cert if cert is not None and cert.checked else None
+
+    # the least common level: the supply scales with it, so max_i of the agents' may fail; the ladder's step
+    # that holds it is closed to rel_tol (:func:`~drake_coop.lmi.ladder_level`)
+    levels = [g0 * (1 + (1e-6 if k == 0 else 1e-3 * 2 ** (k - 1))) for k in range(9)]
+    _, cert, _ = ladder_level(common, levels, rel_tol)
+    if cert is not None:
+        return cert, ""
+    return None, notes[0] or "no common level certified"
 
 
 def kappa_of(adjacency, n_z: int) -> float:
