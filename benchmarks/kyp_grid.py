@@ -23,16 +23,17 @@ Each is the median of ``--repeat`` runs. Writes JSON (``--out``).
 
     python benchmarks/kyp_grid.py --trees .,/tmp/base --out /tmp/kyp_grid.json
 
-``--backends clarabel,drake-clarabel,scs,csdp`` (this checkout only) instead solves one and the same
-grid SDP (:func:`drake_coop.iqc.kyp_sdp.grid_problem`; for CSDP with ``t >= -1e3``, see ``_solve_with``; at each level of ``LEVELS``: its binding
-frequencies after :func:`~drake_coop.iqc.kyp_sdp.grid_sdp`, and with ``--backend-grids binding,start``
-also the whole start grid) with each backend through its MathematicalProgram: wall and solver time,
-iterations, status, the margin t and whether the certificate re-verifies. Beside them clarabel on the
-relaxation with the real parts ``Re Phi(w) <= 0`` of the Hermitian blocks (half their size, not the
-grid SDP: a lower bound on its cost had clarabel a Hermitian cone), and clarabel's time per
-interior-point iteration on the first k blocks of the start grid (k = 1, 2, 4, 8, ...).
+``--backends clarabel,drake-clarabel,csdp,scs`` (this checkout only) instead solves one and the same
+grid SDP (:func:`drake_coop.iqc.kyp_sdp.grid_problem`; for CSDP with ``t >= -1e3``, see ``_solve_with``)
+at each level of ``LEVELS`` with each backend through its MathematicalProgram: on its binding frequencies
+after :func:`~drake_coop.iqc.kyp_sdp.grid_sdp`, and with ``--backend-grids binding,start`` also on the
+whole start grid. Per backend: wall and solver time, iterations, status, the margin t and whether the
+certificate re-verifies. Beside them clarabel on the relaxation with the real parts ``Re Phi(w) <= 0``
+of the Hermitian blocks (half their size, not the grid SDP: about the cost of a Hermitian cone), and
+clarabel's time per interior-point iteration on the first k blocks of the start grid (k = 1, 2, 4, 8, ...).
+CSDP and SCS take minutes per SDP here.
 
-    python benchmarks/kyp_grid.py --backends clarabel,drake-clarabel,scs,csdp --out /tmp/kyp_backends.json
+    python benchmarks/kyp_grid.py --backends clarabel,drake-clarabel,csdp --out /tmp/kyp_backends.json
 """
 
 from __future__ import annotations

@@ -17,7 +17,8 @@ from drake_coop.lmi import LmiProblem, LmiWorkspace, SolveOptions
 from drake_coop.lmi.affine import AffineMatrix
 from drake_coop.lmi.problem import LmiConstraint
 
-__all__ = ["FrequencyPieces", "grid_sdp", "grid_problem", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL", "MODAL_COND"]
+__all__ = ["FrequencyPieces", "grid_sdp", "grid_problem", "embed_hermitian", "NORM_BOUND_CAP", "ACTIVE_TOL",
+           "MODAL_COND"]
 
 _CHUNK = 64  # frequencies per batched resolvent solve
 #: the cap on every weight when the norm-bound weights are maximized (``objective="norm_bound"``):

@@ -148,7 +148,6 @@ def secant_level_search(probe: Callable[[float], tuple], lo: float, start: float
     least certified level (``witness``), ``lower`` is only the solver's (uncertified) bound.
     Raises InfeasibleError if no level is certified after ``expand`` doublings.
     """
-
     if not (start > 0 and math.isfinite(start)):
         raise DimensionError(f"secant_level_search: need a finite start > 0, got {start}")
     lo = max(float(lo), 0.0)
@@ -234,7 +233,6 @@ def margin_level_search(probe: Callable[[float], tuple], lo: float, start: float
     >>> bool(2.0 <= out.upper <= 2.0 * (1 + 1e-3)), len(out.history) <= 5
     (True, True)
     """
-
     if not (start > 0 and math.isfinite(start) and start > lo):
         raise DimensionError(f"margin_level_search: need a finite start > max(lo, 0), got start={start}, lo={lo}")
     lo = max(float(lo), 0.0)
