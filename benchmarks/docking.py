@@ -9,7 +9,8 @@
    workspace's own breakdown (reading the program, OSQP's update, OSQP's solve), and the applied
    inputs against each other and against Clarabel's interior-point solution of the same QPs.
    The calls are also replayed path by path (``blockwise``: all calls through one path, then the
-   other), as a controller runs them, without the other path's data in the caches in between.
+   other; LMPC and NMPC), as a controller runs them, without the other path's data in the caches in
+   between.
    Every time is reported as wall clock and as the thread's CPU time (``time.thread_time``): on a
    loaded machine the wall clock includes the time spent waiting for a core, the CPU time does
    not (it is the wall time the step would take on an idle core, caches aside).
@@ -252,6 +253,27 @@ def _nmpc_paths(calls, repeats):
                                                          for a, b in zip(rows["after"]["X"], rows["before"]["X"])))
     for kind in ("step_ms", "cpu_step_ms"):
         out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
+    out["blockwise"] = _nmpc_blockwise(calls, repeats)
+    return out
+
+
+def _nmpc_blockwise(calls, repeats):
+    """The NMPC calls replayed path by path (every trigger through one formulation, warm started as in the
+    run, then through the other, per repeat): without the other formulation's data in the caches between
+    triggers, as the controller runs them."""
+    qp = QuadrotorParams()
+    wall, cpu = {"before": [], "after": []}, {"before": [], "after": []}
+    for rep in range(repeats):
+        for name, path in (("before", BEFORE), ("after", AFTER)):
+            mpc = NonlinearMpc(qp, NmpcOptions(dynamics_constraints=path["dynamics_constraints"]))
+            for c in calls:
+                c0 = time.thread_time()
+                s = mpc.solve(*c)
+                cpu[name].append(1e3 * (time.thread_time() - c0))
+                wall[name].append(s.step_ms)
+    out = {name: {"step_ms": percentiles_ms(wall[name]), "cpu_step_ms": percentiles_ms(cpu[name])} for name in wall}
+    out["cpu_step_ms_median_ratio_after_over_before"] = (out["after"]["cpu_step_ms"]["median"]
+                                                         / out["before"]["cpu_step_ms"]["median"])
     return out
 
 
