@@ -268,9 +268,17 @@ def main(argv=None):
     if args.measure:
         print(json.dumps(_measure(loop, args.repeat)))
         return None
+    if args.repeat < 1:
+        ap.error(f"--repeat: at least 1, got {args.repeat}")
     grids = [g for g in args.backend_grids.split(",") if g]
     if args.backends and (not grids or set(grids) - {"binding", "start"}):
         ap.error(f"--backend-grids: binding and/or start, got {args.backend_grids!r}")
+    if args.backends is not None:
+        from drake_coop.lmi import BACKENDS
+
+        unknown = sorted(set(args.backends.split(",")) - set(BACKENDS))
+        if unknown or not args.backends:
+            ap.error(f"--backends: comma-separated names of {', '.join(BACKENDS)}; got {args.backends!r}")
     if not loop.exists():
         t0 = time.perf_counter()
         make_loop(loop)
