@@ -202,21 +202,24 @@ def _lmpc_paths(calls, repeats):
                                                "median_of_step_max": float(np.median(np.abs(ua - ub).max(axis=1)))}
     for kind in ("step_ms", "cpu_step_ms"):
         out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
-    out["blockwise"] = _blockwise(calls, repeats)
+    out["blockwise"] = _blockwise(calls, repeats,
+                                  {"before": lambda: LinearMpc(qp, LmpcOptions(qp_backend="drake")),
+                                   "after": lambda: LinearMpc(qp, LmpcOptions())},
+                                  lambda mpc, c: mpc.solve(c[0], c[1], c[2], dock=c[3]))
     return out
 
 
-def _blockwise(calls, repeats):
+def _blockwise(calls, repeats, controllers, solve):
     """The same calls replayed path by path (all calls through one path, then the other, per
-    repeat): as a controller runs, without the other path's data in the caches between steps."""
-    qp = QuadrotorParams()
-    wall, cpu = {"before": [], "after": []}, {"before": [], "after": []}
+    repeat): as a controller runs, without the other path's data in the caches between steps.
+    ``controllers``: path name -> a new controller; ``solve(controller, call)`` -> its solution."""
+    wall, cpu = {name: [] for name in controllers}, {name: [] for name in controllers}
     for rep in range(repeats):
-        for name, opts in (("before", LmpcOptions(qp_backend="drake")), ("after", LmpcOptions())):
-            mpc = LinearMpc(qp, opts)
-            for x, u, r, d in calls:
+        for name, make in controllers.items():
+            ctl = make()
+            for c in calls:
                 c0 = time.thread_time()
-                s = mpc.solve(x, u, r, dock=d)
+                s = solve(ctl, c)
                 cpu[name].append(1e3 * (time.thread_time() - c0))
                 wall[name].append(s.step_ms)
     out = {name: {"step_ms": percentiles_ms(wall[name]), "cpu_step_ms": percentiles_ms(cpu[name])} for name in wall}
@@ -253,27 +256,12 @@ def _nmpc_paths(calls, repeats):
                                                          for a, b in zip(rows["after"]["X"], rows["before"]["X"])))
     for kind in ("step_ms", "cpu_step_ms"):
         out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
-    out["blockwise"] = _nmpc_blockwise(calls, repeats)
-    return out
+    # the NMPC triggers path by path too (warm started as in the run)
+    def nmpc(path):
+        return lambda: NonlinearMpc(qp, NmpcOptions(dynamics_constraints=path["dynamics_constraints"]))
 
-
-def _nmpc_blockwise(calls, repeats):
-    """The NMPC calls replayed path by path (every trigger through one formulation, warm started as in the
-    run, then through the other, per repeat): without the other formulation's data in the caches between
-    triggers, as the controller runs them."""
-    qp = QuadrotorParams()
-    wall, cpu = {"before": [], "after": []}, {"before": [], "after": []}
-    for rep in range(repeats):
-        for name, path in (("before", BEFORE), ("after", AFTER)):
-            mpc = NonlinearMpc(qp, NmpcOptions(dynamics_constraints=path["dynamics_constraints"]))
-            for c in calls:
-                c0 = time.thread_time()
-                s = mpc.solve(*c)
-                cpu[name].append(1e3 * (time.thread_time() - c0))
-                wall[name].append(s.step_ms)
-    out = {name: {"step_ms": percentiles_ms(wall[name]), "cpu_step_ms": percentiles_ms(cpu[name])} for name in wall}
-    out["cpu_step_ms_median_ratio_after_over_before"] = (out["after"]["cpu_step_ms"]["median"]
-                                                         / out["before"]["cpu_step_ms"]["median"])
+    out["blockwise"] = _blockwise(calls, repeats, {"before": nmpc(BEFORE), "after": nmpc(AFTER)},
+                                  lambda mpc, c: mpc.solve(*c))
     return out
 
 
