@@ -53,8 +53,9 @@ class FrequencyPieces:
         # t s I_{n+m} maps through KYP to t s (I + T^* T); with it the grid SDP meets its tolerance
         # long before the margins of ~1e-9 near the least level (Table 2.4 row 1's lumped loop: 0.1811
         # certified, against 0.1702 with t I). The margin t I rewards large norm-bound weights instead
-        # (2.7e6 there, 57 in the LMI's solution): the witness handed on is therefore the economical
-        # one of :func:`drake_coop.iqc.kyp.kyp_margin`.
+        # (2.7e6 there, 57 in the LMI's solution). The economical witness of
+        # :func:`drake_coop.iqc.kyp.kyp_margin` was meant against that; a robust synthesis step does
+        # no worse with the large weights (``scaled_margin_search(economical=)``), so it is optional.
         self.W = np.zeros((n + m, n + m))
         self.W[n:, n:] = np.eye(m)
         self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])

@@ -172,11 +172,22 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
 def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: float, options=None,
                          margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
                          rel_tol: float = 1e-4,
-                         gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False):
+                         gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False,
+                         economical: bool = False):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
     ``kyp`` over :func:`kyp_scaled_margin`, the same LMI solved in the
-    frequency domain."""
+    frequency domain.
+
+    ``economical`` (``kyp`` only): the witness handed on is then, where it verifies, the economical
+    one at the level found (the least weighted sum of the lambdas at half its margin, at most
+    :data:`~drake_coop.iqc.kyp.ECONOMICAL_ROUNDS` grid rounds) instead of the largest-margin one. The
+    level is the same either way. Off by default: on the lumped loops of Table 2.4 rows 1 and 4 it
+    cost a quarter of the row (row 1 37.0 -> 27.2 s without it, row 4 121 -> 92 s), most of its
+    witnesses did not verify within their rounds (4 and 7 of 7), and the robust loop did no better
+    with it (gamma_rob 0.11533 / 0.20402 with, 0.11505 / 0.20396 without): the next synthesis step
+    needs a large norm-bound weight (:func:`synthesis_multipliers`), which the economical witness
+    lowers."""
     system, performance = analysed_system(system, performance)
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
@@ -197,7 +208,7 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     with threadpool_limits(limits=1, user_api="blas"):  # small matrices (:func:`~drake_coop.iqc.kyp.kyp_margin`)
         out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
                                   expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
-    if kyp and math.isfinite(margins.get(out.upper, math.nan)):
+    if economical and kyp and math.isfinite(margins.get(out.upper, math.nan)):
         # the witness handed on: the economical multipliers at the level found (its margin is known)
         _, w = kyp_scaled_margin(system, uncertainty, performance, out.upper, options=options, unit_rows=unit_rows,
                                  stats=stats, history=history, grid=grid, economize=margins[out.upper], hint=hint,
