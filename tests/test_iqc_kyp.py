@@ -191,36 +191,44 @@ def test_grid_problem_is_the_grid_sdp_on_those_frequencies(t_fixed):
     assert np.allclose(np.asarray(res.values["lambda"]).ravel(), lam, rtol=1e-4, atol=1e-5 * scale)
 
 
-def test_economical_witness_is_optional_has_few_rounds_and_the_level_is_unchanged(monkeypatch):
-    """A KYP search hands on its largest-margin witness; with ``economical=True`` the economical one
-    gets ECONOMICAL_ROUNDS grid rounds at most. The level and its certificate are the search's either way."""
+def test_economical_witness_by_size_has_few_rounds_and_the_level_is_unchanged(monkeypatch):
+    """A KYP search hands on the economical witness (ECONOMICAL_ROUNDS grid rounds at most) on extended
+    systems of up to ECONOMICAL_MAX_STATES states, and its largest-margin witness above that or with
+    ``economical=False``. The level and its certificate are the search's either way."""
     import drake_coop.iqc.scaled as scaled
-    from drake_coop.iqc.kyp import ECONOMICAL_ROUNDS
+    from drake_coop.iqc.kyp import ECONOMICAL_MAX_STATES, ECONOMICAL_ROUNDS
 
     M, unc = plant(3), UNCERTAINTIES["slowly varying"]
     seen = []
     orig = scaled.kyp_margin
 
     def spy(ext, **kw):
-        seen.append(kw.get("max_rounds") if kw.get("economize") is not None else None)
+        seen.append((ext.n_states, kw.get("max_rounds") if kw.get("economize") is not None else None))
         return orig(ext, **kw)
 
     monkeypatch.setattr(scaled, "kyp_margin", spy)
-    res = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
-    assert seen and all(r is None for r in seen)  # no economical witness by default
-    assert res.certificate.verify() and res.certificate.gamma == res.gamma
 
     def search(**kw):
         seen.clear()
         out = scaled.scaled_margin_search(M, unc, ("w", "z"), lo=0.0, start=1.0, rel_tol=1e-4, kyp=True, **kw)
-        return out, [r for r in seen if r is not None]
+        assert out.witness[0].verify() and out.witness[0].gamma == out.upper
+        return out, [r for _, r in seen if r is not None]
 
-    eco, rounds = search(economical=True)
-    assert rounds == [ECONOMICAL_ROUNDS] and ECONOMICAL_ROUNDS < 12
-    assert eco.upper == res.gamma and eco.witness[0].verify() and eco.witness[0].gamma == eco.upper
+    res = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
+    n = seen[0][0]
+    assert n <= ECONOMICAL_MAX_STATES and [r for _, r in seen if r is not None] == [ECONOMICAL_ROUNDS]
+    assert res.certificate.verify() and res.certificate.gamma == res.gamma
+    for kw, rounds in (({}, [ECONOMICAL_ROUNDS]), ({"economical": False}, [])):
+        out, got = search(**kw)
+        assert got == rounds and out.upper == res.gamma
+    monkeypatch.setattr(scaled, "ECONOMICAL_MAX_STATES", n - 1)  # the system now counts as large
+    out, got = search()
+    assert got == [] and out.upper == res.gamma
+    out, got = search(economical=True)
+    assert got == [ECONOMICAL_ROUNDS] and ECONOMICAL_ROUNDS < 12 and out.upper == res.gamma
     monkeypatch.setattr(scaled, "ECONOMICAL_ROUNDS", 12)
-    full, rounds = search(economical=True)
-    assert rounds == [12] and full.upper == res.gamma
+    out, got = search(economical=True)
+    assert got == [12] and out.upper == res.gamma
 
 
 @pytest.mark.parametrize("defective", [False, True])

@@ -46,8 +46,8 @@ from drake_coop.iqc.certificate import RobustCertificate
 from drake_coop.iqc.core import LAMBDA_MIN, ExtendedSystem
 from drake_coop.iqc.kyp_sdp import NORM_BOUND_CAP, FrequencyPieces, grid_sdp
 
-__all__ = ["kyp_margin", "frequency_grid", "KYP_ROUNDS", "ECONOMICAL_ROUNDS", "KYP_MARGIN", "LMI_FALLBACK_STATES",
-           "NORM_BOUND_CAP"]
+__all__ = ["kyp_margin", "frequency_grid", "KYP_ROUNDS", "ECONOMICAL_ROUNDS", "ECONOMICAL_MAX_STATES", "KYP_MARGIN",
+           "LMI_FALLBACK_STATES", "NORM_BOUND_CAP"]
 
 #: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
 KYP_ROUNDS = 12
@@ -56,6 +56,13 @@ KYP_ROUNDS = 12
 #: rows 1 and 4: every economical witness that verified did so within 3 rounds; one that did not ran all
 #: 12 (24 grid SDPs, 205 blocks of 24 x 24: a sixth of row 4's SDP time) and was dropped
 ECONOMICAL_ROUNDS = 4
+#: the economical witness is sought by default up to this many states of the extended system. On the
+#: per-agent loops of the distributed Table 2.4 (~30 states) it is cheap and the robust loops got K_rob
+#: up to 0.3 % lower with it (rows 4, 6, 8, 12); on the lumped loops (60-95 states) it cost a quarter
+#: of the row, few of its witnesses verified within their rounds (3 of 7 on row 1, none in their first
+#: round on rows 1 and 4), and the loops did no better with it (gamma_rob 0.11533 / 0.20402 with,
+#: 0.11505 / 0.20396 without)
+ECONOMICAL_MAX_STATES = 40
 #: the least grid margin taken for feasible (the margin is absolute: ``Phi + t I``, and the supply
 #: has -I on w at every level). Any t > 0 would do, as the certificate's eigenvalues decide every
 #: level; this only spares the Riccati step a margin of zero. The LMI searches need 1e-9 of their

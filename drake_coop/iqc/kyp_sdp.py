@@ -54,8 +54,8 @@ class FrequencyPieces:
         # long before the margins of ~1e-9 near the least level (Table 2.4 row 1's lumped loop: 0.1811
         # certified, against 0.1702 with t I). The margin t I rewards large norm-bound weights instead
         # (2.7e6 there, 57 in the LMI's solution). The economical witness of
-        # :func:`drake_coop.iqc.kyp.kyp_margin` was meant against that; a robust synthesis step does
-        # no worse with the large weights (``scaled_margin_search(economical=)``), so it is optional.
+        # :func:`drake_coop.iqc.kyp.kyp_margin` is meant against that; on large loops a robust
+        # synthesis step did no worse with the large weights (``ECONOMICAL_MAX_STATES``).
         self.W = np.zeros((n + m, n + m))
         self.W[n:, n:] = np.eye(m)
         self.weights = np.array([max(1e-12, float(np.abs(Mk).max())) for Mk in self.Mk])

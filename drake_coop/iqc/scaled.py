@@ -21,8 +21,8 @@ from threadpoolctl import threadpool_limits
 from drake_coop.errors import DimensionError, InfeasibleError
 from drake_coop.iqc.certificate import RobustCertificate
 from drake_coop.iqc.core import analysed_system, build_lmi, clip_lambdas, extended_system, level_scaled
-from drake_coop.iqc.kyp import (ECONOMICAL_ROUNDS, KYP_MARGIN, KYP_ROUNDS, LMI_FALLBACK_STATES, NORM_BOUND_CAP,
-                              kyp_margin)
+from drake_coop.iqc.kyp import (ECONOMICAL_MAX_STATES, ECONOMICAL_ROUNDS, KYP_MARGIN, KYP_ROUNDS, LMI_FALLBACK_STATES,
+                              NORM_BOUND_CAP, kyp_margin)
 from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
 
@@ -173,7 +173,7 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
                          margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
                          rel_tol: float = 1e-4,
                          gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False,
-                         economical: bool = False):
+                         economical: bool | None = None):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
     ``kyp`` over :func:`kyp_scaled_margin`, the same LMI solved in the
@@ -181,13 +181,10 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
 
     ``economical`` (``kyp`` only): the witness handed on is then, where it verifies, the economical
     one at the level found (the least weighted sum of the lambdas at half its margin, at most
-    :data:`~drake_coop.iqc.kyp.ECONOMICAL_ROUNDS` grid rounds) instead of the largest-margin one. The
-    level is the same either way. Off by default: on the lumped loops of Table 2.4 rows 1 and 4 it
-    cost a quarter of the row (row 1 37.0 -> 27.2 s without it, row 4 121 -> 92 s), most of its
-    witnesses did not verify within their rounds (4 and 7 of 7), and the robust loop did no better
-    with it (gamma_rob 0.11533 / 0.20402 with, 0.11505 / 0.20396 without): the next synthesis step
-    needs a large norm-bound weight (:func:`synthesis_multipliers`), which the economical witness
-    lowers."""
+    :data:`~drake_coop.iqc.kyp.ECONOMICAL_ROUNDS` grid rounds) instead of the largest-margin one; the
+    level is the same either way. None: up to :data:`~drake_coop.iqc.kyp.ECONOMICAL_MAX_STATES` states
+    of the extended system (above, on Table 2.4's lumped loops, it cost a quarter of the row and the
+    robust loops did no better with it: row 1 37.0 -> 27.2 s without it, row 4 121 -> 92 s)."""
     system, performance = analysed_system(system, performance)
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
@@ -208,6 +205,8 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     with threadpool_limits(limits=1, user_api="blas"):  # small matrices (:func:`~drake_coop.iqc.kyp.kyp_margin`)
         out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
                                   expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    if economical is None:
+        economical = out.witness[2].n_states <= ECONOMICAL_MAX_STATES if kyp else False
     if economical and kyp and math.isfinite(margins.get(out.upper, math.nan)):
         # the witness handed on: the economical multipliers at the level found (its margin is known)
         _, w = kyp_scaled_margin(system, uncertainty, performance, out.upper, options=options, unit_rows=unit_rows,
