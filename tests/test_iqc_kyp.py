@@ -10,7 +10,7 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import ConstantDelay, NormBound, Sector, SlowlyVarying, Uncertainty, robust_performance
 from drake_coop.iqc.core import extended_system, level_scaled, lmi_matrix
-from drake_coop.iqc.kyp import _crossings, _largest, frequency_grid, kyp_margin
+from drake_coop.iqc.kyp import _crossings, _largest, _newton_step, _riccati_residual, frequency_grid, kyp_margin
 from drake_coop.iqc.kyp_sdp import FrequencyPieces
 from drake_coop.iqc.scaled import kyp_scaled_margin, scaled_margin
 from drake_coop.linear import StateSpace, hinf_norm
@@ -288,3 +288,25 @@ def test_repeated_subset_sdp_is_not_solved_again(monkeypatch):
     full = robust_performance(M, unc, ("w", "z"), scaled=True, rel_tol=1e-4, search="kyp")
     assert full.gamma == kept.gamma and np.array_equal(full.certificate.lambdas, kept.certificate.lambdas)
     assert kept.certificate.verify() and n_kept > 3
+
+
+def test_newton_step_on_the_storage_riccati_equation():
+    """One Newton step from a perturbed Riccati solution shrinks its residual quadratically, keeps X
+    symmetric and the gain stabilizing; from the solution itself it changes nothing beyond rounding."""
+    import scipy.linalg as sla
+
+    rng = np.random.default_rng(3)
+    n, m = 12, 3
+    A = rng.standard_normal((n, n)) - 5.0 * np.eye(n)
+    B, S = rng.standard_normal((n, m)), 0.1 * rng.standard_normal((n, m))
+    Q, R = -np.eye(n), -np.eye(m)          # the storage equations' signs: M(lambda) + margins <= 0
+    X = sla.solve_continuous_are(A, B, Q, R, s=S)
+    E = rng.standard_normal((n, n))
+    Xp = X + 1e-4 * np.abs(X).max() * (E + E.T)
+    r0 = np.abs(_riccati_residual(A, B, Q, S, R, Xp)[0]).max()
+    Xn = _newton_step(A, B, Q, S, R, Xp)
+    res, K = _riccati_residual(A, B, Q, S, R, Xn)
+    assert np.abs(res).max() < 1e-3 * r0 and np.array_equal(Xn, Xn.T)   # quadratic: ~0.2 r0^2 here
+    assert np.abs(Xn - X).max() < 1e-6 * np.abs(X).max() and np.all(np.linalg.eigvals(A - B @ K).real < 0)
+    again = _newton_step(A, B, Q, S, R, X)
+    assert np.abs(again - X).max() <= 1e-12 * np.abs(X).max()

@@ -136,18 +136,46 @@ def _storage(pieces: FrequencyPieces, lam, tau, gain: float):
     """Step 3: X of the Riccati equation of ``M(lambda) + diag(e1 I, e2 I)``, ``e2 = tau / 2`` and
     ``e1 = tau / (4 (1 + gain^2))`` (then ten times smaller), ``gain`` the largest
     ``|(jwI - A)^{-1} B|`` seen: the inequality, which holds with margin tau, keeps a margin, and
-    the LMI holds with margin min(e1, e2). Yielded for the certificate check."""
+    the LMI holds with margin min(e1, e2). Yielded for the certificate check, each after one Newton
+    step on its equation (:func:`_newton_step`)."""
     n, m = pieces.n, pieces.m
     ext = pieces.ext
     Q0, S, R0 = _popov_parts(pieces, lam)
     for e1 in (0.25 * tau / (1.0 + gain**2), 0.025 * tau / (1.0 + gain**2)):
+        Q, R = Q0 + e1 * np.eye(n), R0 + 0.5 * tau * np.eye(m)
         try:
-            X = sla.solve_continuous_are(ext.A, ext.B, Q0 + e1 * np.eye(n), R0 + 0.5 * tau * np.eye(m), s=S)
+            X = sla.solve_continuous_are(ext.A, ext.B, Q, R, s=S)
         except (np.linalg.LinAlgError, ValueError):
             continue
         X = 0.5 * (X + X.T)
         if np.all(np.isfinite(X)):
-            yield X
+            yield _newton_step(ext.A, ext.B, Q, S, R, X)
+
+
+def _riccati_residual(A, B, Q, S, R, X):
+    """``A'X + XA + Q - (XB + S) R^-1 (B'X + S')`` and the gain ``K = R^-1 (B'X + S')``."""
+    K = np.linalg.solve(R, B.T @ X + S.T)
+    return A.T @ X + X @ A + Q - (X @ B + S) @ K, K
+
+
+def _newton_step(A, B, Q, S, R, X):
+    """X after one Newton (Kleinman) step on its Riccati equation, ``(A - BK)' dX + dX (A - BK) =
+    -residual``, when that lowers the residual's largest entry; else X.
+
+    The margin the storage leaves in the LMI is e1, which on large loops is far below the Riccati
+    solver's residual (Table 2.4 row 1's lumped loops: e1 ~ 1e-9, residual 1e-8 .. 1e-6), so the
+    certificate failed at levels whose grid margin was positive and the search stepped on; one step
+    brings the residual to ~1e-10 there and the LMI's largest eigenvalue to about -e1."""
+    res, K = _riccati_residual(A, B, Q, S, R, X)
+    try:
+        dX = sla.solve_continuous_lyapunov((A - B @ K).T, -res)
+    except (np.linalg.LinAlgError, ValueError):
+        return X
+    Xn = X + 0.5 * (dX + dX.T)
+    if not np.all(np.isfinite(Xn)):
+        return X
+    new, _ = _riccati_residual(A, B, Q, S, R, Xn)
+    return Xn if np.abs(new).max() < np.abs(res).max() else X
 
 
 def _gain(pieces: FrequencyPieces, omegas) -> float:
