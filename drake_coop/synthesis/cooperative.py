@@ -131,10 +131,11 @@ def _team(agents, adjacency, uncertainty, groups):
     return agents, A, uncs, channel, groups, n_z
 
 
-def _warm_started(analysis):
+def _warm_started(analysis, first=None):
     """``analysis(plant, K, start)`` as ``(plant, K) -> (gamma, lambdas, results)`` that starts each
-    search at the previous call's (finite) level: K_nom's, then each robust iterate's."""
-    last = [None]
+    search at the previous call's (finite) level: K_nom's, then each robust iterate's; the first at
+    ``first``."""
+    last = [first]
 
     def ana(p, K):
         out = analysis(p, K, last[0])
@@ -178,7 +179,7 @@ def lumped_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Cooperat
     build = time.perf_counter() - tb
     t0 = time.perf_counter()
     ana = _warm_started(lambda p, K, start: analyze(p, K, unc, perf, u, y, options=options or FAST,
-                                                     rel_tol=loop.analysis_tol, start=start))
+                                                     rel_tol=loop.analysis_tol, start=start), first="nominal")
     kn = nominal_synthesis(plant, unc, u, y, backoff=loop.backoff, options=options, reduction=loop.synthesis_reduction)
     g_nom, lam_nom, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0

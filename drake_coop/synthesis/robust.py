@@ -42,6 +42,7 @@ from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
 from drake_coop.iqc.scaled import synthesis_multipliers
 from drake_coop.linear.lpv import GridLPV
+from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.interconnect import connect
 from drake_coop.linear.statespace import StateSpace, append
@@ -142,18 +143,33 @@ def _handoff(plant, controller, unc, performance, level, u, y, options):
             for H in _frozen_loops(plant, controller, u, y)]
 
 
+#: ``analyze(start="nominal")``: each search's first level as a multiple of its loop's nominal gain
+#: (w -> z, the uncertainty channel open), a lower bound of the scaled-set level (the uncertainty
+#: set holds Delta = 0); :func:`~drake_coop.synthesis.mixed.mixed_robust_performance` starts the same way
+NOMINAL_START = 1.25
+
+
 def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
-            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | None = None):
+            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | str | None = None):
     """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
     worst frozen point. ``start``: the first level probed (a guess such as the previous
-    iterate's gamma). Returns ``(gamma, lambdas, [RobustPerformance per point])``, each
+    iterate's gamma); ``"nominal"``: :data:`NOMINAL_START` times each frozen loop's nominal gain
+    (on Table 2.4 row 1's lumped K_nom loop 0.134 for a level of 0.1325, where the default 1.0 took
+    five probes to come down). Returns ``(gamma, lambdas, [RobustPerformance per point])``, each
     certificate for its frozen closed loop ``F_l(plant, controller)`` itself."""
     # balanced coordinates: clarabel then solves levels it failed on in raw coordinates (1.582
     # instead of 1.717, in 0.5 s, not 30 s); each certificate is mapped back to its frozen loop
     cls = _frozen_loops(plant, controller, u, y)
-    start = start if start is not None and math.isfinite(start) and start > 0 else None
-    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=start,
-                              balance=True) for H in cls]
+    if isinstance(start, str):
+        if start != "nominal":
+            raise DimensionError(f"analyze: start must be a level > 0, None or 'nominal', got {start!r}")
+        w_g, z_g = performance
+        starts = [NOMINAL_START * float(hinf_norm(H.subsystem(outputs=[z_g], inputs=[w_g]))) for H in cls]
+        starts = [g if math.isfinite(g) and g > 0 else None for g in starts]
+    else:
+        starts = [start if start is not None and math.isfinite(start) and start > 0 else None] * len(cls)
+    res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=s0,
+                              balance=True) for H, s0 in zip(cls, starts)]
     worst = max(res, key=lambda r: r.gamma)
     return worst.gamma, worst.lambdas, res
 
