@@ -6,7 +6,7 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import NormBound, Sector, Uncertainty, ZamesFalb
 from drake_coop.plants.f16_weights import f16_weighted_plant
-from drake_coop.synthesis.robust import (HANDOFF_MARGIN, analyze, nominal_synthesis, robust_synthesis,
+from drake_coop.synthesis.robust import (HANDOFF_MARGIN, NOMINAL_START, analyze, nominal_synthesis, robust_synthesis,
                                          scaled_plant)
 
 
@@ -152,3 +152,20 @@ def test_initial_weights_replace_steps_1_2(case):
     assert rob.history[0]["lambda_used"] == pytest.approx(list(lam.values()))
     with pytest.raises(DimensionError, match="initial lambdas"):
         robust_synthesis(G, unc, max_iter=1, initial=([1.0], 1.0))
+
+
+def test_analysis_from_the_nominal_start(case):
+    """``start="nominal"``: the search's first level is NOMINAL_START times the loop's nominal gain (w -> z,
+    a lower bound of the level), and it ends at the same least level as from the default start."""
+    from drake_coop.linear import hinf_norm
+    from drake_coop.synthesis.robust import _frozen_loops
+
+    G, unc, kn, g_nom, _ = case
+    g, _, res = analyze(G, kn.controller, unc, start="nominal")
+    H = _frozen_loops(G, kn.controller, "u", "y")[0]
+    nominal = float(hinf_norm(H.subsystem(outputs=["z"], inputs=["w"])))
+    assert res[0].history[0]["gamma"] == pytest.approx(NOMINAL_START * nominal, rel=1e-12)
+    assert nominal <= g and res[0].certificate.verify()
+    assert g == pytest.approx(g_nom, rel=2e-4)   # both within the search's rel_tol (1e-4) of the least level
+    with pytest.raises(DimensionError, match="start"):
+        analyze(G, kn.controller, unc, start="lowest")
