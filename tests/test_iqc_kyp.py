@@ -310,3 +310,44 @@ def test_newton_step_on_the_storage_riccati_equation():
     assert np.abs(Xn - X).max() < 1e-6 * np.abs(X).max() and np.all(np.linalg.eigvals(A - B @ K).real < 0)
     again = _newton_step(A, B, Q, S, R, X)
     assert np.abs(again - X).max() <= 1e-12 * np.abs(X).max()
+
+
+def test_search_carries_the_binding_frequencies_to_a_related_system(monkeypatch):
+    """``frequencies``: a search leaves the frequencies binding at its end in the dict; the next search (a
+    related system) starts its first grid with them, and ends at the cold search's level."""
+    import drake_coop.iqc.scaled as scaled
+    from drake_coop.errors import OptionError
+
+    M, unc = plant(3), UNCERTAINTIES["slowly varying"]
+    related = M.copy(A=1.02 * M.A)
+    calls = []
+    orig = scaled.kyp_margin
+
+    def spy(ext, **kw):
+        carried = kw["hint"].get("active")
+        out = orig(ext, **kw)
+        calls.append((kw.get("omegas") is None, None if carried is None else carried.copy(), kw["grid_out"][-1]))
+        return out
+
+    monkeypatch.setattr(scaled, "kyp_margin", spy)
+
+    def search(system, **kw):
+        calls.clear()
+        out = scaled.scaled_margin_search(system, unc, ("w", "z"), lo=0.0, start=1.0, rel_tol=1e-4, kyp=True, **kw)
+        assert out.witness[0].verify() and out.witness[0].gamma == out.upper
+        return out
+
+    carry = {}
+    search(M, frequencies=carry)
+    active = carry["active"]
+    assert active.size and np.all(np.isfinite(active)) and calls[0][1] is None   # nothing carried yet
+    cold = search(related)
+    warm = search(related, frequencies=carry)
+    first_is_cold, seen, grid = calls[0]
+    assert first_is_cold and np.array_equal(seen, active) and np.isin(active, grid).all()
+    assert warm.upper == pytest.approx(cold.upper, rel=2e-4)
+    assert np.isin(carry["active"], calls[-1][2]).all()   # replaced by the frequencies of this search's grid
+    with pytest.raises(DimensionError, match="frequencies"):
+        scaled.scaled_margin_search(M, unc, ("w", "z"), lo=0.0, start=1.0, kyp=True, frequencies=[1.0])
+    with pytest.raises(OptionError, match="frequencies"):
+        robust_performance(M, unc, ("w", "z"), scaled=True, search="kyp", frequencies=[1.0])

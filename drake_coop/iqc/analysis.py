@@ -118,7 +118,8 @@ def _check_settings(*, search, margin, backoff, rel_tol, gamma_max, start):
 def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
                        scaled: bool = False, options: SolveOptions | None = None, margin: float = 1e-7,
                        backoff: float = 1e-6, rel_tol: float = 1e-4, gamma_max: float = 1e6,
-                       search: str = "auto", start: float | None = None, balance: bool = False) -> RobustPerformance:
+                       search: str = "auto", start: float | None = None, balance: bool = False,
+                       frequencies: dict | None = None) -> RobustPerformance:
     """Certified robust performance gamma of F_u(system, Delta) from ``performance[0]`` to
     ``performance[1]``: with ``scaled=False`` an L2-gain bound over the stated uncertainty set,
     with ``scaled=True`` the level of (2.26) over the scaled set of (2.20), which is *not* a gain
@@ -150,6 +151,9 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
         :func:`~drake_coop.iqc.scaled.auto_search`.
     start : float, optional
         Scaled set: the first level probed (a good guess, e.g. the previous iterate's, saves SDPs).
+    frequencies : dict, optional
+        Scaled set, ``search="kyp"``: carried between analyses of related systems (a robust loop's
+        iterates): :func:`~drake_coop.iqc.scaled.scaled_margin_search`'s ``frequencies``.
     balance : bool
         Solve in balanced state coordinates (:func:`drake_coop.linear.balance_states`, an exact
         diagonal similarity of powers of two that conditions the LMI). The certificate is for
@@ -161,6 +165,9 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
     RobustPerformance
     """
     _check_settings(search=search, margin=margin, backoff=backoff, rel_tol=rel_tol, gamma_max=gamma_max, start=start)
+    if frequencies is not None and not isinstance(frequencies, dict):
+        raise OptionError(f"robust_performance: frequencies must be a dict (carried between analyses) or None, "
+                          f"got {type(frequencies).__name__}")
     if performance is None and not isinstance(system, StateSpace) and hasattr(system, "performance"):
         performance = tuple(system.performance)   # a CooperativeSystem's, kept through its edge channels
     system, uncertainty = with_edge_channels(system, uncertainty)  # uncertainty declared on the edges, if any
@@ -169,7 +176,7 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
         d = balance_states([(system.A, system.B, system.C)])
         res = robust_performance(balanced(system, d), uncertainty, performance, scaled=scaled, options=options,
                                  margin=margin, backoff=backoff, rel_tol=rel_tol, gamma_max=gamma_max,
-                                 search=search, start=start)
+                                 search=search, start=start, frequencies=frequencies)
         res.certificate = res.certificate.similar(np.diag(d))
         return res
     x_psd = storage_psd(system, uncertainty)
@@ -188,7 +195,7 @@ def robust_performance(system, uncertainty: Uncertainty, performance=None, *,
     elif search in ("margin", "kyp"):
         out = scaled_margin_search(system, uncertainty, performance, lo=0.0, start=start or 1.0, options=options,
                                    x_psd=x_psd, rel_tol=rel_tol, gamma_max=gamma_max, stats=stats, history=history,
-                                   kyp=search == "kyp")
+                                   kyp=search == "kyp", frequencies=frequencies)
     elif search == "bisection":
         def feasible(gamma):
             return scaled_feasible(system, uncertainty, performance, gamma, options=options, margin=margin,

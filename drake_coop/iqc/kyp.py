@@ -205,7 +205,8 @@ def kyp_margin(ext: ExtendedSystem, *, options=None, margin: float = KYP_MARGIN,
     ``objective="norm_bound"`` seeks the largest norm-bound weights there instead (see
     :func:`~drake_coop.iqc.kyp_sdp.grid_sdp`). ``max_rounds``: at most this many grid SDPs (the lambdas of the last are
     returned, X None if the rounds ran out). ``hint``: a dict a search passes to every level of
-    one system (the frequencies that bound the last grid SDP, where the next one starts).
+    one system (the frequencies that bound the last grid SDP, where the next one starts); without
+    ``omegas`` its frequencies also join the starting grid (carried from a related system).
 
     The analysis runs with one BLAS thread: its matrices are small (dozens to a few hundred rows),
     where a second thread only costs (on this machine's two shared cores: the eigenvalues of a
@@ -221,6 +222,9 @@ def _kyp_margin(ext, options, margin, omegas, stats, grid_out, economize, object
     pieces = FrequencyPieces(ext)
     lam_lo = np.array([LAMBDA_MIN if a.requires_positive else 0.0 for a in ext.atoms])
     grid = frequency_grid(ext.A) if omegas is None else np.unique(np.asarray(omegas, float))
+    if omegas is None and hint.get("active") is not None:  # frequencies carried from a related system
+        active = np.asarray(hint["active"], float)
+        grid = np.unique(np.concatenate([grid, active[np.isfinite(active) & (active >= 0)]]))
     dense = frequency_grid(ext.A, 40, dense=True)
     if economize is None:
         out = _kyp_rounds(pieces, grid, dense, lam_lo, options, margin, stats, rounds=max_rounds, hint=hint)

@@ -173,7 +173,7 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
                          margin: float = MARGIN_SEARCH_MARGIN, x_psd: bool = False, unit_rows: int = 0,
                          rel_tol: float = 1e-4,
                          gamma_max: float = 1e6, stats=None, history=None, kyp: bool = False,
-                         economical: bool | None = None):
+                         economical: bool | None = None, frequencies: dict | None = None):
     """The least certified scaled-set level by :func:`drake_coop.lmi.margin_level_search` over
     :func:`scaled_margin` (``BisectionResult``; witness ``(certificate, lambdas, ext)``); with
     ``kyp`` over :func:`kyp_scaled_margin`, the same LMI solved in the
@@ -184,13 +184,26 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     :data:`~drake_coop.iqc.kyp.ECONOMICAL_ROUNDS` grid rounds) instead of the largest-margin one; the
     level is the same either way. None: up to :data:`~drake_coop.iqc.kyp.ECONOMICAL_MAX_STATES` states
     of the extended system (above, on Table 2.4's lumped loops, it cost a quarter of the row and the
-    robust loops did no better with it: row 1 37.0 -> 27.2 s without it, row 4 121 -> 92 s)."""
+    robust loops did no better with it: row 1 37.0 -> 27.2 s without it, row 4 121 -> 92 s).
+
+    ``frequencies`` (``kyp`` only): a dict carried between searches of related systems, e.g. a robust
+    loop's iterates. Its ``"active"`` frequencies (those binding at the last search's final level) join
+    the first level's grid and active set, and are replaced by this search's at the end. The grid SDP
+    stays a relaxation on any grid, and every level is decided as before (dense grid, Hamiltonian,
+    certificate); only the rounds that rediscover the binding frequencies are saved (Table 2.4 row 4's
+    lumped loop: 109 -> 83 grid SDPs, the first probe of each robust iteration's search 3-7 SDPs)."""
     system, performance = analysed_system(system, performance)
     if kyp and x_psd:
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
+    if frequencies is not None and not isinstance(frequencies, dict):
+        raise DimensionError(f"scaled_margin_search: frequencies must be a dict or None, got {type(frequencies).__name__}")
     grid = []     # the KYP search's frequency grid, grown over the levels
     hint = {}     # the frequencies binding at the last level
+    carried = None if frequencies is None else frequencies.get("active")
+    if kyp and carried is not None:
+        carried = np.asarray(carried, float)
+        hint["active"] = carried[np.isfinite(carried)]   # w = inf is in every grid SDP
     margins = {}  # and the largest margin found at each level
 
     def probe(s):
@@ -205,6 +218,8 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
     with threadpool_limits(limits=1, user_api="blas"):  # small matrices (:func:`~drake_coop.iqc.kyp.kyp_margin`)
         out = margin_level_search(probe, lo, start, rel_tol=rel_tol,
                                   expand=max(1, int(math.log2(gamma_max / max(start, 1e-12))) + 1))
+    if kyp and frequencies is not None and hint.get("active") is not None:
+        frequencies["active"] = np.asarray(hint["active"], float).copy()
     if economical is None:
         economical = out.witness[2].n_states <= ECONOMICAL_MAX_STATES if kyp else False
     if economical and kyp and math.isfinite(margins.get(out.upper, math.nan)):

@@ -178,8 +178,10 @@ def lumped_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Cooperat
     plant = grid_plants(agents, lambda ag: g_hat(ag, A, channel, groups))
     build = time.perf_counter() - tb
     t0 = time.perf_counter()
+    freqs = []  # the KYP searches' binding frequencies, handed from each analysis to the next
     ana = _warm_started(lambda p, K, start: analyze(p, K, unc, perf, u, y, options=options or FAST,
-                                                     rel_tol=loop.analysis_tol, start=start), first="nominal")
+                                                     rel_tol=loop.analysis_tol, start=start, frequencies=freqs),
+                        first="nominal")
     kn = nominal_synthesis(plant, unc, u, y, backoff=loop.backoff, options=options, reduction=loop.synthesis_reduction)
     g_nom, lam_nom, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0

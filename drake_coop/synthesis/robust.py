@@ -150,13 +150,17 @@ NOMINAL_START = 1.25
 
 
 def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
-            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | str | None = None):
+            options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | str | None = None,
+            frequencies: list | None = None):
     """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
     worst frozen point. ``start``: the first level probed (a guess such as the previous
     iterate's gamma); ``"nominal"``: :data:`NOMINAL_START` times each frozen loop's nominal gain
     (on Table 2.4 row 1's lumped K_nom loop 0.134 for a level of 0.1325, where the default 1.0 took
-    five probes to come down). Returns ``(gamma, lambdas, [RobustPerformance per point])``, each
-    certificate for its frozen closed loop ``F_l(plant, controller)`` itself."""
+    five probes to come down). ``frequencies``: a list carried from one call to the next (a robust
+    loop's iterates), one dict per frozen loop, filled here
+    (:func:`~drake_coop.iqc.scaled.scaled_margin_search`). Returns ``(gamma, lambdas,
+    [RobustPerformance per point])``, each certificate for its frozen closed loop
+    ``F_l(plant, controller)`` itself."""
     # balanced coordinates: clarabel then solves levels it failed on in raw coordinates (1.582
     # instead of 1.717, in 0.5 s, not 30 s); each certificate is mapped back to its frozen loop
     cls = _frozen_loops(plant, controller, u, y)
@@ -168,8 +172,11 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
         starts = [g if math.isfinite(g) and g > 0 else None for g in starts]
     else:
         starts = [start if start is not None and math.isfinite(start) and start > 0 else None] * len(cls)
+    if frequencies is not None:
+        frequencies.extend({} for _ in range(len(cls) - len(frequencies)))
     res = [robust_performance(H, unc, performance, scaled=True, options=options, rel_tol=rel_tol, start=s0,
-                              balance=True) for H, s0 in zip(cls, starts)]
+                              balance=True, frequencies=None if frequencies is None else frequencies[k])
+           for k, (H, s0) in enumerate(zip(cls, starts))]
     worst = max(res, key=lambda r: r.gamma)
     return worst.gamma, worst.lambdas, res
 
