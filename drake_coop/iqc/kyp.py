@@ -52,9 +52,10 @@ __all__ = ["kyp_margin", "frequency_grid", "KYP_ROUNDS", "ECONOMICAL_ROUNDS", "E
 #: rounds of steps 1-2 before a level is given up (measured: 1-4 on the agents of Table 2.4)
 KYP_ROUNDS = 12
 #: rounds of the economical witness at a level already certified (the last step of a search with
-#: ``scaled_margin_search(economical=True)``; its largest-margin witness kept when this one does not verify). Measured on the lumped loops of Table 2.4
-#: rows 1 and 4: every economical witness that verified did so within 3 rounds; one that did not ran all
-#: 12 (24 grid SDPs, 205 blocks of 24 x 24: a sixth of row 4's SDP time) and was dropped
+#: ``scaled_margin_search(economical=True)``; its largest-margin witness kept when this one does not
+#: verify). Measured on the lumped loops of Table 2.4 rows 1 and 4: every economical witness that
+#: verified did so within 3 rounds; one that did not ran all 12 (24 grid SDPs, 205 blocks of 24 x 24:
+#: a sixth of row 4's SDP time) and was dropped
 ECONOMICAL_ROUNDS = 4
 #: the economical witness is sought by default up to this many states of the extended system. On the
 #: per-agent loops of the distributed Table 2.4 (~30 states) it is cheap and the robust loops got K_rob

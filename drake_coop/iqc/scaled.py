@@ -197,13 +197,12 @@ def scaled_margin_search(system, uncertainty, performance, *, lo: float, start: 
         raise DimensionError("scaled_margin_search: the KYP search gives storage of any sign; X >= 0 (hard IQCs "
                              "without a norm bound) needs the LMI")
     if frequencies is not None and not isinstance(frequencies, dict):
-        raise DimensionError(f"scaled_margin_search: frequencies must be a dict or None, got {type(frequencies).__name__}")
+        raise DimensionError(f"scaled_margin_search: frequencies must be a dict or None, got "
+                             f"{type(frequencies).__name__}")
     grid = []     # the KYP search's frequency grid, grown over the levels
     hint = {}     # the frequencies binding at the last level
-    carried = None if frequencies is None else frequencies.get("active")
-    if kyp and carried is not None:
-        carried = np.asarray(carried, float)
-        hint["active"] = carried[np.isfinite(carried)]   # w = inf is in every grid SDP
+    if kyp and frequencies is not None and frequencies.get("active") is not None:
+        hint["active"] = np.asarray(frequencies["active"], float)   # the first level's grid takes them too
     margins = {}  # and the largest margin found at each level
 
     def probe(s):
