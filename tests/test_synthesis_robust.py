@@ -6,7 +6,8 @@ import pytest
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import NormBound, Sector, Uncertainty, ZamesFalb
 from drake_coop.plants.f16_weights import f16_weighted_plant
-from drake_coop.synthesis.robust import (HANDOFF_MARGIN, NOMINAL_START, analyze, nominal_synthesis, robust_synthesis,
+from drake_coop.iqc.scaled import NOMINAL_START
+from drake_coop.synthesis.robust import (HANDOFF_MARGIN, analyze, nominal_synthesis, robust_synthesis,
                                          scaled_plant)
 
 

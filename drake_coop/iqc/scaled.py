@@ -27,7 +27,7 @@ from drake_coop.linear.balance import balance_states, balanced
 from drake_coop.lmi import SolveStatus, margin_level_search, secant_level_search
 
 __all__ = ["scaled_feasible", "scaled_margin", "kyp_scaled_margin", "scaled_margin_search", "scaled_probe",
-           "scaled_level_search", "auto_search", "synthesis_multipliers", "SECANT_MAX_STATES",
+           "scaled_level_search", "auto_search", "synthesis_multipliers", "SECANT_MAX_STATES", "NOMINAL_START",
            "MARGIN_SEARCH_MARGIN"]
 
 
@@ -39,6 +39,12 @@ __all__ = ["scaled_feasible", "scaled_margin", "kyp_scaled_margin", "scaled_marg
 #: negative (-1.2e-4 at level 0.46) where a feasibility LMI found a point with max eig -6.8e-5, and
 #: the search ended at 0.588 / 0.532 against bisection's 0.216 / 0.227 (K_nom / K_rob).
 SECANT_MAX_STATES = 40
+
+#: the first level of a scaled-set search without a guess, as a multiple of the loop's nominal gain
+#: (w -> z, the uncertainty channel open): a lower bound of the level, since the uncertainty set holds
+#: Delta = 0 (:func:`drake_coop.synthesis.robust.analyze` with ``start="nominal"``, and
+#: :func:`drake_coop.synthesis.mixed.mixed_robust_performance`)
+NOMINAL_START = 1.25
 
 
 def auto_search(n_states: int, x_psd: bool = False) -> str:

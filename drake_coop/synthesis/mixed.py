@@ -19,8 +19,8 @@ import numpy as np
 from drake_coop.errors import DimensionError, DrakeCoopError, InfeasibleError, OptionError
 from drake_coop.iqc.analysis import RobustPerformance
 from drake_coop.iqc.core import extended_system, named_lambdas, storage_psd
-from drake_coop.iqc.scaled import (MARGIN_SEARCH_MARGIN, auto_search, scaled_feasible, scaled_level_search,
-                                   scaled_margin_search)
+from drake_coop.iqc.scaled import (MARGIN_SEARCH_MARGIN, NOMINAL_START, auto_search, scaled_feasible,
+                                   scaled_level_search, scaled_margin_search)
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
 from drake_coop.lmi import SolveOptions, bisect
@@ -94,7 +94,8 @@ def mixed_robust_performance(H: StateSpace, unc, *, options: SolveOptions | None
                                                               D=H.D[np.ix_(iq[:nq - unit_rows], ip)],
                                                               outputs={Q_GROUP: nq - unit_rows})
     lo = 0.999 * float(hinf_norm(perf))
-    first = max(1.25 * lo, 1e-6) if start is None or not (math.isfinite(start) and start > lo) else float(start)
+    guess = start is not None and math.isfinite(start) and start > lo
+    first = float(start) if guess else max(NOMINAL_START * lo, 1e-6)
     try:
         if search == "secant":
             out = scaled_level_search(H, unc, (P_GROUP, Q_GROUP), lo=lo, start=first, options=options, margin=1e-7,

@@ -40,7 +40,7 @@ import numpy as np
 
 from drake_coop.errors import DimensionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
-from drake_coop.iqc.scaled import synthesis_multipliers
+from drake_coop.iqc.scaled import NOMINAL_START, synthesis_multipliers
 from drake_coop.linear.lpv import GridLPV
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.reduction import balanced_truncation
@@ -143,18 +143,12 @@ def _handoff(plant, controller, unc, performance, level, u, y, options):
             for H in _frozen_loops(plant, controller, u, y)]
 
 
-#: ``analyze(start="nominal")``: each search's first level as a multiple of its loop's nominal gain
-#: (w -> z, the uncertainty channel open), a lower bound of the scaled-set level (the uncertainty
-#: set holds Delta = 0); :func:`~drake_coop.synthesis.mixed.mixed_robust_performance` starts the same way
-NOMINAL_START = 1.25
-
-
 def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", y="y",
             options: SolveOptions | None = None, rel_tol: float = 1e-4, start: float | str | None = None,
             frequencies: list | None = None):
     """Certified robust gamma (scaled set, (2.26)) of ``F_l(plant, controller)``; for a GridLPV the
     worst frozen point. ``start``: the first level probed (a guess such as the previous
-    iterate's gamma); ``"nominal"``: :data:`NOMINAL_START` times each frozen loop's nominal gain
+    iterate's gamma); ``"nominal"``: :data:`~drake_coop.iqc.scaled.NOMINAL_START` times each frozen loop's nominal gain
     (on Table 2.4 row 1's lumped K_nom loop 0.134 for a level of 0.1325, where the default 1.0 took
     five probes to come down). ``frequencies``: a list carried from one call to the next (a robust
     loop's iterates), one dict per frozen loop, filled here
