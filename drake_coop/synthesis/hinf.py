@@ -86,12 +86,18 @@ class HinfSynthesis:
                 "refreshed": self.refreshed, **self.timing}
 
 
-#: ``method="auto"`` takes the Riccati path from this many plant states: below it the SDPs are
+#: ``method="auto"`` takes the Riccati path from this many plant states. Below it the SDPs are
 #: cheap and their bounded, best-coupled (R, S) gave the more robust controllers (F-16 single
-#: agent at Mach 0.6, robust loop: IQC level 1.59 by the LMIs in 1.2 s, 2.10 by the Riccati path);
-#: above it the step-1 SDP costs 30-60 s and the Riccati K_nom was the better one (lumped G-hat of
-#: Table 2.4 row 1: IQC level 0.207 against 0.214, synthesis 1.8 s against 5.6 s)
-RICCATI_MIN_STATES = 24
+#: agent at Mach 0.6, 6-7 states, robust loop: IQC level 1.59 by the LMIs in 1.2 s, 2.10 by the
+#: Riccati path). From 24 states the step-1 SDP costs 30-60 s and the Riccati K_nom was the better
+#: one (lumped G-hat of Table 2.4 row 1: IQC level 0.207 against 0.214, synthesis 1.8 s against
+#: 5.6 s). In between, the per-agent plants G-bar^i of the distributed Table 2.4 (13-15 states after
+#: truncation, 22 agent problems): every row's gamma_rob within -0.19 .. +0.10 % and gamma_nom
+#: within -0.42 .. +0.94 % of the LMI path's, every certificate verified, the agents' syntheses
+#: 117 -> 31 s (the elimination and reconstruction SDPs of 183-273 variables were ~2/3 of an agent);
+#: only N = 50's gamma_nom, which moves with any rounding-level change, went 32.3 (no common level
+#: certified) -> 38.5 (certified)
+RICCATI_MIN_STATES = 10
 #: the Riccati path's strictness ``eps`` (:mod:`.riccati`), tried in turn until a controller is
 #: certified: in near-singular problems the storages are small where control and estimation are
 #: cheap, and a small eps leaves X_cl too ill-conditioned to certify
