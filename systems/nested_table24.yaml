@@ -8,6 +8,7 @@ single_multipliers: [norm_bound, sector, zames_falb]   # Table 2.3, single agent
 inner: K_rob                   # single-agent controller inside each agent (Fig. 2.6)
 inner_start: nominal           # its loop starts from K_nom ("table": lambda = (1, 0, 0)); as in nested single
 lumped_handoff: null           # lumped step 9: the analysis' multipliers (a margin such as 0.02: the handoff of nested single)
+hinf_method: auto              # the cooperative loops' H-inf syntheses: Riccati equations from 10 plant states, SDPs below (lmi / riccati: always one)
 edge_weight: 0.25              # a_ij on every edge; the leader gets 1 - row sum
 max_delay: 1.0                 # delay IQC for theta in [0, 1] s (2.4); simulated delays (2.56)
 topology_variation: 0.1        # relative slowly varying edge-weight perturbation

@@ -313,3 +313,49 @@ def test_inner_start_and_lumped_handoff_are_checked():
             scenario_from_dict({"study": "nested-table24", **bad})
     with pytest.raises(DimensionError, match="handoff"):
         co.CooperativeLoop(handoff=0.0)
+
+
+def test_loop_hinf_method_reaches_every_synthesis(path2, monkeypatch):
+    """``CooperativeLoop.hinf_method`` is the method of every H-inf synthesis of the per-agent loops (K_nom and
+    the robust loop's), and an unknown one is an OptionError naming the loop or the scenario key."""
+    from drake_coop.errors import ScenarioError
+    from drake_coop.studies.registry import scenario_from_dict
+    from drake_coop.synthesis import robust as rb
+
+    real, used = rb.hinf_synthesis, []
+
+    def spy(*args, **kwargs):
+        out = real(*args, **kwargs)
+        used.append((kwargs.get("method"), out.timing["method"]))
+        return out
+
+    monkeypatch.setattr(rb, "hinf_synthesis", spy)
+    A, agents = path2
+    loop = co.CooperativeLoop(max_iter=1, patience=1, analysis_tol=2e-3)
+    for method in ("riccati", "lmi"):
+        used.clear()
+        res = co.distributed_synthesis(agents, A, UNC,
+                                       loop=co.CooperativeLoop(**{**loop.__dict__, "hinf_method": method}))
+        assert len(used) >= 2 * len(agents) and set(used) == {(method, method)}
+        assert all(math.isfinite(a.gamma_nom) and math.isfinite(a.gamma_rob) for a in res.agents)
+    with pytest.raises(OptionError, match="CooperativeLoop"):
+        co.CooperativeLoop(hinf_method="dgkf")
+    assert scenario_from_dict({"study": "nested-table24"}).hinf_method == "auto"
+    with pytest.raises(ScenarioError, match="hinf_method"):
+        scenario_from_dict({"study": "nested-table24", "hinf_method": "dgkf"})
+
+
+def test_riccati_method_is_refused_for_grid_lpv_plants(path2):
+    """A grid LPV plant is synthesized by the LMIs of lpv_synthesis: asking for the Riccati path is an
+    OptionError before any SDP, not a silent LMI synthesis."""
+    from drake_coop.linear.lpv import GridLPV, Parameter
+    from drake_coop.synthesis.coop_plants import spatial_plant
+    from drake_coop.synthesis.robust import nominal_synthesis
+
+    _, agents = path2
+    G = spatial_plant(agents[1], 0.5, (UNC.d_group, UNC.v_group))
+    grid = GridLPV([Parameter("M", (0.5, 0.7), 0.0)], {(0.5,): G, (0.7,): G})
+    with pytest.raises(OptionError, match="grid LPV"):
+        nominal_synthesis(grid, UNC, hinf_method="riccati")
+    with pytest.raises(OptionError, match="H-inf method"):
+        nominal_synthesis(G, UNC, hinf_method="dgkf")

@@ -57,6 +57,7 @@ from drake_coop.synthesis.coop_plants import (P_GROUP, Q_GROUP, CooperativeGroup
                                               content_key, filter_states, frozen_points, g_hat, grid_plants, lumped_uncertainty, on_grid,
                                               per_agent_uncertainty, spatial_plant)
 from drake_coop.synthesis.coop_results import AgentSynthesis, DistributedSynthesis, LumpedSynthesis, SynthesisTiming
+from drake_coop.synthesis.hinf import check_hinf_method
 from drake_coop.synthesis.mixed import FAST, mixed_analysis
 from drake_coop.synthesis.robust import analyze, best_of, nominal_synthesis, robust_synthesis
 
@@ -86,6 +87,13 @@ class CooperativeLoop:
         largest one runs to its cap (1e6) and costs KYP rounds (Table 2.4 row 1 lumped: 0.1277 /
         0.1131 in 58 s without, 0.1277 / 0.1148 in 834 s with 0.02, one handoff 765 s). The
         distributed loop always keeps its mixed-level analysis' own multipliers.
+    hinf_method : {"auto", "lmi", "riccati"}
+        How every H-inf synthesis of the loops finds gamma_opt and (R, S) (``method`` of
+        :func:`~drake_coop.synthesis.hinf.hinf_synthesis`): "auto" by two Riccati equations from
+        :data:`~drake_coop.synthesis.hinf.RICCATI_MIN_STATES` plant states where the plant is regular
+        (the per-agent plants of Table 2.4, 13-15 states: the LMI path's levels, a quarter of its
+        time), by the elimination SDPs below; "lmi" always by the SDPs; "riccati" always by the
+        Riccati equations (a plant without full-rank D12 / D21 is then an error).
     """
 
     max_iter: int = 6
@@ -95,8 +103,10 @@ class CooperativeLoop:
     analysis_tol: float = 1e-3
     synthesis_reduction: float | None = 1e-7
     handoff: float | None = None
+    hinf_method: str = "auto"
 
     def __post_init__(self):
+        check_hinf_method(self.hinf_method, "CooperativeLoop")
         if self.handoff is not None and not (0 < self.handoff < 1):
             raise DimensionError(f"CooperativeLoop: handoff must be None or in (0, 1), got {self.handoff}")
         if self.synthesis_reduction is not None and not (0 <= self.synthesis_reduction < 1):
@@ -182,13 +192,14 @@ def lumped_synthesis(agents, adjacency=None, uncertainty=None, *, loop: Cooperat
     ana = _warm_started(lambda p, K, start: analyze(p, K, unc, perf, u, y, options=options or FAST,
                                                      rel_tol=loop.analysis_tol, start=start, frequencies=freqs),
                         first="nominal")
-    kn = nominal_synthesis(plant, unc, u, y, backoff=loop.backoff, options=options, reduction=loop.synthesis_reduction)
+    kn = nominal_synthesis(plant, unc, u, y, backoff=loop.backoff, options=options, reduction=loop.synthesis_reduction,
+                           hinf_method=loop.hinf_method)
     g_nom, lam_nom, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0
     rob = robust_synthesis(plant, unc, perf, u, y, max_iter=loop.max_iter, rel_tol=loop.rel_tol,
                            backoff=loop.backoff, options=options, analysis_tol=loop.analysis_tol,
                            patience=loop.patience, progress=progress, analysis=ana,
-                           reduction=loop.synthesis_reduction, handoff=loop.handoff)
+                           reduction=loop.synthesis_reduction, handoff=loop.handoff, hinf_method=loop.hinf_method)
     ref = frozen_points(plant)[0]
     best = best_of(rob, g_nom, kn.controller)
     timing = SynthesisTiming(build_s=build, nominal_s=t_nom, robust_s=rob.time_s, total_s=build + t_nom + rob.time_s,
@@ -219,14 +230,15 @@ def _agent_job(job: _AgentJob) -> AgentSynthesis:
     ana = _warm_started(lambda p, K, start: mixed_analysis(p, K, unc, job.options, loop.analysis_tol, start=start,
                                                             unit_rows=job.n_spatial, control=job.control))
     kn = nominal_synthesis(plant, unc, u=u, y=y, backoff=loop.backoff, options=job.options,
-                           reduction=loop.synthesis_reduction)
+                           reduction=loop.synthesis_reduction, hinf_method=loop.hinf_method)
     g_nom, _, res_nom = ana(plant, kn.controller)
     t_nom = time.perf_counter() - t0
     rob = robust_synthesis(plant, unc, (P_GROUP, Q_GROUP), u, y, max_iter=loop.max_iter, rel_tol=loop.rel_tol,
                            backoff=loop.backoff, options=job.options, analysis_tol=loop.analysis_tol,
                            patience=loop.patience, analysis=ana,
                            plant_at=functools.partial(at_level, n_spatial=job.n_spatial),
-                           reduction=loop.synthesis_reduction, handoff=None)  # the mixed-level LMI is not analyze's
+                           reduction=loop.synthesis_reduction, handoff=None,  # the mixed-level LMI is not analyze's
+                           hinf_method=loop.hinf_method)
     best = best_of(rob, g_nom, kn.controller)
     wall = time.perf_counter() - t0
     timing = SynthesisTiming(nominal_s=t_nom, robust_s=rob.time_s, wall_s=wall, total_s=wall,

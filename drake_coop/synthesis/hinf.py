@@ -56,8 +56,9 @@ from drake_coop.synthesis.reconstruct import certify_closed_loop, controller_exp
 from drake_coop.synthesis.riccati import (contragredient, diagonal_storage, is_regular, plant_sides, riccati_level,
                                           riccati_pt)
 
-__all__ = ["hinf_synthesis", "HinfSynthesis", "PlantParts", "plant_parts", "add_elimination_lmis",
-           "closed_loop_lyapunov", "controller_from_lyapunov", "certify_closed_loop", "restore_d22"]
+__all__ = ["hinf_synthesis", "HinfSynthesis", "HINF_METHODS", "check_hinf_method",
+           "PlantParts", "plant_parts", "add_elimination_lmis", "closed_loop_lyapunov", "controller_from_lyapunov",
+           "certify_closed_loop", "restore_d22"]
 
 
 @dataclass
@@ -110,6 +111,16 @@ XCL_RCOND = 1e-6
 #: 1e-6 and certified 0.905, where the LMI path certifies 0.0974)
 LEVEL_JUMP = 1.5
 
+
+#: the ``method`` values of :func:`hinf_synthesis`
+HINF_METHODS = ("auto", "lmi", "riccati")
+
+
+def check_hinf_method(method, who: str) -> str:
+    """``method`` if it is one of :data:`HINF_METHODS`; otherwise an OptionError naming ``who``."""
+    if not isinstance(method, str) or method not in HINF_METHODS:
+        raise OptionError(f"{who}: the H-inf method must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    return method
 
 
 def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, options: SolveOptions | None = None,
@@ -165,8 +176,7 @@ def hinf_synthesis(G: StateSpace, u="u", y="y", *, backoff: float = 1e-2, option
     """
     if backoff < 0 or not math.isfinite(backoff):
         raise DimensionError(f"hinf_synthesis: backoff must be a finite number >= 0, got {backoff}")
-    if method not in ("auto", "lmi", "riccati"):
-        raise OptionError(f"hinf_synthesis: method must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    check_hinf_method(method, "hinf_synthesis")
     t0 = time.perf_counter()
     p0 = plant_parts(G, u, y)
     d = balance_states([(G.A, G.B, G.C)]) if balance and G.n_states else np.ones(G.n_states)

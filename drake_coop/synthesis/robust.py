@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.iqc import Uncertainty, combined_factorization, j_spectral_factor, psi_plus, robust_performance
 from drake_coop.iqc.scaled import NOMINAL_START, synthesis_multipliers
 from drake_coop.linear.lpv import GridLPV
@@ -47,7 +47,7 @@ from drake_coop.linear.reduction import balanced_truncation
 from drake_coop.linear.interconnect import connect
 from drake_coop.linear.statespace import StateSpace, append
 from drake_coop.lmi import SolveOptions
-from drake_coop.synthesis.hinf import hinf_synthesis
+from drake_coop.synthesis.hinf import check_hinf_method, hinf_synthesis
 from drake_coop.synthesis.lpv import lpv_synthesis
 
 __all__ = ["robust_synthesis", "RobustSynthesis", "scaled_plant", "nominal_synthesis", "analyze", "best_of",
@@ -107,7 +107,7 @@ def _map(plant, f, indexed: bool = False):
     return g(plant, 0)
 
 
-def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=None, guess=None):
+def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=None, guess=None, method="auto"):
     """H-inf (LTI) or grid LPV synthesis. ``reduction``: a stable LTI plant is first truncated to
     its balanced states with Hankel singular values above ``reduction`` times the largest
     (:func:`~drake_coop.linear.reduction.balanced_truncation`) and the controller synthesized on
@@ -115,17 +115,25 @@ def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=Non
     and the error bound). Callers analyse the controller on the full plant. ``storage``: the
     ``(basis, rates)`` of :func:`lpv_synthesis` for a GridLPV plant (None: constant storage).
     ``guess``: the level expected (the loop's scale: the last controller nearly attains it on the
-    scaled plant), the ``level_guess`` of :func:`hinf_synthesis`."""
+    scaled plant), the ``level_guess`` of :func:`hinf_synthesis`. ``method``: ``hinf_synthesis``'s
+    (``"auto"``, ``"lmi"``, ``"riccati"``); a GridLPV plant is always synthesized by the LMIs of
+    :func:`lpv_synthesis`, so it takes ``"auto"`` or ``"lmi"`` only."""
+    check_hinf_method(method, "robust synthesis")
     if isinstance(plant, GridLPV):
+        if method == "riccati":
+            raise OptionError("robust synthesis: hinf_method='riccati' is for LTI plants; a grid LPV plant is "
+                              "synthesized by the LMIs of lpv_synthesis (use 'auto' or 'lmi')")
         basis, rates = storage if storage is not None else (None, None)
         return lpv_synthesis(plant, u, y, backoff=backoff, options=options, name=name, basis=basis, rates=rates)
     if reduction and plant.is_stable():
         model, bound = balanced_truncation(plant, reduction)
-        syn = hinf_synthesis(model, u, y, backoff=backoff, options=options, name=name, level_guess=guess)
+        syn = hinf_synthesis(model, u, y, backoff=backoff, options=options, name=name, level_guess=guess,
+                             method=method)
         syn.timing.update({"model_states": model.n_states, "plant_states": plant.n_states,
                            "truncation_bound": bound})
         return syn
-    return hinf_synthesis(plant, u, y, backoff=backoff, options=options, name=name, level_guess=guess)
+    return hinf_synthesis(plant, u, y, backoff=backoff, options=options, name=name, level_guess=guess,
+                          method=method)
 
 
 def _frozen_loops(plant, controller, u="u", y="y"):
@@ -177,15 +185,16 @@ def analyze(plant, controller, unc: Uncertainty, performance=("w", "z"), u="u", 
 
 def nominal_synthesis(plant, unc: Uncertainty, u="u", y="y", *, backoff: float = 1e-2,
                       options: SolveOptions | None = None, name: str = "K_nom", reduction: float | None = None,
-                      storage=None):
+                      storage=None, hinf_method: str = "auto"):
     """K_nom: H-inf synthesis on the performance channel alone (the uncertainty channel removed).
     ``reduction``: synthesis on a balanced truncation (:func:`_synthesize`); the returned gamma is
-    then the truncated model's. ``storage``: ``(basis, rates)`` of a GridLPV synthesis."""
+    then the truncated model's. ``storage``: ``(basis, rates)`` of a GridLPV synthesis.
+    ``hinf_method``: the ``method`` of :func:`~drake_coop.synthesis.hinf.hinf_synthesis`."""
     def nominal(G):
         return G.subsystem(outputs=[g for g in G.outputs if g != unc.v_group],
                            inputs=[g for g in G.inputs if g != unc.d_group])
 
-    return _synthesize(_map(plant, nominal), u, y, backoff, options, name, reduction, storage)
+    return _synthesize(_map(plant, nominal), u, y, backoff, options, name, reduction, storage, method=hinf_method)
 
 
 @dataclass
@@ -211,7 +220,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
                      analysis_tol: float = 1e-4, patience: int = 2, name: str = "K_rob",
                      progress=None, analysis=None, plant_at=None,
                      reduction: float | None = None, initial=None,
-                     handoff: float | None = HANDOFF_MARGIN, start=None, storage=None) -> RobustSynthesis:
+                     handoff: float | None = HANDOFF_MARGIN, start=None, storage=None,
+                     hinf_method: str = "auto") -> RobustSynthesis:
     """The robust synthesis loop of Table 2.1, steps 1-9 (module docstring).
 
     Parameters
@@ -245,6 +255,9 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
         synthesis factorizes the handoff multipliers of its closed loops (needs ``handoff``).
     storage : (basis, rates), optional
         A GridLPV plant's storage in step 7 (:func:`lpv_synthesis`); None: constant.
+    hinf_method : {"auto", "lmi", "riccati"}
+        Step 7's ``method`` of :func:`~drake_coop.synthesis.hinf.hinf_synthesis` for LTI plants
+        ("auto": the Riccati path from :data:`~drake_coop.synthesis.hinf.RICCATI_MIN_STATES` states).
     handoff : float or None
         Step 9 hands the next synthesis, at every frozen point, the multipliers of largest
         norm-bound weight at the level ``(1 + handoff) gamma_k``
@@ -300,7 +313,8 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
                                 lam_pts[k], gamma_scale)
 
         scl = _map(plant, _scl, indexed=True)
-        syn = _synthesize(scl, u, y, backoff, options, name, reduction, storage, guess=gamma_scale)
+        syn = _synthesize(scl, u, y, backoff, options, name, reduction, storage, guess=gamma_scale,
+                          method=hinf_method)
         K = syn.controller
         if analysis is None:
             g_k, lam_named, res = analyze(plant, K, unc, performance, u, y, options, analysis_tol,

@@ -177,6 +177,11 @@ class NestedTable24Scenario:
         null (default): the analysis' multipliers, which keep the norm-bound weight large on G-hat
         (:class:`~drake_coop.synthesis.CooperativeLoop`). The distributed loop keeps its
         analysis' multipliers.
+    hinf_method : ``auto`` (default), ``lmi`` or ``riccati``: how the cooperative loops' H-inf
+        syntheses find gamma_opt and (R, S) (:class:`~drake_coop.synthesis.CooperativeLoop`);
+        ``auto`` takes the Riccati equations from
+        :data:`~drake_coop.synthesis.hinf.RICCATI_MIN_STATES` plant states (the per-agent plants), the
+        elimination SDPs below (the single agent).
     edge_weight, max_delay, topology_variation, rate_bound : the F-16 agents' cooperative design
         (:class:`~drake_coop.plants.f16_cooperative.F16CooperativeDesign`).
     tracking : ``target`` (default) or ``leader``: what each agent's performance output compares
@@ -251,6 +256,7 @@ class NestedTable24Scenario:
     inner: str = "K_rob"
     inner_start: str = "nominal"
     lumped_handoff: Optional[float] = None
+    hinf_method: str = "auto"
     edge_weight: float = 0.25
     max_delay: float = 1.0
     topology_variation: float = 0.1
@@ -288,6 +294,8 @@ class NestedTable24Scenario:
         require(self.lumped_handoff is None or (isinstance(self.lumped_handoff, (int, float))
                                                  and 0 < self.lumped_handoff < 1), "lumped_handoff",
                  f"must be null or in (0, 1), got {self.lumped_handoff!r}")
+        require(self.hinf_method in ("auto", "lmi", "riccati"), "hinf_method",
+                 f"must be auto, lmi or riccati, got {self.hinf_method!r}")
         require("norm_bound" in self.single_multipliers, "single_multipliers", "the norm bound is needed")
         require(0 < self.edge_weight <= 0.5, "edge_weight", f"must be in (0, 0.5] (row sums <= 1), got "
                  f"{self.edge_weight}")

@@ -111,7 +111,7 @@ def loop_of(scenario):
     from drake_coop.synthesis.cooperative import CooperativeLoop
 
     return CooperativeLoop(max_iter=scenario.max_iter, patience=scenario.patience, rel_tol=scenario.rel_tol,
-                           backoff=scenario.backoff, handoff=scenario.lumped_handoff)
+                           backoff=scenario.backoff, handoff=scenario.lumped_handoff, hinf_method=scenario.hinf_method)
 
 
 def _row_setup(scenario, row, method, Ks):
