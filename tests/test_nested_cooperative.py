@@ -359,3 +359,28 @@ def test_riccati_method_is_refused_for_grid_lpv_plants(path2):
         nominal_synthesis(grid, UNC, hinf_method="riccati")
     with pytest.raises(OptionError, match="H-inf method"):
         nominal_synthesis(G, UNC, hinf_method="dgkf")
+
+
+def test_kyp_witnesses_certify_at_or_below_the_lmi_ones(path2, distributed, monkeypatch):
+    """The assembled certificate from the agents' KYP witnesses (``witness="auto"``) verifies on the lumped
+    LMI like the one from clarabel's most strictly feasible points (``"lmi"``), at a level no higher,
+    and above the independent lumped IQC level of the same loop; an unknown witness is an OptionError."""
+    A, _ = path2
+    auto = cc.implied_bound(distributed, A, which="K_nom", lumped_check=True)
+    lmi = cc.implied_bound(distributed, A, which="K_nom", witness="lmi")
+    for chk in (auto, lmi):
+        assert chk.verified and chk.certificates[0].verify()
+    assert auto.gamma <= lmi.gamma * (1 + 1e-12)
+    assert auto.points[0].lumped_gamma <= auto.gamma * (1 + 2e-3)
+    cls = [cc.agent_closed_loop(p, K) for p, K in zip(distributed.plants, distributed.K_nom)]
+    def no_lmi(*args, **kwargs):
+        raise AssertionError("the KYP witnesses assemble: no per-agent LMI is solved")
+
+    with monkeypatch.context() as m:
+        m.setattr(cc, "scaled_margin", no_lmi)
+        cert, per_agent = cc.assemble_certificate(cls, A, distributed.kappa, distributed.uncertainty, auto.gamma)
+    assert cert.verify() and len(per_agent) == 2
+    with pytest.raises(OptionError, match="witness"):
+        cc.assemble_certificate(cls, A, distributed.kappa, distributed.uncertainty, auto.gamma, witness="sdp")
+    with pytest.raises(OptionError, match="witness"):
+        cc.implied_bound(distributed, A, which="K_nom", witness="sdp")

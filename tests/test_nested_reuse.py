@@ -60,26 +60,32 @@ def test_content_key_is_the_numbers():
     assert content_key([G1]) != content_key([G1.regroup(inputs={"all": G1.n_inputs})])
 
 
-def test_identical_agents_share_one_assembled_lmi(path3, monkeypatch):
-    """Agents 2 and 3 of the path are the same problem: per level one per-agent LMI each for agents 1
-    and 2, none for 3; the assembled certificate is still checked on the lumped LMI of all three loops."""
+@pytest.mark.parametrize("witness", ["auto", "lmi"])
+def test_identical_agents_share_one_assembled_lmi(path3, monkeypatch, witness):
+    """Agents 2 and 3 of the path are the same problem: per level and witness source one per-agent
+    problem each for agents 1 and 2, none for 3; the assembled certificate is still checked on the
+    lumped LMI of all three loops. ``witness="lmi"`` never runs the KYP search."""
     A, _, res, _ = path3
     assert res.solved_agents == 2 and res.reused_agents == 0
     calls = []
-    orig = cc.scaled_margin
 
-    def spy(H, u, perf, gamma, **kw):
-        calls.append(gamma)
-        return orig(H, u, perf, gamma, **kw)
+    def spy(name, orig):
+        def f(H, u, perf, gamma, **kw):
+            calls.append((name, gamma))
+            return orig(H, u, perf, gamma, **kw)
+        return f
 
-    monkeypatch.setattr(cc, "scaled_margin", spy)
-    chk = cc.implied_bound(res, A, which="K_rob")
+    monkeypatch.setattr(cc, "scaled_margin", spy("lmi", cc.scaled_margin))
+    monkeypatch.setattr(cc, "kyp_scaled_margin", spy("kyp", cc.kyp_scaled_margin))
+    chk = cc.implied_bound(res, A, which="K_rob", witness=witness)
     assert chk.verified and chk.certificates[0].verify()
-    levels = sorted(set(calls))
+    levels = sorted({g for _, g in calls})
     assert chk.gamma == levels[-1]
-    assert all(calls.count(g) <= 2 for g in levels) and calls.count(chk.gamma) == 2
+    assert all(calls.count(c) <= 2 for c in set(calls))          # agent 3 never: it is agent 2's problem
+    assert 2 in (calls.count(("kyp", chk.gamma)), calls.count(("lmi", chk.gamma)))
+    assert witness == "auto" or {name for name, _ in calls} == {"lmi"}
     cls = [cc.agent_closed_loop(p, K) for p, K in zip(res.plants, res.K_rob)]
-    cert, per_agent = cc.assemble_certificate(cls, A, res.kappa, res.uncertainty, chk.gamma)
+    cert, per_agent = cc.assemble_certificate(cls, A, res.kappa, res.uncertainty, chk.gamma, witness=witness)
     assert len(per_agent) == 3 and per_agent[2] is per_agent[1] and per_agent[0] is not per_agent[1]
     assert cert is not None and cert.verify()
     # it certifies the lumped loop of all three agents, not of two

@@ -18,11 +18,11 @@ from typing import Literal
 
 import numpy as np
 
-from drake_coop.errors import DimensionError
+from drake_coop.errors import DimensionError, OptionError
 from drake_coop.iqc.analysis import robust_performance
 from drake_coop.iqc.certificate import RobustCertificate
 from drake_coop.iqc.core import extended_system, storage_psd
-from drake_coop.iqc.scaled import level_scaled, scaled_margin
+from drake_coop.iqc.scaled import kyp_scaled_margin, level_scaled, scaled_margin
 from drake_coop.linear.interconnect import merge_groups
 from drake_coop.linear.norms import hinf_norm
 from drake_coop.linear.statespace import StateSpace
@@ -69,9 +69,10 @@ def assembled_closed_loop(closed_loops, A, kap: float, uncertainty=None,
 
 
 def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options: SolveOptions | None = None, *,
-                         groups: CooperativeGroups = CooperativeGroups(), n_spatial: int = 1):
-    """Per-agent mixed certificates at the common level ``gamma``, assembled into a certificate of
-    the lumped LMI of :func:`assembled_closed_loop` (block-diagonal storage, the agents' lambdas).
+                         groups: CooperativeGroups = CooperativeGroups(), n_spatial: int = 1,
+                         witness: Literal["auto", "lmi"] = "auto"):
+    """Per-agent mixed certificates at the common level ``gamma``, assembled into a certificate of the
+    lumped LMI of :func:`assembled_closed_loop` (block-diagonal storage, the agents' lambdas).
 
     ``unc``: one Uncertainty for all agents, or one per agent; ``groups`` and ``n_spatial`` (the
     size of each agent's spatial signal) as the distributed synthesis had them. Returns ``(certificate,
@@ -79,26 +80,60 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     ``gamma``. ``certificate.verify()`` re-checks the lumped LMI independently. Agents whose closed loops
     and uncertainty are the same numbers (:func:`~drake_coop.synthesis.coop_plants.content_key`) share one
     per-agent LMI and its certificate.
+
+    ``witness``: where each agent's (X, lambda) comes from. ``"auto"``: first from its KYP search at
+    ``gamma`` (:func:`~drake_coop.iqc.scaled.kyp_scaled_margin`: the agent's LMI in the frequency
+    domain, X from the Riccati equation, the certificate verified; agents whose storage needs a sign
+    have none), and when every agent has one and their assembly verifies, that is the certificate.
+    Otherwise, and with ``"lmi"``, the most strictly feasible (X, lambda) of each agent's LMI
+    (clarabel). On the distributed Table 2.4 the KYP witnesses exist at levels where clarabel's
+    margin of the same LMI came out below zero (row 14's K_nom: refused up to 1.23 x the agents'
+    level; every assembly of KYP witnesses there verified), and cost a fifth of the SDP.
     """
+    if witness not in ("auto", "lmi"):
+        raise OptionError(f"assemble_certificate: witness must be 'auto' or 'lmi', got {witness!r}")
     uncs = per_agent_uncertainty(unc, len(closed_loops))
+    if witness == "auto":
+        ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=True)
+        if ok:
+            cert = _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs)
+            if cert.verify():
+                return cert, certs
+    ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=False)
+    if not ok:
+        return None, certs
+    return _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs), certs
+
+
+def _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp: bool):
+    """``(all found, [certificate per agent found])`` at ``gamma``: by each agent's KYP search (``kyp``)
+    or the most strictly feasible point of its LMI; stops at the first agent without one."""
     certs, solved = [], {}
     for H, u in zip(closed_loops, uncs):
         # identical agents (the same closed loop to 12 digits, the same uncertainty) have the same LMI: it is
-        # solved once and its certificate used for each of them (the assembled certificate below is checked
-        # on the lumped LMI of the actual loops). Table 2.4 row 13, N = 20 with two distinct agents: 40 LMIs
-        # per level otherwise, 76 s of the row's 87 s
+        # solved once and its certificate used for each of them (the assembled certificate is checked on the
+        # lumped LMI of the actual loops). Table 2.4 row 13, N = 20 with two distinct agents: 40 LMIs per
+        # level otherwise, 76 s of the row's 87 s
         key = content_key([H], u)
         if key not in solved:
-            # the most strictly feasible (X, lambda) at the common level (the per-agent search's margin LMI), by
-            # clarabel alone: a level refused there is followed by a higher one, and the backends' chain spent
-            # ~100 s per refused level on row 4 (SCS "solved inaccurate")
-            _, w = scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST, x_psd=storage_psd(H, u),
-                                 unit_rows=n_spatial)
+            x_psd = storage_psd(H, u)
+            if kyp:  # the KYP lemma gives a storage of any sign only
+                w = None if x_psd else kyp_scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST,
+                                                         unit_rows=n_spatial)[1]
+            else:
+                # by clarabel alone: a level refused there is followed by a higher one, and the backends'
+                # chain spent ~100 s per refused level on row 4 (SCS "solved inaccurate")
+                w = scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST, x_psd=x_psd,
+                                  unit_rows=n_spatial)[1]
             solved[key] = w[0] if w is not None else None
-        c = solved[key]
-        if c is None:
-            return None, certs
-        certs.append(c)
+        if solved[key] is None:
+            return False, certs
+        certs.append(solved[key])
+    return True, certs
+
+
+def _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs) -> RobustCertificate:
+    """The lumped certificate of the agents' ``certs`` (block-diagonal storage, their lambdas)."""
     HL = assembled_closed_loop(closed_loops, A, kap, uncs, groups, n_spatial)
     lunc = lumped_uncertainty(uncs, closed_loops, (uncs[0].d_group, uncs[0].v_group))
     ext = level_scaled(extended_system(HL, lunc, groups.performance, v_scale=1.0 / gamma), gamma)
@@ -112,8 +147,7 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     for c, ii in zip(certs, idx):
         X[np.ix_(ii, ii)] = c.X
     lam = np.concatenate([c.lambdas for c in certs])
-    cert = RobustCertificate(ext, 0.5 * (X + X.T), lam, gamma, lmi_level=1.0, x_psd=certs[0].x_psd)
-    return cert, certs
+    return RobustCertificate(ext, 0.5 * (X + X.T), lam, gamma, lmi_level=1.0, x_psd=certs[0].x_psd)
 
 
 @dataclass(frozen=True)
@@ -178,7 +212,8 @@ class ImpliedBound:
 
 def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom", "K_rob"] = "K_rob",
                   options: SolveOptions | None = None, lumped_check: bool = False,
-                  max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION) -> ImpliedBound:
+                  max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION,
+                  witness: Literal["auto", "lmi"] = "auto") -> ImpliedBound:
     """The cooperative bound implied by a distributed result (LTI plants or each grid point): the
     least common level, from ``gamma = max_i gamma_i`` up, at which the per-agent certificates
     assemble into a verified lumped certificate. The scaled-set notion is not monotone in the
@@ -194,9 +229,12 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
     level are within this relative distance; the bound is the least level certified. The ladder's
     steps double, so without this the bound sits up to a whole step (3.2 % at the sixth) above a
     certified level, and which step it lands on moves with the last digits of the controllers. None:
-    the ladder alone. ``ImpliedBound.tried`` lists every level tried and its verdict."""
+    the ladder alone. ``ImpliedBound.tried`` lists every level tried and its verdict. ``witness``: the
+    per-agent (X, lambda) of each level (:func:`assemble_certificate`)."""
     if which not in ("K_nom", "K_rob"):
         raise DimensionError(f"implied_bound: which must be 'K_nom' or 'K_rob', got {which!r}")
+    if witness not in ("auto", "lmi"):
+        raise OptionError(f"implied_bound: witness must be 'auto' or 'lmi', got {witness!r}")
     if resolution is not None and not (0.0 < resolution < 1.0):
         raise DimensionError(f"implied_bound: resolution must be in (0, 1) or None, got {resolution!r}")
     A = result.adjacency if A is None else A
@@ -215,7 +253,8 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
         """The assembled certificates at ``level`` (every grid point), or None where one fails."""
         certs = []
         for cls in loops:
-            c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z)[0]
+            c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z,
+                                     witness=witness)[0]
             if c is None or not c.verify():
                 return None
             certs.append(c)
@@ -250,27 +289,30 @@ class _BoundJob:
     lumped_check: bool
     max_raise: float
     resolution: float | None = BOUND_RESOLUTION
+    witness: str = "auto"
 
 
 def _bound_job(job: _BoundJob) -> ImpliedBound:
     return implied_bound(job.result, job.A, which=job.which, options=job.options, lumped_check=job.lumped_check,
-                         max_raise=job.max_raise, resolution=job.resolution)
+                         max_raise=job.max_raise, resolution=job.resolution, witness=job.witness)
 
 
 def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_rob"), executor=None,
                    options: SolveOptions | None = None, lumped_check: bool = False,
-                   max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION) -> dict:
+                   max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION,
+                   witness: Literal["auto", "lmi"] = "auto") -> dict:
     """:func:`implied_bound` of each controller set in ``which``, side by side on ``executor`` (an
     Executor, a spec string or None: in-process; :func:`drake_coop.parallel.map_on`). The workers get
     the result without the agents' synthesis histories and analyses, which the bound does not read.
     Returns ``{which: ImpliedBound}``."""
     return implied_bounds_of([result], [A], which=which, executor=executor, options=options,
-                             lumped_checks=[lumped_check], max_raise=max_raise, resolution=resolution)[0]
+                             lumped_checks=[lumped_check], max_raise=max_raise, resolution=resolution,
+                             witness=witness)[0]
 
 
 def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), executor=None,
                       options: SolveOptions | None = None, lumped_checks=None, max_raise: float = 0.25,
-                      resolution: float | None = BOUND_RESOLUTION) -> list:
+                      resolution: float | None = BOUND_RESOLUTION, witness: Literal["auto", "lmi"] = "auto") -> list:
     """:func:`implied_bounds` of several distributed results in one map on ``executor`` (every result's
     controller sets at once: a table of teams keeps all its workers busy). ``adjacencies`` and
     ``lumped_checks``: one per result (default each result's adjacency, no lumped check). Returns one
@@ -288,7 +330,7 @@ def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), ex
     for res, A, lc in zip(results, adjacencies, lumped_checks):
         slim = dataclasses.replace(res, agents=[dataclasses.replace(a, history=[], analysis_nom=[], analysis_rob=[])
                                                 for a in res.agents])
-        jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise), resolution) for k in which]
+        jobs += [_BoundJob(slim, A, k, options, bool(lc), float(max_raise), resolution, witness) for k in which]
     # the largest teams first (a packing order: their checks take longest); results in the given order
     order = sorted(range(len(jobs)), key=lambda j: -len(jobs[j].result.agents))
     done = map_on(executor, _bound_job, [jobs[j] for j in order])
