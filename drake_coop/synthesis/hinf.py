@@ -97,7 +97,7 @@ class HinfSynthesis:
 #: within -0.42 .. +0.94 % of the LMI path's, every certificate verified, the agents' syntheses
 #: 117 -> 31 s (the elimination and reconstruction SDPs of 183-273 variables were ~2/3 of an agent);
 #: only N = 50's gamma_nom, which moves with any rounding-level change, went 32.3 (no common level
-#: certified) -> 38.5 (certified)
+#: certified) -> 38.5 (certified; 31.2 since the checks take the agents' KYP witnesses)
 RICCATI_MIN_STATES = 10
 #: the Riccati path's strictness ``eps`` (:mod:`.riccati`), tried in turn until a controller is
 #: certified: in near-singular problems the storages are small where control and estimation are
