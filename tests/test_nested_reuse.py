@@ -60,11 +60,11 @@ def test_content_key_is_the_numbers():
     assert content_key([G1]) != content_key([G1.regroup(inputs={"all": G1.n_inputs})])
 
 
-@pytest.mark.parametrize("witness", ["auto", "lmi"])
+@pytest.mark.parametrize("witness", ["auto", "kyp", "lmi"])
 def test_identical_agents_share_one_assembled_lmi(path3, monkeypatch, witness):
     """Agents 2 and 3 of the path are the same problem: per level and witness source one per-agent
     problem each for agents 1 and 2, none for 3; the assembled certificate is still checked on the
-    lumped LMI of all three loops. ``witness="lmi"`` never runs the KYP search."""
+    lumped LMI of all three loops. ``"lmi"`` never runs the KYP search, ``"kyp"`` never the LMI."""
     A, _, res, _ = path3
     assert res.solved_agents == 2 and res.reused_agents == 0
     calls = []
@@ -83,7 +83,7 @@ def test_identical_agents_share_one_assembled_lmi(path3, monkeypatch, witness):
     assert chk.gamma == levels[-1]
     assert all(calls.count(c) <= 2 for c in set(calls))          # agent 3 never: it is agent 2's problem
     assert 2 in (calls.count(("kyp", chk.gamma)), calls.count(("lmi", chk.gamma)))
-    assert witness == "auto" or {name for name, _ in calls} == {"lmi"}
+    assert {name for name, _ in calls} <= ({"kyp", "lmi"} if witness == "auto" else {witness})
     cls = [cc.agent_closed_loop(p, K) for p, K in zip(res.plants, res.K_rob)]
     cert, per_agent = cc.assemble_certificate(cls, A, res.kappa, res.uncertainty, chk.gamma, witness=witness)
     assert len(per_agent) == 3 and per_agent[2] is per_agent[1] and per_agent[0] is not per_agent[1]

@@ -35,10 +35,12 @@ from drake_coop.synthesis.mixed import FAST
 from drake_coop.linear.balance import balance_states, balanced
 
 __all__ = ["agent_closed_loop", "assembled_closed_loop", "assemble_certificate", "implied_bound", "implied_bounds",
-           "implied_bounds_of", "ImpliedBound", "BoundPoint", "BOUND_RESOLUTION"]
+           "implied_bounds_of", "ImpliedBound", "BoundPoint", "BOUND_RESOLUTION", "WITNESSES"]
 
 #: the relative gap to which :func:`implied_bound` closes the step of its ladder that holds the bound
 BOUND_RESOLUTION = 1e-3
+#: the sources of the per-agent (X, lambda) of :func:`assemble_certificate`
+WITNESSES = ("auto", "kyp", "lmi")
 
 
 def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
@@ -70,7 +72,7 @@ def assembled_closed_loop(closed_loops, A, kap: float, uncertainty=None,
 
 def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options: SolveOptions | None = None, *,
                          groups: CooperativeGroups = CooperativeGroups(), n_spatial: int = 1,
-                         witness: Literal["auto", "lmi"] = "auto"):
+                         witness: Literal["auto", "kyp", "lmi"] = "auto"):
     """Per-agent mixed certificates at the common level ``gamma``, assembled into a certificate of the
     lumped LMI of :func:`assembled_closed_loop` (block-diagonal storage, the agents' lambdas).
 
@@ -81,24 +83,23 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     and uncertainty are the same numbers (:func:`~drake_coop.synthesis.coop_plants.content_key`) share one
     per-agent LMI and its certificate.
 
-    ``witness``: where each agent's (X, lambda) comes from. ``"auto"``: first from its KYP search at
-    ``gamma`` (:func:`~drake_coop.iqc.scaled.kyp_scaled_margin`: the agent's LMI in the frequency
-    domain, X from the Riccati equation, the certificate verified; agents whose storage needs a sign
-    have none), and when every agent has one and their assembly verifies, that is the certificate.
-    Otherwise, and with ``"lmi"``, the most strictly feasible (X, lambda) of each agent's LMI
-    (clarabel). On the distributed Table 2.4 the KYP witnesses exist at levels where clarabel's
-    margin of the same LMI came out below zero (row 14's K_nom: refused up to 1.23 x the agents'
-    level; every assembly of KYP witnesses there verified), and cost a fifth of the SDP.
+    ``witness``: where each agent's (X, lambda) comes from. ``"kyp"``: its KYP search at ``gamma``
+    (:func:`~drake_coop.iqc.scaled.kyp_scaled_margin`: the agent's LMI in the frequency domain, X from
+    the Riccati equation, the certificate verified; agents whose storage needs a sign have none).
+    ``"lmi"``: the most strictly feasible (X, lambda) of each agent's LMI (clarabel). ``"auto"``: the
+    KYP witnesses when every agent has one and their assembly verifies, else the LMI's. On the
+    distributed Table 2.4 the KYP witnesses exist at levels where clarabel's margin of the same LMI
+    came out below zero (row 14's K_nom: refused up to 1.23 x the agents' level; every assembly of
+    KYP witnesses there verified), and cost a fifth of the SDP.
     """
-    if witness not in ("auto", "lmi"):
-        raise OptionError(f"assemble_certificate: witness must be 'auto' or 'lmi', got {witness!r}")
+    if witness not in WITNESSES:
+        raise OptionError(f"assemble_certificate: witness must be 'auto', 'kyp' or 'lmi', got {witness!r}")
     uncs = per_agent_uncertainty(unc, len(closed_loops))
-    if witness == "auto":
+    if witness != "lmi":
         ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=True)
-        if ok:
-            cert = _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs)
-            if cert.verify():
-                return cert, certs
+        cert = _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs) if ok else None
+        if witness == "kyp" or (cert is not None and cert.verify()):
+            return cert, certs
     ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=False)
     if not ok:
         return None, certs
@@ -213,7 +214,7 @@ class ImpliedBound:
 def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom", "K_rob"] = "K_rob",
                   options: SolveOptions | None = None, lumped_check: bool = False,
                   max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION,
-                  witness: Literal["auto", "lmi"] = "auto") -> ImpliedBound:
+                  witness: Literal["auto", "kyp", "lmi"] = "auto") -> ImpliedBound:
     """The cooperative bound implied by a distributed result (LTI plants or each grid point): the
     least common level, from ``gamma = max_i gamma_i`` up, at which the per-agent certificates
     assemble into a verified lumped certificate. The scaled-set notion is not monotone in the
@@ -230,11 +231,12 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
     steps double, so without this the bound sits up to a whole step (3.2 % at the sixth) above a
     certified level, and which step it lands on moves with the last digits of the controllers. None:
     the ladder alone. ``ImpliedBound.tried`` lists every level tried and its verdict. ``witness``: the
-    per-agent (X, lambda) of each level (:func:`assemble_certificate`)."""
+    per-agent (X, lambda) of each level (:func:`assemble_certificate`; ``"auto"``: the KYP witnesses,
+    then the LMI's where those do not verify, each assembly verified once)."""
     if which not in ("K_nom", "K_rob"):
         raise DimensionError(f"implied_bound: which must be 'K_nom' or 'K_rob', got {which!r}")
-    if witness not in ("auto", "lmi"):
-        raise OptionError(f"implied_bound: witness must be 'auto' or 'lmi', got {witness!r}")
+    if witness not in WITNESSES:
+        raise OptionError(f"implied_bound: witness must be 'auto', 'kyp' or 'lmi', got {witness!r}")
     if resolution is not None and not (0.0 < resolution < 1.0):
         raise DimensionError(f"implied_bound: resolution must be in (0, 1) or None, got {resolution!r}")
     A = result.adjacency if A is None else A
@@ -253,11 +255,14 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
         """The assembled certificates at ``level`` (every grid point), or None where one fails."""
         certs = []
         for cls in loops:
-            c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z,
-                                     witness=witness)[0]
-            if c is None or not c.verify():
+            for source in (("kyp", "lmi") if witness == "auto" else (witness,)):
+                c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z,
+                                         witness=source)[0]
+                if c is not None and c.verify():
+                    certs.append(c)
+                    break
+            else:
                 return None
-            certs.append(c)
         return certs
 
     # the least level certified at every grid point
@@ -300,7 +305,7 @@ def _bound_job(job: _BoundJob) -> ImpliedBound:
 def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_rob"), executor=None,
                    options: SolveOptions | None = None, lumped_check: bool = False,
                    max_raise: float = 0.25, resolution: float | None = BOUND_RESOLUTION,
-                   witness: Literal["auto", "lmi"] = "auto") -> dict:
+                   witness: Literal["auto", "kyp", "lmi"] = "auto") -> dict:
     """:func:`implied_bound` of each controller set in ``which``, side by side on ``executor`` (an
     Executor, a spec string or None: in-process; :func:`drake_coop.parallel.map_on`). The workers get
     the result without the agents' synthesis histories and analyses, which the bound does not read.
@@ -312,7 +317,8 @@ def implied_bounds(result: DistributedSynthesis, A=None, *, which=("K_nom", "K_r
 
 def implied_bounds_of(results, adjacencies=None, *, which=("K_nom", "K_rob"), executor=None,
                       options: SolveOptions | None = None, lumped_checks=None, max_raise: float = 0.25,
-                      resolution: float | None = BOUND_RESOLUTION, witness: Literal["auto", "lmi"] = "auto") -> list:
+                      resolution: float | None = BOUND_RESOLUTION,
+                      witness: Literal["auto", "kyp", "lmi"] = "auto") -> list:
     """:func:`implied_bounds` of several distributed results in one map on ``executor`` (every result's
     controller sets at once: a table of teams keeps all its workers busy). ``adjacencies`` and
     ``lumped_checks``: one per result (default each result's adjacency, no lumped check). Returns one
