@@ -294,8 +294,10 @@ class NestedTable24Scenario:
         require(self.lumped_handoff is None or (isinstance(self.lumped_handoff, (int, float))
                                                  and 0 < self.lumped_handoff < 1), "lumped_handoff",
                  f"must be null or in (0, 1), got {self.lumped_handoff!r}")
-        require(self.hinf_method in ("auto", "lmi", "riccati"), "hinf_method",
-                 f"must be auto, lmi or riccati, got {self.hinf_method!r}")
+        from drake_coop.synthesis.hinf import HINF_METHODS
+
+        require(self.hinf_method in HINF_METHODS, "hinf_method",
+                 f"must be one of {', '.join(HINF_METHODS)}, got {self.hinf_method!r}")
         require("norm_bound" in self.single_multipliers, "single_multipliers", "the norm bound is needed")
         require(0 < self.edge_weight <= 0.5, "edge_weight", f"must be in (0, 0.5] (row sums <= 1), got "
                  f"{self.edge_weight}")
