@@ -138,13 +138,15 @@ def scaled_margin(system, uncertainty, performance, gamma: float, *, options=Non
 
 def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options=None, margin: float = KYP_MARGIN,
                       unit_rows: int = 0, stats=None, history=None, grid: list | None = None,
-                      economize: float | None = None, hint: dict | None = None, max_rounds: int = KYP_ROUNDS):
+                      economize: float | None = None, hint: dict | None = None, max_rounds: int = KYP_ROUNDS,
+                      lmi_fallback: bool = True):
     """:func:`scaled_margin` by :func:`drake_coop.iqc.kyp.kyp_margin`: ``(t - margin, witness)``
     at the scaled-set level ``gamma``, the witness ``(certificate, lambdas, extended system)``.
     ``grid``: a one-element list holding the frequency grid, read and replaced (a search passes
     the same list to every level). ``economize``, ``max_rounds``: see :func:`~drake_coop.iqc.kyp.kyp_margin`.
     Where the grid says feasible but no Riccati storage verified, the LMI (:func:`scaled_margin`)
-    decides up to :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES` states."""
+    decides up to :data:`~drake_coop.iqc.kyp.LMI_FALLBACK_STATES` states (``lmi_fallback``; False for a
+    caller that solves that LMI itself next)."""
     system, performance = analysed_system(system, performance)
     tb = time.perf_counter()
     ext = extended_system(system, uncertainty, performance, v_scale=1.0 / gamma)
@@ -161,7 +163,7 @@ def kyp_scaled_margin(system, uncertainty, performance, gamma: float, *, options
         lam = clip_lambdas(ext_s, lam)
         cert = RobustCertificate(ext_s, X, lam, gamma, lmi_level=1.0)
         w = (cert, lam, ext_s) if cert.verify() else None
-    if (w is None and economize is None and math.isfinite(t) and t >= margin
+    if (w is None and lmi_fallback and economize is None and math.isfinite(t) and t >= margin
             and ext_s.n_states <= LMI_FALLBACK_STATES):
         # the grid says feasible, but no Riccati storage verified (or the rounds ran out): the LMI decides
         t_lmi, w = scaled_margin(system, uncertainty, performance, gamma, options=options, unit_rows=unit_rows,

@@ -43,6 +43,11 @@ BOUND_RESOLUTION = 1e-3
 WITNESSES = ("auto", "kyp", "lmi")
 
 
+def _sources(witness: str) -> tuple:
+    """The witness sources tried in turn for ``witness`` (``"auto"``: the KYP witnesses, then the LMI's)."""
+    return ("kyp", "lmi") if witness == "auto" else (witness,)
+
+
 def agent_closed_loop(plant: StateSpace, K: StateSpace, control=("u", "y")) -> StateSpace:
     """``F_l(G-bar^i, K^i)`` (inputs ``d, p``; outputs ``v, q``), balanced as the analysis does."""
     H = plant.lft_lower(K, inputs=control[0], outputs=control[1])
@@ -95,15 +100,13 @@ def assemble_certificate(closed_loops, A, kap: float, unc, gamma: float, options
     if witness not in WITNESSES:
         raise OptionError(f"assemble_certificate: witness must be 'auto', 'kyp' or 'lmi', got {witness!r}")
     uncs = per_agent_uncertainty(unc, len(closed_loops))
-    if witness != "lmi":
-        ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=True)
+    sources = _sources(witness)
+    for source in sources:
+        ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=source == "kyp")
         cert = _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs) if ok else None
-        if witness == "kyp" or (cert is not None and cert.verify()):
+        # the last source's assembly is the caller's to verify; an earlier one must verify to be taken
+        if source == sources[-1] or (cert is not None and cert.verify()):
             return cert, certs
-    ok, certs = _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp=False)
-    if not ok:
-        return None, certs
-    return _assembled(closed_loops, A, kap, uncs, gamma, groups, n_spatial, certs), certs
 
 
 def _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp: bool):
@@ -120,7 +123,7 @@ def _agent_certificates(closed_loops, uncs, gamma, options, n_spatial, kyp: bool
             x_psd = storage_psd(H, u)
             if kyp:  # the KYP lemma gives a storage of any sign only
                 w = None if x_psd else kyp_scaled_margin(H, u, (P_GROUP, Q_GROUP), gamma, options=options or FAST,
-                                                         unit_rows=n_spatial)[1]
+                                                         unit_rows=n_spatial, lmi_fallback=False)[1]
             else:
                 # by clarabel alone: a level refused there is followed by a higher one, and the backends'
                 # chain spent ~100 s per refused level on row 4 (SCS "solved inaccurate")
@@ -255,7 +258,7 @@ def implied_bound(result: DistributedSynthesis, A=None, *, which: Literal["K_nom
         """The assembled certificates at ``level`` (every grid point), or None where one fails."""
         certs = []
         for cls in loops:
-            for source in (("kyp", "lmi") if witness == "auto" else (witness,)):
+            for source in _sources(witness):
                 c = assemble_certificate(cls, A, kap, uncs, level, options, groups=groups, n_spatial=n_z,
                                          witness=source)[0]
                 if c is not None and c.verify():

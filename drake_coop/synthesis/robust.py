@@ -107,6 +107,14 @@ def _map(plant, f, indexed: bool = False):
     return g(plant, 0)
 
 
+def _check_method(plant, method, who: str) -> None:
+    """``method`` is an H-inf method :func:`_synthesize` can use on ``plant`` (OptionError otherwise)."""
+    check_hinf_method(method, who)
+    if method == "riccati" and isinstance(plant, GridLPV):
+        raise OptionError(f"{who}: hinf_method='riccati' is for LTI plants; a grid LPV plant is synthesized by the "
+                          f"LMIs of lpv_synthesis (use 'auto' or 'lmi')")
+
+
 def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=None, guess=None, method="auto"):
     """H-inf (LTI) or grid LPV synthesis. ``reduction``: a stable LTI plant is first truncated to
     its balanced states with Hankel singular values above ``reduction`` times the largest
@@ -117,12 +125,8 @@ def _synthesize(plant, u, y, backoff, options, name, reduction=None, storage=Non
     ``guess``: the level expected (the loop's scale: the last controller nearly attains it on the
     scaled plant), the ``level_guess`` of :func:`hinf_synthesis`. ``method``: ``hinf_synthesis``'s
     (``"auto"``, ``"lmi"``, ``"riccati"``); a GridLPV plant is always synthesized by the LMIs of
-    :func:`lpv_synthesis`, so it takes ``"auto"`` or ``"lmi"`` only."""
-    check_hinf_method(method, "robust synthesis")
+    :func:`lpv_synthesis`, so it takes ``"auto"`` or ``"lmi"`` only (:func:`_check_method`, by the callers)."""
     if isinstance(plant, GridLPV):
-        if method == "riccati":
-            raise OptionError("robust synthesis: hinf_method='riccati' is for LTI plants; a grid LPV plant is "
-                              "synthesized by the LMIs of lpv_synthesis (use 'auto' or 'lmi')")
         basis, rates = storage if storage is not None else (None, None)
         return lpv_synthesis(plant, u, y, backoff=backoff, options=options, name=name, basis=basis, rates=rates)
     if reduction and plant.is_stable():
@@ -190,6 +194,8 @@ def nominal_synthesis(plant, unc: Uncertainty, u="u", y="y", *, backoff: float =
     ``reduction``: synthesis on a balanced truncation (:func:`_synthesize`); the returned gamma is
     then the truncated model's. ``storage``: ``(basis, rates)`` of a GridLPV synthesis.
     ``hinf_method``: the ``method`` of :func:`~drake_coop.synthesis.hinf.hinf_synthesis`."""
+    _check_method(plant, hinf_method, "nominal_synthesis")
+
     def nominal(G):
         return G.subsystem(outputs=[g for g in G.outputs if g != unc.v_group],
                            inputs=[g for g in G.inputs if g != unc.d_group])
@@ -270,6 +276,7 @@ def robust_synthesis(plant, unc: Uncertainty, performance=("w", "z"), u="u", y="
     -------
     RobustSynthesis
     """
+    _check_method(plant, hinf_method, "robust_synthesis")
     if max_iter < 1 or not (rel_tol > 0 and math.isfinite(rel_tol)):
         raise DimensionError(f"robust_synthesis: need max_iter >= 1 and rel_tol > 0, got {max_iter}, {rel_tol}")
     t0 = time.perf_counter()
