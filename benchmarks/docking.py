@@ -4,10 +4,13 @@
    ``OsqpSolver``, set up every step; NMPC with one 12-row dynamics constraint per step), every
    LMPC and NMPC call recorded, then replayed ``--repeats`` times, interleaved call by call,
    through the before and the after path (LMPC through the persistent OSQP workspace; NMPC with
-   one constraint per state group). Per path: step and solver medians, the Python share of the
-   step (the step minus the time inside OSQP, resp. Drake's Solve), OSQP iterations, the
-   workspace's own breakdown (reading the program, OSQP's update, OSQP's solve), and the applied
-   inputs against each other and against Clarabel's interior-point solution of the same QPs.
+   one constraint per state group and the variables scaled by the cost's Hessian; the NMPC also
+   through ``unscaled``, the per-group rows without that scaling, and each path's trajectories
+   against a tolerance-1e-9 solution from the same warm start). Per path: step and solver
+   medians, the Python share of the step (the step minus the time inside OSQP, resp. Drake's
+   Solve), OSQP iterations, the workspace's own breakdown (reading the program, OSQP's update,
+   OSQP's solve), and the applied inputs against each other and against Clarabel's
+   interior-point solution of the same QPs.
    The calls are also replayed path by path (``blockwise``: all calls through one path, then the
    other; LMPC and NMPC), as a controller runs them, without the other path's data in the caches in
    between.
@@ -50,8 +53,12 @@ from drake_coop.studies.registry import default_scenario
 from drake_coop.studies.dock import DockInitial, simulate_docking
 
 STUDIES = ("dock_proximity", "dock_long_range")
-BEFORE = {"qp_backend": "drake", "dynamics_constraints": "per_step"}
-AFTER = {"qp_backend": "workspace", "dynamics_constraints": "per_group"}
+BEFORE = {"qp_backend": "drake", "dynamics_constraints": "per_step", "variable_scaling": "none"}
+AFTER = {"qp_backend": "workspace", "dynamics_constraints": "per_group", "variable_scaling": "cost_hessian"}
+# the NMPC paths replayed: the first and the last formulation, and the per-group rows unscaled
+NMPC_PATHS = {"before": BEFORE, "unscaled": {**AFTER, "variable_scaling": "none"}, "after": AFTER}
+NMPC_KEYS = ("dynamics_constraints", "variable_scaling")
+REFERENCE_TOLERANCE = 1e-9
 PARTS = ("paths", "closed_loop", "variants", "ablation")
 
 
@@ -64,7 +71,7 @@ def _scenario(study, path=AFTER, **lmpc):
 @contextlib.contextmanager
 def _recording(path):
     """Record every LinearMpc / NonlinearMpc call made inside (and run the NMPC in ``path``'s
-    dynamics formulation)."""
+    dynamics formulation and variable scaling)."""
     calls = {"lmpc": [], "nmpc": []}
     lmpc_solve, nmpc_solve, nmpc_init = LinearMpc.solve, NonlinearMpc.solve, NonlinearMpc.__init__
 
@@ -78,7 +85,7 @@ def _recording(path):
 
     def init(self, params=None, options=None):
         options = NmpcOptions() if options is None else options
-        nmpc_init(self, params, dataclasses.replace(options, dynamics_constraints=path["dynamics_constraints"]))
+        nmpc_init(self, params, dataclasses.replace(options, **{k: path[k] for k in NMPC_KEYS}))
 
     LinearMpc.solve, NonlinearMpc.solve, NonlinearMpc.__init__ = lmpc, nmpc, init
     try:
@@ -223,44 +230,58 @@ def _blockwise(calls, repeats, controllers, solve):
                 cpu[name].append(1e3 * (time.thread_time() - c0))
                 wall[name].append(s.step_ms)
     out = {name: {"step_ms": percentiles_ms(wall[name]), "cpu_step_ms": percentiles_ms(cpu[name])} for name in wall}
-    out["cpu_step_ms_median_ratio_after_over_before"] = (out["after"]["cpu_step_ms"]["median"]
-                                                         / out["before"]["cpu_step_ms"]["median"])
+    for base in wall:
+        if base != "after":
+            out[f"cpu_step_ms_median_ratio_after_over_{base}"] = (out["after"]["cpu_step_ms"]["median"]
+                                                                  / out[base]["cpu_step_ms"]["median"])
     return out
 
 
+def _nmpc(path, **kw):
+    return NonlinearMpc(QuadrotorParams(), NmpcOptions(**{k: path[k] for k in NMPC_KEYS}, **kw))
+
+
 def _nmpc_paths(calls, repeats):
+    """Replay the recorded NMPC triggers through every path of ``NMPC_PATHS``, interleaved, each
+    warm started from its own previous solution as in a run. In the first repeat every trigger is
+    also solved from the same warm start at ``REFERENCE_TOLERANCE`` (unscaled): each path's
+    trajectory error against that solution."""
     if not calls:
         return {"calls": 0}
-    qp = QuadrotorParams()
-    rows = {name: {"step": [], "solve": [], "cpu": [], "X": [], "ok": 0} for name in ("before", "after")}
+    names = list(NMPC_PATHS)
+    reference = _nmpc(BEFORE | {"dynamics_constraints": "per_group"}, tolerance=REFERENCE_TOLERANCE)
+    rows = {name: {"step": [], "solve": [], "cpu": [], "X": [], "error": [], "ok": 0} for name in names}
     for rep in range(repeats):
-        nms = {name: NonlinearMpc(qp, NmpcOptions(dynamics_constraints=p["dynamics_constraints"]))
-               for name, p in (("before", BEFORE), ("after", AFTER))}
+        nms = {name: _nmpc(p) for name, p in NMPC_PATHS.items()}
         for i, c in enumerate(calls):
-            for name in (("before", "after") if i % 2 else ("after", "before")):
+            for name in (names if (i + rep) % 2 else names[::-1]):
+                row = rows[name]
+                if rep == 0:
+                    reference._guess = nms[name]._guess          # the same warm start
+                    ref = reference.solve(*c)
                 c0 = time.thread_time()
                 s = nms[name].solve(*c)
-                row = rows[name]
                 row["cpu"].append(1e3 * (time.thread_time() - c0))
                 row["step"].append(s.step_ms), row["solve"].append(s.solve_ms)
                 row["ok"] += s.success
                 if rep == 0:
                     row["X"].append(s.X)
-    out = {"calls": len(calls), "repeats": repeats}
+                    row["error"].append(float(np.abs(s.X - ref.X).max()) if ref.success else np.nan)
+    out = {"calls": len(calls), "repeats": repeats, "paths": NMPC_PATHS, "reference_tolerance": REFERENCE_TOLERANCE}
     for name, row in rows.items():
-        step, solve = np.array(row["step"]), np.array(row["solve"])
+        step, solve, err = np.array(row["step"]), np.array(row["solve"]), np.array(row["error"])
         out[name] = {"step_ms": percentiles_ms(step), "solver_ms": percentiles_ms(solve),
                      "cpu_step_ms": percentiles_ms(row["cpu"]),
-                     "python_outside_solver_ms_median": float(np.median(step - solve)), "successes": row["ok"]}
+                     "python_outside_solver_ms_median": float(np.median(step - solve)), "successes": row["ok"],
+                     "trajectory_error_vs_reference": {"median": float(np.nanmedian(err)), "max": float(np.nanmax(err)),
+                                                       "references_solved": int(np.isfinite(err).sum())}}
     out["trajectory_after_minus_before_max"] = float(max(np.abs(a - b).max()
                                                          for a, b in zip(rows["after"]["X"], rows["before"]["X"])))
     for kind in ("step_ms", "cpu_step_ms"):
-        out[f"{kind}_median_ratio_after_over_before"] = out["after"][kind]["median"] / out["before"][kind]["median"]
+        for base in ("before", "unscaled"):
+            out[f"{kind}_median_ratio_after_over_{base}"] = out["after"][kind]["median"] / out[base][kind]["median"]
     # the NMPC triggers path by path too (warm started as in the run)
-    def nmpc(path):
-        return lambda: NonlinearMpc(qp, NmpcOptions(dynamics_constraints=path["dynamics_constraints"]))
-
-    out["blockwise"] = _blockwise(calls, repeats, {"before": nmpc(BEFORE), "after": nmpc(AFTER)},
+    out["blockwise"] = _blockwise(calls, repeats, {name: (lambda p=p: _nmpc(p)) for name, p in NMPC_PATHS.items()},
                                   lambda mpc, c: mpc.solve(*c))
     return out
 

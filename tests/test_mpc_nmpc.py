@@ -123,3 +123,85 @@ def test_program_cost_is_the_cost_of_5_7_up_to_a_constant(nmpc):
     X1, U1, X2, U2 = (rng.standard_normal(s) for s in ((11, 12), (3, 4), (11, 12), (3, 4)))
     assert program(X1, U1) - program(X2, U2) == pytest.approx(dissertation(X1, U1) - dissertation(X2, U2),
                                                               rel=1e-10)
+
+
+def test_cost_scaling_makes_the_cost_hessian_diagonal_uniform_at_the_states_level(nmpc):
+    """SNOPT sees z / s: the program's scales make diag(H) s^2 one value, the states' geometric
+    mean (so the states keep their units on average); entries without curvature keep scale 1."""
+    from drake_coop.mpc.nmpc import cost_scaling
+
+    M, Mu, n = nmpc.M, nmpc.Mu, 12
+    h = 2.0 * np.concatenate([np.tile(np.diag(nmpc._W + nmpc._Qx), M), np.tile(np.diag(nmpc._Ru), Mu)])
+    scaling = nmpc.prog.GetVariableScaling()
+    s = np.array([scaling[int(i)] for i in nmpc.prog.FindDecisionVariableIndices(nmpc._z)])
+    np.testing.assert_allclose(s, nmpc.scales, rtol=1e-15)
+    np.testing.assert_allclose(h * s ** 2, np.exp(np.mean(np.log(h[:M * n]))), rtol=1e-12)
+    assert np.exp(np.mean(np.log(s[:M * n]))) == pytest.approx(1.0)
+    assert not set(scaling) & set(int(i) for i in nmpc.prog.FindDecisionVariableIndices(nmpc._X[0]))
+    np.testing.assert_allclose(cost_scaling([2.0, 8.0, 0.0], [True, True, False]), [np.sqrt(2), np.sqrt(0.5), 1.0])
+    np.testing.assert_array_equal(cost_scaling([0.0, 3.0], [True, False]), [1.0, 1.0])
+    unscaled = NonlinearMpc(P, NmpcOptions(variable_scaling="none"))
+    assert unscaled.prog.GetVariableScaling() == {} and np.all(unscaled.scales == 1.0)
+
+
+def test_scaled_nmpc_is_the_same_nlp_as_the_unscaled_one(nmpc):
+    """Scaling changes SNOPT's iterates, not the problem: from the same cold starts both programs
+    meet the Euler dynamics to SNOPT's feasibility tolerance and lie near the tolerance-1e-9
+    solution (in trajectory and in the cost (5.7))."""
+    tight = NonlinearMpc(P, NmpcOptions(tolerance=1e-9, variable_scaling="none", max_iterations=500))
+    unscaled = NonlinearMpc(P, NmpcOptions(variable_scaling="none"))
+    W, Q, R, u = nmpc._W, nmpc._Qx, nmpc._Ru, P.hover_input()
+
+    def cost(sol, x, ref):
+        e, d, du = ref[1:] - sol.X[1:], sol.X[1:] - x, sol.U[:nmpc.Mu] - u
+        return (np.einsum("ki,ij,kj->", e, W, e) + np.einsum("ki,ij,kj->", d, Q, d)
+                + np.einsum("ki,ij,kj->", du, R, du))
+
+    for start, rover in (([1.0, -2.0, -6.0], [6.0, 4.0, 0.0, 0.6, 0.4]),
+                         ([-3.0, 2.0, -4.0], [-7.0, -5.0, 0.0, 0.3, -0.8])):
+        x = np.zeros(12)
+        x[POSITION] = start
+        ref = target_horizon(np.array(rover), -0.23, nmpc.options.dt, nmpc.M)
+        t = tight.solve(x, u, ref, warm_start=False)
+        assert t.success, t.status
+        for sol in (nmpc.solve(x, u, ref, warm_start=False), unscaled.solve(x, u, ref, warm_start=False)):
+            assert sol.success, sol.status
+            dt = nmpc.options.dt
+            residual = max(np.abs(sol.X[k + 1] - sol.X[k] - dt * quadrotor_dynamics(sol.X[k], sol.U[k], P)).max()
+                           for k in range(nmpc.M))
+            assert residual <= nmpc.options.tolerance * (1.0 + np.abs(sol.X).max())      # SNOPT's feasibility
+            assert np.abs(sol.X - t.X).max() < 2e-2
+            assert abs(cost(sol, x, ref) - cost(t, x, ref)) <= 1e-4 * cost(t, x, ref)
+
+
+def test_dynamics_rows_declare_exactly_their_structural_gradient(nmpc):
+    """Each dynamics constraint tells SNOPT which entries of its Jacobian can be nonzero: every
+    entry outside that pattern is zero at random points (nothing dropped), and the pattern is
+    smaller than the dense block."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    rng = np.random.default_rng(3)
+    total = dense = 0
+    for b in nmpc.prog.generic_constraints():
+        e = b.evaluator()
+        pattern = e.gradient_sparsity_pattern()
+        assert pattern is not None
+        mask = np.zeros((e.num_constraints(), e.num_vars()), bool)
+        for i, j in pattern:
+            mask[i, j] = True
+        total, dense = total + mask.sum(), dense + mask.size
+        for _ in range(3):
+            J = ExtractGradient(e.Eval(InitializeAutoDiff(rng.normal(size=e.num_vars()))))
+            assert np.all(J[~mask] == 0.0)
+    assert total < dense
+
+
+def test_nmpc_options_refuse_bad_scaling_and_weights():
+    from drake_coop.errors import OptionError
+
+    with pytest.raises(OptionError, match="variable_scaling"):
+        NmpcOptions(variable_scaling="jacobi")
+    for bad in ({"q": float("nan")}, {"r": -1.0}, {"q_s": float("inf")}, {"tolerance": 0.0}, {"a_ij": float("nan")}):
+        with pytest.raises(OptionError, match=next(iter(bad))):
+            NmpcOptions(**bad)
+    NmpcOptions(q=0.0, a_ij=-0.5)           # no state weight, negative edge weight: allowed

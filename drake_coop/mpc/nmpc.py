@@ -31,6 +31,25 @@ evaluates each cost binding with AutoDiff gradients over its own variables, and 
 all 144 variables cost 0.66 ms of SNOPT's ~11 ms per trigger (CPU medians, the 17 recorded
 triggers of the long-range run replayed four times interleaved on a loaded machine; trajectories
 equal to 1.4e-11).
+
+SNOPT's quasi-Newton approximation of the Lagrangian's Hessian starts from a multiple of the
+identity on every call, but the cost's Hessian, ``2 (W + Q)`` on the states and ``2 R`` on the
+inputs, is diagonal with entries from 2 to 170: most major iterations went into learning the
+curvature of a quadratic cost that is known. :func:`cost_scaling` gives each variable the scale
+that makes that diagonal uniform (Drake's ``SetVariableScaling``; SNOPT sees ``z / s``), at the
+states' geometric-mean curvature, so the states keep their own units on average and the
+tolerances their meaning. On the 17 recorded triggers of the long-range run, each solved from
+the same warm start, the thread-CPU median fell to 0.68-0.71 of the unscaled one (5.0-5.5
+against 7.1-8.1 ms), and the trajectories came closer to the tolerance-1e-9 solution: median /
+max error 1.3e-3 / 6.8e-3, against 2.9e-3 / 1.4e-2. Scales at 0.5x and 2x that level were
+within 15 % of its time. From 12 random cold starts, both lie 2e-3 .. 1.7e-2 from the tight
+solution, with costs within 4e-6 of its cost and Euler residuals up to 1.5e-4 (scaled) and
+3.1e-4 (unscaled), in 0.55-0.75 of the unscaled time. On other weights and horizons (q = 1,
+r = 0.1, q_s = 10; r = 20; M = 20, M_u = 5), the times were 0.53-0.80 of the unscaled ones.
+The exact sparsity of each dynamics row (the variables it contains, Drake's
+``SetGradientSparsityPattern``) leaves SNOPT 470 constraint-Jacobian entries to be evaluated
+instead of 840 (602 first derivatives with the cost's, against 972), which saved 2-7 % of the
+solve time.
 """
 
 from __future__ import annotations
@@ -42,16 +61,18 @@ from typing import Literal
 
 import numpy as np
 
-from drake_coop.errors import DimensionError, SolverUnavailableError
+from drake_coop.errors import DimensionError, OptionError, SolverUnavailableError
 from drake_coop.mpc.lmpc_options import check_choice
 from drake_coop.mpc.task_priority import DISSERTATION_PRIORITY, state_subset_tasks
 from drake_coop.plants.quadrotor import (BODY_RATES, N_U, N_X, PITCH, POSITION, ROLL, TILT, V_DOWN, V_HORIZONTAL,
                                          VELOCITY, YAW, QuadrotorParams, quadrotor_dynamics)
 
-__all__ = ["NmpcOptions", "NmpcSolution", "NonlinearMpc", "NlpSolverName", "DynamicsConstraints"]
+__all__ = ["NmpcOptions", "NmpcSolution", "NonlinearMpc", "NlpSolverName", "DynamicsConstraints", "VariableScaling",
+           "cost_scaling"]
 
 NlpSolverName = Literal["snopt", "ipopt"]
 DynamicsConstraints = Literal["per_group", "per_step"]
+VariableScaling = Literal["cost_hessian", "none"]
 
 
 @dataclass(frozen=True)
@@ -80,6 +101,10 @@ class NmpcOptions:
     dynamics_constraints : {"per_group", "per_step"}
         The Euler steps as one constraint per state group and step (position rows linear), or as
         one 12-row constraint per step (the earlier formulation, kept for comparison).
+    variable_scaling : {"cost_hessian", "none"}
+        The decision variables scaled by :func:`cost_scaling` of the cost's Hessian diagonal, or
+        unscaled (the earlier formulation, kept for comparison). SNOPT only: Drake's IPOPT
+        interface does not support variable scaling, so IPOPT always solves the unscaled program.
     """
 
     horizon: int = 10
@@ -97,10 +122,18 @@ class NmpcOptions:
     tolerance: float = 1e-4
     max_iterations: int = 100
     dynamics_constraints: DynamicsConstraints = "per_group"
+    variable_scaling: VariableScaling = "cost_hessian"
 
     def __post_init__(self):
         check_choice("NmpcOptions", "solver", self.solver, NlpSolverName)
         check_choice("NmpcOptions", "dynamics_constraints", self.dynamics_constraints, DynamicsConstraints)
+        check_choice("NmpcOptions", "variable_scaling", self.variable_scaling, VariableScaling)
+        for name, least in (("q", 0.0), ("r", 0.0), ("q_s", 0.0), ("a_ij", -np.inf), ("tolerance", 0.0)):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= least
+                    and (name != "tolerance" or value > 0)):
+                raise OptionError(f"NmpcOptions.{name} = {value!r}: expected a finite number"
+                                  + {"a_ij": "", "tolerance": " > 0"}.get(name, " >= 0"))
 
     @property
     def dt(self) -> float:
@@ -151,6 +184,44 @@ def attitude_rows(x, x_next, dt: float) -> np.ndarray:
                      ct * (x_next[YAW] - x[YAW]) - dt * a])
 
 
+def cost_scaling(hessian_diagonal, reference) -> np.ndarray:
+    """Scales ``s`` that make a Hessian diagonal uniform: ``s_i = sqrt(h_ref / h_i)`` with
+    ``h_ref`` the geometric mean of the positive entries of ``hessian_diagonal[reference]``.
+
+    In the scaled variables ``y = z / s`` the diagonal is ``h_ref`` wherever it is positive, and
+    the reference variables keep their own units on average. Entries without curvature
+    (``h_i = 0``) keep scale 1, and so does everything if no reference entry is positive.
+
+    >>> s = cost_scaling([4.0, 16.0, 1.0, 0.0], [True, True, False, False])
+    >>> s.round(6).tolist(), (s ** 2 * [4.0, 16.0, 1.0, 0.0]).round(6).tolist()
+    ([1.414214, 0.707107, 2.828427, 1.0], [8.0, 8.0, 8.0, 0.0])
+    """
+    h = np.asarray(hessian_diagonal, float)
+    ref = np.asarray(reference, bool)
+    if h.ndim != 1 or ref.shape != h.shape:
+        raise DimensionError(f"cost_scaling: need a 1-D diagonal and a boolean mask of its shape, got shapes {h.shape} "
+                             f"and {ref.shape}")
+    if not (np.isfinite(h).all() and (h >= 0).all()):
+        raise OptionError(f"cost_scaling: the Hessian diagonal must be finite and non-negative, got {h.min()!r} .. "
+                          f"{h.max()!r}")
+    s, pos = np.ones(h.size), h > 0
+    if (ref & pos).any():
+        s[pos] = np.sqrt(np.exp(np.mean(np.log(h[ref & pos]))) / h[pos])
+    return s
+
+
+def _add_rows(prog, rows) -> None:
+    """``rows == 0`` as one Drake ``ExpressionConstraint`` that declares its exact gradient
+    sparsity (each row's own variables), so SNOPT's Jacobian holds only structural nonzeros."""
+    from pydrake.solvers import ExpressionConstraint
+
+    con = ExpressionConstraint(rows, np.zeros(len(rows)), np.zeros(len(rows)))
+    column = {v.get_id(): j for j, v in enumerate(con.vars())}
+    con.SetGradientSparsityPattern(sorted((i, column[v.get_id()]) for i, e in enumerate(con.expressions())
+                                          for v in e.GetVariables()))
+    prog.AddConstraint(con, con.vars())
+
+
 class NonlinearMpc:
     """Direct-transcription NMPC of (5.6) for the quadrotor, built once.
 
@@ -187,8 +258,7 @@ class NonlinearMpc:
                     continue
                 prog.AddLinearEqualityConstraint(residual[POSITION], np.zeros(3))
                 for rows in (residual[VELOCITY], attitude_rows(X[k], X[k + 1], dt), residual[BODY_RATES]):
-                    con = ExpressionConstraint(rows, np.zeros(3), np.zeros(3))
-                    prog.AddConstraint(con, con.vars())
+                    _add_rows(prog, rows)
         self._x0 = prog.AddBoundingBoxConstraint(np.zeros(n), np.zeros(n), X[0])
         lo, hi = p.input_bounds()
         prog.AddBoundingBoxConstraint(np.tile(lo, Mu), np.tile(hi, Mu), U.ravel())
@@ -210,6 +280,12 @@ class NonlinearMpc:
         for l in range(Mu):
             prog.AddQuadraticCost(2.0 * Ru, np.zeros(m), U[l], is_convex=True)
         self._lin_cost = prog.AddLinearCost(np.zeros(self._z.size), 0.0, self._z)
+        self.scales = np.ones(self._z.size)          # of z; SNOPT sees z / scales
+        if o.variable_scaling == "cost_hessian" and o.solver == "snopt":     # Drake's IPOPT has no scaling
+            h = 2.0 * np.concatenate([np.tile(np.diag(W + Qx), M), np.tile(np.diag(Ru), Mu)])
+            self.scales = cost_scaling(h, np.arange(h.size) < M * n)
+            for v, s in zip(self._z, self.scales):
+                prog.SetVariableScaling(v, float(s))
         self._b = np.zeros(self._z.size)
         self._u_of_step = np.minimum(np.arange(M), Mu - 1)
         self._W2, self._Qx2, self._Ru2 = -2.0 * W, -2.0 * Qx, -2.0 * Ru
