@@ -22,6 +22,7 @@ nmpc:
   q_s: 40.0
   e_d: 2.0
   solver: snopt
+  variable_scaling: cost_hessian   # SNOPT's variables scaled by the cost's Hessian (or none)
 simulation:
   time_limit: 40.0
   time_step: 0.002

@@ -126,3 +126,18 @@ def test_unknown_agent_and_bad_options_are_refused():
         LmpcOptions(qp_backend="cvxpy")
     with pytest.raises(OptionError, match="solver"):
         NmpcOptions(solver="knitro")
+
+
+def test_scenario_nmpc_variable_scaling_reaches_the_nmpc_and_is_checked():
+    """``nmpc.variable_scaling`` of a docking scenario selects the NMPC's scaling; a bad value is
+    a ScenarioError that names the key."""
+    from drake_coop.errors import ScenarioError
+    from drake_coop.studies.dock import build_controller
+    from drake_coop.studies.registry import scenario_from_dict
+
+    sc = scenario_from_dict({"study": "dock_long_range", "nmpc": {"enabled": True, "variable_scaling": "none"}})
+    assert build_controller(sc).nmpc.options.variable_scaling == "none"
+    assert build_controller(scenario_from_dict({"study": "dock_long_range"})).nmpc.options.variable_scaling \
+        == "cost_hessian"
+    with pytest.raises(ScenarioError, match="variable_scaling"):
+        scenario_from_dict({"study": "dock_long_range", "nmpc": {"variable_scaling": "jacobi"}})

@@ -92,6 +92,7 @@ class DockNmpc:
     q_s: float = 40.0
     e_d: float = 2.0
     solver: Literal["snopt", "ipopt"] = "snopt"
+    variable_scaling: Literal["cost_hessian", "none"] = "cost_hessian"
 
     def __post_init__(self):
         require(1 <= self.control_horizon <= self.horizon, "control_horizon",
@@ -192,7 +193,8 @@ def build_controller(scenario, quadrotor=None, rover=None):
     nmpc = None
     if nc.enabled:
         nmpc = NonlinearMpc(qp, NmpcOptions(horizon=nc.horizon, control_horizon=nc.control_horizon, t_f=nc.t_f,
-                                            q=nc.q, r=nc.r, q_s=nc.q_s, priority=pr, solver=nc.solver))
+                                            q=nc.q, r=nc.r, q_s=nc.q_s, priority=pr, solver=nc.solver,
+                                            variable_scaling=nc.variable_scaling))
     dock_z = -(rp.deck_height + qp.skid_height)
     return DockingController(lmpc, nmpc, SelectorOptions(e_d=nc.e_d, use_nmpc=nc.enabled, dock_z=dock_z))
 
