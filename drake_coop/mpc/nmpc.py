@@ -41,15 +41,15 @@ states' geometric-mean curvature, so the states keep their own units on average 
 tolerances their meaning. On the 17 recorded triggers of the long-range run, each solved from
 the same warm start, the thread-CPU median fell to 0.68-0.71 of the unscaled one (5.0-5.5
 against 7.1-8.1 ms), and the trajectories came closer to the tolerance-1e-9 solution: median /
-max error 1.3e-3 / 6.8e-3, against 2.9e-3 / 1.4e-2. Scales at 0.5x and 2x that level were
-within 15 % of its time. From 12 random cold starts, both lie 2e-3 .. 1.7e-2 from the tight
-solution, with costs within 4e-6 of its cost and Euler residuals up to 1.5e-4 (scaled) and
-3.1e-4 (unscaled), in 0.55-0.75 of the unscaled time. On other weights and horizons (q = 1,
-r = 0.1, q_s = 10; r = 20; M = 20, M_u = 5), the times were 0.53-0.80 of the unscaled ones.
-The exact sparsity of each dynamics row (the variables it contains, Drake's
-``SetGradientSparsityPattern``) leaves SNOPT 470 constraint-Jacobian entries to be evaluated
-instead of 840 (602 first derivatives with the cost's, against 972), which saved 2-7 % of the
-solve time.
+max error 1.3e-3 / 6.8e-3, against 2.9e-3 / 1.4e-2. Scales at 0.5x and 1.4x that level were
+within 15 % of its time, at 0.1x, 2x and 3x 14 %, 31 % and 55 % slower. From 12 random cold
+starts, both lie 2e-3 .. 1.7e-2 from the tight solution, with costs within 4e-6 of its cost and
+Euler residuals up to 1.5e-4 (scaled) and 3.1e-4 (unscaled), in 0.55-0.75 of the unscaled time.
+On other weights and horizons (q = 1, r = 0.1, q_s = 10; r = 20, q = 2; M = 20, M_u = 5), the times
+were 0.53-0.80 of the unscaled ones. The exact sparsity of each dynamics row (the variables it
+contains, Drake's ``SetGradientSparsityPattern``) leaves SNOPT 470 constraint-Jacobian entries
+to be evaluated instead of 840 (602 first derivatives with the cost's, against 972), which saved
+2-7 % of the solve time.
 """
 
 from __future__ import annotations
