@@ -141,3 +141,25 @@ def test_scenario_nmpc_variable_scaling_reaches_the_nmpc_and_is_checked():
         == "cost_hessian"
     with pytest.raises(ScenarioError, match="variable_scaling"):
         scenario_from_dict({"study": "dock_long_range", "nmpc": {"variable_scaling": "jacobi"}})
+
+
+def test_every_docking_scenario_setting_reaches_the_mpc_options():
+    """The controller is built from the scenario sections' fields of the same names, so each
+    LMPC / NMPC setting must be an option of its MPC (the selector's ``enabled`` / ``e_d`` aside),
+    and the built options carry the scenario's values."""
+    from dataclasses import fields, replace
+
+    from drake_coop.mpc import LmpcOptions
+    from drake_coop.mpc.nmpc import NmpcOptions
+    from drake_coop.studies.dock import DockLmpc, DockNmpc, build_controller
+    from drake_coop.studies.registry import default_scenario
+
+    names = lambda t: {f.name for f in fields(t)}                                  # noqa: E731
+    assert names(DockLmpc) <= names(LmpcOptions)
+    assert names(DockNmpc) - {"enabled", "e_d"} <= names(NmpcOptions)
+    sc = default_scenario("dock_long_range")
+    sc = replace(sc, lmpc=replace(sc.lmpc, horizon=9, cone_margin=0.3), nmpc=replace(sc.nmpc, q_s=12.0, t_f=1.5))
+    ctl = build_controller(sc)
+    lo, no = ctl.lmpc.options, ctl.nmpc.options
+    assert (lo.horizon, lo.cone_margin, no.q_s, no.t_f) == (9, 0.3, 12.0, 1.5)
+    assert no.priority == lo.priority == sc.priority.as_dict()

@@ -14,7 +14,7 @@ quadrotor states zero, and ``x_r = (0, 0, 0, 0.5, 0)`` resp. ``(10, 10, 0, 0.5, 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Literal
 
@@ -175,6 +175,12 @@ class DockLongRangeScenario(_DockBase):
     simulation: DockSimulation = field(default_factory=lambda: DockSimulation(time_limit=40.0))
 
 
+def _options(section, options_type, **extra):
+    """``options_type`` from the scenario ``section``'s fields of the same names, plus ``extra``."""
+    names = {f.name for f in fields(options_type)} & {f.name for f in fields(section)}
+    return options_type(**{name: getattr(section, name) for name in names}, **extra)
+
+
 def build_controller(scenario, quadrotor=None, rover=None):
     """The follower's :class:`~drake_coop.mpc.selector.DockingController` for a scenario."""
     from drake_coop.mpc import LinearMpc, LmpcOptions
@@ -183,18 +189,10 @@ def build_controller(scenario, quadrotor=None, rover=None):
     from drake_coop.plants.quadrotor import QuadrotorParams
     from drake_coop.plants.rover import RoverParams
 
-    qp = QuadrotorParams() if quadrotor is None else quadrotor
-    rp = RoverParams() if rover is None else rover
-    lc, nc, pr = scenario.lmpc, scenario.nmpc, scenario.priority.as_dict()
-    lmpc = LinearMpc(qp, LmpcOptions(horizon=lc.horizon, dt=lc.dt, q=lc.q, r=lc.r, priority=pr,
-                                     tilt_max_deg=lc.tilt_max_deg, cone_slope=lc.cone_slope, cone_margin=lc.cone_margin,
-                                     descent_tau=lc.descent_tau, touchdown_speed=lc.touchdown_speed, solver=lc.solver,
-                                     qp_backend=lc.qp_backend))
-    nmpc = None
-    if nc.enabled:
-        nmpc = NonlinearMpc(qp, NmpcOptions(horizon=nc.horizon, control_horizon=nc.control_horizon, t_f=nc.t_f,
-                                            q=nc.q, r=nc.r, q_s=nc.q_s, priority=pr, solver=nc.solver,
-                                            variable_scaling=nc.variable_scaling))
+    qp, rp = QuadrotorParams() if quadrotor is None else quadrotor, RoverParams() if rover is None else rover
+    nc, pr = scenario.nmpc, scenario.priority.as_dict()
+    lmpc = LinearMpc(qp, _options(scenario.lmpc, LmpcOptions, priority=pr))
+    nmpc = NonlinearMpc(qp, _options(nc, NmpcOptions, priority=pr)) if nc.enabled else None
     dock_z = -(rp.deck_height + qp.skid_height)
     return DockingController(lmpc, nmpc, SelectorOptions(e_d=nc.e_d, use_nmpc=nc.enabled, dock_z=dock_z))
 
