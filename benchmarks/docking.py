@@ -249,22 +249,21 @@ def _nmpc_paths(calls, repeats):
     if not calls:
         return {"calls": 0}
     names = list(NMPC_PATHS)
-    reference = _nmpc(BEFORE | {"dynamics_constraints": "per_group"}, tolerance=REFERENCE_TOLERANCE)
+    reference = _nmpc(NMPC_PATHS["unscaled"], tolerance=REFERENCE_TOLERANCE)
     rows = {name: {"step": [], "solve": [], "cpu": [], "X": [], "error": [], "ok": 0} for name in names}
     for rep in range(repeats):
         nms = {name: _nmpc(p) for name, p in NMPC_PATHS.items()}
         for i, c in enumerate(calls):
             for name in (names if (i + rep) % 2 else names[::-1]):
-                row = rows[name]
-                if rep == 0:
-                    reference._guess = nms[name]._guess          # the same warm start
-                    ref = reference.solve(*c)
+                row, guess = rows[name], nms[name]._guess        # solve() replaces, never mutates, it
                 c0 = time.thread_time()
                 s = nms[name].solve(*c)
                 row["cpu"].append(1e3 * (time.thread_time() - c0))
                 row["step"].append(s.step_ms), row["solve"].append(s.solve_ms)
                 row["ok"] += s.success
-                if rep == 0:
+                if rep == 0:                                     # from the same warm start, after the timing
+                    reference._guess = guess
+                    ref = reference.solve(*c)
                     row["X"].append(s.X)
                     row["error"].append(float(np.abs(s.X - ref.X).max()) if ref.success else np.nan)
     out = {"calls": len(calls), "repeats": repeats, "paths": NMPC_PATHS, "reference_tolerance": REFERENCE_TOLERANCE}

@@ -128,12 +128,13 @@ class NmpcOptions:
         check_choice("NmpcOptions", "solver", self.solver, NlpSolverName)
         check_choice("NmpcOptions", "dynamics_constraints", self.dynamics_constraints, DynamicsConstraints)
         check_choice("NmpcOptions", "variable_scaling", self.variable_scaling, VariableScaling)
-        for name, least in (("q", 0.0), ("r", 0.0), ("q_s", 0.0), ("a_ij", -np.inf), ("tolerance", 0.0)):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= least
-                    and (name != "tolerance" or value > 0)):
-                raise OptionError(f"NmpcOptions.{name} = {value!r}: expected a finite number"
-                                  + {"a_ij": "", "tolerance": " > 0"}.get(name, " >= 0"))
+        value = {name: getattr(self, name) for name in ("q", "r", "q_s", "a_ij", "tolerance")}
+        bad = [n for n, v in value.items() if not (isinstance(v, (int, float)) and np.isfinite(v))]
+        bad += [n for n in ("q", "r", "q_s") if n not in bad and value[n] < 0]
+        bad += ["tolerance"] if "tolerance" not in bad and value["tolerance"] <= 0 else []
+        if bad:
+            raise OptionError(f"NmpcOptions: {', '.join(f'{n} = {value[n]!r}' for n in bad)}: the weights must be "
+                              f"finite and >= 0, a_ij finite, the tolerance finite and > 0")
 
     @property
     def dt(self) -> float:
@@ -229,6 +230,14 @@ class NonlinearMpc:
     ----------
     params : QuadrotorParams
     options : NmpcOptions
+
+    Attributes
+    ----------
+    prog : pydrake.solvers.MathematicalProgram
+        The NLP (bounds and the linear cost are updated per call).
+    scales : numpy.ndarray
+        The variable scale of each entry of ``z = [x_1 .. x_M, u_0 .. u_{M_u - 1}]`` that the
+        solver sees (:func:`cost_scaling`; ones when unscaled).
     """
 
     def __init__(self, params: QuadrotorParams | None = None, options: NmpcOptions | None = None):
