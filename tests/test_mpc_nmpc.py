@@ -100,6 +100,13 @@ def test_attitude_rows_are_the_euler_step_residual_scaled_by_cos_theta():
                                    atol=1e-12)
 
 
+def _cost_5_7(nmpc, X, U, x, u_c, ref):
+    """The cost (5.7) of states ``X`` (M + 1, 12) and free inputs ``U`` (M_u, 4) from ``x``, ``u_c``."""
+    e, d, du = ref[1:] - X[1:], X[1:] - x, U - u_c
+    return (np.einsum("ki,ij,kj->", e, nmpc._W, e) + np.einsum("ki,ij,kj->", d, nmpc._Qx, d)
+            + np.einsum("ki,ij,kj->", du, nmpc._Ru, du))
+
+
 def test_program_cost_is_the_cost_of_5_7_up_to_a_constant(nmpc):
     """The per-state quadratic costs and the per-call linear cost are (5.7) minus its constant:
     the program's cost difference between two trajectories equals that of (5.7)."""
@@ -107,12 +114,9 @@ def test_program_cost_is_the_cost_of_5_7_up_to_a_constant(nmpc):
     x, u_c = rng.standard_normal(12), P.hover_input() + rng.uniform(-0.1, 0.1, 4)
     ref = rng.standard_normal((nmpc.M + 1, 12))
     nmpc.solve(x, u_c, ref, warm_start=False)
-    W, Q, R = nmpc._W, nmpc._Qx, nmpc._Ru
 
     def dissertation(Xv, Uv):
-        e, d, du = ref[1:] - Xv[1:], Xv[1:] - x, Uv - u_c
-        return (np.einsum("ki,ij,kj->", e, W, e) + np.einsum("ki,ij,kj->", d, Q, d)
-                + np.einsum("ki,ij,kj->", du, R, du))
+        return _cost_5_7(nmpc, Xv, Uv, x, u_c, ref)
 
     def program(Xv, Uv):
         z = np.zeros(nmpc.prog.num_vars())
@@ -150,12 +154,10 @@ def test_scaled_nmpc_is_the_same_nlp_as_the_unscaled_one(nmpc):
     solution (in trajectory and in the cost (5.7))."""
     tight = NonlinearMpc(P, NmpcOptions(tolerance=1e-9, variable_scaling="none", max_iterations=500))
     unscaled = NonlinearMpc(P, NmpcOptions(variable_scaling="none"))
-    W, Q, R, u = nmpc._W, nmpc._Qx, nmpc._Ru, P.hover_input()
+    u = P.hover_input()
 
     def cost(sol, x, ref):
-        e, d, du = ref[1:] - sol.X[1:], sol.X[1:] - x, sol.U[:nmpc.Mu] - u
-        return (np.einsum("ki,ij,kj->", e, W, e) + np.einsum("ki,ij,kj->", d, Q, d)
-                + np.einsum("ki,ij,kj->", du, R, du))
+        return _cost_5_7(nmpc, sol.X, sol.U[:nmpc.Mu], x, u, ref)
 
     for start, rover in (([1.0, -2.0, -6.0], [6.0, 4.0, 0.0, 0.6, 0.4]),
                          ([-3.0, 2.0, -4.0], [-7.0, -5.0, 0.0, 0.3, -0.8])):
